@@ -1,0 +1,94 @@
+# gridloc: grid-map vehicle localization engine (Guo et al. 2016, Rohde et al. 2016).
+cmake_minimum_required(VERSION 3.25)
+project(gridloc VERSION 0.1.0 LANGUAGES CXX)
+
+option(GRIDLOC_WITH_OPENCL "Build the OpenCL backend (falls back to CPU-only when OpenCL is absent)" ON)
+option(GRIDLOC_BUILD_TESTS "Build the GoogleTest suite" ON)
+option(GRIDLOC_BUILD_BENCH "Build the Google Benchmark executable gridloc_bench" ON)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE AND NOT CMAKE_CONFIGURATION_TYPES)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+find_package(Eigen3 3.3 REQUIRED NO_MODULE)
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+find_package(OpenMP REQUIRED)
+find_package(ZLIB REQUIRED)
+
+set(GRIDLOC_HAVE_OPENCL OFF)
+if(GRIDLOC_WITH_OPENCL)
+  find_package(OpenCL 1.2)
+  find_path(GRIDLOC_CLHPP_DIR CL/opencl.hpp)
+  if(OpenCL_FOUND AND GRIDLOC_CLHPP_DIR)
+    set(GRIDLOC_HAVE_OPENCL ON)
+    message(STATUS "gridloc: OpenCL backend enabled (${OpenCL_LIBRARIES})")
+  else()
+    message(WARNING "gridloc: OpenCL headers/loader not found: building CPU-only "
+                    "(install ocl-icd-opencl-dev opencl-headers opencl-clhpp-headers pocl-opencl-icd)")
+  endif()
+else()
+  message(STATUS "gridloc: GRIDLOC_WITH_OPENCL=OFF: building CPU-only")
+endif()
+
+# Kernels are embedded at build time: one generated source with name, text (includes inlined)
+# and SHA-256 per .cl file, so nothing depends on the working directory at run time.
+file(GLOB GRIDLOC_KERNEL_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/*.cl)
+file(GLOB GRIDLOC_KERNEL_HEADERS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/kernels/common/*.h)
+set(GRIDLOC_EMBEDDED ${CMAKE_CURRENT_BINARY_DIR}/generated/kernels_embedded.cpp)
+add_custom_command(
+  OUTPUT ${GRIDLOC_EMBEDDED}
+  COMMAND ${CMAKE_COMMAND} -DKERNEL_DIR=${CMAKE_CURRENT_SOURCE_DIR}/kernels -DOUTPUT=${GRIDLOC_EMBEDDED}
+          -P ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  DEPENDS ${GRIDLOC_KERNEL_SOURCES} ${GRIDLOC_KERNEL_HEADERS} ${CMAKE_CURRENT_SOURCE_DIR}/cmake/embed_kernels.cmake
+  COMMENT "Embedding OpenCL kernels")
+
+set(GRIDLOC_WARNINGS -Wall -Wextra -Wpedantic -Wno-ignored-attributes)
+# The CPU twins must round exactly like the kernels (built with FP_CONTRACT OFF): no fused multiply-add.
+set(GRIDLOC_FP_FLAGS -ffp-contract=off)
+
+add_library(gridloc
+  host/backend.cpp
+  host/beam_table.cpp
+  host/cpu_backend.cpp
+  host/engine.cpp
+  host/error.cpp
+  host/grid.cpp
+  host/kitti.cpp
+  host/opencl_backend.cpp
+  host/render.cpp
+  host/scan_prep.cpp
+  host/scene.cpp
+  fallback-cpu/weight_points.cpp
+  fallback-cpu/rasterize.cpp
+  ${GRIDLOC_EMBEDDED})
+add_library(gridloc::gridloc ALIAS gridloc)
+target_include_directories(gridloc
+  PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
+  PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/kernels)
+target_link_libraries(gridloc PUBLIC Eigen3::Eigen PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX ZLIB::ZLIB)
+target_compile_options(gridloc PRIVATE ${GRIDLOC_WARNINGS} ${GRIDLOC_FP_FLAGS})
+if(GRIDLOC_HAVE_OPENCL)
+  target_compile_definitions(gridloc PRIVATE GRIDLOC_HAVE_OPENCL=1 CL_HPP_TARGET_OPENCL_VERSION=120
+                                             CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS=1)
+  target_include_directories(gridloc PRIVATE ${OpenCL_INCLUDE_DIRS} ${GRIDLOC_CLHPP_DIR})
+  target_link_libraries(gridloc PRIVATE OpenCL::OpenCL)
+endif()
+
+add_executable(gridloc_cli apps/gridloc_main.cpp)
+set_target_properties(gridloc_cli PROPERTIES OUTPUT_NAME gridloc)
+target_link_libraries(gridloc_cli PRIVATE gridloc::gridloc)
+target_compile_options(gridloc_cli PRIVATE ${GRIDLOC_WARNINGS})
+
+set(GRIDLOC_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../shared/data CACHE PATH "Real recordings (never copied into the repo)")
+
+if(GRIDLOC_BUILD_TESTS)
+  enable_testing()
+  add_subdirectory(tests)
+endif()
+if(GRIDLOC_BUILD_BENCH)
+  add_subdirectory(bench)
+endif()

@@ -1,0 +1,253 @@
+// The gridloc command-line tool: `gridloc devices`, `gridloc rasterize` (weighting and grid
+// rasterization of a KITTI sequence or a generated street), more sub-commands as the engine grows.
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <iostream>
+#include <map>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "gridloc/gridloc.hpp"
+
+namespace {
+
+using gridloc::Error;
+using gridloc::ErrorCode;
+
+const char* kUsage =
+    "usage: gridloc <command> [options]\n"
+    "\n"
+    "commands:\n"
+    "  devices      list OpenCL platforms and devices, and the one `auto` picks\n"
+    "  rasterize    weight the points of scans and rasterize them into one grid (Guo Alg. 1)\n"
+    "\n"
+    "`gridloc <command> --help` describes a command.\n";
+
+const char* kRasterizeUsage =
+    "usage: gridloc rasterize (--dataset DIR | --scene street) [options]\n"
+    "\n"
+    "Weights every scan's points (Guo ring compression + Rohde vertical surfaces), rasterizes them\n"
+    "with the dataset's poses into one grid, prints the figures and writes the grid as a PNG.\n"
+    "\n"
+    "  --dataset DIR        KITTI odometry sequence folder (velodyne/, poses.txt, calib.txt, times.txt)\n"
+    "  --scene street       a generated street (VLP-16, 10 scans 1 m apart) instead of a dataset\n"
+    "  --frames A:B         scans A <= k < B (default: all)\n"
+    "  --out FILE.png       grid image (default: grid.png)\n"
+    "  --resolution M       cell size in metres (default 0.1)\n"
+    "  --beams NAME         vlp16 | hdl64e (default: hdl64e for KITTI, vlp16 for the scene)\n"
+    "  --height M           sensor mounting height (default 1.73 KITTI, 1.8 scene)\n"
+    "  --extractors LIST    ring,vertical (default both)\n"
+    "  --min-points N       T_cell (default 2)\n"
+    "  --backend B          auto | opencl | cpu (default: $GRIDLOC_BACKEND or auto)\n"
+    "  --device SPEC        OpenCL device 'P:D' or name substring (default: $GRIDLOC_DEVICE)\n";
+
+[[noreturn]] void Fail(const std::string& why) {
+  std::fprintf(stderr, "gridloc: %s\n", why.c_str());
+  std::exit(2);
+}
+
+// --key value pairs; a bare --help is allowed.
+std::map<std::string, std::string> ParseArgs(int argc, char** argv, int first,
+                                             const std::vector<std::string>& known) {
+  std::map<std::string, std::string> args;
+  for (int i = first; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      args["help"] = "1";
+      continue;
+    }
+    if (a.rfind("--", 0) != 0) Fail("unexpected argument '" + a + "'");
+    const std::string key = a.substr(2);
+    bool ok = false;
+    for (const auto& k : known) ok = ok || k == key;
+    if (!ok) Fail("unknown option '" + a + "' (see --help)");
+    if (i + 1 >= argc) Fail("option '" + a + "' needs a value");
+    args[key] = argv[++i];
+  }
+  return args;
+}
+
+double ParseNumber(const std::string& s, const std::string& what) {
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (end == s.c_str() || *end != '\0' || !std::isfinite(v)) Fail(what + " must be a number, got '" + s + "'");
+  return v;
+}
+
+int RunDevices(int argc, char** argv) {
+  auto args = ParseArgs(argc, argv, 2, {});
+  if (args.count("help")) {
+    std::puts("usage: gridloc devices\n\nLists the OpenCL platforms and devices found and marks the one `auto` picks.");
+    return 0;
+  }
+  if (!gridloc::BuiltWithOpenCl()) {
+    std::puts("gridloc was built without OpenCL: only the cpu backend is available");
+    return 0;
+  }
+  std::string error;
+  const auto devices = gridloc::ListDevices(&error);
+  if (devices.empty()) {
+    std::printf("no OpenCL device found%s%s\nauto -> cpu\n", error.empty() ? "" : ": ", error.c_str());
+    return 0;
+  }
+  bool any = false;
+  for (const auto& d : devices) {
+    std::printf("%s %d:%d  %-8s %s / %s  [%s]%s%s\n", d.auto_pick ? "*" : " ", d.platform_index, d.device_index,
+                d.type.c_str(), d.platform.c_str(), d.name.c_str(), d.version.c_str(),
+                d.usable ? "" : "  unusable: ", d.usable ? "" : d.why_not.c_str());
+    any = any || d.auto_pick;
+  }
+  if (any) {
+    try {
+      gridloc::Engine engine(gridloc::EngineOptions{"opencl", ""});
+      std::printf("auto -> %s (kernels built)\n", engine.backend_name().c_str());
+    } catch (const Error& e) {
+      std::printf("auto -> cpu (the marked device failed: %s)\n", e.what());
+    }
+  } else {
+    std::puts("auto -> cpu (no usable device)");
+  }
+  return 0;
+}
+
+struct Frame {
+  gridloc::Scan scan;
+  Eigen::Isometry3d T_map_sensor;
+};
+
+int RunRasterize(int argc, char** argv) {
+  auto args = ParseArgs(argc, argv, 2,
+                        {"dataset", "scene", "frames", "out", "resolution", "beams", "height", "extractors",
+                         "min-points", "backend", "device"});
+  if (args.count("help")) {
+    std::fputs(kRasterizeUsage, stdout);
+    return 0;
+  }
+  if (args.count("dataset") == args.count("scene")) Fail("rasterize: give exactly one of --dataset or --scene (see --help)");
+  const bool kitti = args.count("dataset") > 0;
+  if (!kitti && args["scene"] != "street") Fail("rasterize: unknown scene '" + args["scene"] + "' (street)");
+
+  gridloc::WeightingOptions wo;
+  wo.beams = gridloc::BeamTable::ByName(args.count("beams") ? args["beams"] : (kitti ? "hdl64e" : "vlp16"));
+  wo.mount_height = static_cast<float>(args.count("height") ? ParseNumber(args["height"], "--height") : (kitti ? 1.73 : 1.8));
+  if (args.count("extractors")) {
+    const std::string e = args["extractors"];
+    wo.ring_compression = e.find("ring") != std::string::npos;
+    wo.vertical_surfaces = e.find("vertical") != std::string::npos;
+    if (!wo.ring_compression && !wo.vertical_surfaces) Fail("--extractors must name ring and/or vertical");
+  }
+  const double resolution = args.count("resolution") ? ParseNumber(args["resolution"], "--resolution") : 0.1;
+  if (!(resolution >= 0.01 && resolution <= 10.0)) Fail("--resolution must be in [0.01, 10] m");
+  gridloc::GridOptions go;
+  if (args.count("min-points")) go.min_points = static_cast<int>(ParseNumber(args["min-points"], "--min-points"));
+  const std::string out = args.count("out") ? args["out"] : "grid.png";
+
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
+  std::printf("backend: %s\n", engine.backend_name().c_str());
+  if (!engine.fallback_reason().empty()) std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
+
+  // Frames: KITTI scans with their Velodyne poses, or a generated street driven along x.
+  std::vector<Frame> frames;
+  int first = 0, last = -1;
+  if (args.count("frames")) {
+    if (std::sscanf(args["frames"].c_str(), "%d:%d", &first, &last) != 2 || first < 0 || last <= first)
+      Fail("--frames must be A:B with 0 <= A < B");
+  }
+  if (kitti) {
+    const auto seq = gridloc::KittiSequence::Open(args["dataset"]);
+    if (!seq.has_poses()) Fail("rasterize: " + args["dataset"] + " has no poses.txt");
+    if (last < 0) last = seq.size();
+    if (last > seq.size()) Fail("--frames: the sequence has " + std::to_string(seq.size()) + " scans");
+    for (int k = first; k < last; ++k) frames.push_back({seq.ReadScan(k), seq.T_w_velo(k)});
+  } else {
+    const gridloc::Scene scene = gridloc::Scene::Street(7);
+    gridloc::LidarModel lidar;
+    lidar.beams = wo.beams;
+    if (last < 0) last = 10;
+    for (int k = first; k < last; ++k) {
+      Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+      T.translation() = Eigen::Vector3d(-5.0 + k, -1.5, wo.mount_height);
+      frames.push_back({gridloc::SimulateScan(scene, lidar, T, 100 + k), T});
+    }
+  }
+
+  // One grid covering every pose +- 90 m.
+  double minx = 1e300, miny = 1e300, maxx = -1e300, maxy = -1e300;
+  for (const auto& f : frames) {
+    minx = std::min(minx, f.T_map_sensor.translation().x());
+    maxx = std::max(maxx, f.T_map_sensor.translation().x());
+    miny = std::min(miny, f.T_map_sensor.translation().y());
+    maxy = std::max(maxy, f.T_map_sensor.translation().y());
+  }
+  const double margin = 90.0;  // HDL-64E returns reach ~80 m
+  gridloc::GridGeometry g;
+  g.resolution = resolution;
+  g.origin_x = minx - margin;
+  g.origin_y = miny - margin;
+  g.width = static_cast<int>(std::ceil((maxx - minx + 2 * margin) / resolution));
+  g.height = static_cast<int>(std::ceil((maxy - miny + 2 * margin) / resolution));
+  gridloc::Grid grid(g, go);
+
+  using Clock = std::chrono::steady_clock;
+  double weight_ms = 0.0, raster_ms = 0.0;
+  int64_t points = 0, weighted = 0, ring = 0, vertical = 0, collisions = 0, outside = 0;
+  std::string source;
+  for (size_t k = 0; k < frames.size(); ++k) {
+    std::fprintf(stderr, "\rscan %zu/%zu", k + 1, frames.size());
+    const auto t0 = Clock::now();
+    const gridloc::WeightedCloud cloud = engine.WeightPoints(frames[k].scan, wo);
+    const auto t1 = Clock::now();
+    const gridloc::RasterStats rs = engine.Rasterize(cloud, frames[k].T_map_sensor, &grid);
+    const auto t2 = Clock::now();
+    weight_ms += std::chrono::duration<double, std::milli>(t1 - t0).count();
+    raster_ms += std::chrono::duration<double, std::milli>(t2 - t1).count();
+    points += cloud.stats.input_points;
+    weighted += cloud.stats.weighted_points;
+    ring += cloud.stats.ring_features;
+    vertical += cloud.stats.vertical_features;
+    collisions += cloud.stats.collisions;
+    outside += rs.outside;
+    source = gridloc::RingSourceName(cloud.stats.ring_source);
+  }
+  std::fprintf(stderr, "\n");
+  engine.Finalize(&grid);
+  gridloc::WriteGridPng(grid, out);
+
+  const double n = static_cast<double>(frames.size());
+  std::printf("scans: %zu (%s, beams %s from %s)\n", frames.size(), kitti ? args["dataset"].c_str() : "generated street",
+              wo.beams.name.c_str(), source.c_str());
+  std::printf("points: %.0f per scan; weighted %.1f%% (ring compression %.0f, vertical %.0f per scan); "
+              "range-image collisions %.1f%%\n",
+              points / n, 100.0 * weighted / points, ring / n, vertical / n, 100.0 * collisions / points);
+  std::printf("grid: %d x %d cells of %.2f m, %lld occupied (%.1f m^2), total weight %.1f, %lld points outside\n",
+              g.width, g.height, g.resolution, static_cast<long long>(grid.OccupiedCells()),
+              grid.OccupiedCells() * g.resolution * g.resolution, grid.TotalWeight(), static_cast<long long>(outside));
+  std::printf("time per scan: weighting %.2f ms, rasterization %.2f ms (%s)\n", weight_ms / n, raster_ms / n,
+              engine.backend_kind().c_str());
+  std::printf("wrote %s\n", out.c_str());
+  return 0;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  if (argc < 2 || std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h") {
+    std::fputs(kUsage, argc < 2 ? stderr : stdout);
+    return argc < 2 ? 2 : 0;
+  }
+  const std::string cmd = argv[1];
+  try {
+    if (cmd == "devices") return RunDevices(argc, argv);
+    if (cmd == "rasterize") return RunRasterize(argc, argv);
+  } catch (const Error& e) {
+    std::string msg = e.what();
+    if (!e.build_log().empty()) std::fprintf(stderr, "%s\n", e.build_log().c_str());
+    const auto nl = msg.find('\n');
+    Fail(std::string(gridloc::ErrorCodeName(e.code())) + ": " + msg.substr(0, nl));
+  } catch (const std::exception& e) {
+    Fail(e.what());
+  }
+  Fail("unknown command '" + cmd + "' (see gridloc --help)");
+}

@@ -1,0 +1,58 @@
+// The internal backend interface: one method per kernel stage, implemented by the OpenCL backend
+// (host/opencl_backend.cpp) and the CPU fallback (host/cpu_backend.cpp) with identical semantics,
+// so tests and benchmarks can run any stage on either and compare results one for one.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "common/rasterize.h"
+#include "common/weight_points.h"
+#include "gridloc/grid.hpp"
+#include "gridloc/types.hpp"
+
+namespace gridloc::internal {
+
+// Inputs of the weighting kernels, prepared on the host (host/scan_prep.cpp).
+struct PreparedScan {
+  GlWeightParams params{};
+  std::vector<float> points;      // x y z intensity per point
+  std::vector<int32_t> rows;      // range-image row per point (beam by elevation), -1 = none
+  std::vector<float> border_xy;   // column borders, 2 * (azimuth_bins + 1)
+  std::vector<float> dr_plane;    // Guo eq. (2) per row (row and row+1 compared), 0 = unused
+  WeightingStats stats;           // what the host already knows (input, invalid, unassigned...)
+  int64_t eligible = 0;           // points that compete for a range-image cell
+  double stamp = 0.0;
+};
+
+// Outputs of the weighting kernels, one entry per range-image cell (row-major).
+struct DenseWeights {
+  std::vector<uint64_t> image;  // scatter keys (GL_EMPTY_KEY = empty)
+  std::vector<float> xyzw;      // 4 per cell
+  std::vector<uint8_t> flags;   // GL_CELL_*
+};
+
+class Backend {
+ public:
+  virtual ~Backend() = default;
+  virtual std::string kind() const = 0;  // "opencl" | "cpu"
+  virtual std::string name() const = 0;
+
+  // gl_range_image_scatter + gl_weight_points.
+  virtual void WeightPoints(const PreparedScan& in, DenseWeights* out) = 0;
+  // gl_rasterize_points: accumulates `points` (4 floats each) into the grid's accumulators;
+  // returns the number of positive-weight points that fell outside the grid.
+  virtual int64_t RasterizePoints(const GlRasterParams& params, const std::vector<float>& points,
+                                  Grid* grid) = 0;
+  // gl_finalize_grid: the cell values from the accumulators.
+  virtual void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) = 0;
+};
+
+std::unique_ptr<Backend> MakeCpuBackend();
+// Throws Error(kUnavailable) when there is no such device or OpenCL is not built in, and
+// Error(kOpenCl) (with the build log) when the kernels do not build for it.
+std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec);
+
+}  // namespace gridloc::internal

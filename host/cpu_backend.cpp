@@ -1,0 +1,46 @@
+// The CPU backend: runs the CPU twins in fallback-cpu/ on host memory.
+#include <omp.h>
+
+#include "fallback-cpu/cpu_kernels.hpp"
+#include "host/backend.hpp"
+
+namespace gridloc::internal {
+namespace {
+
+class CpuBackend final : public Backend {
+ public:
+  std::string kind() const override { return "cpu"; }
+  std::string name() const override {
+    return "cpu: C++ fallback, " + std::to_string(omp_get_max_threads()) + " OpenMP threads";
+  }
+
+  void WeightPoints(const PreparedScan& in, DenseWeights* out) override {
+    const size_t cells = static_cast<size_t>(in.params.num_rows) * in.params.azimuth_bins;
+    out->image.assign(cells, GL_EMPTY_KEY);
+    out->xyzw.resize(4 * cells);
+    out->flags.resize(cells);
+    cpu::gl_range_image_scatter(in.params, in.points.data(), in.rows.data(), in.border_xy.data(),
+                                out->image.data());
+    cpu::gl_weight_points(in.params, in.points.data(), out->image.data(), in.dr_plane.data(),
+                          out->xyzw.data(), out->flags.data());
+  }
+
+  int64_t RasterizePoints(const GlRasterParams& params, const std::vector<float>& points,
+                          Grid* grid) override {
+    int32_t dropped = 0;
+    cpu::gl_rasterize_points(params, points.data(), grid->count().data(), grid->weight_q().data(),
+                             grid->zmax_q().data(), grid->zmin_q().data(), &dropped);
+    return dropped;
+  }
+
+  void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) override {
+    cpu::gl_finalize_grid(params, grid->count().data(), grid->weight_q().data(), grid->zmax_q().data(),
+                          grid->zmin_q().data(), grid->value().data());
+  }
+};
+
+}  // namespace
+
+std::unique_ptr<Backend> MakeCpuBackend() { return std::make_unique<CpuBackend>(); }
+
+}  // namespace gridloc::internal

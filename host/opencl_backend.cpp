@@ -1,0 +1,406 @@
+// The OpenCL backend: platform/device selection, the per-device context with its program cache
+// (keyed by device, source hash and build options), grow-only buffer pools, and one method per
+// kernel stage. The only file that depends on GRIDLOC_HAVE_OPENCL.
+#include <algorithm>
+#include <cctype>
+#include <map>
+#include <mutex>
+
+#include "gridloc/engine.hpp"
+#include "gridloc/error.hpp"
+#include "host/backend.hpp"
+#include "host/kernel_sources.hpp"
+
+#ifdef GRIDLOC_HAVE_OPENCL
+#include <CL/opencl.hpp>
+#endif
+
+namespace gridloc {
+
+#ifndef GRIDLOC_HAVE_OPENCL
+
+bool BuiltWithOpenCl() { return false; }
+std::vector<DeviceInfo> ListDevices(std::string* error) {
+  if (error) *error = "gridloc was built without OpenCL (GRIDLOC_WITH_OPENCL=OFF or no OpenCL found)";
+  return {};
+}
+namespace internal {
+std::unique_ptr<Backend> MakeOpenClBackend(const std::string&) {
+  throw Error(ErrorCode::kUnavailable, "gridloc was built without OpenCL");
+}
+}  // namespace internal
+
+#else  // GRIDLOC_HAVE_OPENCL
+
+namespace {
+
+const char* StatusName(int status) {
+  switch (status) {
+    case CL_SUCCESS: return "CL_SUCCESS";
+    case CL_DEVICE_NOT_FOUND: return "CL_DEVICE_NOT_FOUND";
+    case CL_DEVICE_NOT_AVAILABLE: return "CL_DEVICE_NOT_AVAILABLE";
+    case CL_COMPILER_NOT_AVAILABLE: return "CL_COMPILER_NOT_AVAILABLE";
+    case CL_MEM_OBJECT_ALLOCATION_FAILURE: return "CL_MEM_OBJECT_ALLOCATION_FAILURE";
+    case CL_OUT_OF_RESOURCES: return "CL_OUT_OF_RESOURCES";
+    case CL_OUT_OF_HOST_MEMORY: return "CL_OUT_OF_HOST_MEMORY";
+    case CL_BUILD_PROGRAM_FAILURE: return "CL_BUILD_PROGRAM_FAILURE";
+    case CL_INVALID_VALUE: return "CL_INVALID_VALUE";
+    case CL_INVALID_DEVICE: return "CL_INVALID_DEVICE";
+    case CL_INVALID_CONTEXT: return "CL_INVALID_CONTEXT";
+    case CL_INVALID_MEM_OBJECT: return "CL_INVALID_MEM_OBJECT";
+    case CL_INVALID_BUILD_OPTIONS: return "CL_INVALID_BUILD_OPTIONS";
+    case CL_INVALID_PROGRAM_EXECUTABLE: return "CL_INVALID_PROGRAM_EXECUTABLE";
+    case CL_INVALID_KERNEL_NAME: return "CL_INVALID_KERNEL_NAME";
+    case CL_INVALID_KERNEL_ARGS: return "CL_INVALID_KERNEL_ARGS";
+    case CL_INVALID_ARG_INDEX: return "CL_INVALID_ARG_INDEX";
+    case CL_INVALID_ARG_SIZE: return "CL_INVALID_ARG_SIZE";
+    case CL_INVALID_WORK_GROUP_SIZE: return "CL_INVALID_WORK_GROUP_SIZE";
+    case CL_INVALID_GLOBAL_WORK_SIZE: return "CL_INVALID_GLOBAL_WORK_SIZE";
+    case CL_INVALID_BUFFER_SIZE: return "CL_INVALID_BUFFER_SIZE";
+    case CL_PLATFORM_NOT_FOUND_KHR: return "CL_PLATFORM_NOT_FOUND_KHR";
+    default: return "CL_UNKNOWN_STATUS";
+  }
+}
+
+Error ToError(const cl::Error& e, const std::string& context) {
+  return Error(ErrorCode::kOpenCl,
+               context + ": " + e.what() + " returned " + StatusName(e.err()) + " (" + std::to_string(e.err()) + ")",
+               e.err());
+}
+
+std::string Lower(std::string s) {
+  std::transform(s.begin(), s.end(), s.begin(), [](unsigned char c) { return std::tolower(c); });
+  return s;
+}
+
+std::string Trimmed(std::string s) {
+  while (!s.empty() && (s.back() == '\0' || std::isspace(static_cast<unsigned char>(s.back())))) s.pop_back();
+  return s;
+}
+
+std::string TypeName(cl_device_type t) {
+  if (t & CL_DEVICE_TYPE_GPU) return "GPU";
+  if (t & CL_DEVICE_TYPE_ACCELERATOR) return "accelerator";
+  if (t & CL_DEVICE_TYPE_CPU) return "CPU";
+  return "other";
+}
+
+struct FoundDevice {
+  DeviceInfo info;
+  cl::Device device;
+};
+
+// Every device of every platform, with whether it has what the kernels need.
+std::vector<FoundDevice> Enumerate() {
+  std::vector<FoundDevice> out;
+  std::vector<cl::Platform> platforms;
+  cl::Platform::get(&platforms);  // throws with CL_PLATFORM_NOT_FOUND_KHR when there is none
+  for (size_t pi = 0; pi < platforms.size(); ++pi) {
+    std::vector<cl::Device> devices;
+    try {
+      platforms[pi].getDevices(CL_DEVICE_TYPE_ALL, &devices);
+    } catch (const cl::Error&) {
+      continue;  // a platform without devices
+    }
+    for (size_t di = 0; di < devices.size(); ++di) {
+      FoundDevice f;
+      f.device = devices[di];
+      f.info.platform_index = static_cast<int>(pi);
+      f.info.device_index = static_cast<int>(di);
+      f.info.platform = Trimmed(platforms[pi].getInfo<CL_PLATFORM_NAME>());
+      f.info.name = Trimmed(devices[di].getInfo<CL_DEVICE_NAME>());
+      f.info.type = TypeName(devices[di].getInfo<CL_DEVICE_TYPE>());
+      f.info.version = Trimmed(devices[di].getInfo<CL_DEVICE_VERSION>());
+      const std::string ext = devices[di].getInfo<CL_DEVICE_EXTENSIONS>();
+      std::string missing;
+      for (const char* need : {"cl_khr_int64_base_atomics", "cl_khr_int64_extended_atomics"})
+        if (ext.find(need) == std::string::npos) missing += std::string(missing.empty() ? "" : ", ") + need;
+      f.info.usable = missing.empty() && devices[di].getInfo<CL_DEVICE_AVAILABLE>();
+      if (!missing.empty()) f.info.why_not = "lacks " + missing;
+      else if (!f.info.usable) f.info.why_not = "not available";
+      out.push_back(f);
+    }
+  }
+  return out;
+}
+
+// The device `auto` picks: the first usable GPU, else the first usable device.
+int AutoPick(const std::vector<FoundDevice>& found) {
+  for (size_t i = 0; i < found.size(); ++i)
+    if (found[i].info.usable && found[i].info.type == "GPU") return static_cast<int>(i);
+  for (size_t i = 0; i < found.size(); ++i)
+    if (found[i].info.usable) return static_cast<int>(i);
+  return -1;
+}
+
+// GRIDLOC_DEVICE: "" (auto), "P:D" indices, or a substring of "platform / device".
+int Select(const std::vector<FoundDevice>& found, const std::string& spec) {
+  if (found.empty()) throw Error(ErrorCode::kUnavailable, "no OpenCL device found");
+  if (spec.empty()) {
+    const int i = AutoPick(found);
+    if (i < 0) throw Error(ErrorCode::kUnavailable, "no usable OpenCL device (" + found[0].info.name + ": " + found[0].info.why_not + ")");
+    return i;
+  }
+  int p = -1, d = -1;
+  char tail = 0;
+  if (std::sscanf(spec.c_str(), "%d:%d%c", &p, &d, &tail) == 2) {
+    for (size_t i = 0; i < found.size(); ++i)
+      if (found[i].info.platform_index == p && found[i].info.device_index == d) {
+        if (!found[i].info.usable) throw Error(ErrorCode::kUnavailable, "OpenCL device " + spec + " " + found[i].info.why_not);
+        return static_cast<int>(i);
+      }
+    throw Error(ErrorCode::kUnavailable, "no OpenCL device " + spec + " (see `gridloc devices`)");
+  }
+  const std::string needle = Lower(spec);
+  for (size_t i = 0; i < found.size(); ++i)
+    if (found[i].info.usable && Lower(found[i].info.platform + " / " + found[i].info.name).find(needle) != std::string::npos)
+      return static_cast<int>(i);
+  throw Error(ErrorCode::kUnavailable, "no usable OpenCL device matches '" + spec + "' (see `gridloc devices`)");
+}
+
+// One context per device, shared by every backend on it, with the built programs cached by
+// (source hash, options): a second Engine on the same device builds nothing.
+class DeviceContext {
+ public:
+  explicit DeviceContext(const cl::Device& device) : device_(device), context_(device) {
+    const cl_device_fp_config fp = device.getInfo<CL_DEVICE_SINGLE_FP_CONFIG>();
+    options_ = "-cl-std=CL1.2";
+    // Correctly rounded division and sqrt make the kernels round exactly like the CPU twins.
+    if (fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT) options_ += " -cl-fp32-correctly-rounded-divide-sqrt";
+  }
+
+  const cl::Device& device() const { return device_; }
+  const cl::Context& context() const { return context_; }
+
+  cl::Program Program(const std::string& name) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const ocl::KernelSource* src = nullptr;
+    for (const auto& s : ocl::EmbeddedKernelSources())
+      if (name == s.name) src = &s;
+    if (src == nullptr) throw Error(ErrorCode::kUnavailable, "no embedded kernel source '" + name + "'");
+    const std::string key = std::string(src->sha256) + "|" + options_;
+    auto it = programs_.find(key);
+    if (it != programs_.end()) return it->second;
+    cl::Program program(context_, std::string(src->source));
+    try {
+      program.build(std::vector<cl::Device>{device_}, options_.c_str());
+    } catch (const cl::Error& e) {
+      std::string log;
+      try {
+        log = program.getBuildInfo<CL_PROGRAM_BUILD_LOG>(device_);
+      } catch (const cl::Error&) {
+      }
+      throw Error(ErrorCode::kOpenCl,
+                  "building kernels/" + name + ".cl failed: " + StatusName(e.err()) + "\n" + log, e.err(), log);
+    }
+    programs_.emplace(key, program);
+    return program;
+  }
+
+  static std::shared_ptr<DeviceContext> For(const cl::Device& device) {
+    static std::mutex m;
+    static std::map<cl_device_id, std::weak_ptr<DeviceContext>> registry;
+    std::lock_guard<std::mutex> lock(m);
+    auto& slot = registry[device()];
+    auto ctx = slot.lock();
+    if (!ctx) {
+      ctx = std::make_shared<DeviceContext>(device);
+      slot = ctx;
+    }
+    return ctx;
+  }
+
+ private:
+  cl::Device device_;
+  cl::Context context_;
+  std::string options_;
+  std::mutex mutex_;
+  std::map<std::string, cl::Program> programs_;
+};
+
+// A device buffer that grows on demand and is reused across calls (no steady-state allocation).
+class PooledBuffer {
+ public:
+  cl::Buffer& Get(const cl::Context& ctx, size_t bytes) {
+    bytes = std::max<size_t>(bytes, 16);
+    if (bytes > capacity_) {
+      buffer_ = cl::Buffer(ctx, CL_MEM_READ_WRITE, bytes);
+      capacity_ = bytes;
+    }
+    return buffer_;
+  }
+
+ private:
+  cl::Buffer buffer_;
+  size_t capacity_ = 0;
+};
+
+size_t RoundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
+
+class OpenClBackend final : public internal::Backend {
+ public:
+  OpenClBackend(const FoundDevice& found) : info_(found.info), ctx_(DeviceContext::For(found.device)) {
+    queue_ = cl::CommandQueue(ctx_->context(), ctx_->device());
+    cl::Program weight = ctx_->Program("weight_points");
+    cl::Program raster = ctx_->Program("rasterize");
+    scatter_ = cl::Kernel(weight, "gl_range_image_scatter");
+    weight_ = cl::Kernel(weight, "gl_weight_points");
+    rasterize_ = cl::Kernel(raster, "gl_rasterize_points");
+    finalize_ = cl::Kernel(raster, "gl_finalize_grid");
+  }
+
+  std::string kind() const override { return "opencl"; }
+  std::string name() const override { return "opencl: " + info_.platform + " / " + info_.name; }
+
+  void WeightPoints(const internal::PreparedScan& in, internal::DenseWeights* out) override {
+    try {
+      const auto& c = ctx_->context();
+      const size_t n = static_cast<size_t>(in.params.num_points);
+      const size_t cells = static_cast<size_t>(in.params.num_rows) * in.params.azimuth_bins;
+      cl::Buffer& points = points_.Get(c, in.points.size() * sizeof(float));
+      cl::Buffer& rows = rows_.Get(c, in.rows.size() * sizeof(int32_t));
+      cl::Buffer& border = border_.Get(c, in.border_xy.size() * sizeof(float));
+      cl::Buffer& dr = dr_plane_.Get(c, in.dr_plane.size() * sizeof(float));
+      cl::Buffer& image = image_.Get(c, cells * sizeof(uint64_t));
+      cl::Buffer& xyzw = xyzw_.Get(c, cells * 4 * sizeof(float));
+      cl::Buffer& flags = flags_.Get(c, cells);
+      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points.size() * sizeof(float), in.points.data());
+      queue_.enqueueWriteBuffer(rows, CL_FALSE, 0, in.rows.size() * sizeof(int32_t), in.rows.data());
+      queue_.enqueueWriteBuffer(border, CL_FALSE, 0, in.border_xy.size() * sizeof(float), in.border_xy.data());
+      queue_.enqueueWriteBuffer(dr, CL_FALSE, 0, in.dr_plane.size() * sizeof(float), in.dr_plane.data());
+      queue_.enqueueFillBuffer(image, static_cast<cl_ulong>(GL_EMPTY_KEY), 0, cells * sizeof(uint64_t));
+
+      scatter_.setArg(0, in.params);
+      scatter_.setArg(1, points);
+      scatter_.setArg(2, rows);
+      scatter_.setArg(3, border);
+      scatter_.setArg(4, image);
+      queue_.enqueueNDRangeKernel(scatter_, cl::NullRange, cl::NDRange(RoundUp(n, 64)), cl::NullRange);
+
+      weight_.setArg(0, in.params);
+      weight_.setArg(1, points);
+      weight_.setArg(2, image);
+      weight_.setArg(3, dr);
+      weight_.setArg(4, xyzw);
+      weight_.setArg(5, flags);
+      queue_.enqueueNDRangeKernel(weight_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)), cl::NullRange);
+
+      out->image.resize(cells);
+      out->xyzw.resize(4 * cells);
+      out->flags.resize(cells);
+      queue_.enqueueReadBuffer(image, CL_FALSE, 0, cells * sizeof(uint64_t), out->image.data());
+      queue_.enqueueReadBuffer(xyzw, CL_FALSE, 0, cells * 4 * sizeof(float), out->xyzw.data());
+      queue_.enqueueReadBuffer(flags, CL_TRUE, 0, cells, out->flags.data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "weight_points");
+    }
+  }
+
+  int64_t RasterizePoints(const GlRasterParams& params, const std::vector<float>& pts, Grid* grid) override {
+    try {
+      const auto& c = ctx_->context();
+      const size_t cells = static_cast<size_t>(grid->cells());
+      cl::Buffer& points = raster_points_.Get(c, pts.size() * sizeof(float));
+      cl::Buffer& dropped = dropped_.Get(c, sizeof(int32_t));
+      UploadAccumulators(*grid);
+      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, pts.size() * sizeof(float), pts.data());
+      queue_.enqueueFillBuffer(dropped, cl_int{0}, 0, sizeof(int32_t));
+      rasterize_.setArg(0, params);
+      rasterize_.setArg(1, points);
+      rasterize_.setArg(2, count_.Get(c, cells * 4));
+      rasterize_.setArg(3, weight_q_.Get(c, cells * 8));
+      rasterize_.setArg(4, zmax_.Get(c, cells * 4));
+      rasterize_.setArg(5, zmin_.Get(c, cells * 4));
+      rasterize_.setArg(6, dropped);
+      queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(params.num_points, 64)),
+                                  cl::NullRange);
+      queue_.enqueueReadBuffer(count_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid->count().data());
+      queue_.enqueueReadBuffer(weight_q_.Get(c, cells * 8), CL_FALSE, 0, cells * 8, grid->weight_q().data());
+      queue_.enqueueReadBuffer(zmax_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid->zmax_q().data());
+      queue_.enqueueReadBuffer(zmin_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid->zmin_q().data());
+      int32_t n_dropped = 0;
+      queue_.enqueueReadBuffer(dropped, CL_TRUE, 0, sizeof(int32_t), &n_dropped);
+      return n_dropped;
+    } catch (const cl::Error& e) {
+      throw ToError(e, "rasterize_points");
+    }
+  }
+
+  void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) override {
+    try {
+      const auto& c = ctx_->context();
+      const size_t cells = static_cast<size_t>(grid->cells());
+      UploadAccumulators(*grid);
+      cl::Buffer& value = value_.Get(c, cells);
+      finalize_.setArg(0, params);
+      finalize_.setArg(1, count_.Get(c, cells * 4));
+      finalize_.setArg(2, weight_q_.Get(c, cells * 8));
+      finalize_.setArg(3, zmax_.Get(c, cells * 4));
+      finalize_.setArg(4, zmin_.Get(c, cells * 4));
+      finalize_.setArg(5, value);
+      queue_.enqueueNDRangeKernel(finalize_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)), cl::NullRange);
+      queue_.enqueueReadBuffer(value, CL_TRUE, 0, cells, grid->value().data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "finalize_grid");
+    }
+  }
+
+ private:
+  void UploadAccumulators(const Grid& grid) {
+    const auto& c = ctx_->context();
+    const size_t cells = static_cast<size_t>(grid.cells());
+    queue_.enqueueWriteBuffer(count_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid.count().data());
+    queue_.enqueueWriteBuffer(weight_q_.Get(c, cells * 8), CL_FALSE, 0, cells * 8, grid.weight_q().data());
+    queue_.enqueueWriteBuffer(zmax_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid.zmax_q().data());
+    queue_.enqueueWriteBuffer(zmin_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid.zmin_q().data());
+  }
+
+  DeviceInfo info_;
+  std::shared_ptr<DeviceContext> ctx_;
+  cl::CommandQueue queue_;
+  cl::Kernel scatter_, weight_, rasterize_, finalize_;
+  PooledBuffer points_, rows_, border_, dr_plane_, image_, xyzw_, flags_;
+  PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
+};
+
+}  // namespace
+
+bool BuiltWithOpenCl() { return true; }
+
+std::vector<DeviceInfo> ListDevices(std::string* error) {
+  std::vector<DeviceInfo> out;
+  try {
+    const std::vector<FoundDevice> found = Enumerate();
+    const int pick = AutoPick(found);
+    for (size_t i = 0; i < found.size(); ++i) {
+      out.push_back(found[i].info);
+      out.back().auto_pick = static_cast<int>(i) == pick;
+    }
+  } catch (const cl::Error& e) {
+    if (error) *error = ToError(e, "listing OpenCL platforms").what();
+  }
+  return out;
+}
+
+namespace internal {
+
+std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec) {
+  std::vector<FoundDevice> found;
+  try {
+    found = Enumerate();
+  } catch (const cl::Error& e) {
+    throw Error(ErrorCode::kUnavailable, ToError(e, "no OpenCL platform").what(), e.err());
+  }
+  const int i = Select(found, device_spec);
+  try {
+    return std::make_unique<OpenClBackend>(found[i]);
+  } catch (const cl::Error& e) {
+    throw ToError(e, "setting up OpenCL on " + found[i].info.name);
+  }
+}
+
+}  // namespace internal
+
+#endif  // GRIDLOC_HAVE_OPENCL
+
+}  // namespace gridloc

@@ -1,0 +1,81 @@
+// gridloc::Engine: the entry point that runs the processing stages on the chosen backend
+// (OpenCL device or the CPU fallback), chosen at run time.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gridloc/grid.hpp"
+#include "gridloc/types.hpp"
+#include "gridloc/weighting.hpp"
+
+namespace gridloc {
+
+enum class BackendChoice { kAuto, kOpenCl, kCpu };
+// "auto" | "opencl" | "cpu"; throws Error(kInvalidArgument) otherwise.
+BackendChoice ParseBackendChoice(const std::string& name);
+const char* BackendChoiceName(BackendChoice choice);
+
+struct EngineOptions {
+  // Empty strings defer to the environment: GRIDLOC_BACKEND (auto|opencl|cpu, default auto) and
+  // GRIDLOC_DEVICE (an index "P:D" or a case-insensitive substring of the platform/device name).
+  std::string backend;
+  std::string device;
+};
+
+// One OpenCL device as `gridloc devices` lists it.
+struct DeviceInfo {
+  int platform_index = 0;
+  int device_index = 0;
+  std::string platform;
+  std::string name;
+  std::string type;     // "GPU", "CPU", "accelerator"
+  std::string version;  // OpenCL version string
+  bool usable = false;  // has what the kernels need (64-bit integer atomics)
+  std::string why_not;  // when not usable
+  bool auto_pick = false;  // the device `auto` would use
+};
+// Every OpenCL platform and device found (empty without OpenCL). Never throws.
+std::vector<DeviceInfo> ListDevices(std::string* error = nullptr);
+bool BuiltWithOpenCl();
+
+namespace internal {
+class Backend;
+}
+
+class Engine {
+ public:
+  // Throws Error(kUnavailable) when an explicitly requested backend or device cannot be used;
+  // `auto` falls back to the CPU and fallback_reason() says why.
+  explicit Engine(const EngineOptions& options = {});
+  ~Engine();
+  Engine(Engine&&) noexcept;
+  Engine& operator=(Engine&&) noexcept;
+
+  // "opencl" or "cpu".
+  std::string backend_kind() const;
+  // Human-readable backend, e.g. "opencl: Portable Computing Language / pthread-...".
+  std::string backend_name() const;
+  // Why `auto` did not pick OpenCL (empty when it did or when CPU was asked for).
+  const std::string& fallback_reason() const { return fallback_reason_; }
+
+  // Guo §III-A / Rohde §III-A: weights the points of a scan (sensor frame). Throws Error on
+  // invalid input (non-finite points unless skipped, empty scan, ring numbers outside the table).
+  WeightedCloud WeightPoints(const Scan& scan, const WeightingOptions& options) const;
+
+  // Guo Algorithm 1: accumulates the points, transformed by T_map_sensor, into the grid.
+  RasterStats Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3d& T_map_sensor,
+                        Grid* grid) const;
+  // Computes every cell value M from the accumulators.
+  void Finalize(Grid* grid) const;
+
+  internal::Backend& backend() const { return *backend_; }
+
+ private:
+  std::unique_ptr<internal::Backend> backend_;
+  std::string fallback_reason_;
+};
+
+}  // namespace gridloc

@@ -1,0 +1,12 @@
+// Umbrella header of the gridloc public API.
+#pragma once
+
+#include "gridloc/beam_table.hpp"
+#include "gridloc/engine.hpp"
+#include "gridloc/error.hpp"
+#include "gridloc/grid.hpp"
+#include "gridloc/kitti.hpp"
+#include "gridloc/render.hpp"
+#include "gridloc/scene.hpp"
+#include "gridloc/types.hpp"
+#include "gridloc/weighting.hpp"
