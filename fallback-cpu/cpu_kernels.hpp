@@ -13,7 +13,7 @@ namespace gridloc::cpu {
 void gl_range_image_scatter(const GlWeightParams& p, const float* points, const int32_t* rows,
                             const float* border_xy, uint64_t* image);
 void gl_weight_points(const GlWeightParams& p, const float* points, const uint64_t* image,
-                      const float* dr_plane, float* out4, uint8_t* flags);
+                      const float* row_params, float* out4, uint8_t* flags);
 
 // kernels/rasterize.cl
 void gl_rasterize_points(const GlRasterParams& p, const float* points4, int32_t* count,

@@ -16,13 +16,13 @@ void gl_range_image_scatter(const GlWeightParams& p, const float* points, const 
 }
 
 void gl_weight_points(const GlWeightParams& p, const float* points, const uint64_t* image,
-                      const float* dr_plane, float* out4, uint8_t* flags) {
+                      const float* row_params, float* out4, uint8_t* flags) {
   const int cells = p.num_rows * p.azimuth_bins;
 #pragma omp parallel for schedule(static)
   for (int cell = 0; cell < cells; ++cell) {
     const int row = cell / p.azimuth_bins;
     const int col = cell - row * p.azimuth_bins;
-    flags[cell] = static_cast<uint8_t>(gl_weight_cell(&p, dr_plane, points, image, row, col, &out4[4 * cell]));
+    flags[cell] = static_cast<uint8_t>(gl_weight_cell(&p, row_params, points, image, row, col, &out4[4 * cell]));
   }
 }
 

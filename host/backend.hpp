@@ -21,7 +21,8 @@ struct PreparedScan {
   std::vector<float> points;      // x y z intensity per point
   std::vector<int32_t> rows;      // range-image row per point (beam by elevation), -1 = none
   std::vector<float> border_xy;   // column borders, 2 * (azimuth_bins + 1)
-  std::vector<float> dr_plane;    // Guo eq. (2) per row (row and row+1 compared), 0 = unused
+  std::vector<float> row_params;  // per row: Guo eq. (2) dr_plane (row and row+1 compared, 0 =
+                                  // unused) and the row's beta
   WeightingStats stats;           // what the host already knows (input, invalid, unassigned...)
   int64_t eligible = 0;           // points that compete for a range-image cell
   double stamp = 0.0;

@@ -21,7 +21,7 @@ class CpuBackend final : public Backend {
     out->flags.resize(cells);
     cpu::gl_range_image_scatter(in.params, in.points.data(), in.rows.data(), in.border_xy.data(),
                                 out->image.data());
-    cpu::gl_weight_points(in.params, in.points.data(), out->image.data(), in.dr_plane.data(),
+    cpu::gl_weight_points(in.params, in.points.data(), out->image.data(), in.row_params.data(),
                           out->xyzw.data(), out->flags.data());
   }
 

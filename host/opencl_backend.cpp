@@ -260,14 +260,14 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer& points = points_.Get(c, in.points.size() * sizeof(float));
       cl::Buffer& rows = rows_.Get(c, in.rows.size() * sizeof(int32_t));
       cl::Buffer& border = border_.Get(c, in.border_xy.size() * sizeof(float));
-      cl::Buffer& dr = dr_plane_.Get(c, in.dr_plane.size() * sizeof(float));
+      cl::Buffer& dr = row_params_.Get(c, in.row_params.size() * sizeof(float));
       cl::Buffer& image = image_.Get(c, cells * sizeof(uint64_t));
       cl::Buffer& xyzw = xyzw_.Get(c, cells * 4 * sizeof(float));
       cl::Buffer& flags = flags_.Get(c, cells);
       queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points.size() * sizeof(float), in.points.data());
       queue_.enqueueWriteBuffer(rows, CL_FALSE, 0, in.rows.size() * sizeof(int32_t), in.rows.data());
       queue_.enqueueWriteBuffer(border, CL_FALSE, 0, in.border_xy.size() * sizeof(float), in.border_xy.data());
-      queue_.enqueueWriteBuffer(dr, CL_FALSE, 0, in.dr_plane.size() * sizeof(float), in.dr_plane.data());
+      queue_.enqueueWriteBuffer(dr, CL_FALSE, 0, in.row_params.size() * sizeof(float), in.row_params.data());
       queue_.enqueueFillBuffer(image, static_cast<cl_ulong>(GL_EMPTY_KEY), 0, cells * sizeof(uint64_t));
 
       scatter_.setArg(0, in.params);
@@ -359,7 +359,7 @@ class OpenClBackend final : public internal::Backend {
   std::shared_ptr<DeviceContext> ctx_;
   cl::CommandQueue queue_;
   cl::Kernel scatter_, weight_, rasterize_, finalize_;
-  PooledBuffer points_, rows_, border_, dr_plane_, image_, xyzw_, flags_;
+  PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
 };
 

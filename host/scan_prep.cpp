@@ -38,7 +38,10 @@ void Validate(const Scan& scan, const WeightingOptions& o) {
       bad("weighting: beam table '" + o.beams.name + "' has an elevation outside (-90, 90) deg");
   if (!o.ring_compression && !o.vertical_surfaces) bad("weighting: no extractor enabled");
   if (!(o.mount_height > 0.0f)) bad("weighting: mount_height must be > 0");
-  if (!(o.alpha < o.beta)) bad("weighting: need alpha < beta (Guo eq. 3)");
+  if (!(o.alpha < o.beta) || !std::isfinite(o.alpha) || !std::isfinite(o.beta))
+    bad("weighting: need finite alpha < beta (Guo eq. 3)");
+  if (!std::isfinite(o.min_feature_height)) bad("weighting: min_feature_height must be finite");
+  if (!(o.slope_tolerance >= 0.0f) || o.slope_tolerance > 0.2f) bad("weighting: slope_tolerance must be in [0, 0.2]");
   if (!(o.min_range >= 0.0f) || !(o.max_range > o.min_range) || o.max_range > 10000.0f)
     bad("weighting: need 0 <= min_range < max_range <= 10000");
   if (o.azimuth_bins < 8 || o.azimuth_bins > (1 << 16)) bad("weighting: azimuth_bins must be in [8, 65536]");
@@ -203,7 +206,6 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
   p.extractors = (o.ring_compression ? GL_EXTRACT_RING : 0) | (o.vertical_surfaces ? GL_EXTRACT_VERTICAL : 0);
   p.mount_height = o.mount_height;
   p.alpha = o.alpha;
-  p.beta = o.beta;
   p.min_range2 = o.min_range * o.min_range;
   p.max_range2 = o.max_range * o.max_range;
   p.neighbor_abs = o.neighbor_abs;
@@ -211,6 +213,8 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
   p.max_normal_z = static_cast<float>(std::sin(o.max_normal_angle_deg * kDeg));
   p.vertical_weight = o.vertical_weight;
   p.range_quant = std::min(1.0e4f, 4.0e9f / p.max_range2);
+  p.min_height = o.min_feature_height;
+  p.min_tangent_z = static_cast<float>(std::cos(o.max_normal_angle_deg * kDeg));
 
   in.points.resize(4 * n);
   for (int64_t i = 0; i < n; ++i) {
@@ -245,7 +249,9 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
     in.border_xy[2 * b + 1] = static_cast<float>(std::sin(a));
   }
 
-  // Guo eqs. (1)-(2): dr_plane of rows compared with the row above (both beams pointing down).
+  // Guo eqs. (1)-(2): dr_plane of rows compared with the row above (both beams pointing down),
+  // and each row's upper bound: beta less the ratio change that a ground slope (or vehicle
+  // pitch) of slope_tolerance causes, about slope_tolerance * (cot th_i + cot th_{i+1}).
   std::vector<float> elev(num_rows);
   std::vector<int> ring_of_row(num_rows);
   {
@@ -255,14 +261,15 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
       elev[row_of[r]] = o.beams.elevation_deg[r];
     }
   }
-  in.dr_plane.assign(num_rows, 0.0f);
+  in.row_params.assign(2 * num_rows, 0.0f);
   for (int row = 0; row + 1 < num_rows; ++row) {
     const bool used = o.ring_beams.empty() ||
                       std::find(o.ring_beams.begin(), o.ring_beams.end(), ring_of_row[row]) != o.ring_beams.end();
     if (!used || !(elev[row] < 0.0f) || !(elev[row + 1] < 0.0f)) continue;
     const double cot_inner = 1.0 / std::tan(-elev[row] * kDeg);
     const double cot_outer = 1.0 / std::tan(-elev[row + 1] * kDeg);
-    in.dr_plane[row] = static_cast<float>(o.mount_height * (cot_outer - cot_inner));
+    in.row_params[2 * row] = static_cast<float>(o.mount_height * (cot_outer - cot_inner));
+    in.row_params[2 * row + 1] = static_cast<float>(o.beta - o.slope_tolerance * (cot_outer + cot_inner));
   }
   return in;
 }

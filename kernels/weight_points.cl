@@ -22,14 +22,14 @@ __kernel void gl_range_image_scatter(const GlWeightParams p, __global const floa
 /* One work-item per range-image cell (row-major, rows = beams by elevation): the weighted point
  * (x, y, z, w) of the cell, or zeros, and its flags (GL_CELL_*). */
 __kernel void gl_weight_points(const GlWeightParams p, __global const float* points,
-                               __global const ulong* image, __global const float* dr_plane,
+                               __global const ulong* image, __global const float* row_params,
                                __global float4* out, __global uchar* flags) {
   const int cell = get_global_id(0);
   if (cell >= p.num_rows * p.azimuth_bins) return;
   const int row = cell / p.azimuth_bins;
   const int col = cell - row * p.azimuth_bins;
   float o[4];
-  const int f = gl_weight_cell(&p, dr_plane, points, image, row, col, o);
+  const int f = gl_weight_cell(&p, row_params, points, image, row, col, o);
   out[cell] = (float4)(o[0], o[1], o[2], o[3]);
   flags[cell] = (uchar)f;
 }

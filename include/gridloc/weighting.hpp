@@ -21,6 +21,13 @@ struct WeightingOptions {
   float mount_height = 1.73f;     // h, sensor above the ground plane (KITTI: 1.73 m)
   float alpha = -1.0f;            // feature when alpha <= dr/dr_plane < beta (Guo eq. 3)
   float beta = 0.7f;
+  // Ground slope or vehicle pitch (rise over run) to tolerate: beam i's bound becomes
+  // beta - slope_tolerance * (cot th_i + cot th_{i+1}), since a slope compresses the far rings
+  // of shallow beams most (Guo notes the method suits flat or gently sloping roads only).
+  float slope_tolerance = 0.01f;
+  // Ring features lower than this above the ground plane are dropped: without it range noise on a
+  // flat road yields weights of a few millimetres that still mark cells occupied.
+  float min_feature_height = 0.08f;
   // Beams (ring numbers) whose ring and the next ring above it are compared; empty = every
   // downward beam whose upper neighbour also points down (VLP-16: the lower eight, as Guo).
   std::vector<int> ring_beams;

@@ -24,8 +24,7 @@ typedef struct {
   gl_int azimuth_bins;    /* range-image columns over 360 degrees */
   gl_int extractors;      /* GL_EXTRACT_RING | GL_EXTRACT_VERTICAL */
   float mount_height;     /* h: sensor height above the ground plane */
-  float alpha;            /* feature when alpha * dr_plane <= dr < beta * dr_plane (Guo eq. 3) */
-  float beta;
+  float alpha;            /* feature when alpha * dr_plane <= dr < beta_row * dr_plane (Guo eq. 3) */
   float min_range2;       /* squared horizontal+vertical range limits */
   float max_range2;
   float neighbor_abs;     /* normal neighbours must lie within neighbor_abs + neighbor_rel*range */
@@ -33,6 +32,8 @@ typedef struct {
   float max_normal_z;     /* |n_z| <= sin(max angle of the normal from horizontal) */
   float vertical_weight;  /* weight of a vertical-surface point */
   float range_quant;      /* squared range -> integer key units (keys must fit 32 bits) */
+  float min_height;       /* ring features need z + h >= min_height */
+  float min_tangent_z;    /* vertical: the across-beam tangent within the angle of vertical */
   gl_int pad0;
   gl_int pad1;
 } GlWeightParams;
@@ -101,16 +102,18 @@ GL_INLINE gl_int gl_row_neighbor(const GlWeightParams* p,
 }
 
 /* Guo eqs. (2)-(4) for the point of row i+1 (the outer ring): its horizontal spacing dr to the
- * ring of row i below it, compared with dr_plane[i] = h (cot th_{i+1} - cot th_i) (0 when row i is
- * not used). An obstacle lifts the outer ring and compresses the spacing. The feature point is the
+ * ring of row i below it, compared with row_params[2i] = dr_plane_i = h (cot th_{i+1} - cot th_i)
+ * (0 when row i is not used) and the row's upper bound row_params[2i+1] = beta_i. An obstacle lifts the outer ring and compresses the spacing. The feature point is the
  * outer one, so the lowest point on a wall or on top of a curb is the one weighted; the weight is
- * (1 - dr/dr_plane) * (z + h), the height above the ground plane. Returns 0 when not a feature. */
+ * (1 - dr/dr_plane) * (z + h), the height above the ground plane, for points at least min_height
+ * above it. Returns 0 when not a feature. */
 GL_INLINE float gl_ring_weight(const GlWeightParams* p,
-                               GL_GLOBAL const float* dr_plane, GL_GLOBAL const float* points,
+                               GL_GLOBAL const float* row_params, GL_GLOBAL const float* points,
                                GL_GLOBAL const gl_ulong* image, gl_int row, gl_int col,
                                gl_int self) {
   if (row < 1) return 0.0f;
-  float plane = dr_plane[row - 1];
+  float plane = row_params[2 * (row - 1)];
+  float beta = row_params[2 * (row - 1) + 1];
   if (!(plane > 0.0f)) return 0.0f;
   gl_int j = gl_row_neighbor(p, image, row - 1, col);
   if (j < 0) return 0.0f;
@@ -118,8 +121,10 @@ GL_INLINE float gl_ring_weight(const GlWeightParams* p,
   float xi = points[4 * j], yi = points[4 * j + 1];
   float dr = GL_SQRTF(xo * xo + yo * yo) - GL_SQRTF(xi * xi + yi * yi);
   float ratio = dr / plane;
-  if (!(ratio >= p->alpha) || !(ratio < p->beta)) return 0.0f;
-  float w = (1.0f - ratio) * (zo + p->mount_height);
+  if (!(ratio >= p->alpha) || !(ratio < beta)) return 0.0f;
+  float height = zo + p->mount_height;
+  if (!(height >= p->min_height)) return 0.0f;
+  float w = (1.0f - ratio) * height;
   return w > 0.0f ? w : 0.0f;
 }
 
@@ -153,6 +158,9 @@ GL_INLINE int gl_is_vertical(const GlWeightParams* p, GL_GLOBAL const float* poi
   if (!(hl || hr) || !(vd || vu)) return 0;
   float ax = rx - lx, ay = ry - ly, az = rz - lz; /* along the ring */
   float bx = ux - dx, by = uy - dy, bz = uz - dz; /* across beams */
+  /* On a vertical surface the beams of one azimuth stack vertically: this rejects the ground
+   * point at the foot of a wall, whose only near neighbour across beams is on the wall. */
+  if (!(GL_FABSF(bz) >= p->min_tangent_z * GL_SQRTF(bx * bx + by * by + bz * bz))) return 0;
   float nx = ay * bz - az * by;
   float ny = az * bx - ax * bz;
   float nz = ax * by - ay * bx;
@@ -163,7 +171,7 @@ GL_INLINE int gl_is_vertical(const GlWeightParams* p, GL_GLOBAL const float* poi
 
 /* Weight of the point in cell (row, col): max over the enabled extractors. Writes the point
  * (x, y, z, w) to out4 and returns the cell flags. */
-GL_INLINE int gl_weight_cell(const GlWeightParams* p, GL_GLOBAL const float* dr_plane,
+GL_INLINE int gl_weight_cell(const GlWeightParams* p, GL_GLOBAL const float* row_params,
                              GL_GLOBAL const float* points, GL_GLOBAL const gl_ulong* image,
                              gl_int row, gl_int col, float* out4) {
   out4[0] = 0.0f;
@@ -175,7 +183,7 @@ GL_INLINE int gl_weight_cell(const GlWeightParams* p, GL_GLOBAL const float* dr_
   int flags = GL_CELL_OCCUPIED;
   float w = 0.0f;
   if (p->extractors & GL_EXTRACT_RING) {
-    float wr = gl_ring_weight(p, dr_plane, points, image, row, col, self);
+    float wr = gl_ring_weight(p, row_params, points, image, row, col, self);
     if (wr > 0.0f) {
       flags |= GL_CELL_RING;
       w = wr;

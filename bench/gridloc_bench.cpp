@@ -1,0 +1,345 @@
+// gridloc_bench: Google Benchmark timings of each kernel stage on the OpenCL backend and the CPU
+// fallback, named BM_<Stage>/<impl>/<size> with items_per_second (DESIGN.md "Command-line
+// contract"), plus the public Engine path end to end. Inputs are the shared test descriptors
+// (tests/support): KITTI sequence 00 scan 0 and a generated VLP-16 street sweep.
+//
+//   POCL_CACHE_DIR=/tmp/pocl-cache gridloc_bench --benchmark_repetitions=3
+//       --benchmark_report_aggregates_only=true [--benchmark_format=json]
+//
+// Everything but the timed call is done once, outside the loop: reading and preparing the scan,
+// building the kernels (backend construction), and one warm-up call per benchmark so that
+// grow-only device buffers are allocated before timing starts.
+#include <benchmark/benchmark.h>
+
+#include <algorithm>
+#include <cctype>
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <exception>
+#include <iostream>
+#include <memory>
+#include <string>
+#include <unistd.h>
+#include <utility>
+#include <vector>
+
+#include "gridloc/gridloc.hpp"
+#include "host/backend.hpp"
+#include "host/scan_prep.hpp"
+#include "tests/support/inputs.hpp"
+
+namespace {
+
+using gridloc::Engine;
+using gridloc::Grid;
+using gridloc::GridGeometry;
+using gridloc::Scan;
+using gridloc::WeightingOptions;
+using gridloc::internal::Backend;
+using gridloc::internal::DenseWeights;
+using gridloc::internal::PreparedScan;
+
+// One scan and everything derived from it once, shared by the benchmarks of that size.
+struct ScanInput {
+  std::string size;  // "kitti" | "vlp16"
+  Scan scan;
+  WeightingOptions options;
+  Eigen::Isometry3d T_map_sensor = Eigen::Isometry3d::Identity();
+  PreparedScan prepared;
+  std::vector<float> weighted4;  // the weighted points, x y z w each (as Engine::Rasterize passes them)
+  GridGeometry geometry;         // 0.1 m cells around the sensor
+};
+
+// The rasterization parameters exactly as Engine::Rasterize builds them (host/engine.cpp).
+GlRasterParams RasterParams(const GridGeometry& g, const Eigen::Isometry3d& T_map_sensor, size_t num_points) {
+  Eigen::Isometry3d T_grid_sensor = T_map_sensor;
+  T_grid_sensor.translation() -= Eigen::Vector3d(g.origin_x, g.origin_y, 0.0);
+  GlRasterParams p{};
+  for (int r = 0; r < 3; ++r)
+    for (int c = 0; c < 4; ++c) p.t[4 * r + c] = static_cast<float>(T_grid_sensor.matrix()(r, c));
+  p.inv_resolution = static_cast<float>(1.0 / g.resolution);
+  p.width = g.width;
+  p.height = g.height;
+  p.num_points = static_cast<gl_int>(num_points);
+  return p;
+}
+
+// The finalization parameters exactly as Engine::Finalize builds them (host/engine.cpp).
+GlFinalizeParams FinalizeParams(const Grid& grid) {
+  const gridloc::GridOptions& o = grid.options();
+  GlFinalizeParams p{};
+  p.gap_per_m = static_cast<gl_long>(std::llround(Grid::kWeightScale / o.gap_unit));
+  p.knee = std::max<gl_long>(1, static_cast<gl_long>(std::llround(o.knee * Grid::kWeightScale)));
+  p.min_points = o.min_points;
+  p.num_cells = static_cast<gl_int>(grid.cells());
+  return p;
+}
+
+std::shared_ptr<ScanInput> MakeInput(std::string size, Scan scan, WeightingOptions options,
+                                     const Eigen::Isometry3d& T_map_sensor, double half_extent,
+                                     Backend& cpu) {
+  auto in = std::make_shared<ScanInput>();
+  in->size = std::move(size);
+  in->scan = std::move(scan);
+  in->options = std::move(options);
+  in->T_map_sensor = T_map_sensor;
+  in->prepared = gridloc::internal::PrepareScan(in->scan, in->options);
+  DenseWeights dense;
+  cpu.WeightPoints(in->prepared, &dense);
+  const gridloc::WeightedCloud cloud = gridloc::internal::CompactWeights(in->prepared, dense);
+  in->weighted4.reserve(4 * cloud.points.size());
+  for (const gridloc::WeightedPoint& q : cloud.points) in->weighted4.insert(in->weighted4.end(), {q.x, q.y, q.z, q.w});
+  const Eigen::Vector3d c = T_map_sensor.translation();
+  in->geometry = GridGeometry::Centered(c.x(), c.y(), half_extent, 0.1);
+  return in;
+}
+
+int64_t NumWeighted(const ScanInput& in) { return static_cast<int64_t>(in.weighted4.size() / 4); }
+
+void BM_WeightPoints(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<ScanInput> in) {
+  try {
+    DenseWeights dense;
+    backend->WeightPoints(in->prepared, &dense);  // warm-up
+    for (auto _ : state) {
+      backend->WeightPoints(in->prepared, &dense);
+      benchmark::DoNotOptimize(dense.flags.data());
+      benchmark::ClobberMemory();
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  const auto points = static_cast<int64_t>(in->scan.points.size());
+  state.SetItemsProcessed(state.iterations() * points);
+  state.counters["points"] = static_cast<double>(points);
+}
+
+void BM_Rasterize(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<ScanInput> in) {
+  try {
+    Grid grid(in->geometry);
+    const GlRasterParams params = RasterParams(in->geometry, in->T_map_sensor, in->weighted4.size() / 4);
+    backend->RasterizePoints(params, in->weighted4, &grid);  // warm-up; the counts keep growing
+    for (auto _ : state) {
+      benchmark::DoNotOptimize(backend->RasterizePoints(params, in->weighted4, &grid));
+      benchmark::ClobberMemory();
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations() * NumWeighted(*in));
+  state.counters["points"] = static_cast<double>(NumWeighted(*in));
+  state.counters["cells"] = static_cast<double>(in->geometry.cells());
+}
+
+void BM_FinalizeGrid(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<const Grid> filled) {
+  try {
+    Grid grid = *filled;
+    const GlFinalizeParams params = FinalizeParams(grid);
+    backend->FinalizeGrid(params, &grid);  // warm-up
+    for (auto _ : state) {
+      backend->FinalizeGrid(params, &grid);
+      benchmark::DoNotOptimize(grid.value().data());
+      benchmark::ClobberMemory();
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations() * filled->cells());
+  state.counters["cells"] = static_cast<double>(filled->cells());
+}
+
+void BM_WeightAndRasterize(benchmark::State& state, std::shared_ptr<Engine> engine, std::shared_ptr<ScanInput> in) {
+  int64_t weighted = 0;
+  try {
+    Grid grid(in->geometry);
+    engine->Rasterize(engine->WeightPoints(in->scan, in->options), in->T_map_sensor, &grid);  // warm-up
+    for (auto _ : state) {
+      const gridloc::WeightedCloud cloud = engine->WeightPoints(in->scan, in->options);
+      const gridloc::RasterStats stats = engine->Rasterize(cloud, in->T_map_sensor, &grid);
+      benchmark::DoNotOptimize(stats);
+      weighted = stats.points;
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  const auto points = static_cast<int64_t>(in->scan.points.size());
+  state.SetItemsProcessed(state.iterations() * points);
+  state.counters["points"] = static_cast<double>(points);
+  state.counters["weighted"] = static_cast<double>(weighted);
+}
+
+benchmark::internal::Benchmark* Configure(benchmark::internal::Benchmark* b) {
+  return b->Unit(benchmark::kMillisecond)->UseRealTime();
+}
+
+// UseRealTime() is needed so that items_per_second is items over wall time (the OpenCL backend
+// works in PoCL's threads, so the calling thread's CPU time says nothing), but Google Benchmark
+// then appends "/real_time" to every name. The contract wants BM_<Stage>/<impl>/<size> exactly,
+// so the reporters get the runs with that suffix dropped.
+template <class Base>
+class ContractNames : public Base {
+ public:
+  using Base::Base;
+  void ReportRuns(const std::vector<benchmark::BenchmarkReporter::Run>& runs) override {
+    std::vector<benchmark::BenchmarkReporter::Run> renamed = runs;
+    for (auto& r : renamed) r.run_name.time_type.clear();
+    Base::ReportRuns(renamed);
+  }
+};
+
+// The output flags, read from argv the way Google Benchmark parses them (--flag=value, the last
+// one wins; Initialize has already rejected unknown formats).
+struct OutputFlags {
+  std::string format = "console";
+  std::string out;
+  std::string out_format = "json";
+  std::string color = "auto";
+  bool tabular = false;
+};
+
+bool Truthy(const std::string& v) {
+  if (v.empty()) return true;
+  if (v.size() == 1) return std::string("0fFnN").find(v[0]) == std::string::npos;
+  std::string l;
+  for (char c : v) l += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
+  return l != "false" && l != "no" && l != "off";
+}
+
+OutputFlags ScanOutputFlags(int argc, char** argv) {
+  OutputFlags f;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto take = [&a](const char* flag, std::string* value) {
+      const std::string prefix = std::string("--") + flag + "=";
+      if (a.rfind(prefix, 0) != 0) return false;
+      *value = a.substr(prefix.size());
+      return true;
+    };
+    std::string tab;
+    take("benchmark_format", &f.format);
+    take("benchmark_out", &f.out);
+    take("benchmark_out_format", &f.out_format);
+    take("benchmark_color", &f.color);
+    if (a == "--benchmark_counters_tabular") f.tabular = true;
+    if (take("benchmark_counters_tabular", &tab)) f.tabular = Truthy(tab);
+  }
+  return f;
+}
+
+std::unique_ptr<benchmark::BenchmarkReporter> MakeReporter(const std::string& format, bool color, bool tabular) {
+  if (format == "json") return std::make_unique<ContractNames<benchmark::JSONReporter>>();
+  if (format == "csv") {
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wdeprecated-declarations"
+    return std::make_unique<ContractNames<benchmark::CSVReporter>>();
+#pragma GCC diagnostic pop
+  }
+  int opts = benchmark::ConsoleReporter::OO_None;
+  if (color) opts |= benchmark::ConsoleReporter::OO_Color;
+  if (tabular) opts |= benchmark::ConsoleReporter::OO_Tabular;
+  return std::make_unique<ContractNames<benchmark::ConsoleReporter>>(
+      static_cast<benchmark::ConsoleReporter::OutputOptions>(opts));
+}
+
+bool StdoutIsColorTerminal() {
+  const char* term = std::getenv("TERM");
+  return isatty(STDOUT_FILENO) && term != nullptr && std::string(term) != "dumb";
+}
+
+std::string Name(const char* stage, const std::string& impl, const std::string& size) {
+  return std::string("BM_") + stage + "/" + impl + "/" + size;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  namespace gt = gridloc::testing;
+  const OutputFlags flags = ScanOutputFlags(argc, argv);
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+
+  try {
+    // Backends (kernels are built here, outside any timing). OpenCL is optional.
+    std::vector<std::pair<std::string, std::shared_ptr<Backend>>> backends;
+    std::vector<std::pair<std::string, std::shared_ptr<Engine>>> engines;
+    try {
+      std::shared_ptr<Backend> ocl = gt::MakeBackend("opencl");
+      benchmark::AddCustomContext("gridloc_opencl", ocl->name());
+      backends.emplace_back("opencl", std::move(ocl));
+      engines.emplace_back("opencl", std::make_shared<Engine>(gt::MakeEngine("opencl")));
+    } catch (const gridloc::Error& e) {
+      std::cerr << "gridloc_bench: OpenCL unavailable, skipping the opencl benchmarks: " << e.what() << "\n";
+    }
+    std::shared_ptr<Backend> cpu = gt::MakeBackend("cpu");
+    benchmark::AddCustomContext("gridloc_cpu", cpu->name());
+    backends.emplace_back("cpu", cpu);
+    engines.emplace_back("cpu", std::make_shared<Engine>(gt::MakeEngine("cpu")));
+
+    // Inputs.
+    std::vector<std::shared_ptr<ScanInput>> inputs;
+    std::shared_ptr<ScanInput> kitti;
+    const std::vector<std::string> seqs = gt::KittiSequences();
+    if (seqs.empty()) {
+      std::cerr << "gridloc_bench: no KITTI data under " << gt::DataDir() << "/kitti, skipping the kitti benchmarks\n";
+    } else {
+      const std::string seq = seqs.front();  // "00" when present (KittiSequences lists it first)
+      try {
+        kitti = MakeInput("kitti", gt::KittiScan(seq, 0), gt::KittiOptions(), Eigen::Isometry3d::Identity(), 80.0, *cpu);
+        benchmark::AddCustomContext("gridloc_kitti_scan", "sequence " + seq + " scan 0: " +
+                                                             std::to_string(kitti->scan.points.size()) + " points, " +
+                                                             std::to_string(NumWeighted(*kitti)) + " weighted");
+        inputs.push_back(kitti);
+      } catch (const gridloc::Error& e) {
+        std::cerr << "gridloc_bench: cannot read KITTI " << seq << " scan 0, skipping the kitti benchmarks: " << e.what()
+                  << "\n";
+      }
+    }
+    auto vlp16 = MakeInput("vlp16", gt::Vlp16StreetScan(1), gt::Vlp16Options(), gt::StreetPose(0.0), 60.0, *cpu);
+    benchmark::AddCustomContext("gridloc_vlp16_scan", "Vlp16StreetScan(1): " + std::to_string(vlp16->scan.points.size()) +
+                                                          " points, " + std::to_string(NumWeighted(*vlp16)) + " weighted");
+    inputs.push_back(vlp16);
+
+    // A 1600x1600 grid (0.1 m, +-80 m) with the accumulators of the KITTI weighted points.
+    std::shared_ptr<const Grid> filled;
+    if (kitti) {
+      GridGeometry g;
+      g.origin_x = g.origin_y = -80.0;
+      g.resolution = 0.1;
+      g.width = g.height = 1600;
+      auto grid = std::make_shared<Grid>(g);
+      cpu->RasterizePoints(RasterParams(g, kitti->T_map_sensor, kitti->weighted4.size() / 4), kitti->weighted4,
+                           grid.get());
+      filled = grid;
+    }
+
+    for (const auto& in : inputs)
+      for (const auto& [impl, backend] : backends)
+        Configure(benchmark::RegisterBenchmark(Name("WeightPoints", impl, in->size).c_str(), BM_WeightPoints, backend, in));
+    for (const auto& in : inputs)
+      for (const auto& [impl, backend] : backends)
+        Configure(benchmark::RegisterBenchmark(Name("Rasterize", impl, in->size).c_str(), BM_Rasterize, backend, in));
+    if (filled)
+      for (const auto& [impl, backend] : backends)
+        Configure(benchmark::RegisterBenchmark(Name("FinalizeGrid", impl, "1600x1600").c_str(), BM_FinalizeGrid,
+                                               backend, filled));
+    if (kitti)
+      for (const auto& [impl, engine] : engines)
+        Configure(benchmark::RegisterBenchmark(Name("WeightAndRasterize", impl, "kitti").c_str(),
+                                               BM_WeightAndRasterize, engine, kitti));
+
+    const bool color = flags.color == "auto" ? StdoutIsColorTerminal() : Truthy(flags.color);
+    const auto display = MakeReporter(flags.format, color, flags.tabular);
+    const auto file = flags.out.empty() ? nullptr : MakeReporter(flags.out_format, false, flags.tabular);
+    benchmark::RunSpecifiedBenchmarks(display.get(), file.get());
+  } catch (const std::exception& e) {
+    std::cerr << "gridloc_bench: " << e.what() << "\n";
+    benchmark::Shutdown();
+    return 1;
+  }
+  benchmark::Shutdown();
+  return 0;
+}

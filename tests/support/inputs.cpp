@@ -1,0 +1,104 @@
+// Shared test and benchmark inputs.
+#include "tests/support/inputs.hpp"
+
+#include <cstdlib>
+#include <random>
+#include <sys/stat.h>
+
+namespace gridloc::testing {
+
+std::string DataDir() {
+  if (const char* v = std::getenv("GRIDLOC_DATA_DIR")) return v;
+  return GRIDLOC_TEST_DATA_DIR;
+}
+
+std::string KittiDir(const std::string& seq) { return DataDir() + "/kitti/" + seq; }
+
+std::vector<std::string> KittiSequences() {
+  std::vector<std::string> out;
+  for (const char* s : {"00", "02", "04", "06", "08"}) {
+    struct stat st;
+    if (stat((KittiDir(s) + "/velodyne").c_str(), &st) == 0) out.push_back(s);
+  }
+  return out;
+}
+
+Scan KittiScan(const std::string& seq, int k) { return KittiSequence::Open(KittiDir(seq)).ReadScan(k); }
+
+WeightingOptions KittiOptions() {
+  WeightingOptions o;
+  o.beams = BeamTable::Hdl64e();
+  o.mount_height = 1.73f;
+  return o;
+}
+
+Eigen::Isometry3d StreetPose(double x, double y, double height) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.translation() = Eigen::Vector3d(x, y, height);
+  return T;
+}
+
+Scan Vlp16StreetScan(uint32_t seed, double x) {
+  LidarModel lidar;
+  lidar.beams = BeamTable::Vlp16();
+  return SimulateScan(Scene::Street(seed), lidar, StreetPose(x), seed + 1000);
+}
+
+WeightingOptions Vlp16Options(double height) {
+  WeightingOptions o;
+  o.beams = BeamTable::Vlp16();
+  o.mount_height = static_cast<float>(height);
+  return o;
+}
+
+Scan RandomScan(uint32_t seed, int n, const BeamTable& beams) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::uniform_int_distribution<int> ring(0, beams.size() - 1);
+  Scan s;
+  s.points.reserve(n);
+  for (int i = 0; i < n; ++i) {
+    PointXYZI p;
+    if (i > 0 && i % 17 == 0) {
+      p = s.points[i - 1];  // same cell as its predecessor, nearer or farther
+      const float f = 1.0f + 0.01f * u(rng);
+      p.x *= f;
+      p.y *= f;
+      p.z *= f;
+    } else {
+      const float r = 0.5f + 40.0f * (0.5f + 0.5f * u(rng));  // some under min_range
+      const float a = 3.14159265f * u(rng);
+      p.x = r * std::cos(a);
+      p.y = r * std::sin(a);
+      p.z = -2.0f + 4.0f * (0.5f + 0.5f * u(rng));
+    }
+    p.intensity = 0.5f;
+    s.points.push_back(p);
+    s.ring.push_back(static_cast<uint16_t>(i > 0 && i % 17 == 0 ? s.ring.back() : ring(rng)));
+  }
+  return s;
+}
+
+bool OpenClRequired() {
+  const char* v = std::getenv("GRIDLOC_REQUIRE_OPENCL");
+  return v != nullptr && std::string(v) == "1";
+}
+
+std::vector<std::string> BackendKinds() {
+  // Only looks for a usable device (no kernel build here: this runs at test discovery); a device
+  // whose kernels then fail to build fails the tests, it does not skip them.
+  std::vector<std::string> kinds = {"cpu"};
+  bool usable = false;
+  for (const DeviceInfo& d : ListDevices()) usable = usable || d.usable;
+  if (usable || OpenClRequired()) kinds.push_back("opencl");
+  return kinds;
+}
+
+std::unique_ptr<internal::Backend> MakeBackend(const std::string& kind) {
+  if (kind == "cpu") return internal::MakeCpuBackend();
+  return internal::MakeOpenClBackend("");
+}
+
+Engine MakeEngine(const std::string& kind) { return Engine(EngineOptions{kind, ""}); }
+
+}  // namespace gridloc::testing

@@ -1,0 +1,43 @@
+// Test and benchmark inputs, one descriptor for both (like CLBlast's shared test/bench setup):
+// real KITTI scans from ../shared/data, generated VLP-16 street scans, seeded random scans, and
+// the backends to run them on.
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gridloc/gridloc.hpp"
+#include "host/backend.hpp"
+
+namespace gridloc::testing {
+
+// ../shared/data (or $GRIDLOC_DATA_DIR).
+std::string DataDir();
+// The KITTI sequences present in DataDir()/kitti ("00", "02", ...).
+std::vector<std::string> KittiSequences();
+std::string KittiDir(const std::string& seq);
+// Scan k of a KITTI sequence; throws Error when the data is missing.
+Scan KittiScan(const std::string& seq, int k);
+// HDL-64E at 1.73 m, both extractors.
+WeightingOptions KittiOptions();
+
+// The sensor pose used for generated street scans: on the road at (x, y), sensor at 1.8 m.
+Eigen::Isometry3d StreetPose(double x, double y = -1.5, double height = 1.8);
+// A VLP-16 sweep (16 beams x 1875 firings, about 30 000 points) of Scene::Street(seed).
+Scan Vlp16StreetScan(uint32_t seed, double x = 0.0);
+WeightingOptions Vlp16Options(double height = 1.8);
+
+// `n` random points around the sensor with random ring numbers of `beams`, some duplicates in
+// one range-image cell, and a few out of range: for parity on unstructured input.
+Scan RandomScan(uint32_t seed, int n, const BeamTable& beams);
+
+// Backend kinds available here: "cpu", plus "opencl" when a usable device exists.
+// With GRIDLOC_REQUIRE_OPENCL=1 (CI) a missing OpenCL device is an error, not a skip.
+std::vector<std::string> BackendKinds();
+bool OpenClRequired();
+std::unique_ptr<internal::Backend> MakeBackend(const std::string& kind);
+Engine MakeEngine(const std::string& kind);
+
+}  // namespace gridloc::testing

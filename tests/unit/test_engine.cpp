@@ -1,0 +1,107 @@
+// Backend selection: explicit choices, environment variables, auto fallback with a reason.
+#include <gtest/gtest.h>
+
+#include <algorithm>
+#include <cstdlib>
+
+#include "host/kernel_sources.hpp"
+#include "tests/support/inputs.hpp"
+
+namespace gridloc {
+namespace {
+
+class ScopedEnv {
+ public:
+  ScopedEnv(const char* name, const char* value) : name_(name) {
+    const char* old = std::getenv(name);
+    had_ = old != nullptr;
+    if (had_) old_ = old;
+    if (value) setenv(name, value, 1);
+    else unsetenv(name);
+  }
+  ~ScopedEnv() {
+    if (had_) setenv(name_, old_.c_str(), 1);
+    else unsetenv(name_);
+  }
+
+ private:
+  const char* name_;
+  bool had_ = false;
+  std::string old_;
+};
+
+bool HaveOpenCl() {
+  const auto kinds = testing::BackendKinds();
+  return std::find(kinds.begin(), kinds.end(), "opencl") != kinds.end();
+}
+
+TEST(Engine, ParsesBackendNames) {
+  EXPECT_EQ(ParseBackendChoice("auto"), BackendChoice::kAuto);
+  EXPECT_EQ(ParseBackendChoice("opencl"), BackendChoice::kOpenCl);
+  EXPECT_EQ(ParseBackendChoice("cpu"), BackendChoice::kCpu);
+  EXPECT_THROW(ParseBackendChoice("cuda"), Error);
+  EXPECT_THROW(Engine(EngineOptions{"gpu", ""}), Error);
+}
+
+TEST(Engine, CpuOnRequestAndFromTheEnvironment) {
+  EXPECT_EQ(Engine(EngineOptions{"cpu", ""}).backend_kind(), "cpu");
+  ScopedEnv env("GRIDLOC_BACKEND", "cpu");
+  const Engine e;
+  EXPECT_EQ(e.backend_kind(), "cpu");
+  EXPECT_TRUE(e.fallback_reason().empty());
+}
+
+TEST(Engine, ExplicitOpenClWithAnUnknownDeviceIsAnError) {
+  try {
+    Engine e(EngineOptions{"opencl", "no-such-device-xyz"});
+    FAIL() << "accepted an unknown device";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kUnavailable);
+  }
+  try {
+    Engine e(EngineOptions{"opencl", "9:9"});
+    FAIL() << "accepted device 9:9";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kUnavailable);
+  }
+}
+
+TEST(Engine, AutoFallsBackToCpuAndSaysWhy) {
+  ScopedEnv env("GRIDLOC_DEVICE", "no-such-device-xyz");
+  const Engine e(EngineOptions{"auto", ""});
+  EXPECT_EQ(e.backend_kind(), "cpu");
+  EXPECT_FALSE(e.fallback_reason().empty());
+}
+
+TEST(Engine, AutoPicksOpenClWhenADeviceWorks) {
+  if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
+  ScopedEnv env("GRIDLOC_BACKEND", nullptr);
+  ScopedEnv dev("GRIDLOC_DEVICE", nullptr);
+  const Engine e;
+  EXPECT_EQ(e.backend_kind(), "opencl") << e.fallback_reason();
+  // The device listing marks exactly the device auto uses.
+  int marked = 0;
+  for (const auto& d : ListDevices()) marked += d.auto_pick;
+  EXPECT_EQ(marked, 1);
+  // Selection by index and by name substring.
+  EXPECT_EQ(Engine(EngineOptions{"opencl", "0:0"}).backend_kind(), "opencl");
+  const std::string name = ListDevices().front().platform;
+  EXPECT_EQ(Engine(EngineOptions{"opencl", name.substr(0, 5)}).backend_kind(), "opencl");
+}
+
+TEST(EmbeddedKernels, EveryKernelFileIsEmbeddedWithItsIncludesInlined) {
+  const auto& sources = ocl::EmbeddedKernelSources();
+  for (const char* want : {"weight_points", "rasterize"}) {
+    const auto it = std::find_if(sources.begin(), sources.end(),
+                                 [&](const ocl::KernelSource& s) { return std::string(s.name) == want; });
+    ASSERT_NE(it, sources.end()) << want;
+    const std::string text = it->source;
+    EXPECT_EQ(text.find("#include \""), std::string::npos) << want << ": an include was not inlined";
+    EXPECT_NE(text.find("gl_"), std::string::npos) << want << ": the common helpers are missing";
+    EXPECT_NE(text.find("__kernel"), std::string::npos) << want;
+    EXPECT_EQ(std::string(it->sha256).size(), 64u) << want;
+  }
+}
+
+}  // namespace
+}  // namespace gridloc
