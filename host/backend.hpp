@@ -56,4 +56,10 @@ std::unique_ptr<Backend> MakeCpuBackend();
 // Error(kOpenCl) (with the build log) when the kernels do not build for it.
 std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec);
 
+// Builds an OpenCL program from `source` on the device `device_spec` selects, through the same
+// program cache as the kernels (for tests of the cache and of build errors). Throws as above.
+void BuildOpenClSource(const std::string& device_spec, const std::string& source);
+// OpenCL programs built (cache misses) in this process so far.
+int64_t OpenClProgramBuilds();
+
 }  // namespace gridloc::internal

@@ -2,6 +2,7 @@
 // (keyed by device, source hash and build options), grow-only buffer pools, and one method per
 // kernel stage. The only file that depends on GRIDLOC_HAVE_OPENCL.
 #include <algorithm>
+#include <atomic>
 #include <cctype>
 #include <map>
 #include <mutex>
@@ -28,6 +29,10 @@ namespace internal {
 std::unique_ptr<Backend> MakeOpenClBackend(const std::string&) {
   throw Error(ErrorCode::kUnavailable, "gridloc was built without OpenCL");
 }
+void BuildOpenClSource(const std::string&, const std::string&) {
+  throw Error(ErrorCode::kUnavailable, "gridloc was built without OpenCL");
+}
+int64_t OpenClProgramBuilds() { return 0; }
 }  // namespace internal
 
 #else  // GRIDLOC_HAVE_OPENCL
@@ -158,8 +163,11 @@ int Select(const std::vector<FoundDevice>& found, const std::string& spec) {
   throw Error(ErrorCode::kUnavailable, "no usable OpenCL device matches '" + spec + "' (see `gridloc devices`)");
 }
 
-// One context per device, shared by every backend on it, with the built programs cached by
-// (source hash, options): a second Engine on the same device builds nothing.
+std::atomic<int64_t> g_program_builds{0};
+
+// One context per device, shared by every backend on it for the life of the process, with the
+// built programs cached by (source hash, options): a second Engine on the same device builds
+// nothing.
 class DeviceContext {
  public:
   explicit DeviceContext(const cl::Device& device) : device_(device), context_(device) {
@@ -172,16 +180,21 @@ class DeviceContext {
   const cl::Device& device() const { return device_; }
   const cl::Context& context() const { return context_; }
 
+  // The program of an embedded kernel file (name without .cl).
   cl::Program Program(const std::string& name) {
-    std::lock_guard<std::mutex> lock(mutex_);
-    const ocl::KernelSource* src = nullptr;
     for (const auto& s : ocl::EmbeddedKernelSources())
-      if (name == s.name) src = &s;
-    if (src == nullptr) throw Error(ErrorCode::kUnavailable, "no embedded kernel source '" + name + "'");
-    const std::string key = std::string(src->sha256) + "|" + options_;
+      if (name == s.name) return Build(name, s.source, s.sha256);
+    throw Error(ErrorCode::kUnavailable, "no embedded kernel source '" + name + "'");
+  }
+
+  // Builds (or finds in the cache) a program; `hash` identifies the source.
+  cl::Program Build(const std::string& name, const std::string& source, const std::string& hash) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    const std::string key = hash + "|" + options_;
     auto it = programs_.find(key);
     if (it != programs_.end()) return it->second;
-    cl::Program program(context_, std::string(src->source));
+    ++g_program_builds;
+    cl::Program program(context_, source);
     try {
       program.build(std::vector<cl::Device>{device_}, options_.c_str());
     } catch (const cl::Error& e) {
@@ -191,7 +204,7 @@ class DeviceContext {
       } catch (const cl::Error&) {
       }
       throw Error(ErrorCode::kOpenCl,
-                  "building kernels/" + name + ".cl failed: " + StatusName(e.err()) + "\n" + log, e.err(), log);
+                  "building " + name + " failed: " + StatusName(e.err()) + "\n" + log, e.err(), log);
     }
     programs_.emplace(key, program);
     return program;
@@ -199,15 +212,11 @@ class DeviceContext {
 
   static std::shared_ptr<DeviceContext> For(const cl::Device& device) {
     static std::mutex m;
-    static std::map<cl_device_id, std::weak_ptr<DeviceContext>> registry;
+    static std::map<cl_device_id, std::shared_ptr<DeviceContext>> registry;
     std::lock_guard<std::mutex> lock(m);
     auto& slot = registry[device()];
-    auto ctx = slot.lock();
-    if (!ctx) {
-      ctx = std::make_shared<DeviceContext>(device);
-      slot = ctx;
-    }
-    return ctx;
+    if (!slot) slot = std::make_shared<DeviceContext>(device);
+    return slot;
   }
 
  private:
@@ -241,7 +250,7 @@ class OpenClBackend final : public internal::Backend {
  public:
   OpenClBackend(const FoundDevice& found) : info_(found.info), ctx_(DeviceContext::For(found.device)) {
     queue_ = cl::CommandQueue(ctx_->context(), ctx_->device());
-    cl::Program weight = ctx_->Program("weight_points");
+    cl::Program weight = ctx_->Program("weight_points");  // kernels/weight_points.cl
     cl::Program raster = ctx_->Program("rasterize");
     scatter_ = cl::Kernel(weight, "gl_range_image_scatter");
     weight_ = cl::Kernel(weight, "gl_weight_points");
@@ -384,18 +393,42 @@ std::vector<DeviceInfo> ListDevices(std::string* error) {
 
 namespace internal {
 
-std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec) {
+namespace {
+FoundDevice SelectDevice(const std::string& device_spec) {
   std::vector<FoundDevice> found;
   try {
     found = Enumerate();
   } catch (const cl::Error& e) {
     throw Error(ErrorCode::kUnavailable, ToError(e, "no OpenCL platform").what(), e.err());
   }
-  const int i = Select(found, device_spec);
+  return found[Select(found, device_spec)];
+}
+
+// FNV-1a, to key ad-hoc sources in the program cache.
+std::string HashOf(const std::string& s) {
+  uint64_t h = 1469598103934665603ull;
+  for (unsigned char c : s) h = (h ^ c) * 1099511628211ull;
+  return "fnv1a:" + std::to_string(h);
+}
+}  // namespace
+
+void BuildOpenClSource(const std::string& device_spec, const std::string& source) {
+  const FoundDevice d = SelectDevice(device_spec);
   try {
-    return std::make_unique<OpenClBackend>(found[i]);
+    DeviceContext::For(d.device)->Build("test source", source, HashOf(source));
   } catch (const cl::Error& e) {
-    throw ToError(e, "setting up OpenCL on " + found[i].info.name);
+    throw ToError(e, "building a program");
+  }
+}
+
+int64_t OpenClProgramBuilds() { return g_program_builds.load(); }
+
+std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec) {
+  const FoundDevice d = SelectDevice(device_spec);
+  try {
+    return std::make_unique<OpenClBackend>(d);
+  } catch (const cl::Error& e) {
+    throw ToError(e, "setting up OpenCL on " + d.info.name);
   }
 }
 

@@ -4,6 +4,7 @@
 #include <algorithm>
 #include <cstdlib>
 
+#include "host/backend.hpp"
 #include "host/kernel_sources.hpp"
 #include "tests/support/inputs.hpp"
 
@@ -87,6 +88,32 @@ TEST(Engine, AutoPicksOpenClWhenADeviceWorks) {
   EXPECT_EQ(Engine(EngineOptions{"opencl", "0:0"}).backend_kind(), "opencl");
   const std::string name = ListDevices().front().platform;
   EXPECT_EQ(Engine(EngineOptions{"opencl", name.substr(0, 5)}).backend_kind(), "opencl");
+}
+
+TEST(OpenClPrograms, AreCachedPerDeviceAcrossEngines) {
+  if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
+  { Engine first(EngineOptions{"opencl", ""}); }
+  const int64_t builds = internal::OpenClProgramBuilds();
+  Engine second(EngineOptions{"opencl", ""});
+  Engine third(EngineOptions{"opencl", "0:0"});
+  EXPECT_EQ(internal::OpenClProgramBuilds(), builds) << "a second engine on the device rebuilt its programs";
+  internal::BuildOpenClSource("", "__kernel void gl_cache_probe(__global int* a) { a[0] = 1; }");
+  EXPECT_EQ(internal::OpenClProgramBuilds(), builds + 1);
+  internal::BuildOpenClSource("", "__kernel void gl_cache_probe(__global int* a) { a[0] = 1; }");
+  EXPECT_EQ(internal::OpenClProgramBuilds(), builds + 1) << "the same source and options were built twice";
+}
+
+TEST(OpenClPrograms, BuildErrorsCarryTheStatusAndTheLog) {
+  if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
+  try {
+    internal::BuildOpenClSource("", "__kernel void broken(__global int* a) { a[0] = undeclared_name; }");
+    FAIL() << "a broken program built";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kOpenCl);
+    EXPECT_EQ(e.opencl_status(), -11);  // CL_BUILD_PROGRAM_FAILURE
+    EXPECT_NE(e.build_log().find("undeclared_name"), std::string::npos) << e.build_log();
+    EXPECT_NE(std::string(e.what()).find("CL_BUILD_PROGRAM_FAILURE"), std::string::npos) << e.what();
+  }
 }
 
 TEST(EmbeddedKernels, EveryKernelFileIsEmbeddedWithItsIncludesInlined) {
