@@ -19,6 +19,7 @@
 #include <exception>
 #include <iostream>
 #include <memory>
+#include <sstream>
 #include <string>
 #include <unistd.h>
 #include <utility>
@@ -199,6 +200,7 @@ struct OutputFlags {
   std::string out_format = "json";
   std::string color = "auto";
   bool tabular = false;
+  bool list_tests = false;
 };
 
 bool Truthy(const std::string& v) {
@@ -226,6 +228,8 @@ OutputFlags ScanOutputFlags(int argc, char** argv) {
     take("benchmark_color", &f.color);
     if (a == "--benchmark_counters_tabular") f.tabular = true;
     if (take("benchmark_counters_tabular", &tab)) f.tabular = Truthy(tab);
+    if (a == "--benchmark_list_tests") f.list_tests = true;
+    if (take("benchmark_list_tests", &tab)) f.list_tests = Truthy(tab);
   }
   return f;
 }
@@ -243,6 +247,22 @@ std::unique_ptr<benchmark::BenchmarkReporter> MakeReporter(const std::string& fo
   if (tabular) opts |= benchmark::ConsoleReporter::OO_Tabular;
   return std::make_unique<ContractNames<benchmark::ConsoleReporter>>(
       static_cast<benchmark::ConsoleReporter::OutputOptions>(opts));
+}
+
+constexpr const char* kRealTimeSuffix = "/real_time";
+
+// The filter as given, but a trailing "$" also admits the "/real_time" that the library matches
+// it against, so that --benchmark_filter='BM_Rasterize/cpu/kitti$' selects that benchmark.
+std::string ContractFilter(std::string spec) {
+  if (spec.size() >= 1 && spec.back() == '$' && (spec.size() < 2 || spec[spec.size() - 2] != '\\'))
+    spec.insert(spec.size() - 1, std::string("(") + kRealTimeSuffix + ")?");
+  return spec;
+}
+
+std::string WithoutRealTime(std::string text) {
+  const std::string suffix = kRealTimeSuffix;
+  for (size_t at = text.find(suffix); at != std::string::npos; at = text.find(suffix, at)) text.erase(at, suffix.size());
+  return text;
 }
 
 bool StdoutIsColorTerminal() {
@@ -334,7 +354,16 @@ int main(int argc, char** argv) {
     const bool color = flags.color == "auto" ? StdoutIsColorTerminal() : Truthy(flags.color);
     const auto display = MakeReporter(flags.format, color, flags.tabular);
     const auto file = flags.out.empty() ? nullptr : MakeReporter(flags.out_format, false, flags.tabular);
-    benchmark::RunSpecifiedBenchmarks(display.get(), file.get());
+    const std::string spec = ContractFilter(benchmark::GetBenchmarkFilter());
+    if (flags.list_tests) {
+      // --benchmark_list_tests prints instance names, "/real_time" included: print them without.
+      std::ostringstream names;
+      display->SetOutputStream(&names);
+      benchmark::RunSpecifiedBenchmarks(display.get(), nullptr, spec);
+      std::cout << WithoutRealTime(names.str()) << std::flush;
+    } else {
+      benchmark::RunSpecifiedBenchmarks(display.get(), file.get(), spec);
+    }
   } catch (const std::exception& e) {
     std::cerr << "gridloc_bench: " << e.what() << "\n";
     benchmark::Shutdown();
