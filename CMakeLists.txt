@@ -58,6 +58,7 @@ add_library(gridloc
   host/grid.cpp
   host/kitti.cpp
   host/opencl_backend.cpp
+  host/raster_prep.cpp
   host/render.cpp
   host/scan_prep.cpp
   host/scene.cpp

@@ -52,31 +52,6 @@ struct ScanInput {
   GridGeometry geometry;         // 0.1 m cells around the sensor
 };
 
-// The rasterization parameters exactly as Engine::Rasterize builds them (host/engine.cpp).
-GlRasterParams RasterParams(const GridGeometry& g, const Eigen::Isometry3d& T_map_sensor, size_t num_points) {
-  Eigen::Isometry3d T_grid_sensor = T_map_sensor;
-  T_grid_sensor.translation() -= Eigen::Vector3d(g.origin_x, g.origin_y, 0.0);
-  GlRasterParams p{};
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) p.t[4 * r + c] = static_cast<float>(T_grid_sensor.matrix()(r, c));
-  p.inv_resolution = static_cast<float>(1.0 / g.resolution);
-  p.width = g.width;
-  p.height = g.height;
-  p.num_points = static_cast<gl_int>(num_points);
-  return p;
-}
-
-// The finalization parameters exactly as Engine::Finalize builds them (host/engine.cpp).
-GlFinalizeParams FinalizeParams(const Grid& grid) {
-  const gridloc::GridOptions& o = grid.options();
-  GlFinalizeParams p{};
-  p.gap_per_m = static_cast<gl_long>(std::llround(Grid::kWeightScale / o.gap_unit));
-  p.knee = std::max<gl_long>(1, static_cast<gl_long>(std::llround(o.knee * Grid::kWeightScale)));
-  p.min_points = o.min_points;
-  p.num_cells = static_cast<gl_int>(grid.cells());
-  return p;
-}
-
 std::shared_ptr<ScanInput> MakeInput(std::string size, Scan scan, WeightingOptions options,
                                      const Eigen::Isometry3d& T_map_sensor, double half_extent,
                                      Backend& cpu) {
@@ -119,10 +94,11 @@ void BM_WeightPoints(benchmark::State& state, std::shared_ptr<Backend> backend, 
 void BM_Rasterize(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<ScanInput> in) {
   try {
     Grid grid(in->geometry);
-    const GlRasterParams params = RasterParams(in->geometry, in->T_map_sensor, in->weighted4.size() / 4);
-    backend->RasterizePoints(params, in->weighted4, &grid);  // warm-up; the counts keep growing
+    const GlRasterParams params = gridloc::internal::MakeRasterParams(in->geometry, in->T_map_sensor, NumWeighted(*in));
+    const gridloc::internal::GridWindow window = gridloc::internal::PointsWindow(params, in->weighted4.data(), NumWeighted(*in));
+    backend->RasterizePoints(params, in->weighted4.data(), window, &grid);  // warm-up; the counts keep growing
     for (auto _ : state) {
-      benchmark::DoNotOptimize(backend->RasterizePoints(params, in->weighted4, &grid));
+      benchmark::DoNotOptimize(backend->RasterizePoints(params, in->weighted4.data(), window, &grid));
       benchmark::ClobberMemory();
     }
   } catch (const std::exception& e) {
@@ -137,7 +113,7 @@ void BM_Rasterize(benchmark::State& state, std::shared_ptr<Backend> backend, std
 void BM_FinalizeGrid(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<const Grid> filled) {
   try {
     Grid grid = *filled;
-    const GlFinalizeParams params = FinalizeParams(grid);
+    const GlFinalizeParams params = gridloc::internal::MakeFinalizeParams(grid);
     backend->FinalizeGrid(params, &grid);  // warm-up
     for (auto _ : state) {
       backend->FinalizeGrid(params, &grid);
@@ -331,8 +307,8 @@ int main(int argc, char** argv) {
       g.resolution = 0.1;
       g.width = g.height = 1600;
       auto grid = std::make_shared<Grid>(g);
-      cpu->RasterizePoints(RasterParams(g, kitti->T_map_sensor, kitti->weighted4.size() / 4), kitti->weighted4,
-                           grid.get());
+      cpu->RasterizePoints(gridloc::internal::MakeRasterParams(g, kitti->T_map_sensor, NumWeighted(*kitti)),
+                           kitti->weighted4.data(), gridloc::internal::GridWindow::Full(g), grid.get());
       filled = grid;
     }
 

@@ -12,6 +12,7 @@
 #include "common/weight_points.h"
 #include "gridloc/grid.hpp"
 #include "gridloc/types.hpp"
+#include "host/raster_prep.hpp"
 
 namespace gridloc::internal {
 
@@ -30,6 +31,7 @@ struct PreparedScan {
 
 // Outputs of the weighting kernels, one entry per range-image cell (row-major).
 struct DenseWeights {
+  bool keep_image = true;       // false: `image` is not read back (the Engine needs flags and xyzw)
   std::vector<uint64_t> image;  // scatter keys (GL_EMPTY_KEY = empty)
   std::vector<float> xyzw;      // 4 per cell
   std::vector<uint8_t> flags;   // GL_CELL_*
@@ -43,10 +45,11 @@ class Backend {
 
   // gl_range_image_scatter + gl_weight_points.
   virtual void WeightPoints(const PreparedScan& in, DenseWeights* out) = 0;
-  // gl_rasterize_points: accumulates `points` (4 floats each) into the grid's accumulators;
-  // returns the number of positive-weight points that fell outside the grid.
-  virtual int64_t RasterizePoints(const GlRasterParams& params, const std::vector<float>& points,
-                                  Grid* grid) = 0;
+  // gl_rasterize_points: accumulates params.num_points points (4 floats each) into the grid's
+  // accumulators; returns the number of positive-weight points that fell outside the grid.
+  // `window` (PointsWindow) holds every cell the points reach: a device copies only it.
+  virtual int64_t RasterizePoints(const GlRasterParams& params, const float* points4,
+                                  const GridWindow& window, Grid* grid) = 0;
   // gl_finalize_grid: the cell values from the accumulators.
   virtual void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) = 0;
 };

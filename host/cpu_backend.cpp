@@ -25,10 +25,10 @@ class CpuBackend final : public Backend {
                           out->xyzw.data(), out->flags.data());
   }
 
-  int64_t RasterizePoints(const GlRasterParams& params, const std::vector<float>& points,
+  int64_t RasterizePoints(const GlRasterParams& params, const float* points4, const GridWindow&,
                           Grid* grid) override {
     int32_t dropped = 0;
-    cpu::gl_rasterize_points(params, points.data(), grid->count().data(), grid->weight_q().data(),
+    cpu::gl_rasterize_points(params, points4, grid->count().data(), grid->weight_q().data(),
                              grid->zmax_q().data(), grid->zmin_q().data(), &dropped);
     return dropped;
   }

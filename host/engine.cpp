@@ -1,6 +1,7 @@
 // gridloc::Engine: backend selection and the stage entry points (host preparation, kernel, result).
 #include "gridloc/engine.hpp"
 
+#include <cmath>
 #include <cstdlib>
 
 #include "gridloc/error.hpp"
@@ -47,6 +48,7 @@ std::string Engine::backend_name() const { return backend_->name(); }
 WeightedCloud Engine::WeightPoints(const Scan& scan, const WeightingOptions& options) const {
   const internal::PreparedScan in = internal::PrepareScan(scan, options);
   internal::DenseWeights dense;
+  dense.keep_image = false;
   backend_->WeightPoints(in, &dense);
   return internal::CompactWeights(in, dense);
 }
@@ -63,45 +65,26 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
   if (cloud.points.size() >= static_cast<size_t>(INT32_MAX))
     throw Error(ErrorCode::kInvalidInput, "rasterize: too many points");
 
-  // T_grid_sensor: the map-frame pose shifted to the grid's origin in double precision, so the
-  // kernel's float arithmetic works in small grid-local numbers however far the map origin is.
-  const GridGeometry& g = grid->geometry();
-  Eigen::Isometry3d T_grid_sensor = T_map_sensor;
-  T_grid_sensor.translation() -= Eigen::Vector3d(g.origin_x, g.origin_y, 0.0);
-  GlRasterParams p{};
-  for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) p.t[4 * r + c] = static_cast<float>(T_grid_sensor.matrix()(r, c));
-  p.inv_resolution = static_cast<float>(1.0 / g.resolution);
-  p.width = g.width;
-  p.height = g.height;
-  p.num_points = static_cast<gl_int>(cloud.points.size());
-
-  std::vector<float> points(4 * cloud.points.size());
+  // WeightedPoint is four packed floats, the kernels' x y z w layout.
+  static_assert(sizeof(WeightedPoint) == 4 * sizeof(float), "WeightedPoint must be 4 packed floats");
+  int64_t positive = 0;
   for (size_t i = 0; i < cloud.points.size(); ++i) {
     const WeightedPoint& q = cloud.points[i];
     if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z) || !std::isfinite(q.w))
       throw Error(ErrorCode::kInvalidInput, "rasterize: non-finite weighted point " + std::to_string(i));
-    points[4 * i] = q.x;
-    points[4 * i + 1] = q.y;
-    points[4 * i + 2] = q.z;
-    points[4 * i + 3] = q.w;
+    positive += q.w > 0.0f;
   }
-  int64_t positive = 0;
-  for (const auto& q : cloud.points) positive += q.w > 0.0f;
-  stats.outside = backend_->RasterizePoints(p, points, grid);
+  const float* points4 = reinterpret_cast<const float*>(cloud.points.data());
+  const GlRasterParams p = internal::MakeRasterParams(grid->geometry(), T_map_sensor, stats.points);
+  const internal::GridWindow window = internal::PointsWindow(p, points4, stats.points);
+  stats.outside = window.empty() ? positive : backend_->RasterizePoints(p, points4, window, grid);
   stats.rasterized = positive - stats.outside;
   return stats;
 }
 
 void Engine::Finalize(Grid* grid) const {
   if (grid == nullptr || grid->cells() == 0) throw Error(ErrorCode::kInvalidArgument, "finalize: no grid given");
-  const GridOptions& o = grid->options();
-  GlFinalizeParams p{};
-  p.gap_per_m = static_cast<gl_long>(std::llround(Grid::kWeightScale / o.gap_unit));
-  p.knee = std::max<gl_long>(1, static_cast<gl_long>(std::llround(o.knee * Grid::kWeightScale)));
-  p.min_points = o.min_points;
-  p.num_cells = static_cast<gl_int>(grid->cells());
-  backend_->FinalizeGrid(p, grid);
+  backend_->FinalizeGrid(internal::MakeFinalizeParams(*grid), grid);
 }
 
 }  // namespace gridloc

@@ -3,6 +3,7 @@
 // kernel stage. The only file that depends on GRIDLOC_HAVE_OPENCL.
 #include <algorithm>
 #include <atomic>
+#include <cstdlib>
 #include <cctype>
 #include <map>
 #include <mutex>
@@ -246,10 +247,17 @@ class PooledBuffer {
 
 size_t RoundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
 
+// GRIDLOC_OPENCL_COPY=1 forces the copying path on unified-memory devices (to test it on PoCL).
+bool EnvFlag(const char* name) {
+  const char* v = std::getenv(name);
+  return v != nullptr && std::string(v) == "1";
+}
+
 class OpenClBackend final : public internal::Backend {
  public:
   OpenClBackend(const FoundDevice& found) : info_(found.info), ctx_(DeviceContext::For(found.device)) {
     queue_ = cl::CommandQueue(ctx_->context(), ctx_->device());
+    unified_ = !EnvFlag("GRIDLOC_OPENCL_COPY") && ctx_->device().getInfo<CL_DEVICE_HOST_UNIFIED_MEMORY>();
     cl::Program weight = ctx_->Program("weight_points");  // kernels/weight_points.cl
     cl::Program raster = ctx_->Program("rasterize");
     scatter_ = cl::Kernel(weight, "gl_range_image_scatter");
@@ -294,10 +302,12 @@ class OpenClBackend final : public internal::Backend {
       weight_.setArg(5, flags);
       queue_.enqueueNDRangeKernel(weight_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)), cl::NullRange);
 
-      out->image.resize(cells);
       out->xyzw.resize(4 * cells);
       out->flags.resize(cells);
-      queue_.enqueueReadBuffer(image, CL_FALSE, 0, cells * sizeof(uint64_t), out->image.data());
+      if (out->keep_image) {
+        out->image.resize(cells);
+        queue_.enqueueReadBuffer(image, CL_FALSE, 0, cells * sizeof(uint64_t), out->image.data());
+      }
       queue_.enqueueReadBuffer(xyzw, CL_FALSE, 0, cells * 4 * sizeof(float), out->xyzw.data());
       queue_.enqueueReadBuffer(flags, CL_TRUE, 0, cells, out->flags.data());
     } catch (const cl::Error& e) {
@@ -305,28 +315,25 @@ class OpenClBackend final : public internal::Backend {
     }
   }
 
-  int64_t RasterizePoints(const GlRasterParams& params, const std::vector<float>& pts, Grid* grid) override {
+  int64_t RasterizePoints(const GlRasterParams& params, const float* points4, const internal::GridWindow& window,
+                          Grid* grid) override {
     try {
       const auto& c = ctx_->context();
-      const size_t cells = static_cast<size_t>(grid->cells());
-      cl::Buffer& points = raster_points_.Get(c, pts.size() * sizeof(float));
+      const size_t n = static_cast<size_t>(params.num_points);
+      GridBuffers g = Accumulators(grid, window);
+      cl::Buffer& points = raster_points_.Get(c, n * 4 * sizeof(float));
       cl::Buffer& dropped = dropped_.Get(c, sizeof(int32_t));
-      UploadAccumulators(*grid);
-      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, pts.size() * sizeof(float), pts.data());
+      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, n * 4 * sizeof(float), points4);
       queue_.enqueueFillBuffer(dropped, cl_int{0}, 0, sizeof(int32_t));
       rasterize_.setArg(0, params);
       rasterize_.setArg(1, points);
-      rasterize_.setArg(2, count_.Get(c, cells * 4));
-      rasterize_.setArg(3, weight_q_.Get(c, cells * 8));
-      rasterize_.setArg(4, zmax_.Get(c, cells * 4));
-      rasterize_.setArg(5, zmin_.Get(c, cells * 4));
+      rasterize_.setArg(2, g.count);
+      rasterize_.setArg(3, g.weight_q);
+      rasterize_.setArg(4, g.zmax);
+      rasterize_.setArg(5, g.zmin);
       rasterize_.setArg(6, dropped);
-      queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(params.num_points, 64)),
-                                  cl::NullRange);
-      queue_.enqueueReadBuffer(count_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid->count().data());
-      queue_.enqueueReadBuffer(weight_q_.Get(c, cells * 8), CL_FALSE, 0, cells * 8, grid->weight_q().data());
-      queue_.enqueueReadBuffer(zmax_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid->zmax_q().data());
-      queue_.enqueueReadBuffer(zmin_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid->zmin_q().data());
+      queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(n, 64)), cl::NullRange);
+      ReturnAccumulators(g, grid, window);
       int32_t n_dropped = 0;
       queue_.enqueueReadBuffer(dropped, CL_TRUE, 0, sizeof(int32_t), &n_dropped);
       return n_dropped;
@@ -337,35 +344,93 @@ class OpenClBackend final : public internal::Backend {
 
   void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) override {
     try {
-      const auto& c = ctx_->context();
       const size_t cells = static_cast<size_t>(grid->cells());
-      UploadAccumulators(*grid);
-      cl::Buffer& value = value_.Get(c, cells);
+      const internal::GridWindow all = internal::GridWindow::Full(grid->geometry());
+      GridBuffers g = Accumulators(grid, all);
+      cl::Buffer value = unified_ ? HostBuffer(grid->value().data(), cells, CL_MEM_WRITE_ONLY)
+                                  : value_.Get(ctx_->context(), cells);
       finalize_.setArg(0, params);
-      finalize_.setArg(1, count_.Get(c, cells * 4));
-      finalize_.setArg(2, weight_q_.Get(c, cells * 8));
-      finalize_.setArg(3, zmax_.Get(c, cells * 4));
-      finalize_.setArg(4, zmin_.Get(c, cells * 4));
+      finalize_.setArg(1, g.count);
+      finalize_.setArg(2, g.weight_q);
+      finalize_.setArg(3, g.zmax);
+      finalize_.setArg(4, g.zmin);
       finalize_.setArg(5, value);
       queue_.enqueueNDRangeKernel(finalize_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)), cl::NullRange);
-      queue_.enqueueReadBuffer(value, CL_TRUE, 0, cells, grid->value().data());
+      if (unified_) Sync(value, cells);
+      else queue_.enqueueReadBuffer(value, CL_TRUE, 0, cells, grid->value().data());
     } catch (const cl::Error& e) {
       throw ToError(e, "finalize_grid");
     }
   }
 
  private:
-  void UploadAccumulators(const Grid& grid) {
+  struct GridBuffers {
+    cl::Buffer count, weight_q, zmax, zmin;
+  };
+
+  // A buffer over host memory: on a device that shares memory with the host (PoCL, integrated
+  // GPUs) the kernels then work on the grid in place and nothing is copied.
+  cl::Buffer HostBuffer(void* data, size_t bytes, cl_mem_flags access) {
+    return cl::Buffer(ctx_->context(), access | CL_MEM_USE_HOST_PTR, bytes, data);
+  }
+
+  // Makes the host copy of a host-pointer buffer current (no copy on unified memory).
+  void Sync(const cl::Buffer& b, size_t bytes) {
+    void* p = queue_.enqueueMapBuffer(b, CL_TRUE, CL_MAP_READ, 0, bytes);
+    queue_.enqueueUnmapMemObject(b, p);
+  }
+
+  // Row-pitched copy of the window of one accumulator array (elem bytes per cell) to or from
+  // the device buffer of the whole grid.
+  void CopyWindow(bool to_device, const cl::Buffer& b, void* host, size_t elem, const Grid& grid,
+                  const internal::GridWindow& w) {
+    const size_t pitch = static_cast<size_t>(grid.geometry().width) * elem;
+    const cl::array<size_t, 3> origin = {static_cast<size_t>(w.x0) * elem, static_cast<size_t>(w.y0), 0};
+    const cl::array<size_t, 3> region = {static_cast<size_t>(w.w) * elem, static_cast<size_t>(w.h), 1};
+    if (to_device) queue_.enqueueWriteBufferRect(b, CL_FALSE, origin, origin, region, pitch, 0, pitch, 0, host);
+    else queue_.enqueueReadBufferRect(b, CL_FALSE, origin, origin, region, pitch, 0, pitch, 0, host);
+  }
+
+  // The grid's accumulators on the device: the host arrays themselves on unified memory, else
+  // pooled device buffers of the whole grid into which only `window` is copied.
+  GridBuffers Accumulators(Grid* grid, const internal::GridWindow& window) {
+    const size_t cells = static_cast<size_t>(grid->cells());
+    if (unified_) {
+      return {HostBuffer(grid->count().data(), cells * 4, CL_MEM_READ_WRITE),
+              HostBuffer(grid->weight_q().data(), cells * 8, CL_MEM_READ_WRITE),
+              HostBuffer(grid->zmax_q().data(), cells * 4, CL_MEM_READ_WRITE),
+              HostBuffer(grid->zmin_q().data(), cells * 4, CL_MEM_READ_WRITE)};
+    }
     const auto& c = ctx_->context();
-    const size_t cells = static_cast<size_t>(grid.cells());
-    queue_.enqueueWriteBuffer(count_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid.count().data());
-    queue_.enqueueWriteBuffer(weight_q_.Get(c, cells * 8), CL_FALSE, 0, cells * 8, grid.weight_q().data());
-    queue_.enqueueWriteBuffer(zmax_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid.zmax_q().data());
-    queue_.enqueueWriteBuffer(zmin_.Get(c, cells * 4), CL_FALSE, 0, cells * 4, grid.zmin_q().data());
+    GridBuffers g{count_.Get(c, cells * 4), weight_q_.Get(c, cells * 8), zmax_.Get(c, cells * 4),
+                  zmin_.Get(c, cells * 4)};
+    CopyWindow(true, g.count, grid->count().data(), 4, *grid, window);
+    CopyWindow(true, g.weight_q, grid->weight_q().data(), 8, *grid, window);
+    CopyWindow(true, g.zmax, grid->zmax_q().data(), 4, *grid, window);
+    CopyWindow(true, g.zmin, grid->zmin_q().data(), 4, *grid, window);
+    return g;
+  }
+
+  // Brings the accumulators of `window` back to the host grid (queued: the caller's next
+  // blocking call completes it).
+  void ReturnAccumulators(const GridBuffers& g, Grid* grid, const internal::GridWindow& window) {
+    const size_t cells = static_cast<size_t>(grid->cells());
+    if (unified_) {
+      Sync(g.count, cells * 4);
+      Sync(g.weight_q, cells * 8);
+      Sync(g.zmax, cells * 4);
+      Sync(g.zmin, cells * 4);
+      return;
+    }
+    CopyWindow(false, g.count, grid->count().data(), 4, *grid, window);
+    CopyWindow(false, g.weight_q, grid->weight_q().data(), 8, *grid, window);
+    CopyWindow(false, g.zmax, grid->zmax_q().data(), 4, *grid, window);
+    CopyWindow(false, g.zmin, grid->zmin_q().data(), 4, *grid, window);
   }
 
   DeviceInfo info_;
   std::shared_ptr<DeviceContext> ctx_;
+  bool unified_ = false;  // device memory is host memory: work on the host arrays in place
   cl::CommandQueue queue_;
   cl::Kernel scatter_, weight_, rasterize_, finalize_;
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;

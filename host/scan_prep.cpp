@@ -26,8 +26,9 @@ std::vector<int> RowOfTableRing(const BeamTable& beams) {
   return rank_of;
 }
 
+// Elevation of a point in degrees (gl_fast_atan2: ~1e-5 rad, far below any beam spacing).
 float ElevationDeg(const PointXYZI& p) {
-  return static_cast<float>(std::atan2(p.z, std::hypot(p.x, p.y)) / kDeg);
+  return gl_fast_atan2(p.z, std::sqrt(p.x * p.x + p.y * p.y)) * static_cast<float>(1.0 / kDeg);
 }
 
 void Validate(const Scan& scan, const WeightingOptions& o) {
@@ -65,29 +66,35 @@ void Validate(const Scan& scan, const WeightingOptions& o) {
 }  // namespace
 
 std::vector<int32_t> RingsFromAzimuthWrap(const Scan& scan, int* num_rings) {
-  std::vector<int32_t> ring(scan.points.size(), 0);
+  const int64_t n = static_cast<int64_t>(scan.points.size());
+  std::vector<float> yaw(n);
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < n; ++i) {
+    const auto& p = scan.points[i];
+    yaw[i] = std::isfinite(p.x) && std::isfinite(p.y) ? gl_fast_atan2(p.y, p.x) : NAN;
+  }
+  std::vector<int32_t> ring(n, 0);
   int current = 0;
   bool crossed_rear = false;
-  double prev = 0.0;
+  float prev = 0.0f;
   bool have_prev = false;
-  for (size_t i = 0; i < scan.points.size(); ++i) {
-    const auto& p = scan.points[i];
-    if (!std::isfinite(p.x) || !std::isfinite(p.y)) {
+  const float pi = static_cast<float>(kPi);
+  for (int64_t i = 0; i < n; ++i) {
+    if (std::isnan(yaw[i])) {
       ring[i] = -1;
       continue;
     }
-    const double yaw = std::atan2(p.y, p.x);
     if (have_prev) {
-      const double d = yaw - prev;
-      if (d < -kPi) {
+      const float d = yaw[i] - prev;
+      if (d < -pi) {
         crossed_rear = true;
-      } else if (crossed_rear && prev < 0.0 && yaw >= 0.0 && d < 0.5 * kPi) {
+      } else if (crossed_rear && prev < 0.0f && yaw[i] >= 0.0f && d < 0.5f * pi) {
         ++current;
         crossed_rear = false;
       }
     }
     ring[i] = current;
-    prev = yaw;
+    prev = yaw[i];
     have_prev = true;
   }
   *num_rings = have_prev ? current + 1 : 0;
@@ -118,16 +125,26 @@ std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& o, Rin
     int n = 0;
     std::vector<int32_t> ring = RingsFromAzimuthWrap(scan, &n);
     if (n == beams.size()) {
-      // Rank the derived rings by their median elevation: row = rank.
-      std::vector<std::vector<float>> elev(n);
-      for (size_t i = 0; i < ring.size(); ++i)
-        if (ring[i] >= 0) elev[ring[i]].push_back(ElevationDeg(scan.points[i]));
+      // Rank the derived rings by their median elevation: row = rank. The rings are contiguous
+      // runs of the point order, so each ring's elevations are one slice of `elev`.
+      std::vector<float> elev(ring.size());
+#pragma omp parallel for schedule(static)
+      for (int64_t i = 0; i < static_cast<int64_t>(ring.size()); ++i)
+        elev[i] = ring[i] >= 0 ? ElevationDeg(scan.points[i]) : NAN;
       std::vector<float> median(n, 0.0f);
+      size_t begin = 0;
       for (int r = 0; r < n; ++r) {
-        auto& v = elev[r];
-        if (v.empty()) continue;
-        std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
-        median[r] = v[v.size() / 2];
+        size_t end = begin;
+        while (end < ring.size() && (ring[end] < 0 || ring[end] == r)) ++end;
+        std::vector<float> v;
+        v.reserve(end - begin);
+        for (size_t i = begin; i < end; ++i)
+          if (ring[i] == r) v.push_back(elev[i]);
+        if (!v.empty()) {
+          std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+          median[r] = v[v.size() / 2];
+        }
+        begin = end;
       }
       std::vector<int> order(n);
       std::iota(order.begin(), order.end(), 0);
@@ -144,20 +161,20 @@ std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& o, Rin
                       " rings, the beam table '" + beams.name + "' has " + std::to_string(beams.size()));
   }
 
-  // Nearest elevation in the table, within 1 degree.
-  std::vector<int> order(beams.size());
-  std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    return beams.elevation_deg[a] < beams.elevation_deg[b];
-  });
-  for (size_t i = 0; i < rows.size(); ++i) {
+  // Nearest elevation in the table (sorted: row = rank), within 1 degree.
+  std::vector<float> sorted(beams.elevation_deg);
+  std::sort(sorted.begin(), sorted.end());
+  const int nb = beams.size();
+#pragma omp parallel for schedule(static)
+  for (int64_t i = 0; i < static_cast<int64_t>(rows.size()); ++i) {
     const auto& p = scan.points[i];
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
     const float e = ElevationDeg(p);
+    const int hi = static_cast<int>(std::lower_bound(sorted.begin(), sorted.end(), e) - sorted.begin());
     int best = -1;
     float best_d = 1.0f;
-    for (int r = 0; r < beams.size(); ++r) {
-      const float d = std::fabs(beams.elevation_deg[order[r]] - e);
+    for (int r = std::max(0, hi - 1); r <= std::min(nb - 1, hi); ++r) {
+      const float d = std::fabs(sorted[r] - e);
       if (d <= best_d) {
         best_d = d;
         best = r;
@@ -217,30 +234,30 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
   p.min_tangent_z = static_cast<float>(std::cos(o.max_normal_angle_deg * kDeg));
 
   in.points.resize(4 * n);
+  int64_t unassigned = 0, out_of_range = 0, eligible = 0;
+#pragma omp parallel for schedule(static) reduction(+ : unassigned, out_of_range, eligible)
   for (int64_t i = 0; i < n; ++i) {
     const auto& q = scan.points[i];
     const bool finite = std::isfinite(q.x) && std::isfinite(q.y) && std::isfinite(q.z);
-    in.points[4 * i] = finite ? q.x : 0.0f;
-    in.points[4 * i + 1] = finite ? q.y : 0.0f;
-    in.points[4 * i + 2] = finite ? q.z : 0.0f;
-    in.points[4 * i + 3] = std::isfinite(q.intensity) ? q.intensity : 0.0f;
+    float* d = &in.points[4 * i];
+    d[0] = finite ? q.x : 0.0f;
+    d[1] = finite ? q.y : 0.0f;
+    d[2] = finite ? q.z : 0.0f;
+    d[3] = std::isfinite(q.intensity) ? q.intensity : 0.0f;
     if (!finite) {
       in.rows[i] = -1;
-      continue;
+    } else if (in.rows[i] < 0) {
+      ++unassigned;
+    } else {
+      // The same predicate as gl_scatter_key, so the host's accounting matches the kernel's.
+      const float r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
+      if (!(r2 >= p.min_range2) || !(r2 <= p.max_range2) || (d[0] == 0.0f && d[1] == 0.0f)) ++out_of_range;
+      else ++eligible;
     }
-    if (in.rows[i] < 0) {
-      ++in.stats.unassigned;
-      continue;
-    }
-    // The same predicate as gl_scatter_key, so the host's accounting matches the kernel's.
-    const float x = in.points[4 * i], y = in.points[4 * i + 1], z = in.points[4 * i + 2];
-    const float r2 = x * x + y * y + z * z;
-    if (!(r2 >= p.min_range2) || !(r2 <= p.max_range2) || (x == 0.0f && y == 0.0f)) {
-      ++in.stats.out_of_range;
-      continue;
-    }
-    ++in.eligible;
   }
+  in.stats.unassigned = unassigned;
+  in.stats.out_of_range = out_of_range;
+  in.eligible = eligible;
 
   in.border_xy.resize(2 * (o.azimuth_bins + 1));
   for (int b = 0; b <= o.azimuth_bins; ++b) {

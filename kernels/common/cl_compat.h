@@ -14,7 +14,6 @@ typedef ulong gl_ulong;
 #define GL_FLOORF(x) floor(x)
 #define GL_SQRTF(x) sqrt(x)
 #define GL_FABSF(x) fabs(x)
-#define GL_ATAN2F(y, x) atan2((y), (x))
 #define GL_RINTF(x) rint(x)
 #else
 #include <cmath>
@@ -29,7 +28,6 @@ typedef uint64_t gl_ulong;
 #define GL_FLOORF(x) std::floor(static_cast<float>(x))
 #define GL_SQRTF(x) std::sqrt(static_cast<float>(x))
 #define GL_FABSF(x) std::fabs(static_cast<float>(x))
-#define GL_ATAN2F(y, x) std::atan2(static_cast<float>(y), static_cast<float>(x))
 #define GL_RINTF(x) std::rint(static_cast<float>(x))
 #endif
 

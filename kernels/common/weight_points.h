@@ -38,15 +38,33 @@ typedef struct {
   gl_int pad1;
 } GlWeightParams;
 
-/* Range-image column of a point: first guess from atan2, then corrected with exact cross products
+/* atan2 in (-pi, pi] from a degree-9 odd polynomial of the octant-reduced ratio (max error about
+ * 1e-5 rad): plain arithmetic, so every device computes the same value, and much faster than the
+ * OpenCL builtin on PoCL. */
+GL_INLINE float gl_fast_atan2(float y, float x) {
+  const float kPi = 3.14159265358979323846f;
+  const float kHalfPi = 1.57079632679489661923f;
+  float ax = GL_FABSF(x), ay = GL_FABSF(y);
+  float mx = ax > ay ? ax : ay;
+  float mn = ax > ay ? ay : ax;
+  if (mx == 0.0f) return 0.0f;
+  float z = mn / mx;
+  float z2 = z * z;
+  float r = z * (0.99986600f + z2 * (-0.33029950f + z2 * (0.18014100f + z2 * (-0.08513300f + z2 * 0.02083510f))));
+  if (ay > ax) r = kHalfPi - r;
+  if (x < 0.0f) r = kPi - r;
+  return y < 0.0f ? -r : r;
+}
+
+/* Range-image column of a point: first guess from gl_fast_atan2, then corrected with exact cross products
  * against the column borders `border_xy` (2 * (azimuth_bins + 1) floats, border b at angle
- * -pi + 2 pi b / bins), so every device agrees on the column although atan2 is not correctly
- * rounded in OpenCL. Returns -1 for a point on the z axis. */
+ * -pi + 2 pi b / bins), so every device agrees on the column whatever the first guess.
+ * Returns -1 for a point on the z axis. */
 GL_INLINE gl_int gl_azimuth_column(float x, float y, gl_int bins, GL_GLOBAL const float* border_xy) {
   if (x == 0.0f && y == 0.0f) return -1;
   const float kTwoPi = 6.28318530717958647692f;
   const float kPi = 3.14159265358979323846f;
-  gl_int c = (gl_int)GL_FLOORF((GL_ATAN2F(y, x) + kPi) * ((float)bins / kTwoPi));
+  gl_int c = (gl_int)GL_FLOORF((gl_fast_atan2(y, x) + kPi) * ((float)bins / kTwoPi));
   if (c < 0) c = 0;
   if (c >= bins) c = bins - 1;
   /* Point is in column c iff it is counter-clockwise of border c and clockwise of border c+1. */

@@ -4,6 +4,7 @@
 // sqrt correctly and contract no multiply-adds, so they are expected to be bit-identical).
 #include <gtest/gtest.h>
 
+#include <cstdlib>
 #include <random>
 
 #include "host/scan_prep.hpp"
@@ -20,6 +21,11 @@ class Parity : public ::testing::Test {
       GTEST_SKIP() << "no OpenCL device (set GRIDLOC_REQUIRE_OPENCL=1 to make this a failure)";
     cpu_ = testing::MakeBackend("cpu");
     ocl_ = testing::MakeBackend("opencl");  // throws (fails the test) when kernels do not build
+    // The same device through the copying path that discrete GPUs take (PoCL shares host memory
+    // and otherwise works on the grid in place).
+    setenv("GRIDLOC_OPENCL_COPY", "1", 1);
+    ocl_copy_ = testing::MakeBackend("opencl");
+    unsetenv("GRIDLOC_OPENCL_COPY");
   }
 
   // gl_range_image_scatter and gl_weight_points on one prepared scan.
@@ -48,41 +54,42 @@ class Parity : public ::testing::Test {
     weighted_cells_ += weighted;
   }
 
-  // gl_rasterize_points then gl_finalize_grid on the same cloud and pose.
+  // gl_rasterize_points then gl_finalize_grid on the same cloud and pose, into grids that already
+  // hold `before` (so cells outside the cloud's window must come back unchanged).
   void CheckRaster(const WeightedCloud& cloud, const Eigen::Isometry3d& T, const GridGeometry& g,
-                   const std::string& what) {
+                   const std::string& what, const WeightedCloud& before = {}) {
     SCOPED_TRACE(what);
-    GlRasterParams p{};
-    Eigen::Isometry3d Tg = T;
-    Tg.translation() -= Eigen::Vector3d(g.origin_x, g.origin_y, 0.0);
-    for (int r = 0; r < 3; ++r)
-      for (int c = 0; c < 4; ++c) p.t[4 * r + c] = static_cast<float>(Tg.matrix()(r, c));
-    p.inv_resolution = static_cast<float>(1.0 / g.resolution);
-    p.width = g.width;
-    p.height = g.height;
-    p.num_points = static_cast<int>(cloud.points.size());
-    std::vector<float> pts;
-    for (const auto& q : cloud.points) pts.insert(pts.end(), {q.x, q.y, q.z, q.w});
-    Grid a(g), b(g);
-    const int64_t da = cpu_->RasterizePoints(p, pts, &a);
-    const int64_t db = ocl_->RasterizePoints(p, pts, &b);
-    EXPECT_EQ(da, db) << "gl_rasterize_points outside counts differ";
-    EXPECT_EQ(a.count(), b.count()) << "gl_rasterize_points counts differ";
-    EXPECT_EQ(a.weight_q(), b.weight_q()) << "gl_rasterize_points weight sums differ";
-    EXPECT_EQ(a.zmax_q(), b.zmax_q());
-    EXPECT_EQ(a.zmin_q(), b.zmin_q());
-    GlFinalizeParams f{};
-    f.gap_per_m = 65536;
-    f.knee = 65536;
-    f.min_points = 2;
-    f.num_cells = static_cast<int>(g.cells());
+    const float* pts = reinterpret_cast<const float*>(cloud.points.data());
+    const GlRasterParams p = internal::MakeRasterParams(g, T, static_cast<int64_t>(cloud.points.size()));
+    const internal::GridWindow window = internal::PointsWindow(p, pts, p.num_points);
+    Grid a(g);
+    if (!before.points.empty()) {
+      const GlRasterParams pb = internal::MakeRasterParams(g, T, static_cast<int64_t>(before.points.size()));
+      cpu_->RasterizePoints(pb, reinterpret_cast<const float*>(before.points.data()),
+                            internal::GridWindow::Full(g), &a);
+    }
+    Grid b = a, c = a;
+    const int64_t da = cpu_->RasterizePoints(p, pts, window, &a);
+    const int64_t db = ocl_->RasterizePoints(p, pts, window, &b);
+    const int64_t dc = ocl_copy_->RasterizePoints(p, pts, window, &c);
+    for (const Grid* o : {&b, &c}) {
+      SCOPED_TRACE(o == &b ? "in place" : "copying window");
+      EXPECT_EQ(da, o == &b ? db : dc) << "gl_rasterize_points outside counts differ";
+      EXPECT_EQ(a.count(), o->count()) << "gl_rasterize_points counts differ";
+      EXPECT_EQ(a.weight_q(), o->weight_q()) << "gl_rasterize_points weight sums differ";
+      EXPECT_EQ(a.zmax_q(), o->zmax_q());
+      EXPECT_EQ(a.zmin_q(), o->zmin_q());
+    }
+    const GlFinalizeParams f = internal::MakeFinalizeParams(a);
     cpu_->FinalizeGrid(f, &a);
     ocl_->FinalizeGrid(f, &b);
+    ocl_copy_->FinalizeGrid(f, &c);
     EXPECT_EQ(a.value(), b.value()) << "gl_finalize_grid values differ";
+    EXPECT_EQ(a.value(), c.value()) << "gl_finalize_grid values differ (copying)";
     EXPECT_GT(a.OccupiedCells(), 0);
   }
 
-  std::unique_ptr<internal::Backend> cpu_, ocl_;
+  std::unique_ptr<internal::Backend> cpu_, ocl_, ocl_copy_;
   int64_t weighted_cells_ = 0;
 };
 
@@ -131,16 +138,34 @@ TEST_F(Parity, RasterizeRandomCloudsIncludingCellBorders) {
   }
 }
 
+TEST_F(Parity, RasterizeIntoAWindowOfAFilledGrid) {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<float> u(-8.0f, 8.0f), w(0.01f, 2.0f), wide(-90.0f, 90.0f);
+  WeightedCloud small, everywhere;
+  for (int i = 0; i < 20000; ++i) small.points.push_back({u(rng), u(rng), u(rng) * 0.2f, w(rng)});
+  for (int i = 0; i < 50000; ++i) everywhere.points.push_back({wide(rng), wide(rng), u(rng), w(rng)});
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(-60.0, 40.0, 0.0);  // the small cloud near a corner
+  CheckRaster(small, T, GridGeometry::Centered(0.0, 0.0, 100.0, 0.1), "window", everywhere);
+  const GlRasterParams p = internal::MakeRasterParams(GridGeometry::Centered(0.0, 0.0, 100.0, 0.1), T, 20000);
+  const internal::GridWindow win = internal::PointsWindow(p, reinterpret_cast<const float*>(small.points.data()), 20000);
+  EXPECT_LT(static_cast<int64_t>(win.w) * win.h, 2000 * 2000 / 20) << "the window should be a small part of the grid";
+}
+
 TEST_F(Parity, RasterizeRealKittiWeightedPoints) {
   const auto seqs = testing::KittiSequences();
   if (seqs.empty()) GTEST_SKIP() << "no KITTI data";
   const KittiSequence seq = KittiSequence::Open(testing::KittiDir(seqs.front()));
-  const internal::PreparedScan in = internal::PrepareScan(seq.ReadScan(3), testing::KittiOptions());
-  internal::DenseWeights dense;
-  cpu_->WeightPoints(in, &dense);
-  const WeightedCloud cloud = internal::CompactWeights(in, dense);
+  const auto weighted = [&](int k) {
+    const internal::PreparedScan in = internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
+    internal::DenseWeights dense;
+    cpu_->WeightPoints(in, &dense);
+    return internal::CompactWeights(in, dense);
+  };
+  const WeightedCloud before = weighted(0), cloud = weighted(3);
   const Eigen::Vector3d t = seq.T_w_velo(3).translation();
-  CheckRaster(cloud, seq.T_w_velo(3), GridGeometry::Centered(t.x(), t.y(), 60.0, 0.1), "kitti");
+  CheckRaster(cloud, seq.T_w_velo(3), GridGeometry::Centered(t.x(), t.y(), 60.0, 0.1), "kitti", before);
 }
 
 TEST_F(Parity, FinalizeRandomAccumulators) {
@@ -158,6 +183,7 @@ TEST_F(Parity, FinalizeRandomAccumulators) {
     a.zmin_q()[c] = std::min(z0, z1);
   }
   b = a;
+  Grid c = a;
   for (int min_points : {1, 3}) {
     GlFinalizeParams f{};
     f.gap_per_m = 65536 / 2;
@@ -166,7 +192,9 @@ TEST_F(Parity, FinalizeRandomAccumulators) {
     f.num_cells = static_cast<int>(g.cells());
     cpu_->FinalizeGrid(f, &a);  // gl_finalize_grid
     ocl_->FinalizeGrid(f, &b);
+    ocl_copy_->FinalizeGrid(f, &c);
     EXPECT_EQ(a.value(), b.value());
+    EXPECT_EQ(a.value(), c.value());
     EXPECT_GT(a.OccupiedCells(), g.cells() / 2);
   }
 }

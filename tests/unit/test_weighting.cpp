@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <limits>
+#include <random>
 
 #include "tests/support/inputs.hpp"
 
@@ -183,6 +184,41 @@ TEST_P(Weighting, RefusesInvalidInput) {
 
 INSTANTIATE_TEST_SUITE_P(Backends, Weighting, ::testing::ValuesIn(testing::BackendKinds()),
                          [](const auto& info) { return info.param; });
+
+}  // namespace
+}  // namespace gridloc
+
+namespace gridloc {
+namespace {
+
+// The range-image column starts from a polynomial atan2; it must stay within a small fraction
+// of a column (2 pi / 2048 = 3.1e-3 rad) of the true angle, and the exact border correction must
+// give the true column.
+TEST(RangeImage, FastAtan2AndColumnsAreExact) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<float> u(-50.0f, 50.0f);
+  const int bins = 2048;
+  std::vector<float> border(2 * (bins + 1));
+  for (int b = 0; b <= bins; ++b) {
+    border[2 * b] = static_cast<float>(std::cos(-M_PI + 2.0 * M_PI * b / bins));
+    border[2 * b + 1] = static_cast<float>(std::sin(-M_PI + 2.0 * M_PI * b / bins));
+  }
+  double worst = 0.0;
+  int wrong = 0;
+  for (int i = 0; i < 200000; ++i) {
+    const float x = u(rng), y = i % 97 == 0 ? 0.0f : u(rng);
+    worst = std::max(worst, std::fabs(static_cast<double>(gl_fast_atan2(y, x)) - std::atan2(static_cast<double>(y), x)));
+    const double a = std::atan2(static_cast<double>(y), static_cast<double>(x));
+    const int exact = std::min(bins - 1, static_cast<int>(std::floor((a + M_PI) * bins / (2.0 * M_PI))));
+    const int col = gl_azimuth_column(x, y, bins, border.data());
+    // Points within float rounding of a border may go either way, the same way on every device.
+    const double to_border = std::fabs(std::remainder(a + M_PI, 2.0 * M_PI / bins));
+    if (col != exact && to_border > 1e-5) ++wrong;
+  }
+  EXPECT_LT(worst, 2e-5);
+  EXPECT_EQ(wrong, 0);
+  EXPECT_EQ(gl_azimuth_column(0.0f, 0.0f, bins, border.data()), -1);
+}
 
 }  // namespace
 }  // namespace gridloc
