@@ -85,6 +85,9 @@ target_compile_options(gridloc_cli PRIVATE ${GRIDLOC_WARNINGS})
 
 set(GRIDLOC_DATA_DIR ${CMAKE_CURRENT_SOURCE_DIR}/../shared/data CACHE PATH "Real recordings (never copied into the repo)")
 
+if(GRIDLOC_BUILD_TESTS OR GRIDLOC_BUILD_BENCH)
+  add_subdirectory(tests/support)
+endif()
 if(GRIDLOC_BUILD_TESTS)
   enable_testing()
   add_subdirectory(tests)

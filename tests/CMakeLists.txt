@@ -3,12 +3,6 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-add_library(gridloc_test_support STATIC support/inputs.cpp)
-target_include_directories(gridloc_test_support PUBLIC ${PROJECT_SOURCE_DIR} ${PROJECT_SOURCE_DIR}/kernels)
-target_link_libraries(gridloc_test_support PUBLIC gridloc::gridloc)
-target_compile_definitions(gridloc_test_support PRIVATE GRIDLOC_TEST_DATA_DIR="${GRIDLOC_DATA_DIR}")
-target_compile_options(gridloc_test_support PRIVATE ${GRIDLOC_WARNINGS})
-
 set(GRIDLOC_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache")
 
 function(gridloc_test name label)

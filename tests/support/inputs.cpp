@@ -1,6 +1,7 @@
 // Shared test and benchmark inputs.
 #include "tests/support/inputs.hpp"
 
+#include <cmath>
 #include <cstdlib>
 #include <random>
 #include <sys/stat.h>
