@@ -28,10 +28,12 @@ const char* kUsage =
 const char* kRasterizeUsage =
     "usage: gridloc rasterize (--dataset DIR | --scene street) [options]\n"
     "\n"
-    "Weights every scan's points (Guo ring compression + Rohde vertical surfaces), rasterizes them\n"
+    "Weights every scan's points (Guo ring compression + Rohde vertical surfaces), rasterizes "
+    "them\n"
     "with the dataset's poses into one grid, prints the figures and writes the grid as a PNG.\n"
     "\n"
-    "  --dataset DIR        KITTI odometry sequence folder (velodyne/, poses.txt, calib.txt, times.txt)\n"
+    "  --dataset DIR        KITTI odometry sequence folder (velodyne/, poses.txt, calib.txt, "
+    "times.txt)\n"
     "  --scene street       a generated street (VLP-16, 10 scans 1 m apart) instead of a dataset\n"
     "  --frames A:B         scans A <= k < B (default: all)\n"
     "  --out FILE.png       grid image (default: grid.png)\n"
@@ -72,14 +74,17 @@ std::map<std::string, std::string> ParseArgs(int argc, char** argv, int first,
 double ParseNumber(const std::string& s, const std::string& what) {
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);
-  if (end == s.c_str() || *end != '\0' || !std::isfinite(v)) Fail(what + " must be a number, got '" + s + "'");
+  if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
+    Fail(what + " must be a number, got '" + s + "'");
   return v;
 }
 
 int RunDevices(int argc, char** argv) {
   auto args = ParseArgs(argc, argv, 2, {});
   if (args.count("help")) {
-    std::puts("usage: gridloc devices\n\nLists the OpenCL platforms and devices found and marks the one `auto` picks.");
+    std::puts(
+        "usage: gridloc devices\n\nLists the OpenCL platforms and devices found and marks the one "
+        "`auto` picks.");
     return 0;
   }
   if (!gridloc::BuiltWithOpenCl()) {
@@ -89,13 +94,15 @@ int RunDevices(int argc, char** argv) {
   std::string error;
   const auto devices = gridloc::ListDevices(&error);
   if (devices.empty()) {
-    std::printf("no OpenCL device found%s%s\nauto -> cpu\n", error.empty() ? "" : ": ", error.c_str());
+    std::printf("no OpenCL device found%s%s\nauto -> cpu\n", error.empty() ? "" : ": ",
+                error.c_str());
     return 0;
   }
   bool any = false;
   for (const auto& d : devices) {
-    std::printf("%s %d:%d  %-8s %s / %s  [%s]%s%s\n", d.auto_pick ? "*" : " ", d.platform_index, d.device_index,
-                d.type.c_str(), d.platform.c_str(), d.name.c_str(), d.version.c_str(),
+    std::printf("%s %d:%d  %-8s %s / %s  [%s]%s%s\n", d.auto_pick ? "*" : " ", d.platform_index,
+                d.device_index, d.type.c_str(), d.platform.c_str(), d.name.c_str(),
+                d.version.c_str(),
                 d.usable ? "" : "  unusable: ", d.usable ? "" : d.why_not.c_str());
     any = any || d.auto_pick;
   }
@@ -119,47 +126,57 @@ struct Frame {
 
 int RunRasterize(int argc, char** argv) {
   auto args = ParseArgs(argc, argv, 2,
-                        {"dataset", "scene", "frames", "out", "resolution", "beams", "height", "extractors",
-                         "min-points", "backend", "device"});
+                        {"dataset", "scene", "frames", "out", "resolution", "beams", "height",
+                         "extractors", "min-points", "backend", "device"});
   if (args.count("help")) {
     std::fputs(kRasterizeUsage, stdout);
     return 0;
   }
-  if (args.count("dataset") == args.count("scene")) Fail("rasterize: give exactly one of --dataset or --scene (see --help)");
+  if (args.count("dataset") == args.count("scene"))
+    Fail("rasterize: give exactly one of --dataset or --scene (see --help)");
   const bool kitti = args.count("dataset") > 0;
-  if (!kitti && args["scene"] != "street") Fail("rasterize: unknown scene '" + args["scene"] + "' (street)");
+  if (!kitti && args["scene"] != "street")
+    Fail("rasterize: unknown scene '" + args["scene"] + "' (street)");
 
   gridloc::WeightingOptions wo;
-  wo.beams = gridloc::BeamTable::ByName(args.count("beams") ? args["beams"] : (kitti ? "hdl64e" : "vlp16"));
-  wo.mount_height = static_cast<float>(args.count("height") ? ParseNumber(args["height"], "--height") : (kitti ? 1.73 : 1.8));
+  wo.beams = gridloc::BeamTable::ByName(args.count("beams") ? args["beams"]
+                                                            : (kitti ? "hdl64e" : "vlp16"));
+  wo.mount_height = static_cast<float>(
+      args.count("height") ? ParseNumber(args["height"], "--height") : (kitti ? 1.73 : 1.8));
   if (args.count("extractors")) {
     const std::string e = args["extractors"];
     wo.ring_compression = e.find("ring") != std::string::npos;
     wo.vertical_surfaces = e.find("vertical") != std::string::npos;
-    if (!wo.ring_compression && !wo.vertical_surfaces) Fail("--extractors must name ring and/or vertical");
+    if (!wo.ring_compression && !wo.vertical_surfaces)
+      Fail("--extractors must name ring and/or vertical");
   }
-  const double resolution = args.count("resolution") ? ParseNumber(args["resolution"], "--resolution") : 0.1;
+  const double resolution =
+      args.count("resolution") ? ParseNumber(args["resolution"], "--resolution") : 0.1;
   if (!(resolution >= 0.01 && resolution <= 10.0)) Fail("--resolution must be in [0.01, 10] m");
   gridloc::GridOptions go;
-  if (args.count("min-points")) go.min_points = static_cast<int>(ParseNumber(args["min-points"], "--min-points"));
+  if (args.count("min-points"))
+    go.min_points = static_cast<int>(ParseNumber(args["min-points"], "--min-points"));
   const std::string out = args.count("out") ? args["out"] : "grid.png";
 
   gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
   std::printf("backend: %s\n", engine.backend_name().c_str());
-  if (!engine.fallback_reason().empty()) std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
+  if (!engine.fallback_reason().empty())
+    std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
 
   // Frames: KITTI scans with their Velodyne poses, or a generated street driven along x.
   std::vector<Frame> frames;
   int first = 0, last = -1;
   if (args.count("frames")) {
-    if (std::sscanf(args["frames"].c_str(), "%d:%d", &first, &last) != 2 || first < 0 || last <= first)
+    if (std::sscanf(args["frames"].c_str(), "%d:%d", &first, &last) != 2 || first < 0 ||
+        last <= first)
       Fail("--frames must be A:B with 0 <= A < B");
   }
   if (kitti) {
     const auto seq = gridloc::KittiSequence::Open(args["dataset"]);
     if (!seq.has_poses()) Fail("rasterize: " + args["dataset"] + " has no poses.txt");
     if (last < 0) last = seq.size();
-    if (last > seq.size()) Fail("--frames: the sequence has " + std::to_string(seq.size()) + " scans");
+    if (last > seq.size())
+      Fail("--frames: the sequence has " + std::to_string(seq.size()) + " scans");
     for (int k = first; k < last; ++k) frames.push_back({seq.ReadScan(k), seq.T_w_velo(k)});
   } else {
     const gridloc::Scene scene = gridloc::Scene::Street(7);
@@ -216,16 +233,21 @@ int RunRasterize(int argc, char** argv) {
   gridloc::WriteGridPng(grid, out);
 
   const double n = static_cast<double>(frames.size());
-  std::printf("scans: %zu (%s, beams %s from %s)\n", frames.size(), kitti ? args["dataset"].c_str() : "generated street",
-              wo.beams.name.c_str(), source.c_str());
-  std::printf("points: %.0f per scan; weighted %.1f%% (ring compression %.0f, vertical %.0f per scan); "
-              "range-image collisions %.1f%%\n",
-              points / n, 100.0 * weighted / points, ring / n, vertical / n, 100.0 * collisions / points);
-  std::printf("grid: %d x %d cells of %.2f m, %lld occupied (%.1f m^2), total weight %.1f, %lld points outside\n",
-              g.width, g.height, g.resolution, static_cast<long long>(grid.OccupiedCells()),
-              grid.OccupiedCells() * g.resolution * g.resolution, grid.TotalWeight(), static_cast<long long>(outside));
-  std::printf("time per scan: weighting %.2f ms, rasterization %.2f ms (%s)\n", weight_ms / n, raster_ms / n,
-              engine.backend_kind().c_str());
+  std::printf("scans: %zu (%s, beams %s from %s)\n", frames.size(),
+              kitti ? args["dataset"].c_str() : "generated street", wo.beams.name.c_str(),
+              source.c_str());
+  std::printf(
+      "points: %.0f per scan; weighted %.1f%% (ring compression %.0f, vertical %.0f per scan); "
+      "range-image collisions %.1f%%\n",
+      points / n, 100.0 * weighted / points, ring / n, vertical / n, 100.0 * collisions / points);
+  std::printf(
+      "grid: %d x %d cells of %.2f m, %lld occupied (%.1f m^2), total weight %.1f, %lld points "
+      "outside\n",
+      g.width, g.height, g.resolution, static_cast<long long>(grid.OccupiedCells()),
+      grid.OccupiedCells() * g.resolution * g.resolution, grid.TotalWeight(),
+      static_cast<long long>(outside));
+  std::printf("time per scan: weighting %.2f ms, rasterization %.2f ms (%s)\n", weight_ms / n,
+              raster_ms / n, engine.backend_kind().c_str());
   std::printf("wrote %s\n", out.c_str());
   return 0;
 }

@@ -10,6 +10,7 @@
 // building the kernels (backend construction), and one warm-up call per benchmark so that
 // grow-only device buffers are allocated before timing starts.
 #include <benchmark/benchmark.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cctype>
@@ -21,7 +22,6 @@
 #include <memory>
 #include <sstream>
 #include <string>
-#include <unistd.h>
 #include <utility>
 #include <vector>
 
@@ -48,8 +48,9 @@ struct ScanInput {
   WeightingOptions options;
   Eigen::Isometry3d T_map_sensor = Eigen::Isometry3d::Identity();
   PreparedScan prepared;
-  std::vector<float> weighted4;  // the weighted points, x y z w each (as Engine::Rasterize passes them)
-  GridGeometry geometry;         // 0.1 m cells around the sensor
+  std::vector<float>
+      weighted4;          // the weighted points, x y z w each (as Engine::Rasterize passes them)
+  GridGeometry geometry;  // 0.1 m cells around the sensor
 };
 
 std::shared_ptr<ScanInput> MakeInput(std::string size, Scan scan, WeightingOptions options,
@@ -65,7 +66,8 @@ std::shared_ptr<ScanInput> MakeInput(std::string size, Scan scan, WeightingOptio
   cpu.WeightPoints(in->prepared, &dense);
   const gridloc::WeightedCloud cloud = gridloc::internal::CompactWeights(in->prepared, dense);
   in->weighted4.reserve(4 * cloud.points.size());
-  for (const gridloc::WeightedPoint& q : cloud.points) in->weighted4.insert(in->weighted4.end(), {q.x, q.y, q.z, q.w});
+  for (const gridloc::WeightedPoint& q : cloud.points)
+    in->weighted4.insert(in->weighted4.end(), {q.x, q.y, q.z, q.w});
   const Eigen::Vector3d c = T_map_sensor.translation();
   in->geometry = GridGeometry::Centered(c.x(), c.y(), half_extent, 0.1);
   return in;
@@ -73,7 +75,8 @@ std::shared_ptr<ScanInput> MakeInput(std::string size, Scan scan, WeightingOptio
 
 int64_t NumWeighted(const ScanInput& in) { return static_cast<int64_t>(in.weighted4.size() / 4); }
 
-void BM_WeightPoints(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<ScanInput> in) {
+void BM_WeightPoints(benchmark::State& state, std::shared_ptr<Backend> backend,
+                     std::shared_ptr<ScanInput> in) {
   try {
     DenseWeights dense;
     backend->WeightPoints(in->prepared, &dense);  // warm-up
@@ -91,14 +94,19 @@ void BM_WeightPoints(benchmark::State& state, std::shared_ptr<Backend> backend, 
   state.counters["points"] = static_cast<double>(points);
 }
 
-void BM_Rasterize(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<ScanInput> in) {
+void BM_Rasterize(benchmark::State& state, std::shared_ptr<Backend> backend,
+                  std::shared_ptr<ScanInput> in) {
   try {
     Grid grid(in->geometry);
-    const GlRasterParams params = gridloc::internal::MakeRasterParams(in->geometry, in->T_map_sensor, NumWeighted(*in));
-    const gridloc::internal::GridWindow window = gridloc::internal::PointsWindow(params, in->weighted4.data(), NumWeighted(*in));
-    backend->RasterizePoints(params, in->weighted4.data(), window, &grid);  // warm-up; the counts keep growing
+    const GlRasterParams params =
+        gridloc::internal::MakeRasterParams(in->geometry, in->T_map_sensor, NumWeighted(*in));
+    const gridloc::internal::GridWindow window =
+        gridloc::internal::PointsWindow(params, in->weighted4.data(), NumWeighted(*in));
+    backend->RasterizePoints(params, in->weighted4.data(), window,
+                             &grid);  // warm-up; the counts keep growing
     for (auto _ : state) {
-      benchmark::DoNotOptimize(backend->RasterizePoints(params, in->weighted4.data(), window, &grid));
+      benchmark::DoNotOptimize(
+          backend->RasterizePoints(params, in->weighted4.data(), window, &grid));
       benchmark::ClobberMemory();
     }
   } catch (const std::exception& e) {
@@ -110,7 +118,8 @@ void BM_Rasterize(benchmark::State& state, std::shared_ptr<Backend> backend, std
   state.counters["cells"] = static_cast<double>(in->geometry.cells());
 }
 
-void BM_FinalizeGrid(benchmark::State& state, std::shared_ptr<Backend> backend, std::shared_ptr<const Grid> filled) {
+void BM_FinalizeGrid(benchmark::State& state, std::shared_ptr<Backend> backend,
+                     std::shared_ptr<const Grid> filled) {
   try {
     Grid grid = *filled;
     const GlFinalizeParams params = gridloc::internal::MakeFinalizeParams(grid);
@@ -128,11 +137,13 @@ void BM_FinalizeGrid(benchmark::State& state, std::shared_ptr<Backend> backend, 
   state.counters["cells"] = static_cast<double>(filled->cells());
 }
 
-void BM_WeightAndRasterize(benchmark::State& state, std::shared_ptr<Engine> engine, std::shared_ptr<ScanInput> in) {
+void BM_WeightAndRasterize(benchmark::State& state, std::shared_ptr<Engine> engine,
+                           std::shared_ptr<ScanInput> in) {
   int64_t weighted = 0;
   try {
     Grid grid(in->geometry);
-    engine->Rasterize(engine->WeightPoints(in->scan, in->options), in->T_map_sensor, &grid);  // warm-up
+    engine->Rasterize(engine->WeightPoints(in->scan, in->options), in->T_map_sensor,
+                      &grid);  // warm-up
     for (auto _ : state) {
       const gridloc::WeightedCloud cloud = engine->WeightPoints(in->scan, in->options);
       const gridloc::RasterStats stats = engine->Rasterize(cloud, in->T_map_sensor, &grid);
@@ -210,7 +221,8 @@ OutputFlags ScanOutputFlags(int argc, char** argv) {
   return f;
 }
 
-std::unique_ptr<benchmark::BenchmarkReporter> MakeReporter(const std::string& format, bool color, bool tabular) {
+std::unique_ptr<benchmark::BenchmarkReporter> MakeReporter(const std::string& format, bool color,
+                                                           bool tabular) {
   if (format == "json") return std::make_unique<ContractNames<benchmark::JSONReporter>>();
   if (format == "csv") {
 #pragma GCC diagnostic push
@@ -237,7 +249,8 @@ std::string ContractFilter(std::string spec) {
 
 std::string WithoutRealTime(std::string text) {
   const std::string suffix = kRealTimeSuffix;
-  for (size_t at = text.find(suffix); at != std::string::npos; at = text.find(suffix, at)) text.erase(at, suffix.size());
+  for (size_t at = text.find(suffix); at != std::string::npos; at = text.find(suffix, at))
+    text.erase(at, suffix.size());
   return text;
 }
 
@@ -268,7 +281,8 @@ int main(int argc, char** argv) {
       backends.emplace_back("opencl", std::move(ocl));
       engines.emplace_back("opencl", std::make_shared<Engine>(gt::MakeEngine("opencl")));
     } catch (const gridloc::Error& e) {
-      std::cerr << "gridloc_bench: OpenCL unavailable, skipping the opencl benchmarks: " << e.what() << "\n";
+      std::cerr << "gridloc_bench: OpenCL unavailable, skipping the opencl benchmarks: " << e.what()
+                << "\n";
     }
     std::shared_ptr<Backend> cpu = gt::MakeBackend("cpu");
     benchmark::AddCustomContext("gridloc_cpu", cpu->name());
@@ -280,23 +294,28 @@ int main(int argc, char** argv) {
     std::shared_ptr<ScanInput> kitti;
     const std::vector<std::string> seqs = gt::KittiSequences();
     if (seqs.empty()) {
-      std::cerr << "gridloc_bench: no KITTI data under " << gt::DataDir() << "/kitti, skipping the kitti benchmarks\n";
+      std::cerr << "gridloc_bench: no KITTI data under " << gt::DataDir()
+                << "/kitti, skipping the kitti benchmarks\n";
     } else {
       const std::string seq = seqs.front();  // "00" when present (KittiSequences lists it first)
       try {
-        kitti = MakeInput("kitti", gt::KittiScan(seq, 0), gt::KittiOptions(), Eigen::Isometry3d::Identity(), 80.0, *cpu);
-        benchmark::AddCustomContext("gridloc_kitti_scan", "sequence " + seq + " scan 0: " +
-                                                             std::to_string(kitti->scan.points.size()) + " points, " +
-                                                             std::to_string(NumWeighted(*kitti)) + " weighted");
+        kitti = MakeInput("kitti", gt::KittiScan(seq, 0), gt::KittiOptions(),
+                          Eigen::Isometry3d::Identity(), 80.0, *cpu);
+        benchmark::AddCustomContext(
+            "gridloc_kitti_scan",
+            "sequence " + seq + " scan 0: " + std::to_string(kitti->scan.points.size()) +
+                " points, " + std::to_string(NumWeighted(*kitti)) + " weighted");
         inputs.push_back(kitti);
       } catch (const gridloc::Error& e) {
-        std::cerr << "gridloc_bench: cannot read KITTI " << seq << " scan 0, skipping the kitti benchmarks: " << e.what()
-                  << "\n";
+        std::cerr << "gridloc_bench: cannot read KITTI " << seq
+                  << " scan 0, skipping the kitti benchmarks: " << e.what() << "\n";
       }
     }
-    auto vlp16 = MakeInput("vlp16", gt::Vlp16StreetScan(1), gt::Vlp16Options(), gt::StreetPose(0.0), 60.0, *cpu);
-    benchmark::AddCustomContext("gridloc_vlp16_scan", "Vlp16StreetScan(1): " + std::to_string(vlp16->scan.points.size()) +
-                                                          " points, " + std::to_string(NumWeighted(*vlp16)) + " weighted");
+    auto vlp16 = MakeInput("vlp16", gt::Vlp16StreetScan(1), gt::Vlp16Options(), gt::StreetPose(0.0),
+                           60.0, *cpu);
+    benchmark::AddCustomContext(
+        "gridloc_vlp16_scan", "Vlp16StreetScan(1): " + std::to_string(vlp16->scan.points.size()) +
+                                  " points, " + std::to_string(NumWeighted(*vlp16)) + " weighted");
     inputs.push_back(vlp16);
 
     // A 1600x1600 grid (0.1 m, +-80 m) with the accumulators of the KITTI weighted points.
@@ -307,21 +326,24 @@ int main(int argc, char** argv) {
       g.resolution = 0.1;
       g.width = g.height = 1600;
       auto grid = std::make_shared<Grid>(g);
-      cpu->RasterizePoints(gridloc::internal::MakeRasterParams(g, kitti->T_map_sensor, NumWeighted(*kitti)),
-                           kitti->weighted4.data(), gridloc::internal::GridWindow::Full(g), grid.get());
+      cpu->RasterizePoints(
+          gridloc::internal::MakeRasterParams(g, kitti->T_map_sensor, NumWeighted(*kitti)),
+          kitti->weighted4.data(), gridloc::internal::GridWindow::Full(g), grid.get());
       filled = grid;
     }
 
     for (const auto& in : inputs)
       for (const auto& [impl, backend] : backends)
-        Configure(benchmark::RegisterBenchmark(Name("WeightPoints", impl, in->size).c_str(), BM_WeightPoints, backend, in));
+        Configure(benchmark::RegisterBenchmark(Name("WeightPoints", impl, in->size).c_str(),
+                                               BM_WeightPoints, backend, in));
     for (const auto& in : inputs)
       for (const auto& [impl, backend] : backends)
-        Configure(benchmark::RegisterBenchmark(Name("Rasterize", impl, in->size).c_str(), BM_Rasterize, backend, in));
+        Configure(benchmark::RegisterBenchmark(Name("Rasterize", impl, in->size).c_str(),
+                                               BM_Rasterize, backend, in));
     if (filled)
       for (const auto& [impl, backend] : backends)
-        Configure(benchmark::RegisterBenchmark(Name("FinalizeGrid", impl, "1600x1600").c_str(), BM_FinalizeGrid,
-                                               backend, filled));
+        Configure(benchmark::RegisterBenchmark(Name("FinalizeGrid", impl, "1600x1600").c_str(),
+                                               BM_FinalizeGrid, backend, filled));
     if (kitti)
       for (const auto& [impl, engine] : engines)
         Configure(benchmark::RegisterBenchmark(Name("WeightAndRasterize", impl, "kitti").c_str(),
@@ -329,7 +351,8 @@ int main(int argc, char** argv) {
 
     const bool color = flags.color == "auto" ? StdoutIsColorTerminal() : Truthy(flags.color);
     const auto display = MakeReporter(flags.format, color, flags.tabular);
-    const auto file = flags.out.empty() ? nullptr : MakeReporter(flags.out_format, false, flags.tabular);
+    const auto file =
+        flags.out.empty() ? nullptr : MakeReporter(flags.out_format, false, flags.tabular);
     const std::string spec = ContractFilter(benchmark::GetBenchmarkFilter());
     if (flags.list_tests) {
       // --benchmark_list_tests prints instance names, "/real_time" included: print them without.

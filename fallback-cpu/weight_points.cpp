@@ -9,8 +9,8 @@ void gl_range_image_scatter(const GlWeightParams& p, const float* points, const 
 #pragma omp parallel for schedule(static)
   for (int i = 0; i < p.num_points; ++i) {
     gl_ulong key;
-    const int cell = gl_scatter_key(&p, points[4 * i], points[4 * i + 1], points[4 * i + 2], rows[i], i,
-                                    border_xy, &key);
+    const int cell = gl_scatter_key(&p, points[4 * i], points[4 * i + 1], points[4 * i + 2],
+                                    rows[i], i, border_xy, &key);
     if (cell >= 0) AtomicMin<uint64_t>(&image[cell], key);
   }
 }
@@ -22,7 +22,8 @@ void gl_weight_points(const GlWeightParams& p, const float* points, const uint64
   for (int cell = 0; cell < cells; ++cell) {
     const int row = cell / p.azimuth_bins;
     const int col = cell - row * p.azimuth_bins;
-    flags[cell] = static_cast<uint8_t>(gl_weight_cell(&p, row_params, points, image, row, col, &out4[4 * cell]));
+    flags[cell] = static_cast<uint8_t>(
+        gl_weight_cell(&p, row_params, points, image, row, col, &out4[4 * cell]));
   }
 }
 

@@ -13,9 +13,12 @@ BackendChoice ParseBackendChoice(const std::string& name) {
 
 const char* BackendChoiceName(BackendChoice choice) {
   switch (choice) {
-    case BackendChoice::kAuto: return "auto";
-    case BackendChoice::kOpenCl: return "opencl";
-    case BackendChoice::kCpu: return "cpu";
+    case BackendChoice::kAuto:
+      return "auto";
+    case BackendChoice::kOpenCl:
+      return "opencl";
+    case BackendChoice::kCpu:
+      return "cpu";
   }
   return "?";
 }

@@ -24,7 +24,8 @@ BeamTable BeamTable::ByName(const std::string& name) {
   if (name == "vlp16") return Vlp16();
   if (name == "hdl64e") return Hdl64e();
   if (name == "planar") return Planar();
-  throw Error(ErrorCode::kInvalidArgument, "unknown beam table '" + name + "' (vlp16|hdl64e|planar)");
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown beam table '" + name + "' (vlp16|hdl64e|planar)");
 }
 
 }  // namespace gridloc

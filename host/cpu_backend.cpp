@@ -34,8 +34,8 @@ class CpuBackend final : public Backend {
   }
 
   void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) override {
-    cpu::gl_finalize_grid(params, grid->count().data(), grid->weight_q().data(), grid->zmax_q().data(),
-                          grid->zmin_q().data(), grid->value().data());
+    cpu::gl_finalize_grid(params, grid->count().data(), grid->weight_q().data(),
+                          grid->zmax_q().data(), grid->zmin_q().data(), grid->value().data());
   }
 };
 

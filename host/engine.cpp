@@ -66,12 +66,14 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
     throw Error(ErrorCode::kInvalidInput, "rasterize: too many points");
 
   // WeightedPoint is four packed floats, the kernels' x y z w layout.
-  static_assert(sizeof(WeightedPoint) == 4 * sizeof(float), "WeightedPoint must be 4 packed floats");
+  static_assert(sizeof(WeightedPoint) == 4 * sizeof(float),
+                "WeightedPoint must be 4 packed floats");
   int64_t positive = 0;
   for (size_t i = 0; i < cloud.points.size(); ++i) {
     const WeightedPoint& q = cloud.points[i];
     if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z) || !std::isfinite(q.w))
-      throw Error(ErrorCode::kInvalidInput, "rasterize: non-finite weighted point " + std::to_string(i));
+      throw Error(ErrorCode::kInvalidInput,
+                  "rasterize: non-finite weighted point " + std::to_string(i));
     positive += q.w > 0.0f;
   }
   const float* points4 = reinterpret_cast<const float*>(cloud.points.data());
@@ -83,7 +85,8 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
 }
 
 void Engine::Finalize(Grid* grid) const {
-  if (grid == nullptr || grid->cells() == 0) throw Error(ErrorCode::kInvalidArgument, "finalize: no grid given");
+  if (grid == nullptr || grid->cells() == 0)
+    throw Error(ErrorCode::kInvalidArgument, "finalize: no grid given");
   backend_->FinalizeGrid(internal::MakeFinalizeParams(*grid), grid);
 }
 

@@ -25,7 +25,8 @@ GridGeometry GridGeometry::Centered(double cx, double cy, double half_extent, do
   return g;
 }
 
-Grid::Grid(const GridGeometry& geometry, const GridOptions& options) : geometry_(geometry), options_(options) {
+Grid::Grid(const GridGeometry& geometry, const GridOptions& options)
+    : geometry_(geometry), options_(options) {
   if (!(geometry.resolution > 0.0) || geometry.width <= 0 || geometry.height <= 0)
     throw Error(ErrorCode::kInvalidArgument, "grid: resolution, width and height must be > 0");
   if (geometry.cells() > (int64_t{1} << 31) - 1)
@@ -57,10 +58,13 @@ void Grid::Merge(const Grid& other) {
   }
 }
 
-int64_t Grid::TotalCount() const { return std::accumulate(count_.begin(), count_.end(), int64_t{0}); }
+int64_t Grid::TotalCount() const {
+  return std::accumulate(count_.begin(), count_.end(), int64_t{0});
+}
 
 double Grid::TotalWeight() const {
-  return static_cast<double>(std::accumulate(weight_q_.begin(), weight_q_.end(), int64_t{0})) / kWeightScale;
+  return static_cast<double>(std::accumulate(weight_q_.begin(), weight_q_.end(), int64_t{0})) /
+         kWeightScale;
 }
 
 int64_t Grid::OccupiedCells() const {
@@ -91,10 +95,14 @@ double WeightedCloud::TotalWeight() const {
 
 const char* RingSourceName(RingSource source) {
   switch (source) {
-    case RingSource::kAuto: return "auto";
-    case RingSource::kRingField: return "ring_field";
-    case RingSource::kAzimuthWrap: return "azimuth_wrap";
-    case RingSource::kElevation: return "elevation";
+    case RingSource::kAuto:
+      return "auto";
+    case RingSource::kRingField:
+      return "ring_field";
+    case RingSource::kAzimuthWrap:
+      return "azimuth_wrap";
+    case RingSource::kElevation:
+      return "elevation";
   }
   return "?";
 }

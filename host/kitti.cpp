@@ -1,12 +1,13 @@
 // Reader of the KITTI odometry layout.
 #include "gridloc/kitti.hpp"
 
+#include <dirent.h>
+#include <sys/stat.h>
+
 #include <algorithm>
 #include <cmath>
-#include <dirent.h>
 #include <fstream>
 #include <sstream>
-#include <sys/stat.h>
 
 #include "gridloc/error.hpp"
 
@@ -38,14 +39,16 @@ Eigen::Isometry3d KittiSequence::ParsePose12(const std::string& text, const std:
   double v[12];
   for (int i = 0; i < 12; ++i)
     if (!(s >> v[i]) || !std::isfinite(v[i]))
-      throw Error(ErrorCode::kIo, "kitti: " + where + ": expected 12 finite numbers (3x4 row-major)");
+      throw Error(ErrorCode::kIo,
+                  "kitti: " + where + ": expected 12 finite numbers (3x4 row-major)");
   std::string extra;
   if (s >> extra) throw Error(ErrorCode::kIo, "kitti: " + where + ": more than 12 numbers");
   Eigen::Matrix4d m = Eigen::Matrix4d::Identity();
   for (int r = 0; r < 3; ++r)
     for (int c = 0; c < 4; ++c) m(r, c) = v[4 * r + c];
   const Eigen::Matrix3d R = m.topLeftCorner<3, 3>();
-  if ((R * R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-3 || R.determinant() < 0.0)
+  if ((R * R.transpose() - Eigen::Matrix3d::Identity()).cwiseAbs().maxCoeff() > 1e-3 ||
+      R.determinant() < 0.0)
     throw Error(ErrorCode::kIo, "kitti: " + where + ": the rotation part is not a rotation");
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.matrix() = m;
@@ -61,7 +64,8 @@ KittiSequence KittiSequence::Open(const std::string& dir) {
   if (d == nullptr) throw Error(ErrorCode::kIo, "kitti: no velodyne/ folder in " + dir);
   while (dirent* e = readdir(d)) {
     const std::string n = e->d_name;
-    if (n.size() > 4 && n.compare(n.size() - 4, 4, ".bin") == 0) seq.scan_files_.push_back(velo + "/" + n);
+    if (n.size() > 4 && n.compare(n.size() - 4, 4, ".bin") == 0)
+      seq.scan_files_.push_back(velo + "/" + n);
   }
   closedir(d);
   std::sort(seq.scan_files_.begin(), seq.scan_files_.end());
@@ -82,24 +86,29 @@ KittiSequence KittiSequence::Open(const std::string& dir) {
     char* end = nullptr;
     const double t = std::strtod(times[i].c_str(), &end);
     if (end == times[i].c_str() || !std::isfinite(t))
-      throw Error(ErrorCode::kIo, "kitti: times.txt line " + std::to_string(i + 1) + " is not a number");
+      throw Error(ErrorCode::kIo,
+                  "kitti: times.txt line " + std::to_string(i + 1) + " is not a number");
     if (!seq.times_.empty() && t < seq.times_.back())
-      throw Error(ErrorCode::kIo, "kitti: times.txt goes backwards at line " + std::to_string(i + 1));
+      throw Error(ErrorCode::kIo,
+                  "kitti: times.txt goes backwards at line " + std::to_string(i + 1));
     seq.times_.push_back(t);
   }
   if (seq.times_.size() < seq.scan_files_.size())
-    throw Error(ErrorCode::kIo, "kitti: times.txt has " + std::to_string(seq.times_.size()) + " stamps for " +
-                                    std::to_string(seq.scan_files_.size()) + " scans");
+    throw Error(ErrorCode::kIo, "kitti: times.txt has " + std::to_string(seq.times_.size()) +
+                                    " stamps for " + std::to_string(seq.scan_files_.size()) +
+                                    " scans");
 
   std::ifstream probe(dir + "/poses.txt");
   if (probe) {
     const std::vector<std::string> lines = ReadLines(dir + "/poses.txt");
     if (lines.size() < seq.scan_files_.size())
-      throw Error(ErrorCode::kIo, "kitti: poses.txt has " + std::to_string(lines.size()) + " poses for " +
-                                      std::to_string(seq.scan_files_.size()) + " scans");
+      throw Error(ErrorCode::kIo, "kitti: poses.txt has " + std::to_string(lines.size()) +
+                                      " poses for " + std::to_string(seq.scan_files_.size()) +
+                                      " scans");
     const Eigen::Isometry3d tr_inv = seq.tr_.inverse();
     for (size_t k = 0; k < seq.scan_files_.size(); ++k) {
-      const Eigen::Isometry3d P = ParsePose12(lines[k], dir + "/poses.txt line " + std::to_string(k + 1));
+      const Eigen::Isometry3d P =
+          ParsePose12(lines[k], dir + "/poses.txt line " + std::to_string(k + 1));
       seq.poses_velo_.push_back(tr_inv * P * seq.tr_);  // T_w_velo = inv(Tr) * P * Tr
     }
   }
@@ -122,7 +131,8 @@ Scan KittiSequence::ReadBin(const std::string& path) {
 }
 
 Scan KittiSequence::ReadScan(int k) const {
-  if (k < 0 || k >= size()) throw Error(ErrorCode::kInvalidArgument, "kitti: scan " + std::to_string(k) + " out of range");
+  if (k < 0 || k >= size())
+    throw Error(ErrorCode::kInvalidArgument, "kitti: scan " + std::to_string(k) + " out of range");
   Scan scan = ReadBin(scan_files_[k]);
   scan.stamp = times_[k];
   return scan;

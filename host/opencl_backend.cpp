@@ -3,8 +3,8 @@
 // kernel stage. The only file that depends on GRIDLOC_HAVE_OPENCL.
 #include <algorithm>
 #include <atomic>
-#include <cstdlib>
 #include <cctype>
+#include <cstdlib>
 #include <map>
 #include <mutex>
 
@@ -23,7 +23,8 @@ namespace gridloc {
 
 bool BuiltWithOpenCl() { return false; }
 std::vector<DeviceInfo> ListDevices(std::string* error) {
-  if (error) *error = "gridloc was built without OpenCL (GRIDLOC_WITH_OPENCL=OFF or no OpenCL found)";
+  if (error)
+    *error = "gridloc was built without OpenCL (GRIDLOC_WITH_OPENCL=OFF or no OpenCL found)";
   return {};
 }
 namespace internal {
@@ -42,35 +43,59 @@ namespace {
 
 const char* StatusName(int status) {
   switch (status) {
-    case CL_SUCCESS: return "CL_SUCCESS";
-    case CL_DEVICE_NOT_FOUND: return "CL_DEVICE_NOT_FOUND";
-    case CL_DEVICE_NOT_AVAILABLE: return "CL_DEVICE_NOT_AVAILABLE";
-    case CL_COMPILER_NOT_AVAILABLE: return "CL_COMPILER_NOT_AVAILABLE";
-    case CL_MEM_OBJECT_ALLOCATION_FAILURE: return "CL_MEM_OBJECT_ALLOCATION_FAILURE";
-    case CL_OUT_OF_RESOURCES: return "CL_OUT_OF_RESOURCES";
-    case CL_OUT_OF_HOST_MEMORY: return "CL_OUT_OF_HOST_MEMORY";
-    case CL_BUILD_PROGRAM_FAILURE: return "CL_BUILD_PROGRAM_FAILURE";
-    case CL_INVALID_VALUE: return "CL_INVALID_VALUE";
-    case CL_INVALID_DEVICE: return "CL_INVALID_DEVICE";
-    case CL_INVALID_CONTEXT: return "CL_INVALID_CONTEXT";
-    case CL_INVALID_MEM_OBJECT: return "CL_INVALID_MEM_OBJECT";
-    case CL_INVALID_BUILD_OPTIONS: return "CL_INVALID_BUILD_OPTIONS";
-    case CL_INVALID_PROGRAM_EXECUTABLE: return "CL_INVALID_PROGRAM_EXECUTABLE";
-    case CL_INVALID_KERNEL_NAME: return "CL_INVALID_KERNEL_NAME";
-    case CL_INVALID_KERNEL_ARGS: return "CL_INVALID_KERNEL_ARGS";
-    case CL_INVALID_ARG_INDEX: return "CL_INVALID_ARG_INDEX";
-    case CL_INVALID_ARG_SIZE: return "CL_INVALID_ARG_SIZE";
-    case CL_INVALID_WORK_GROUP_SIZE: return "CL_INVALID_WORK_GROUP_SIZE";
-    case CL_INVALID_GLOBAL_WORK_SIZE: return "CL_INVALID_GLOBAL_WORK_SIZE";
-    case CL_INVALID_BUFFER_SIZE: return "CL_INVALID_BUFFER_SIZE";
-    case CL_PLATFORM_NOT_FOUND_KHR: return "CL_PLATFORM_NOT_FOUND_KHR";
-    default: return "CL_UNKNOWN_STATUS";
+    case CL_SUCCESS:
+      return "CL_SUCCESS";
+    case CL_DEVICE_NOT_FOUND:
+      return "CL_DEVICE_NOT_FOUND";
+    case CL_DEVICE_NOT_AVAILABLE:
+      return "CL_DEVICE_NOT_AVAILABLE";
+    case CL_COMPILER_NOT_AVAILABLE:
+      return "CL_COMPILER_NOT_AVAILABLE";
+    case CL_MEM_OBJECT_ALLOCATION_FAILURE:
+      return "CL_MEM_OBJECT_ALLOCATION_FAILURE";
+    case CL_OUT_OF_RESOURCES:
+      return "CL_OUT_OF_RESOURCES";
+    case CL_OUT_OF_HOST_MEMORY:
+      return "CL_OUT_OF_HOST_MEMORY";
+    case CL_BUILD_PROGRAM_FAILURE:
+      return "CL_BUILD_PROGRAM_FAILURE";
+    case CL_INVALID_VALUE:
+      return "CL_INVALID_VALUE";
+    case CL_INVALID_DEVICE:
+      return "CL_INVALID_DEVICE";
+    case CL_INVALID_CONTEXT:
+      return "CL_INVALID_CONTEXT";
+    case CL_INVALID_MEM_OBJECT:
+      return "CL_INVALID_MEM_OBJECT";
+    case CL_INVALID_BUILD_OPTIONS:
+      return "CL_INVALID_BUILD_OPTIONS";
+    case CL_INVALID_PROGRAM_EXECUTABLE:
+      return "CL_INVALID_PROGRAM_EXECUTABLE";
+    case CL_INVALID_KERNEL_NAME:
+      return "CL_INVALID_KERNEL_NAME";
+    case CL_INVALID_KERNEL_ARGS:
+      return "CL_INVALID_KERNEL_ARGS";
+    case CL_INVALID_ARG_INDEX:
+      return "CL_INVALID_ARG_INDEX";
+    case CL_INVALID_ARG_SIZE:
+      return "CL_INVALID_ARG_SIZE";
+    case CL_INVALID_WORK_GROUP_SIZE:
+      return "CL_INVALID_WORK_GROUP_SIZE";
+    case CL_INVALID_GLOBAL_WORK_SIZE:
+      return "CL_INVALID_GLOBAL_WORK_SIZE";
+    case CL_INVALID_BUFFER_SIZE:
+      return "CL_INVALID_BUFFER_SIZE";
+    case CL_PLATFORM_NOT_FOUND_KHR:
+      return "CL_PLATFORM_NOT_FOUND_KHR";
+    default:
+      return "CL_UNKNOWN_STATUS";
   }
 }
 
 Error ToError(const cl::Error& e, const std::string& context) {
   return Error(ErrorCode::kOpenCl,
-               context + ": " + e.what() + " returned " + StatusName(e.err()) + " (" + std::to_string(e.err()) + ")",
+               context + ": " + e.what() + " returned " + StatusName(e.err()) + " (" +
+                   std::to_string(e.err()) + ")",
                e.err());
 }
 
@@ -80,7 +105,8 @@ std::string Lower(std::string s) {
 }
 
 std::string Trimmed(std::string s) {
-  while (!s.empty() && (s.back() == '\0' || std::isspace(static_cast<unsigned char>(s.back())))) s.pop_back();
+  while (!s.empty() && (s.back() == '\0' || std::isspace(static_cast<unsigned char>(s.back()))))
+    s.pop_back();
   return s;
 }
 
@@ -120,10 +146,13 @@ std::vector<FoundDevice> Enumerate() {
       const std::string ext = devices[di].getInfo<CL_DEVICE_EXTENSIONS>();
       std::string missing;
       for (const char* need : {"cl_khr_int64_base_atomics", "cl_khr_int64_extended_atomics"})
-        if (ext.find(need) == std::string::npos) missing += std::string(missing.empty() ? "" : ", ") + need;
+        if (ext.find(need) == std::string::npos)
+          missing += std::string(missing.empty() ? "" : ", ") + need;
       f.info.usable = missing.empty() && devices[di].getInfo<CL_DEVICE_AVAILABLE>();
-      if (!missing.empty()) f.info.why_not = "lacks " + missing;
-      else if (!f.info.usable) f.info.why_not = "not available";
+      if (!missing.empty())
+        f.info.why_not = "lacks " + missing;
+      else if (!f.info.usable)
+        f.info.why_not = "not available";
       out.push_back(f);
     }
   }
@@ -144,7 +173,9 @@ int Select(const std::vector<FoundDevice>& found, const std::string& spec) {
   if (found.empty()) throw Error(ErrorCode::kUnavailable, "no OpenCL device found");
   if (spec.empty()) {
     const int i = AutoPick(found);
-    if (i < 0) throw Error(ErrorCode::kUnavailable, "no usable OpenCL device (" + found[0].info.name + ": " + found[0].info.why_not + ")");
+    if (i < 0)
+      throw Error(ErrorCode::kUnavailable, "no usable OpenCL device (" + found[0].info.name + ": " +
+                                               found[0].info.why_not + ")");
     return i;
   }
   int p = -1, d = -1;
@@ -152,16 +183,21 @@ int Select(const std::vector<FoundDevice>& found, const std::string& spec) {
   if (std::sscanf(spec.c_str(), "%d:%d%c", &p, &d, &tail) == 2) {
     for (size_t i = 0; i < found.size(); ++i)
       if (found[i].info.platform_index == p && found[i].info.device_index == d) {
-        if (!found[i].info.usable) throw Error(ErrorCode::kUnavailable, "OpenCL device " + spec + " " + found[i].info.why_not);
+        if (!found[i].info.usable)
+          throw Error(ErrorCode::kUnavailable,
+                      "OpenCL device " + spec + " " + found[i].info.why_not);
         return static_cast<int>(i);
       }
     throw Error(ErrorCode::kUnavailable, "no OpenCL device " + spec + " (see `gridloc devices`)");
   }
   const std::string needle = Lower(spec);
   for (size_t i = 0; i < found.size(); ++i)
-    if (found[i].info.usable && Lower(found[i].info.platform + " / " + found[i].info.name).find(needle) != std::string::npos)
+    if (found[i].info.usable &&
+        Lower(found[i].info.platform + " / " + found[i].info.name).find(needle) !=
+            std::string::npos)
       return static_cast<int>(i);
-  throw Error(ErrorCode::kUnavailable, "no usable OpenCL device matches '" + spec + "' (see `gridloc devices`)");
+  throw Error(ErrorCode::kUnavailable,
+              "no usable OpenCL device matches '" + spec + "' (see `gridloc devices`)");
 }
 
 std::atomic<int64_t> g_program_builds{0};
@@ -175,7 +211,8 @@ class DeviceContext {
     const cl_device_fp_config fp = device.getInfo<CL_DEVICE_SINGLE_FP_CONFIG>();
     options_ = "-cl-std=CL1.2";
     // Correctly rounded division and sqrt make the kernels round exactly like the CPU twins.
-    if (fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT) options_ += " -cl-fp32-correctly-rounded-divide-sqrt";
+    if (fp & CL_FP_CORRECTLY_ROUNDED_DIVIDE_SQRT)
+      options_ += " -cl-fp32-correctly-rounded-divide-sqrt";
   }
 
   const cl::Device& device() const { return device_; }
@@ -205,7 +242,8 @@ class DeviceContext {
       } catch (const cl::Error&) {
       }
       throw Error(ErrorCode::kOpenCl,
-                  "building " + name + " failed: " + StatusName(e.err()) + "\n" + log, e.err(), log);
+                  "building " + name + " failed: " + StatusName(e.err()) + "\n" + log, e.err(),
+                  log);
     }
     programs_.emplace(key, program);
     return program;
@@ -213,7 +251,7 @@ class DeviceContext {
 
   static std::shared_ptr<DeviceContext> For(const cl::Device& device) {
     static std::mutex m;
-    static std::map<cl_device_id, std::shared_ptr<DeviceContext>> registry;
+    static std::map<cl_device_id, std::shared_ptr<DeviceContext> > registry;
     std::lock_guard<std::mutex> lock(m);
     auto& slot = registry[device()];
     if (!slot) slot = std::make_shared<DeviceContext>(device);
@@ -255,9 +293,11 @@ bool EnvFlag(const char* name) {
 
 class OpenClBackend final : public internal::Backend {
  public:
-  OpenClBackend(const FoundDevice& found) : info_(found.info), ctx_(DeviceContext::For(found.device)) {
+  OpenClBackend(const FoundDevice& found)
+      : info_(found.info), ctx_(DeviceContext::For(found.device)) {
     queue_ = cl::CommandQueue(ctx_->context(), ctx_->device());
-    unified_ = !EnvFlag("GRIDLOC_OPENCL_COPY") && ctx_->device().getInfo<CL_DEVICE_HOST_UNIFIED_MEMORY>();
+    unified_ =
+        !EnvFlag("GRIDLOC_OPENCL_COPY") && ctx_->device().getInfo<CL_DEVICE_HOST_UNIFIED_MEMORY>();
     cl::Program weight = ctx_->Program("weight_points");  // kernels/weight_points.cl
     cl::Program raster = ctx_->Program("rasterize");
     scatter_ = cl::Kernel(weight, "gl_range_image_scatter");
@@ -281,18 +321,24 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer& image = image_.Get(c, cells * sizeof(uint64_t));
       cl::Buffer& xyzw = xyzw_.Get(c, cells * 4 * sizeof(float));
       cl::Buffer& flags = flags_.Get(c, cells);
-      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points.size() * sizeof(float), in.points.data());
-      queue_.enqueueWriteBuffer(rows, CL_FALSE, 0, in.rows.size() * sizeof(int32_t), in.rows.data());
-      queue_.enqueueWriteBuffer(border, CL_FALSE, 0, in.border_xy.size() * sizeof(float), in.border_xy.data());
-      queue_.enqueueWriteBuffer(dr, CL_FALSE, 0, in.row_params.size() * sizeof(float), in.row_params.data());
-      queue_.enqueueFillBuffer(image, static_cast<cl_ulong>(GL_EMPTY_KEY), 0, cells * sizeof(uint64_t));
+      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points.size() * sizeof(float),
+                                in.points.data());
+      queue_.enqueueWriteBuffer(rows, CL_FALSE, 0, in.rows.size() * sizeof(int32_t),
+                                in.rows.data());
+      queue_.enqueueWriteBuffer(border, CL_FALSE, 0, in.border_xy.size() * sizeof(float),
+                                in.border_xy.data());
+      queue_.enqueueWriteBuffer(dr, CL_FALSE, 0, in.row_params.size() * sizeof(float),
+                                in.row_params.data());
+      queue_.enqueueFillBuffer(image, static_cast<cl_ulong>(GL_EMPTY_KEY), 0,
+                               cells * sizeof(uint64_t));
 
       scatter_.setArg(0, in.params);
       scatter_.setArg(1, points);
       scatter_.setArg(2, rows);
       scatter_.setArg(3, border);
       scatter_.setArg(4, image);
-      queue_.enqueueNDRangeKernel(scatter_, cl::NullRange, cl::NDRange(RoundUp(n, 64)), cl::NullRange);
+      queue_.enqueueNDRangeKernel(scatter_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
+                                  cl::NullRange);
 
       weight_.setArg(0, in.params);
       weight_.setArg(1, points);
@@ -300,7 +346,8 @@ class OpenClBackend final : public internal::Backend {
       weight_.setArg(3, dr);
       weight_.setArg(4, xyzw);
       weight_.setArg(5, flags);
-      queue_.enqueueNDRangeKernel(weight_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)), cl::NullRange);
+      queue_.enqueueNDRangeKernel(weight_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)),
+                                  cl::NullRange);
 
       out->xyzw.resize(4 * cells);
       out->flags.resize(cells);
@@ -315,8 +362,8 @@ class OpenClBackend final : public internal::Backend {
     }
   }
 
-  int64_t RasterizePoints(const GlRasterParams& params, const float* points4, const internal::GridWindow& window,
-                          Grid* grid) override {
+  int64_t RasterizePoints(const GlRasterParams& params, const float* points4,
+                          const internal::GridWindow& window, Grid* grid) override {
     try {
       const auto& c = ctx_->context();
       const size_t n = static_cast<size_t>(params.num_points);
@@ -332,7 +379,8 @@ class OpenClBackend final : public internal::Backend {
       rasterize_.setArg(4, g.zmax);
       rasterize_.setArg(5, g.zmin);
       rasterize_.setArg(6, dropped);
-      queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(n, 64)), cl::NullRange);
+      queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
+                                  cl::NullRange);
       ReturnAccumulators(g, grid, window);
       int32_t n_dropped = 0;
       queue_.enqueueReadBuffer(dropped, CL_TRUE, 0, sizeof(int32_t), &n_dropped);
@@ -355,9 +403,12 @@ class OpenClBackend final : public internal::Backend {
       finalize_.setArg(3, g.zmax);
       finalize_.setArg(4, g.zmin);
       finalize_.setArg(5, value);
-      queue_.enqueueNDRangeKernel(finalize_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)), cl::NullRange);
-      if (unified_) Sync(value, cells);
-      else queue_.enqueueReadBuffer(value, CL_TRUE, 0, cells, grid->value().data());
+      queue_.enqueueNDRangeKernel(finalize_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)),
+                                  cl::NullRange);
+      if (unified_)
+        Sync(value, cells);
+      else
+        queue_.enqueueReadBuffer(value, CL_TRUE, 0, cells, grid->value().data());
     } catch (const cl::Error& e) {
       throw ToError(e, "finalize_grid");
     }
@@ -385,10 +436,14 @@ class OpenClBackend final : public internal::Backend {
   void CopyWindow(bool to_device, const cl::Buffer& b, void* host, size_t elem, const Grid& grid,
                   const internal::GridWindow& w) {
     const size_t pitch = static_cast<size_t>(grid.geometry().width) * elem;
-    const cl::array<size_t, 3> origin = {static_cast<size_t>(w.x0) * elem, static_cast<size_t>(w.y0), 0};
-    const cl::array<size_t, 3> region = {static_cast<size_t>(w.w) * elem, static_cast<size_t>(w.h), 1};
-    if (to_device) queue_.enqueueWriteBufferRect(b, CL_FALSE, origin, origin, region, pitch, 0, pitch, 0, host);
-    else queue_.enqueueReadBufferRect(b, CL_FALSE, origin, origin, region, pitch, 0, pitch, 0, host);
+    const cl::array<size_t, 3> origin = {static_cast<size_t>(w.x0) * elem,
+                                         static_cast<size_t>(w.y0), 0};
+    const cl::array<size_t, 3> region = {static_cast<size_t>(w.w) * elem, static_cast<size_t>(w.h),
+                                         1};
+    if (to_device)
+      queue_.enqueueWriteBufferRect(b, CL_FALSE, origin, origin, region, pitch, 0, pitch, 0, host);
+    else
+      queue_.enqueueReadBufferRect(b, CL_FALSE, origin, origin, region, pitch, 0, pitch, 0, host);
   }
 
   // The grid's accumulators on the device: the host arrays themselves on unified memory, else

@@ -6,7 +6,8 @@
 
 namespace gridloc::internal {
 
-GlRasterParams MakeRasterParams(const GridGeometry& g, const Eigen::Isometry3d& T_map_sensor, int64_t num_points) {
+GlRasterParams MakeRasterParams(const GridGeometry& g, const Eigen::Isometry3d& T_map_sensor,
+                                int64_t num_points) {
   Eigen::Isometry3d T_grid_sensor = T_map_sensor;
   T_grid_sensor.translation() -= Eigen::Vector3d(g.origin_x, g.origin_y, 0.0);
   GlRasterParams p{};
@@ -31,10 +32,12 @@ GridWindow PointsWindow(const GlRasterParams& p, const float* points4, int64_t n
   if (!(lo[0] <= hi[0])) return {};
   double cell_lo[2] = {INFINITY, INFINITY}, cell_hi[2] = {-INFINITY, -INFINITY};
   for (int corner = 0; corner < 8; ++corner) {
-    const double v[3] = {corner & 1 ? hi[0] : lo[0], corner & 2 ? hi[1] : lo[1], corner & 4 ? hi[2] : lo[2]};
+    const double v[3] = {corner & 1 ? hi[0] : lo[0], corner & 2 ? hi[1] : lo[1],
+                         corner & 4 ? hi[2] : lo[2]};
     for (int r = 0; r < 2; ++r) {
-      const double g = (p.t[4 * r] * v[0] + p.t[4 * r + 1] * v[1] + p.t[4 * r + 2] * v[2] + p.t[4 * r + 3]) *
-                       static_cast<double>(p.inv_resolution);
+      const double g =
+          (p.t[4 * r] * v[0] + p.t[4 * r + 1] * v[1] + p.t[4 * r + 2] * v[2] + p.t[4 * r + 3]) *
+          static_cast<double>(p.inv_resolution);
       cell_lo[r] = std::min(cell_lo[r], g);
       cell_hi[r] = std::max(cell_hi[r], g);
     }
@@ -42,8 +45,10 @@ GridWindow PointsWindow(const GlRasterParams& p, const float* points4, int64_t n
   const int size[2] = {p.width, p.height};
   int a[2], b[2];
   for (int r = 0; r < 2; ++r) {
-    a[r] = static_cast<int>(std::clamp(std::floor(cell_lo[r]) - 1.0, 0.0, static_cast<double>(size[r])));
-    b[r] = static_cast<int>(std::clamp(std::floor(cell_hi[r]) + 2.0, 0.0, static_cast<double>(size[r])));
+    a[r] = static_cast<int>(
+        std::clamp(std::floor(cell_lo[r]) - 1.0, 0.0, static_cast<double>(size[r])));
+    b[r] = static_cast<int>(
+        std::clamp(std::floor(cell_hi[r]) + 2.0, 0.0, static_cast<double>(size[r])));
   }
   return {a[0], a[1], std::max(0, b[0] - a[0]), std::max(0, b[1] - a[1])};
 }

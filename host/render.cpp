@@ -13,7 +13,8 @@ void WriteGridPng(const Grid& grid, const std::string& path) {
   cv::Mat img(g.height, g.width, CV_8UC1);
   for (int iy = 0; iy < g.height; ++iy) {
     uint8_t* row = img.ptr<uint8_t>(g.height - 1 - iy);  // +y up
-    for (int ix = 0; ix < g.width; ++ix) row[ix] = static_cast<uint8_t>(255 - grid.value()[static_cast<size_t>(iy) * g.width + ix]);
+    for (int ix = 0; ix < g.width; ++ix)
+      row[ix] = static_cast<uint8_t>(255 - grid.value()[static_cast<size_t>(iy) * g.width + ix]);
   }
   bool ok = false;
   try {

@@ -18,9 +18,8 @@ constexpr double kDeg = kPi / 180.0;
 std::vector<int> RowOfTableRing(const BeamTable& beams) {
   std::vector<int> order(beams.size());
   std::iota(order.begin(), order.end(), 0);
-  std::stable_sort(order.begin(), order.end(), [&](int a, int b) {
-    return beams.elevation_deg[a] < beams.elevation_deg[b];
-  });
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return beams.elevation_deg[a] < beams.elevation_deg[b]; });
   std::vector<int> rank_of(beams.size());
   for (int r = 0; r < beams.size(); ++r) rank_of[order[r]] = r;
   return rank_of;
@@ -42,25 +41,29 @@ void Validate(const Scan& scan, const WeightingOptions& o) {
   if (!(o.alpha < o.beta) || !std::isfinite(o.alpha) || !std::isfinite(o.beta))
     bad("weighting: need finite alpha < beta (Guo eq. 3)");
   if (!std::isfinite(o.min_feature_height)) bad("weighting: min_feature_height must be finite");
-  if (!(o.slope_tolerance >= 0.0f) || o.slope_tolerance > 0.2f) bad("weighting: slope_tolerance must be in [0, 0.2]");
+  if (!(o.slope_tolerance >= 0.0f) || o.slope_tolerance > 0.2f)
+    bad("weighting: slope_tolerance must be in [0, 0.2]");
   if (!(o.min_range >= 0.0f) || !(o.max_range > o.min_range) || o.max_range > 10000.0f)
     bad("weighting: need 0 <= min_range < max_range <= 10000");
-  if (o.azimuth_bins < 8 || o.azimuth_bins > (1 << 16)) bad("weighting: azimuth_bins must be in [8, 65536]");
+  if (o.azimuth_bins < 8 || o.azimuth_bins > (1 << 16))
+    bad("weighting: azimuth_bins must be in [8, 65536]");
   if (!(o.max_normal_angle_deg > 0.0f) || o.max_normal_angle_deg > 90.0f)
     bad("weighting: max_normal_angle_deg must be in (0, 90]");
-  if (!(o.neighbor_abs >= 0.0f) || !(o.neighbor_rel >= 0.0f)) bad("weighting: negative neighbour limit");
+  if (!(o.neighbor_abs >= 0.0f) || !(o.neighbor_rel >= 0.0f))
+    bad("weighting: negative neighbour limit");
   if (!(o.vertical_weight > 0.0f)) bad("weighting: vertical_weight must be > 0");
   for (int b : o.ring_beams)
     if (b < 0 || b >= o.beams.size())
       bad("weighting: ring_beams names beam " + std::to_string(b) + " outside the " +
           std::to_string(o.beams.size()) + "-beam table");
-  if (scan.points.empty()) throw Error(ErrorCode::kInvalidInput, "weighting: the scan has no points");
+  if (scan.points.empty())
+    throw Error(ErrorCode::kInvalidInput, "weighting: the scan has no points");
   if (scan.points.size() >= static_cast<size_t>(INT32_MAX))
     throw Error(ErrorCode::kInvalidInput, "weighting: the scan has too many points");
   if (!scan.ring.empty() && scan.ring.size() != scan.points.size())
-    throw Error(ErrorCode::kInvalidInput,
-                "weighting: ring field has " + std::to_string(scan.ring.size()) + " entries for " +
-                    std::to_string(scan.points.size()) + " points");
+    throw Error(ErrorCode::kInvalidInput, "weighting: ring field has " +
+                                              std::to_string(scan.ring.size()) + " entries for " +
+                                              std::to_string(scan.points.size()) + " points");
 }
 
 }  // namespace
@@ -109,12 +112,14 @@ std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& o, Rin
 
   if (source == RingSource::kRingField || (source == RingSource::kAuto && !scan.ring.empty())) {
     if (scan.ring.empty())
-      throw Error(ErrorCode::kInvalidInput, "weighting: ring_source=ring_field but the scan has no ring field");
+      throw Error(ErrorCode::kInvalidInput,
+                  "weighting: ring_source=ring_field but the scan has no ring field");
     for (size_t i = 0; i < rows.size(); ++i) {
       if (scan.ring[i] >= beams.size())
-        throw Error(ErrorCode::kInvalidInput,
-                    "weighting: point " + std::to_string(i) + " has ring " + std::to_string(scan.ring[i]) +
-                        " outside the " + std::to_string(beams.size()) + "-beam table '" + beams.name + "'");
+        throw Error(ErrorCode::kInvalidInput, "weighting: point " + std::to_string(i) +
+                                                  " has ring " + std::to_string(scan.ring[i]) +
+                                                  " outside the " + std::to_string(beams.size()) +
+                                                  "-beam table '" + beams.name + "'");
       rows[i] = row_of[scan.ring[i]];
     }
     *used = RingSource::kRingField;
@@ -148,7 +153,8 @@ std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& o, Rin
       }
       std::vector<int> order(n);
       std::iota(order.begin(), order.end(), 0);
-      std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return median[a] < median[b]; });
+      std::stable_sort(order.begin(), order.end(),
+                       [&](int a, int b) { return median[a] < median[b]; });
       std::vector<int> rank(n);
       for (int r = 0; r < n; ++r) rank[order[r]] = r;
       for (size_t i = 0; i < rows.size(); ++i) rows[i] = ring[i] >= 0 ? rank[ring[i]] : -1;
@@ -158,7 +164,8 @@ std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& o, Rin
     if (source == RingSource::kAzimuthWrap)
       throw Error(ErrorCode::kInvalidInput,
                   "weighting: the azimuth wrap of the point order gives " + std::to_string(n) +
-                      " rings, the beam table '" + beams.name + "' has " + std::to_string(beams.size()));
+                      " rings, the beam table '" + beams.name + "' has " +
+                      std::to_string(beams.size()));
   }
 
   // Nearest elevation in the table (sorted: row = rank), within 1 degree.
@@ -170,7 +177,8 @@ std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& o, Rin
     const auto& p = scan.points[i];
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z)) continue;
     const float e = ElevationDeg(p);
-    const int hi = static_cast<int>(std::lower_bound(sorted.begin(), sorted.end(), e) - sorted.begin());
+    const int hi =
+        static_cast<int>(std::lower_bound(sorted.begin(), sorted.end(), e) - sorted.begin());
     int best = -1;
     float best_d = 1.0f;
     for (int r = std::max(0, hi - 1); r <= std::min(nb - 1, hi); ++r) {
@@ -220,7 +228,8 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
   p.num_points = static_cast<gl_int>(n);
   p.num_rows = num_rows;
   p.azimuth_bins = o.azimuth_bins;
-  p.extractors = (o.ring_compression ? GL_EXTRACT_RING : 0) | (o.vertical_surfaces ? GL_EXTRACT_VERTICAL : 0);
+  p.extractors =
+      (o.ring_compression ? GL_EXTRACT_RING : 0) | (o.vertical_surfaces ? GL_EXTRACT_VERTICAL : 0);
   p.mount_height = o.mount_height;
   p.alpha = o.alpha;
   p.min_range2 = o.min_range * o.min_range;
@@ -251,8 +260,10 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
     } else {
       // The same predicate as gl_scatter_key, so the host's accounting matches the kernel's.
       const float r2 = d[0] * d[0] + d[1] * d[1] + d[2] * d[2];
-      if (!(r2 >= p.min_range2) || !(r2 <= p.max_range2) || (d[0] == 0.0f && d[1] == 0.0f)) ++out_of_range;
-      else ++eligible;
+      if (!(r2 >= p.min_range2) || !(r2 <= p.max_range2) || (d[0] == 0.0f && d[1] == 0.0f))
+        ++out_of_range;
+      else
+        ++eligible;
     }
   }
   in.stats.unassigned = unassigned;
@@ -280,13 +291,14 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
   }
   in.row_params.assign(2 * num_rows, 0.0f);
   for (int row = 0; row + 1 < num_rows; ++row) {
-    const bool used = o.ring_beams.empty() ||
-                      std::find(o.ring_beams.begin(), o.ring_beams.end(), ring_of_row[row]) != o.ring_beams.end();
+    const bool used = o.ring_beams.empty() || std::find(o.ring_beams.begin(), o.ring_beams.end(),
+                                                        ring_of_row[row]) != o.ring_beams.end();
     if (!used || !(elev[row] < 0.0f) || !(elev[row + 1] < 0.0f)) continue;
     const double cot_inner = 1.0 / std::tan(-elev[row] * kDeg);
     const double cot_outer = 1.0 / std::tan(-elev[row + 1] * kDeg);
     in.row_params[2 * row] = static_cast<float>(o.mount_height * (cot_outer - cot_inner));
-    in.row_params[2 * row + 1] = static_cast<float>(o.beta - o.slope_tolerance * (cot_outer + cot_inner));
+    in.row_params[2 * row + 1] =
+        static_cast<float>(o.beta - o.slope_tolerance * (cot_outer + cot_inner));
   }
   return in;
 }

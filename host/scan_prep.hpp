@@ -12,7 +12,8 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& options);
 
 // Range-image row of each point from the chosen ring source (-1 where none); `used` receives the
 // method actually applied. Rows are ranks of ascending elevation.
-std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& options, RingSource* used);
+std::vector<int32_t> AssignRows(const Scan& scan, const WeightingOptions& options,
+                                RingSource* used);
 
 // Rings of a scan stored ring by ring (KITTI): a new ring starts where the azimuth passes from
 // below zero to zero or above by a small step, after the ring has crossed the rear (+-pi).

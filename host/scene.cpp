@@ -62,7 +62,8 @@ double HitCylinder(const SceneCylinder& c, const Eigen::Vector3d& o, const Eigen
 
 }  // namespace
 
-double Scene::Raycast(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir, double max_range) const {
+double Scene::Raycast(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
+                      double max_range) const {
   double best = kInf;
   if (dir.z() < -1e-12) {
     const double t = (ground_z - origin.z()) / dir.z();
@@ -73,7 +74,8 @@ double Scene::Raycast(const Eigen::Vector3d& origin, const Eigen::Vector3d& dir,
   return best <= max_range ? best : kInf;
 }
 
-Scene Scene::Street(uint32_t seed, double x0, double x1, double road_half_width, double curb_height) {
+Scene Scene::Street(uint32_t seed, double x0, double x1, double road_half_width,
+                    double curb_height) {
   Scene s;
   std::mt19937 rng(seed);
   std::uniform_real_distribution<double> u(0.0, 1.0);
@@ -91,7 +93,8 @@ Scene Scene::Street(uint32_t seed, double x0, double x1, double road_half_width,
       const double setback = 4.0 * u(rng);
       const double height = 6.0 + 14.0 * u(rng);
       const double ya = side * (w + walk + setback), yb = side * (w + walk + setback + 12.0);
-      s.boxes.push_back({{x, std::min(ya, yb), 0.0}, {std::min(x + len, x1), std::max(ya, yb), height}});
+      s.boxes.push_back(
+          {{x, std::min(ya, yb), 0.0}, {std::min(x + len, x1), std::max(ya, yb), height}});
       x += len + gap;
     }
     // Trees and poles on the sidewalk, parked cars along the curb.
@@ -113,8 +116,8 @@ Scene Scene::Street(uint32_t seed, double x0, double x1, double road_half_width,
   return s;
 }
 
-Scan SimulateScan(const Scene& scene, const LidarModel& lidar, const Eigen::Isometry3d& T_world_sensor,
-                  uint32_t seed) {
+Scan SimulateScan(const Scene& scene, const LidarModel& lidar,
+                  const Eigen::Isometry3d& T_world_sensor, uint32_t seed) {
   Scan scan;
   std::mt19937 rng(seed);
   std::normal_distribution<double> noise(0.0, lidar.range_noise > 0.0 ? lidar.range_noise : 1e-30);
@@ -140,7 +143,8 @@ Scan SimulateScan(const Scene& scene, const LidarModel& lidar, const Eigen::Isom
       const double rn = r + (lidar.range_noise > 0.0 ? n : 0.0);
       if (rn < lidar.min_range || rn > lidar.max_range) continue;
       const Eigen::Vector3d p = d_s * rn;
-      scan.points.push_back({static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()), 0.5f});
+      scan.points.push_back(
+          {static_cast<float>(p.x()), static_cast<float>(p.y()), static_cast<float>(p.z()), 0.5f});
       scan.ring.push_back(static_cast<uint16_t>(b));
     }
   }

@@ -1,4 +1,5 @@
-// Beam elevation tables of multi-beam LiDARs (VLP-16, HDL-64E), indexed by the sensor's ring number.
+// Beam elevation tables of multi-beam LiDARs (VLP-16, HDL-64E), indexed by the sensor's ring
+// number.
 #pragma once
 
 #include <string>

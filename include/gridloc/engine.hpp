@@ -31,10 +31,10 @@ struct DeviceInfo {
   int device_index = 0;
   std::string platform;
   std::string name;
-  std::string type;     // "GPU", "CPU", "accelerator"
-  std::string version;  // OpenCL version string
-  bool usable = false;  // has what the kernels need (64-bit integer atomics)
-  std::string why_not;  // when not usable
+  std::string type;        // "GPU", "CPU", "accelerator"
+  std::string version;     // OpenCL version string
+  bool usable = false;     // has what the kernels need (64-bit integer atomics)
+  std::string why_not;     // when not usable
   bool auto_pick = false;  // the device `auto` would use
 };
 // Every OpenCL platform and device found (empty without OpenCL). Never throws.

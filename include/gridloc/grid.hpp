@@ -11,11 +11,11 @@ namespace gridloc {
 // [origin_x + ix * resolution, origin_x + (ix + 1) * resolution) and likewise in y.
 // Cells are stored row-major, row iy = 0 at origin_y (y up).
 struct GridGeometry {
-  double origin_x = 0.0;   // metres, map frame
+  double origin_x = 0.0;  // metres, map frame
   double origin_y = 0.0;
-  double resolution = 0.1; // metres per cell
-  int width = 0;           // cells along x
-  int height = 0;          // cells along y
+  double resolution = 0.1;  // metres per cell
+  int width = 0;            // cells along x
+  int height = 0;           // cells along y
 
   int64_t cells() const { return static_cast<int64_t>(width) * height; }
   bool operator==(const GridGeometry& o) const;
@@ -29,9 +29,9 @@ struct GridGeometry {
 // otherwise M = 1 + floor(254 s / (s + knee)), monotone increasing in both arguments and
 // saturating at 255; computed in integer arithmetic so every backend yields the same byte.
 struct GridOptions {
-  int min_points = 2;      // T_cell
-  double gap_unit = 1.0;   // metres of height gap worth one unit of weight
-  double knee = 1.0;       // s at which M reaches the middle of its range
+  int min_points = 2;     // T_cell
+  double gap_unit = 1.0;  // metres of height gap worth one unit of weight
+  double knee = 1.0;      // s at which M reaches the middle of its range
 };
 
 class Grid {
@@ -66,8 +66,8 @@ class Grid {
   const std::vector<uint8_t>& value() const { return value_; }
 
   int64_t TotalCount() const;
-  double TotalWeight() const;          // sum of all weights, in weight units
-  int64_t OccupiedCells() const;       // cells with M > 0 (after Finalize)
+  double TotalWeight() const;     // sum of all weights, in weight units
+  int64_t OccupiedCells() const;  // cells with M > 0 (after Finalize)
   // Cell of a map-frame point, or -1 outside.
   int64_t CellIndex(double x, double y) const;
   // Height gap (m) and weight sum of a cell.
@@ -86,9 +86,9 @@ class Grid {
 
 // What one rasterization did with its points.
 struct RasterStats {
-  int64_t points = 0;        // weighted points given
-  int64_t rasterized = 0;    // landed in a cell
-  int64_t outside = 0;       // positive weight but outside the grid
+  int64_t points = 0;      // weighted points given
+  int64_t rasterized = 0;  // landed in a cell
+  int64_t outside = 0;     // positive weight but outside the grid
 };
 
 }  // namespace gridloc

@@ -36,16 +36,16 @@ struct Scene {
 
 struct LidarModel {
   BeamTable beams = BeamTable::Vlp16();
-  int azimuth_steps = 1875;  // firings per revolution (VLP-16 at 10 Hz: ~0.19 deg)
-  double range_noise = 0.01; // metres, standard deviation
-  double dropout = 0.0;      // probability of no return
+  int azimuth_steps = 1875;   // firings per revolution (VLP-16 at 10 Hz: ~0.19 deg)
+  double range_noise = 0.01;  // metres, standard deviation
+  double dropout = 0.0;       // probability of no return
   double min_range = 0.5;
   double max_range = 100.0;
 };
 
 // One sweep, points in the sensor frame, in firing order (azimuth outer, beam inner) with the
 // ring field set. Rays without a return produce no point.
-Scan SimulateScan(const Scene& scene, const LidarModel& lidar, const Eigen::Isometry3d& T_world_sensor,
-                  uint32_t seed);
+Scan SimulateScan(const Scene& scene, const LidarModel& lidar,
+                  const Eigen::Isometry3d& T_world_sensor, uint32_t seed);
 
 }  // namespace gridloc

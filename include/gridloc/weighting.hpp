@@ -18,8 +18,8 @@ struct WeightingOptions {
   // by ring, each ring starting forward and turning counter-clockwise); else the nearest
   // elevation in the beam table.
   RingSource ring_source = RingSource::kAuto;
-  float mount_height = 1.73f;     // h, sensor above the ground plane (KITTI: 1.73 m)
-  float alpha = -1.0f;            // feature when alpha <= dr/dr_plane < beta (Guo eq. 3)
+  float mount_height = 1.73f;  // h, sensor above the ground plane (KITTI: 1.73 m)
+  float alpha = -1.0f;         // feature when alpha <= dr/dr_plane < beta (Guo eq. 3)
   float beta = 0.7f;
   // Ground slope or vehicle pitch (rise over run) to tolerate: beam i's bound becomes
   // beta - slope_tolerance * (cot th_i + cot th_{i+1}), since a slope compresses the far rings
@@ -32,12 +32,12 @@ struct WeightingOptions {
   // downward beam whose upper neighbour also points down (VLP-16: the lower eight, as Guo).
   std::vector<int> ring_beams;
   float max_normal_angle_deg = 20.0f;  // vertical when the normal is this close to horizontal
-  float neighbor_abs = 0.3f;      // normal neighbours within abs + rel * range of the point
+  float neighbor_abs = 0.3f;           // normal neighbours within abs + rel * range of the point
   float neighbor_rel = 0.05f;
-  float vertical_weight = 1.0f;   // weight of a vertical-surface point
-  float min_range = 1.0f;         // closer returns (the vehicle itself) are ignored
+  float vertical_weight = 1.0f;  // weight of a vertical-surface point
+  float min_range = 1.0f;        // closer returns (the vehicle itself) are ignored
   float max_range = 120.0f;
-  int azimuth_bins = 2048;        // range-image columns over 360 degrees
+  int azimuth_bins = 2048;  // range-image columns over 360 degrees
   // Non-finite coordinates: an Error by default; when true they are skipped and counted.
   bool skip_invalid_points = false;
 };

@@ -31,4 +31,4 @@ typedef uint64_t gl_ulong;
 #define GL_RINTF(x) std::rint(static_cast<float>(x))
 #endif
 
-#endif  /* GRIDLOC_KERNELS_COMMON_CL_COMPAT_H_ */
+#endif /* GRIDLOC_KERNELS_COMMON_CL_COMPAT_H_ */

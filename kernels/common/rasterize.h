@@ -17,9 +17,9 @@
  * T_grid_sensor into grid-local metres (cell (0,0) has its lower-left corner at the origin). */
 typedef struct {
   float t[12];
-  float inv_resolution;  /* cells per metre */
-  gl_int width;          /* cells along x */
-  gl_int height;         /* cells along y */
+  float inv_resolution; /* cells per metre */
+  gl_int width;         /* cells along x */
+  gl_int height;        /* cells along y */
   gl_int num_points;
 } GlRasterParams;
 
@@ -27,9 +27,9 @@ typedef struct {
  * M = 0 for a free cell (count < min_points), else 1 + 254 s / (s + knee). Monotone in both
  * arguments, integer-only so that every device computes the same byte. */
 typedef struct {
-  gl_long gap_per_m;  /* weight units per metre of height gap */
-  gl_long knee;       /* s at which M is half way, in weight units */
-  gl_int min_points;  /* T_cell */
+  gl_long gap_per_m; /* weight units per metre of height gap */
+  gl_long knee;      /* s at which M is half way, in weight units */
+  gl_int min_points; /* T_cell */
   gl_int num_cells;
 } GlFinalizeParams;
 
@@ -43,7 +43,8 @@ GL_INLINE gl_int gl_raster_point(const GlRasterParams* p, float x, float y, floa
   float gz = p->t[8] * x + p->t[9] * y + p->t[10] * z + p->t[11];
   float fx = GL_FLOORF(gx * p->inv_resolution);
   float fy = GL_FLOORF(gy * p->inv_resolution);
-  if (!(fx >= 0.0f) || !(fy >= 0.0f) || !(fx < (float)p->width) || !(fy < (float)p->height)) return -1;
+  if (!(fx >= 0.0f) || !(fy >= 0.0f) || !(fx < (float)p->width) || !(fy < (float)p->height))
+    return -1;
   float hz = GL_RINTF(gz * GL_HEIGHT_SCALE);
   if (!(hz > -2147483000.0f) || !(hz < 2147483000.0f)) return -1;
   *zq = (gl_int)hz;
@@ -60,4 +61,4 @@ GL_INLINE gl_uint gl_cell_value(const GlFinalizeParams* p, gl_int count, gl_long
   return (gl_uint)(1 + (254 * s) / (s + p->knee));
 }
 
-#endif  /* GRIDLOC_KERNELS_COMMON_RASTERIZE_H_ */
+#endif /* GRIDLOC_KERNELS_COMMON_RASTERIZE_H_ */

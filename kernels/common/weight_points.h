@@ -19,21 +19,21 @@
 
 /* Parameters of one weighting launch. All lengths in metres, sensor frame (x fwd, y left, z up). */
 typedef struct {
-  gl_int num_points;      /* points in the scan */
-  gl_int num_rows;        /* range-image rows = beams, sorted by ascending elevation */
-  gl_int azimuth_bins;    /* range-image columns over 360 degrees */
-  gl_int extractors;      /* GL_EXTRACT_RING | GL_EXTRACT_VERTICAL */
-  float mount_height;     /* h: sensor height above the ground plane */
-  float alpha;            /* feature when alpha * dr_plane <= dr < beta_row * dr_plane (Guo eq. 3) */
-  float min_range2;       /* squared horizontal+vertical range limits */
+  gl_int num_points;   /* points in the scan */
+  gl_int num_rows;     /* range-image rows = beams, sorted by ascending elevation */
+  gl_int azimuth_bins; /* range-image columns over 360 degrees */
+  gl_int extractors;   /* GL_EXTRACT_RING | GL_EXTRACT_VERTICAL */
+  float mount_height;  /* h: sensor height above the ground plane */
+  float alpha;         /* feature when alpha * dr_plane <= dr < beta_row * dr_plane (Guo eq. 3) */
+  float min_range2;    /* squared horizontal+vertical range limits */
   float max_range2;
-  float neighbor_abs;     /* normal neighbours must lie within neighbor_abs + neighbor_rel*range */
+  float neighbor_abs; /* normal neighbours must lie within neighbor_abs + neighbor_rel*range */
   float neighbor_rel;
-  float max_normal_z;     /* |n_z| <= sin(max angle of the normal from horizontal) */
-  float vertical_weight;  /* weight of a vertical-surface point */
-  float range_quant;      /* squared range -> integer key units (keys must fit 32 bits) */
-  float min_height;       /* ring features need z + h >= min_height */
-  float min_tangent_z;    /* vertical: the across-beam tangent within the angle of vertical */
+  float max_normal_z;    /* |n_z| <= sin(max angle of the normal from horizontal) */
+  float vertical_weight; /* weight of a vertical-surface point */
+  float range_quant;     /* squared range -> integer key units (keys must fit 32 bits) */
+  float min_height;      /* ring features need z + h >= min_height */
+  float min_tangent_z;   /* vertical: the across-beam tangent within the angle of vertical */
   gl_int pad0;
   gl_int pad1;
 } GlWeightParams;
@@ -50,17 +50,19 @@ GL_INLINE float gl_fast_atan2(float y, float x) {
   if (mx == 0.0f) return 0.0f;
   float z = mn / mx;
   float z2 = z * z;
-  float r = z * (0.99986600f + z2 * (-0.33029950f + z2 * (0.18014100f + z2 * (-0.08513300f + z2 * 0.02083510f))));
+  float r = z * (0.99986600f +
+                 z2 * (-0.33029950f + z2 * (0.18014100f + z2 * (-0.08513300f + z2 * 0.02083510f))));
   if (ay > ax) r = kHalfPi - r;
   if (x < 0.0f) r = kPi - r;
   return y < 0.0f ? -r : r;
 }
 
-/* Range-image column of a point: first guess from gl_fast_atan2, then corrected with exact cross products
- * against the column borders `border_xy` (2 * (azimuth_bins + 1) floats, border b at angle
+/* Range-image column of a point: first guess from gl_fast_atan2, then corrected with exact cross
+ * products against the column borders `border_xy` (2 * (azimuth_bins + 1) floats, border b at angle
  * -pi + 2 pi b / bins), so every device agrees on the column whatever the first guess.
  * Returns -1 for a point on the z axis. */
-GL_INLINE gl_int gl_azimuth_column(float x, float y, gl_int bins, GL_GLOBAL const float* border_xy) {
+GL_INLINE gl_int gl_azimuth_column(float x, float y, gl_int bins,
+                                   GL_GLOBAL const float* border_xy) {
   if (x == 0.0f && y == 0.0f) return -1;
   const float kTwoPi = 6.28318530717958647692f;
   const float kPi = 3.14159265358979323846f;
@@ -85,9 +87,8 @@ GL_INLINE gl_int gl_azimuth_column(float x, float y, gl_int bins, GL_GLOBAL cons
 /* Range-image cell and the scatter key of point i (-1 when the point takes no cell). The key packs
  * the quantized squared range above the point index, so an atomic min keeps the nearest point of a
  * cell and breaks ties by the lower index, identically on every device. */
-GL_INLINE gl_int gl_scatter_key(const GlWeightParams* p, float x, float y, float z,
-                                gl_int row, gl_int index, GL_GLOBAL const float* border_xy,
-                                gl_ulong* key) {
+GL_INLINE gl_int gl_scatter_key(const GlWeightParams* p, float x, float y, float z, gl_int row,
+                                gl_int index, GL_GLOBAL const float* border_xy, gl_ulong* key) {
   if (row < 0 || row >= p->num_rows) return -1;
   float r2 = x * x + y * y + z * z;
   if (!(r2 >= p->min_range2) || !(r2 <= p->max_range2)) return -1;
@@ -99,8 +100,8 @@ GL_INLINE gl_int gl_scatter_key(const GlWeightParams* p, float x, float y, float
 }
 
 /* Index of the point in cell (row, col), or -1 (empty or outside the image). Columns wrap. */
-GL_INLINE gl_int gl_cell_point(const GlWeightParams* p, GL_GLOBAL const gl_ulong* image,
-                               gl_int row, gl_int col) {
+GL_INLINE gl_int gl_cell_point(const GlWeightParams* p, GL_GLOBAL const gl_ulong* image, gl_int row,
+                               gl_int col) {
   if (row < 0 || row >= p->num_rows) return -1;
   if (col < 0) col += p->azimuth_bins;
   if (col >= p->azimuth_bins) col -= p->azimuth_bins;
@@ -111,8 +112,8 @@ GL_INLINE gl_int gl_cell_point(const GlWeightParams* p, GL_GLOBAL const gl_ulong
 
 /* Nearest populated cell of row `row` at column col, col-1 or col+1 (beams of one sensor are not
  * exactly aligned in azimuth, and columns may be empty). */
-GL_INLINE gl_int gl_row_neighbor(const GlWeightParams* p,
-                                 GL_GLOBAL const gl_ulong* image, gl_int row, gl_int col) {
+GL_INLINE gl_int gl_row_neighbor(const GlWeightParams* p, GL_GLOBAL const gl_ulong* image,
+                                 gl_int row, gl_int col) {
   gl_int j = gl_cell_point(p, image, row, col);
   if (j < 0) j = gl_cell_point(p, image, row, col - 1);
   if (j < 0) j = gl_cell_point(p, image, row, col + 1);
@@ -121,14 +122,14 @@ GL_INLINE gl_int gl_row_neighbor(const GlWeightParams* p,
 
 /* Guo eqs. (2)-(4) for the point of row i+1 (the outer ring): its horizontal spacing dr to the
  * ring of row i below it, compared with row_params[2i] = dr_plane_i = h (cot th_{i+1} - cot th_i)
- * (0 when row i is not used) and the row's upper bound row_params[2i+1] = beta_i. An obstacle lifts the outer ring and compresses the spacing. The feature point is the
- * outer one, so the lowest point on a wall or on top of a curb is the one weighted; the weight is
- * (1 - dr/dr_plane) * (z + h), the height above the ground plane, for points at least min_height
- * above it. Returns 0 when not a feature. */
-GL_INLINE float gl_ring_weight(const GlWeightParams* p,
-                               GL_GLOBAL const float* row_params, GL_GLOBAL const float* points,
-                               GL_GLOBAL const gl_ulong* image, gl_int row, gl_int col,
-                               gl_int self) {
+ * (0 when row i is not used) and the row's upper bound row_params[2i+1] = beta_i. An obstacle lifts
+ * the outer ring and compresses the spacing. The feature point is the outer one, so the lowest
+ * point on a wall or on top of a curb is the one weighted; the weight is (1 - dr/dr_plane) * (z +
+ * h), the height above the ground plane, for points at least min_height above it. Returns 0 when
+ * not a feature. */
+GL_INLINE float gl_ring_weight(const GlWeightParams* p, GL_GLOBAL const float* row_params,
+                               GL_GLOBAL const float* points, GL_GLOBAL const gl_ulong* image,
+                               gl_int row, gl_int col, gl_int self) {
   if (row < 1) return 0.0f;
   float plane = row_params[2 * (row - 1)];
   float beta = row_params[2 * (row - 1) + 1];
@@ -169,10 +170,14 @@ GL_INLINE int gl_is_vertical(const GlWeightParams* p, GL_GLOBAL const float* poi
   float max_d2 = lim * lim;
   float lx = cx, ly = cy, lz = cz, rx = cx, ry = cy, rz = cz;
   float dx = cx, dy = cy, dz = cz, ux = cx, uy = cy, uz = cz;
-  int hl = gl_near_neighbor(points, gl_cell_point(p, image, row, col - 1), cx, cy, cz, max_d2, &lx, &ly, &lz);
-  int hr = gl_near_neighbor(points, gl_cell_point(p, image, row, col + 1), cx, cy, cz, max_d2, &rx, &ry, &rz);
-  int vd = gl_near_neighbor(points, gl_row_neighbor(p, image, row - 1, col), cx, cy, cz, max_d2, &dx, &dy, &dz);
-  int vu = gl_near_neighbor(points, gl_row_neighbor(p, image, row + 1, col), cx, cy, cz, max_d2, &ux, &uy, &uz);
+  int hl = gl_near_neighbor(points, gl_cell_point(p, image, row, col - 1), cx, cy, cz, max_d2, &lx,
+                            &ly, &lz);
+  int hr = gl_near_neighbor(points, gl_cell_point(p, image, row, col + 1), cx, cy, cz, max_d2, &rx,
+                            &ry, &rz);
+  int vd = gl_near_neighbor(points, gl_row_neighbor(p, image, row - 1, col), cx, cy, cz, max_d2,
+                            &dx, &dy, &dz);
+  int vu = gl_near_neighbor(points, gl_row_neighbor(p, image, row + 1, col), cx, cy, cz, max_d2,
+                            &ux, &uy, &uz);
   if (!(hl || hr) || !(vd || vu)) return 0;
   float ax = rx - lx, ay = ry - ly, az = rz - lz; /* along the ring */
   float bx = ux - dx, by = uy - dy, bz = uz - dz; /* across beams */
@@ -218,4 +223,4 @@ GL_INLINE int gl_weight_cell(const GlWeightParams* p, GL_GLOBAL const float* row
   return flags;
 }
 
-#endif  /* GRIDLOC_KERNELS_COMMON_WEIGHT_POINTS_H_ */
+#endif /* GRIDLOC_KERNELS_COMMON_WEIGHT_POINTS_H_ */

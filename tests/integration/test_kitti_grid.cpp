@@ -75,13 +75,15 @@ SequenceFigures Measure(const Engine& engine, const std::string& seq_name) {
 
   // Ground height under the car: sensor height minus the mounting height.
   double ground_z = 0.0;
-  for (int k = 0; k < seq.size(); ++k) ground_z += seq.T_w_velo(k).translation().z() - o.mount_height;
+  for (int k = 0; k < seq.size(); ++k)
+    ground_z += seq.T_w_velo(k).translation().z() - o.mount_height;
   ground_z /= seq.size();
   const GridGeometry& gg = grid.geometry();
   for (int iy = 0; iy < gg.height; ++iy) {
     for (int ix = 0; ix < gg.width; ++ix) {
       const int64_t c = static_cast<int64_t>(iy) * gg.width + ix;
-      const Eigen::Vector2d q(gg.origin_x + (ix + 0.5) * gg.resolution, gg.origin_y + (iy + 0.5) * gg.resolution);
+      const Eigen::Vector2d q(gg.origin_x + (ix + 0.5) * gg.resolution,
+                              gg.origin_y + (iy + 0.5) * gg.resolution);
       const bool occ = grid.value()[c] > 0;
       const double d = DistanceToPath(path, q);
       if (d < 1.0) {  // the lane the car drove: road surface
@@ -92,7 +94,8 @@ SequenceFigures Measure(const Engine& engine, const std::string& seq_name) {
       ++f.occupied;
       if (grid.HeightGap(c) >= 2.0) ++f.facade_cells;
       const double top = grid.zmax_q()[c] / Grid::kHeightScale - ground_z;
-      if (d > 2.0 && d < 12.0 && top > 0.05 && top < 0.35 && grid.HeightGap(c) < 0.3) ++f.curb_cells;
+      if (d > 2.0 && d < 12.0 && top > 0.05 && top < 0.35 && grid.HeightGap(c) < 0.3)
+        ++f.curb_cells;
     }
   }
   return f;
@@ -106,18 +109,21 @@ TEST(KittiGrid, FacadesAndCurbsOccupiedRoadFree) {
   int64_t facades = 0, curbs = 0;
   for (const auto& s : seqs) {
     const SequenceFigures f = Measure(engine, s);
-    std::printf("kitti %s: weighted points on the ground plane %.1f%% (%.1f%% of weight); occupied %lld, "
-                "facade cells (gap >= 2 m) %lld, curb-like cells %lld, drive corridor %lld cells of which "
-                "%lld occupied (%.2f%%)\n",
-                s.c_str(), 100 * f.ground_share_count, 100 * f.ground_share_weight, static_cast<long long>(f.occupied),
-                static_cast<long long>(f.facade_cells), static_cast<long long>(f.curb_cells),
-                static_cast<long long>(f.corridor_cells), static_cast<long long>(f.corridor_occupied),
-                100.0 * f.corridor_occupied / f.corridor_cells);
+    std::printf(
+        "kitti %s: weighted points on the ground plane %.1f%% (%.1f%% of weight); occupied %lld, "
+        "facade cells (gap >= 2 m) %lld, curb-like cells %lld, drive corridor %lld cells of which "
+        "%lld occupied (%.2f%%)\n",
+        s.c_str(), 100 * f.ground_share_count, 100 * f.ground_share_weight,
+        static_cast<long long>(f.occupied), static_cast<long long>(f.facade_cells),
+        static_cast<long long>(f.curb_cells), static_cast<long long>(f.corridor_cells),
+        static_cast<long long>(f.corridor_occupied),
+        100.0 * f.corridor_occupied / f.corridor_cells);
     RecordProperty("ground_share_" + s, std::to_string(f.ground_share_count));
     EXPECT_LT(f.ground_share_count, 0.10) << s;
     EXPECT_LT(f.ground_share_weight, 0.03) << s;
     EXPECT_GT(f.corridor_cells, 500) << s;
-    EXPECT_LT(static_cast<double>(f.corridor_occupied) / f.corridor_cells, 0.01) << s << ": the road is not free";
+    EXPECT_LT(static_cast<double>(f.corridor_occupied) / f.corridor_cells, 0.01)
+        << s << ": the road is not free";
     EXPECT_GT(f.curb_cells, 50) << s;
     facades += f.facade_cells;
     curbs += f.curb_cells;

@@ -38,7 +38,7 @@ class Parity : public ::testing::Test {
     ASSERT_EQ(a.image.size(), b.image.size());
     int64_t key_diff = 0, flag_diff = 0, w_diff = 0, xyz_diff = 0, occupied = 0, weighted = 0;
     for (size_t c = 0; c < a.image.size(); ++c) {
-      key_diff += a.image[c] != b.image[c];  // gl_range_image_scatter
+      key_diff += a.image[c] != b.image[c];   // gl_range_image_scatter
       flag_diff += a.flags[c] != b.flags[c];  // gl_weight_points
       occupied += (a.flags[c] & GL_CELL_OCCUPIED) != 0;
       for (int k = 0; k < 3; ++k) xyz_diff += a.xyzw[4 * c + k] != b.xyzw[4 * c + k];
@@ -60,11 +60,13 @@ class Parity : public ::testing::Test {
                    const std::string& what, const WeightedCloud& before = {}) {
     SCOPED_TRACE(what);
     const float* pts = reinterpret_cast<const float*>(cloud.points.data());
-    const GlRasterParams p = internal::MakeRasterParams(g, T, static_cast<int64_t>(cloud.points.size()));
+    const GlRasterParams p =
+        internal::MakeRasterParams(g, T, static_cast<int64_t>(cloud.points.size()));
     const internal::GridWindow window = internal::PointsWindow(p, pts, p.num_points);
     Grid a(g);
     if (!before.points.empty()) {
-      const GlRasterParams pb = internal::MakeRasterParams(g, T, static_cast<int64_t>(before.points.size()));
+      const GlRasterParams pb =
+          internal::MakeRasterParams(g, T, static_cast<int64_t>(before.points.size()));
       cpu_->RasterizePoints(pb, reinterpret_cast<const float*>(before.points.data()),
                             internal::GridWindow::Full(g), &a);
     }
@@ -99,7 +101,8 @@ TEST_F(Parity, WeightingOnRandomScans) {
     WeightingOptions o = testing::Vlp16Options(1.8);
     o.beams = beams;
     o.azimuth_bins = seed % 3 == 0 ? 512 : 2048;  // small images force many collisions
-    CheckWeighting(testing::RandomScan(seed, 30000 + 1000 * seed, beams), o, "random seed " + std::to_string(seed));
+    CheckWeighting(testing::RandomScan(seed, 30000 + 1000 * seed, beams), o,
+                   "random seed " + std::to_string(seed));
   }
 }
 
@@ -108,7 +111,8 @@ TEST_F(Parity, WeightingOnGeneratedStreets) {
     WeightingOptions o = testing::Vlp16Options();
     o.ring_compression = seed != 3;
     o.vertical_surfaces = seed != 4;
-    CheckWeighting(testing::Vlp16StreetScan(seed, 3.0 * seed), o, "street seed " + std::to_string(seed));
+    CheckWeighting(testing::Vlp16StreetScan(seed, 3.0 * seed), o,
+                   "street seed " + std::to_string(seed));
   }
   EXPECT_GT(weighted_cells_, 1000);
 }
@@ -117,7 +121,9 @@ TEST_F(Parity, WeightingOnRealKittiScans) {
   const auto seqs = testing::KittiSequences();
   if (seqs.empty()) GTEST_SKIP() << "no KITTI data";
   for (const auto& s : seqs)
-    for (int k : {0, 7}) CheckWeighting(testing::KittiScan(s, k), testing::KittiOptions(), "kitti " + s + "/" + std::to_string(k));
+    for (int k : {0, 7})
+      CheckWeighting(testing::KittiScan(s, k), testing::KittiOptions(),
+                     "kitti " + s + "/" + std::to_string(k));
   EXPECT_GT(weighted_cells_, 100000);
 }
 
@@ -128,13 +134,17 @@ TEST_F(Parity, RasterizeRandomCloudsIncludingCellBorders) {
   for (int t = 0; t < 4; ++t) {
     WeightedCloud c;
     for (int i = 0; i < 40000; ++i) {
-      if (i % 3 == 0) c.points.push_back({0.1f * k(rng), 0.1f * k(rng), 0.1f * k(rng), w(rng)});  // on borders
-      else c.points.push_back({u(rng), u(rng), u(rng) * 0.1f, i % 11 == 0 ? 0.0f : w(rng)});
+      if (i % 3 == 0)
+        c.points.push_back({0.1f * k(rng), 0.1f * k(rng), 0.1f * k(rng), w(rng)});  // on borders
+      else
+        c.points.push_back({u(rng), u(rng), u(rng) * 0.1f, i % 11 == 0 ? 0.0f : w(rng)});
     }
     Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-    if (t > 0) T.linear() = Eigen::AngleAxisd(0.37 * t, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    if (t > 0)
+      T.linear() = Eigen::AngleAxisd(0.37 * t, Eigen::Vector3d::UnitZ()).toRotationMatrix();
     T.translation() = Eigen::Vector3d(1000.0 * t, -500.0 * t, 0.5 * t);
-    CheckRaster(c, T, GridGeometry::Centered(1000.0 * t, -500.0 * t, 25.0, 0.1), "random " + std::to_string(t));
+    CheckRaster(c, T, GridGeometry::Centered(1000.0 * t, -500.0 * t, 25.0, 0.1),
+                "random " + std::to_string(t));
   }
 }
 
@@ -143,14 +153,18 @@ TEST_F(Parity, RasterizeIntoAWindowOfAFilledGrid) {
   std::uniform_real_distribution<float> u(-8.0f, 8.0f), w(0.01f, 2.0f), wide(-90.0f, 90.0f);
   WeightedCloud small, everywhere;
   for (int i = 0; i < 20000; ++i) small.points.push_back({u(rng), u(rng), u(rng) * 0.2f, w(rng)});
-  for (int i = 0; i < 50000; ++i) everywhere.points.push_back({wide(rng), wide(rng), u(rng), w(rng)});
+  for (int i = 0; i < 50000; ++i)
+    everywhere.points.push_back({wide(rng), wide(rng), u(rng), w(rng)});
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.linear() = Eigen::AngleAxisd(0.7, Eigen::Vector3d::UnitZ()).toRotationMatrix();
   T.translation() = Eigen::Vector3d(-60.0, 40.0, 0.0);  // the small cloud near a corner
   CheckRaster(small, T, GridGeometry::Centered(0.0, 0.0, 100.0, 0.1), "window", everywhere);
-  const GlRasterParams p = internal::MakeRasterParams(GridGeometry::Centered(0.0, 0.0, 100.0, 0.1), T, 20000);
-  const internal::GridWindow win = internal::PointsWindow(p, reinterpret_cast<const float*>(small.points.data()), 20000);
-  EXPECT_LT(static_cast<int64_t>(win.w) * win.h, 2000 * 2000 / 20) << "the window should be a small part of the grid";
+  const GlRasterParams p =
+      internal::MakeRasterParams(GridGeometry::Centered(0.0, 0.0, 100.0, 0.1), T, 20000);
+  const internal::GridWindow win =
+      internal::PointsWindow(p, reinterpret_cast<const float*>(small.points.data()), 20000);
+  EXPECT_LT(static_cast<int64_t>(win.w) * win.h, 2000 * 2000 / 20)
+      << "the window should be a small part of the grid";
 }
 
 TEST_F(Parity, RasterizeRealKittiWeightedPoints) {
@@ -158,14 +172,16 @@ TEST_F(Parity, RasterizeRealKittiWeightedPoints) {
   if (seqs.empty()) GTEST_SKIP() << "no KITTI data";
   const KittiSequence seq = KittiSequence::Open(testing::KittiDir(seqs.front()));
   const auto weighted = [&](int k) {
-    const internal::PreparedScan in = internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
+    const internal::PreparedScan in =
+        internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
     internal::DenseWeights dense;
     cpu_->WeightPoints(in, &dense);
     return internal::CompactWeights(in, dense);
   };
   const WeightedCloud before = weighted(0), cloud = weighted(3);
   const Eigen::Vector3d t = seq.T_w_velo(3).translation();
-  CheckRaster(cloud, seq.T_w_velo(3), GridGeometry::Centered(t.x(), t.y(), 60.0, 0.1), "kitti", before);
+  CheckRaster(cloud, seq.T_w_velo(3), GridGeometry::Centered(t.x(), t.y(), 60.0, 0.1), "kitti",
+              before);
 }
 
 TEST_F(Parity, FinalizeRandomAccumulators) {

@@ -1,10 +1,11 @@
 // Shared test and benchmark inputs.
 #include "tests/support/inputs.hpp"
 
+#include <sys/stat.h>
+
 #include <cmath>
 #include <cstdlib>
 #include <random>
-#include <sys/stat.h>
 
 namespace gridloc::testing {
 
@@ -24,7 +25,9 @@ std::vector<std::string> KittiSequences() {
   return out;
 }
 
-Scan KittiScan(const std::string& seq, int k) { return KittiSequence::Open(KittiDir(seq)).ReadScan(k); }
+Scan KittiScan(const std::string& seq, int k) {
+  return KittiSequence::Open(KittiDir(seq)).ReadScan(k);
+}
 
 WeightingOptions KittiOptions() {
   WeightingOptions o;

@@ -17,12 +17,16 @@ class ScopedEnv {
     const char* old = std::getenv(name);
     had_ = old != nullptr;
     if (had_) old_ = old;
-    if (value) setenv(name, value, 1);
-    else unsetenv(name);
+    if (value)
+      setenv(name, value, 1);
+    else
+      unsetenv(name);
   }
   ~ScopedEnv() {
-    if (had_) setenv(name_, old_.c_str(), 1);
-    else unsetenv(name_);
+    if (had_)
+      setenv(name_, old_.c_str(), 1);
+    else
+      unsetenv(name_);
   }
 
  private:
@@ -96,34 +100,40 @@ TEST(OpenClPrograms, AreCachedPerDeviceAcrossEngines) {
   const int64_t builds = internal::OpenClProgramBuilds();
   Engine second(EngineOptions{"opencl", ""});
   Engine third(EngineOptions{"opencl", "0:0"});
-  EXPECT_EQ(internal::OpenClProgramBuilds(), builds) << "a second engine on the device rebuilt its programs";
+  EXPECT_EQ(internal::OpenClProgramBuilds(), builds)
+      << "a second engine on the device rebuilt its programs";
   internal::BuildOpenClSource("", "__kernel void gl_cache_probe(__global int* a) { a[0] = 1; }");
   EXPECT_EQ(internal::OpenClProgramBuilds(), builds + 1);
   internal::BuildOpenClSource("", "__kernel void gl_cache_probe(__global int* a) { a[0] = 1; }");
-  EXPECT_EQ(internal::OpenClProgramBuilds(), builds + 1) << "the same source and options were built twice";
+  EXPECT_EQ(internal::OpenClProgramBuilds(), builds + 1)
+      << "the same source and options were built twice";
 }
 
 TEST(OpenClPrograms, BuildErrorsCarryTheStatusAndTheLog) {
   if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
   try {
-    internal::BuildOpenClSource("", "__kernel void broken(__global int* a) { a[0] = undeclared_name; }");
+    internal::BuildOpenClSource(
+        "", "__kernel void broken(__global int* a) { a[0] = undeclared_name; }");
     FAIL() << "a broken program built";
   } catch (const Error& e) {
     EXPECT_EQ(e.code(), ErrorCode::kOpenCl);
     EXPECT_EQ(e.opencl_status(), -11);  // CL_BUILD_PROGRAM_FAILURE
     EXPECT_NE(e.build_log().find("undeclared_name"), std::string::npos) << e.build_log();
-    EXPECT_NE(std::string(e.what()).find("CL_BUILD_PROGRAM_FAILURE"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("CL_BUILD_PROGRAM_FAILURE"), std::string::npos)
+        << e.what();
   }
 }
 
 TEST(EmbeddedKernels, EveryKernelFileIsEmbeddedWithItsIncludesInlined) {
   const auto& sources = ocl::EmbeddedKernelSources();
   for (const char* want : {"weight_points", "rasterize"}) {
-    const auto it = std::find_if(sources.begin(), sources.end(),
-                                 [&](const ocl::KernelSource& s) { return std::string(s.name) == want; });
+    const auto it = std::find_if(sources.begin(), sources.end(), [&](const ocl::KernelSource& s) {
+      return std::string(s.name) == want;
+    });
     ASSERT_NE(it, sources.end()) << want;
     const std::string text = it->source;
-    EXPECT_EQ(text.find("#include \""), std::string::npos) << want << ": an include was not inlined";
+    EXPECT_EQ(text.find("#include \""), std::string::npos)
+        << want << ": an include was not inlined";
     EXPECT_NE(text.find("gl_"), std::string::npos) << want << ": the common helpers are missing";
     EXPECT_NE(text.find("__kernel"), std::string::npos) << want;
     EXPECT_EQ(std::string(it->sha256).size(), 64u) << want;

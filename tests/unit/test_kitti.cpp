@@ -1,10 +1,10 @@
 // KITTI reader: real sequences, the cam0 -> Velodyne pose conversion, and refusal of bad files.
 #include <gtest/gtest.h>
+#include <sys/stat.h>
 
 #include <cstdio>
-#include <functional>
 #include <fstream>
-#include <sys/stat.h>
+#include <functional>
 
 #include "tests/support/inputs.hpp"
 
@@ -36,7 +36,8 @@ std::string MakeSequence(const std::string& name, int n) {
     const float pts[12] = {1, 2, 3, 0.5f, 4, 5, 6, 0.1f, -7, 8, -9, 0.2f};
     char file[64];
     std::snprintf(file, sizeof(file), "/velodyne/%06d.bin", k);
-    std::ofstream(d + file, std::ios::binary).write(reinterpret_cast<const char*>(pts), sizeof(pts));
+    std::ofstream(d + file, std::ios::binary)
+        .write(reinterpret_cast<const char*>(pts), sizeof(pts));
   }
   Write(d + "/times.txt", times);
   Write(d + "/poses.txt", poses);
@@ -61,7 +62,8 @@ TEST(Kitti, RealSequencesOpenWithPosesInTheVelodyneFrame) {
     ASSERT_EQ(seq.size(), 10) << s;
     ASSERT_TRUE(seq.has_poses());
     // P(0) is the identity, so T_w_velo(0) = inv(Tr) Tr = identity.
-    EXPECT_LT((seq.T_w_velo(0).matrix() - Eigen::Matrix4d::Identity()).cwiseAbs().maxCoeff(), 1e-6) << s;
+    EXPECT_LT((seq.T_w_velo(0).matrix() - Eigen::Matrix4d::Identity()).cwiseAbs().maxCoeff(), 1e-6)
+        << s;
     // The car drives forward along the Velodyne x axis (x fwd, y left, z up), not along z as cam0.
     const Eigen::Vector3d d = seq.T_w_velo(9).translation() - seq.T_w_velo(0).translation();
     EXPECT_GT(d.norm(), 4.0) << s;
@@ -82,7 +84,8 @@ TEST(Kitti, ConvertsCam0PosesWithTheCalibration) {
   EXPECT_NEAR(t.y(), 0.0, 0.02);
   EXPECT_NEAR(t.z(), 0.0, 0.02);
   const Eigen::Isometry3d expect = seq.Tr_cam0_velo().inverse() *
-                                   KittiSequence::ParsePose12("1 0 0 0 0 1 0 0 0 0 1 0.8", "t") * seq.Tr_cam0_velo();
+                                   KittiSequence::ParsePose12("1 0 0 0 0 1 0 0 0 0 1 0.8", "t") *
+                                   seq.Tr_cam0_velo();
   EXPECT_LT((seq.T_w_velo(1).matrix() - expect.matrix()).cwiseAbs().maxCoeff(), 1e-9);
   const Scan s = seq.ReadScan(1);
   ASSERT_EQ(s.points.size(), 3u);

@@ -47,7 +47,8 @@ TEST_P(Rasterize, ConservesTotalWeightAndCount) {
     EXPECT_EQ(s.rasterized, 20000);
     EXPECT_EQ(grid.TotalCount(), 20000);
     int64_t expect_q = 0;
-    for (const auto& p : c.points) expect_q += static_cast<int64_t>(std::rint(p.w * Grid::kWeightScale));
+    for (const auto& p : c.points)
+      expect_q += static_cast<int64_t>(std::rint(p.w * Grid::kWeightScale));
     int64_t got_q = 0;
     for (int64_t q : grid.weight_q()) got_q += q;
     EXPECT_EQ(got_q, expect_q);

@@ -17,7 +17,8 @@ class Weighting : public ::testing::TestWithParam<std::string> {
   Engine engine_ = testing::MakeEngine(GetParam());
 };
 
-Scan Sweep(const Scene& scene, const BeamTable& beams, double height, uint32_t seed, double noise = 0.01) {
+Scan Sweep(const Scene& scene, const BeamTable& beams, double height, uint32_t seed,
+           double noise = 0.01) {
   LidarModel lidar;
   lidar.beams = beams;
   lidar.range_noise = noise;
@@ -27,7 +28,8 @@ Scan Sweep(const Scene& scene, const BeamTable& beams, double height, uint32_t s
 
 void ExpectAccounted(const WeightedCloud& c) {
   const WeightingStats& s = c.stats;
-  EXPECT_EQ(s.input_points, s.invalid_points + s.out_of_range + s.unassigned + s.collisions + s.cells_occupied);
+  EXPECT_EQ(s.input_points,
+            s.invalid_points + s.out_of_range + s.unassigned + s.collisions + s.cells_occupied);
   EXPECT_EQ(s.weighted_points, static_cast<int64_t>(c.points.size()));
   EXPECT_LE(s.weighted_points, s.ring_features + s.vertical_features);
   for (const auto& p : c.points) EXPECT_GT(p.w, 0.0f);
@@ -50,7 +52,8 @@ TEST_P(Weighting, FlatGroundGetsNoWeight) {
 TEST_P(Weighting, VerticalWallGetsHighWeight) {
   Scene s;
   s.boxes.push_back({{10.0, -20.0, 0.0}, {12.0, 20.0, 6.0}});  // a facade 10 m ahead
-  const WeightedCloud c = engine_.WeightPoints(Sweep(s, BeamTable::Vlp16(), 1.8, 7), testing::Vlp16Options(1.8));
+  const WeightedCloud c =
+      engine_.WeightPoints(Sweep(s, BeamTable::Vlp16(), 1.8, 7), testing::Vlp16Options(1.8));
   ExpectAccounted(c);
   int on_wall = 0, off_wall = 0;
   double wall_weight = 0.0;
@@ -80,8 +83,10 @@ TEST_P(Weighting, CurbOf15CmIsDetectedAt10m) {
     ExpectAccounted(c);
     int behind_curb = 0, elsewhere = 0;
     for (const auto& p : c.points) {
-      if (p.y > 9.95f && p.y < 11.5f && std::fabs(p.x) < 15.0f) ++behind_curb;
-      else if (!(p.y > 9.95f && p.y < 13.05f)) ++elsewhere;
+      if (p.y > 9.95f && p.y < 11.5f && std::fabs(p.x) < 15.0f)
+        ++behind_curb;
+      else if (!(p.y > 9.95f && p.y < 13.05f))
+        ++elsewhere;
     }
     EXPECT_GE(behind_curb, 30) << "seed " << seed;
     EXPECT_EQ(elsewhere, 0) << "weighted points off the sidewalk";
@@ -127,7 +132,8 @@ TEST_P(Weighting, BeamsFromElevationMatchTheRingField) {
 
 TEST_P(Weighting, KittiRingsComeFromTheAzimuthWrap) {
   if (testing::KittiSequences().empty()) GTEST_SKIP() << "no KITTI data";
-  const WeightedCloud c = engine_.WeightPoints(testing::KittiScan("02", 0), testing::KittiOptions());
+  const WeightedCloud c =
+      engine_.WeightPoints(testing::KittiScan("02", 0), testing::KittiOptions());
   EXPECT_EQ(c.stats.ring_source, RingSource::kAzimuthWrap);
   EXPECT_EQ(c.stats.rows, 64);
   ExpectAccounted(c);
@@ -147,7 +153,8 @@ TEST_P(Weighting, RefusesInvalidInput) {
   const WeightingOptions o = testing::Vlp16Options();
   const Scan good = testing::Vlp16StreetScan(2);
   EXPECT_EQ(CodeOf(engine_, Scan{}, o), ErrorCode::kInvalidInput);  // empty scan
-  for (float bad : {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity()}) {
+  for (float bad :
+       {std::numeric_limits<float>::quiet_NaN(), std::numeric_limits<float>::infinity()}) {
     Scan s = good;
     s.points[100].y = bad;
     EXPECT_EQ(CodeOf(engine_, s, o), ErrorCode::kInvalidInput);
@@ -207,9 +214,11 @@ TEST(RangeImage, FastAtan2AndColumnsAreExact) {
   int wrong = 0;
   for (int i = 0; i < 200000; ++i) {
     const float x = u(rng), y = i % 97 == 0 ? 0.0f : u(rng);
-    worst = std::max(worst, std::fabs(static_cast<double>(gl_fast_atan2(y, x)) - std::atan2(static_cast<double>(y), x)));
+    worst = std::max(worst, std::fabs(static_cast<double>(gl_fast_atan2(y, x)) -
+                                      std::atan2(static_cast<double>(y), x)));
     const double a = std::atan2(static_cast<double>(y), static_cast<double>(x));
-    const int exact = std::min(bins - 1, static_cast<int>(std::floor((a + M_PI) * bins / (2.0 * M_PI))));
+    const int exact =
+        std::min(bins - 1, static_cast<int>(std::floor((a + M_PI) * bins / (2.0 * M_PI))));
     const int col = gl_azimuth_column(x, y, bins, border.data());
     // Points within float rounding of a border may go either way, the same way on every device.
     const double to_border = std::fabs(std::remainder(a + M_PI, 2.0 * M_PI / bins));
