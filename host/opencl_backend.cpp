@@ -285,6 +285,13 @@ class PooledBuffer {
 
 size_t RoundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
 
+// Sets a kernel's arguments in order.
+template <typename... Args>
+void SetArgs(cl::Kernel& kernel, const Args&... args) {
+  cl_uint index = 0;
+  (kernel.setArg(index++, args), ...);
+}
+
 // GRIDLOC_OPENCL_COPY=1 forces the copying path on unified-memory devices (to test it on PoCL).
 bool EnvFlag(const char* name) {
   const char* v = std::getenv(name);
@@ -293,7 +300,7 @@ bool EnvFlag(const char* name) {
 
 class OpenClBackend final : public internal::Backend {
  public:
-  OpenClBackend(const FoundDevice& found)
+  explicit OpenClBackend(const FoundDevice& found)
       : info_(found.info), ctx_(DeviceContext::For(found.device)) {
     queue_ = cl::CommandQueue(ctx_->context(), ctx_->device());
     unified_ =
@@ -317,7 +324,7 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer& points = points_.Get(c, in.points.size() * sizeof(float));
       cl::Buffer& rows = rows_.Get(c, in.rows.size() * sizeof(int32_t));
       cl::Buffer& border = border_.Get(c, in.border_xy.size() * sizeof(float));
-      cl::Buffer& dr = row_params_.Get(c, in.row_params.size() * sizeof(float));
+      cl::Buffer& row_params = row_params_.Get(c, in.row_params.size() * sizeof(float));
       cl::Buffer& image = image_.Get(c, cells * sizeof(uint64_t));
       cl::Buffer& xyzw = xyzw_.Get(c, cells * 4 * sizeof(float));
       cl::Buffer& flags = flags_.Get(c, cells);
@@ -327,25 +334,16 @@ class OpenClBackend final : public internal::Backend {
                                 in.rows.data());
       queue_.enqueueWriteBuffer(border, CL_FALSE, 0, in.border_xy.size() * sizeof(float),
                                 in.border_xy.data());
-      queue_.enqueueWriteBuffer(dr, CL_FALSE, 0, in.row_params.size() * sizeof(float),
+      queue_.enqueueWriteBuffer(row_params, CL_FALSE, 0, in.row_params.size() * sizeof(float),
                                 in.row_params.data());
       queue_.enqueueFillBuffer(image, static_cast<cl_ulong>(GL_EMPTY_KEY), 0,
                                cells * sizeof(uint64_t));
 
-      scatter_.setArg(0, in.params);
-      scatter_.setArg(1, points);
-      scatter_.setArg(2, rows);
-      scatter_.setArg(3, border);
-      scatter_.setArg(4, image);
+      SetArgs(scatter_, in.params, points, rows, border, image);
       queue_.enqueueNDRangeKernel(scatter_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
                                   cl::NullRange);
 
-      weight_.setArg(0, in.params);
-      weight_.setArg(1, points);
-      weight_.setArg(2, image);
-      weight_.setArg(3, dr);
-      weight_.setArg(4, xyzw);
-      weight_.setArg(5, flags);
+      SetArgs(weight_, in.params, points, image, row_params, xyzw, flags);
       queue_.enqueueNDRangeKernel(weight_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)),
                                   cl::NullRange);
 
@@ -372,13 +370,7 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer& dropped = dropped_.Get(c, sizeof(int32_t));
       queue_.enqueueWriteBuffer(points, CL_FALSE, 0, n * 4 * sizeof(float), points4);
       queue_.enqueueFillBuffer(dropped, cl_int{0}, 0, sizeof(int32_t));
-      rasterize_.setArg(0, params);
-      rasterize_.setArg(1, points);
-      rasterize_.setArg(2, g.count);
-      rasterize_.setArg(3, g.weight_q);
-      rasterize_.setArg(4, g.zmax);
-      rasterize_.setArg(5, g.zmin);
-      rasterize_.setArg(6, dropped);
+      SetArgs(rasterize_, params, points, g.count, g.weight_q, g.zmax, g.zmin, dropped);
       queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
                                   cl::NullRange);
       ReturnAccumulators(g, grid, window);
@@ -397,12 +389,7 @@ class OpenClBackend final : public internal::Backend {
       GridBuffers g = Accumulators(grid, all);
       cl::Buffer value = unified_ ? HostBuffer(grid->value().data(), cells, CL_MEM_WRITE_ONLY)
                                   : value_.Get(ctx_->context(), cells);
-      finalize_.setArg(0, params);
-      finalize_.setArg(1, g.count);
-      finalize_.setArg(2, g.weight_q);
-      finalize_.setArg(3, g.zmax);
-      finalize_.setArg(4, g.zmin);
-      finalize_.setArg(5, value);
+      SetArgs(finalize_, params, g.count, g.weight_q, g.zmax, g.zmin, value);
       queue_.enqueueNDRangeKernel(finalize_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)),
                                   cl::NullRange);
       if (unified_)
