@@ -17,6 +17,9 @@ endif()
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
 find_package(OpenMP REQUIRED)
+find_package(ZLIB REQUIRED)
+find_package(BZip2 REQUIRED)
+find_package(Threads REQUIRED)
 
 set(GRIDLOC_HAVE_OPENCL OFF)
 if(GRIDLOC_WITH_OPENCL)
@@ -49,27 +52,16 @@ set(GRIDLOC_WARNINGS -Wall -Wextra -Wpedantic -Wno-ignored-attributes)
 # The CPU twins must round exactly like the kernels (built with FP_CONTRACT OFF): no fused multiply-add.
 set(GRIDLOC_FP_FLAGS -ffp-contract=off)
 
-add_library(gridloc
-  host/backend.cpp
-  host/beam_table.cpp
-  host/cpu_backend.cpp
-  host/engine.cpp
-  host/error.cpp
-  host/grid.cpp
-  host/kitti.cpp
-  host/opencl_backend.cpp
-  host/raster_prep.cpp
-  host/render.cpp
-  host/scan_prep.cpp
-  host/scene.cpp
-  fallback-cpu/weight_points.cpp
-  fallback-cpu/rasterize.cpp
-  ${GRIDLOC_EMBEDDED})
+# Every source of host/ (and its sub-folders) and fallback-cpu/ belongs to the library.
+file(GLOB_RECURSE GRIDLOC_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/host/*.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/*.cpp)
+add_library(gridloc ${GRIDLOC_SOURCES} ${GRIDLOC_EMBEDDED})
 add_library(gridloc::gridloc ALIAS gridloc)
 target_include_directories(gridloc
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/kernels)
-target_link_libraries(gridloc PUBLIC Eigen3::Eigen PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX)
+target_link_libraries(gridloc PUBLIC Eigen3::Eigen PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX ZLIB::ZLIB BZip2::BZip2
+                                      Threads::Threads)
 target_compile_options(gridloc PRIVATE ${GRIDLOC_WARNINGS} ${GRIDLOC_FP_FLAGS})
 if(GRIDLOC_HAVE_OPENCL)
   target_compile_definitions(gridloc PRIVATE GRIDLOC_HAVE_OPENCL=1 CL_HPP_TARGET_OPENCL_VERSION=120

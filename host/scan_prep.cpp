@@ -36,7 +36,8 @@ void Validate(const Scan& scan, const WeightingOptions& o) {
   for (float e : o.beams.elevation_deg)
     if (!std::isfinite(e) || e <= -90.0f || e >= 90.0f)
       bad("weighting: beam table '" + o.beams.name + "' has an elevation outside (-90, 90) deg");
-  if (!o.ring_compression && !o.vertical_surfaces) bad("weighting: no extractor enabled");
+  if (!o.ring_compression && !o.vertical_surfaces && !o.all_points_vertical)
+    bad("weighting: no extractor enabled");
   if (!(o.mount_height > 0.0f)) bad("weighting: mount_height must be > 0");
   if (!(o.alpha < o.beta) || !std::isfinite(o.alpha) || !std::isfinite(o.beta))
     bad("weighting: need finite alpha < beta (Guo eq. 3)");
@@ -228,8 +229,9 @@ PreparedScan PrepareScan(const Scan& scan, const WeightingOptions& o) {
   p.num_points = static_cast<gl_int>(n);
   p.num_rows = num_rows;
   p.azimuth_bins = o.azimuth_bins;
-  p.extractors =
-      (o.ring_compression ? GL_EXTRACT_RING : 0) | (o.vertical_surfaces ? GL_EXTRACT_VERTICAL : 0);
+  p.extractors = (o.ring_compression ? GL_EXTRACT_RING : 0) |
+                 (o.vertical_surfaces ? GL_EXTRACT_VERTICAL : 0) |
+                 (o.all_points_vertical ? GL_EXTRACT_ALL : 0);
   p.mount_height = o.mount_height;
   p.alpha = o.alpha;
   p.min_range2 = o.min_range * o.min_range;

@@ -13,11 +13,9 @@ function(gridloc_test name label)
                        DISCOVERY_TIMEOUT 120)
 endfunction()
 
-gridloc_test(gridloc_unit_tests unit
-  unit/test_grid.cpp
-  unit/test_kitti.cpp
-  unit/test_engine.cpp
-  unit/test_weighting.cpp
-  unit/test_rasterize.cpp)
-gridloc_test(gridloc_parity_tests parity parity/test_parity.cpp)
-gridloc_test(gridloc_integration_tests integration integration/test_kitti_grid.cpp)
+file(GLOB GRIDLOC_UNIT_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/unit/*.cpp)
+file(GLOB GRIDLOC_PARITY_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/parity/*.cpp)
+file(GLOB GRIDLOC_INTEGRATION_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/integration/*.cpp)
+gridloc_test(gridloc_unit_tests unit ${GRIDLOC_UNIT_TESTS})
+gridloc_test(gridloc_parity_tests parity ${GRIDLOC_PARITY_TESTS})
+gridloc_test(gridloc_integration_tests integration ${GRIDLOC_INTEGRATION_TESTS})

@@ -12,6 +12,9 @@ namespace gridloc {
 struct WeightingOptions {
   bool ring_compression = true;   // Guo: curbs, trunks, facades from compressed ring spacing
   bool vertical_surfaces = true;  // Rohde: points whose normal is near horizontal
+  // 2D scanners: every return counts as vertical structure with vertical_weight (a horizontal
+  // 2D scan already is Rohde's projection of vertical surfaces).
+  bool all_points_vertical = false;
   BeamTable beams = BeamTable::Vlp16();
   // Which beam a point belongs to. kAuto: the scan's ring field when present; else the azimuth
   // wrap of the point order when it yields exactly beams.size() rings (KITTI stores points ring

@@ -8,6 +8,7 @@
 
 #define GL_EXTRACT_RING 1
 #define GL_EXTRACT_VERTICAL 2
+#define GL_EXTRACT_ALL 4 /* every return is vertical structure (a 2D scanner) */
 
 /* Per-cell flags written by gl_weight_points (one byte per range-image cell). */
 #define GL_CELL_OCCUPIED 1
@@ -22,7 +23,7 @@ typedef struct {
   gl_int num_points;   /* points in the scan */
   gl_int num_rows;     /* range-image rows = beams, sorted by ascending elevation */
   gl_int azimuth_bins; /* range-image columns over 360 degrees */
-  gl_int extractors;   /* GL_EXTRACT_RING | GL_EXTRACT_VERTICAL */
+  gl_int extractors;   /* GL_EXTRACT_RING | GL_EXTRACT_VERTICAL | GL_EXTRACT_ALL */
   float mount_height;  /* h: sensor height above the ground plane */
   float alpha;         /* feature when alpha * dr_plane <= dr < beta_row * dr_plane (Guo eq. 3) */
   float min_range2;    /* squared horizontal+vertical range limits */
@@ -212,10 +213,12 @@ GL_INLINE int gl_weight_cell(const GlWeightParams* p, GL_GLOBAL const float* row
       w = wr;
     }
   }
-  if ((p->extractors & GL_EXTRACT_VERTICAL) && gl_is_vertical(p, points, image, row, col, self)) {
+  if (((p->extractors & GL_EXTRACT_ALL) != 0) ||
+      ((p->extractors & GL_EXTRACT_VERTICAL) && gl_is_vertical(p, points, image, row, col, self))) {
     flags |= GL_CELL_VERTICAL;
     if (p->vertical_weight > w) w = p->vertical_weight;
   }
+
   out4[0] = points[4 * self];
   out4[1] = points[4 * self + 1];
   out4[2] = points[4 * self + 2];

@@ -1,0 +1,74 @@
+// A log of scans with their stamps, trusted poses where known, and the vehicle's other sensors:
+// one interface over KITTI sequences, simulated runs (`gridloc simulate`) and CARMEN logs.
+#pragma once
+
+#include <Eigen/Geometry>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "gridloc/types.hpp"
+#include "gridloc/weighting.hpp"
+
+namespace gridloc {
+
+// Wheel odometry: the travelled distance as the encoders count it (scale error and noise
+// included), cumulative from the start of the log.
+struct OdometrySample {
+  double stamp = 0.0;       // seconds
+  double distance_m = 0.0;  // cumulative
+  double speed_mps = 0.0;
+};
+
+// IMU yaw rate about the vehicle's z axis (bias and noise included).
+struct ImuSample {
+  double stamp = 0.0;
+  double yaw_rate = 0.0;  // rad/s, counter-clockwise positive
+};
+
+// A consumer GPS fix in the map frame (x east, y north, metres).
+struct GpsFix {
+  double stamp = 0.0;
+  double x = 0.0, y = 0.0;
+  double sigma_m = 10.0;  // the receiver's stated 1-sigma horizontal error
+};
+
+// A 2D pose in the map frame: metres and radians.
+struct Pose2 {
+  double x = 0.0, y = 0.0, yaw = 0.0;
+};
+
+class Dataset {
+ public:
+  virtual ~Dataset() = default;
+
+  virtual std::string kind() const = 0;  // "kitti" | "sim" | "carmen"
+  virtual const std::string& path() const = 0;
+  virtual int size() const = 0;          // number of scans
+  virtual double stamp(int k) const = 0; // seconds, non-decreasing
+  // Scan k in the sensor frame. Throws Error(kIo) for a missing or corrupt scan.
+  virtual Scan ReadScan(int k) const = 0;
+  // Whether trusted poses (ground truth, RTK, SLAM-corrected) are known.
+  virtual bool has_poses() const = 0;
+  // Pose of the sensor at scan k in the map frame (Error(kInvalidInput) without poses).
+  virtual Eigen::Isometry3d T_map_sensor(int k) const = 0;
+  // Weighting options that suit this sensor (beam table, mounting height, extractors).
+  virtual WeightingOptions DefaultWeighting() const = 0;
+
+  // The other sensors, empty where the log has none.
+  virtual const std::vector<OdometrySample>& odometry() const { return no_odometry_; }
+  virtual const std::vector<ImuSample>& imu() const { return no_imu_; }
+  virtual const std::vector<GpsFix>& gps() const { return no_gps_; }
+
+ private:
+  std::vector<OdometrySample> no_odometry_;
+  std::vector<ImuSample> no_imu_;
+  std::vector<GpsFix> no_gps_;
+};
+
+// Opens a dataset by what `path` is: a folder in the KITTI odometry layout (simulated runs use
+// it too, with ring files, sensor.txt and the sensor CSVs), or a CARMEN log file (.log, .clf,
+// optionally .gz or .bz2). Throws Error(kIo) when it is none of these or is malformed.
+std::unique_ptr<Dataset> OpenDataset(const std::string& path);
+
+}  // namespace gridloc
