@@ -44,8 +44,8 @@ class Dataset {
 
   virtual std::string kind() const = 0;  // "kitti" | "sim" | "carmen"
   virtual const std::string& path() const = 0;
-  virtual int size() const = 0;          // number of scans
-  virtual double stamp(int k) const = 0; // seconds, non-decreasing
+  virtual int size() const = 0;           // number of scans
+  virtual double stamp(int k) const = 0;  // seconds, non-decreasing
   // Scan k in the sensor frame. Throws Error(kIo) for a missing or corrupt scan.
   virtual Scan ReadScan(int k) const = 0;
   // Whether trusted poses (ground truth, RTK, SLAM-corrected) are known.

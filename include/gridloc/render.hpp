@@ -1,14 +1,32 @@
-// PNG rendering of grids (cell value M as grey level, like Guo Fig. 4b).
+// PNG rendering of grids (cell value M as grey level, like Guo Fig. 4b), optionally with
+// trajectories drawn over them.
 #pragma once
 
+#include <cstdint>
 #include <string>
+#include <vector>
 
 #include "gridloc/grid.hpp"
+#include "gridloc/trajectory.hpp"
 
 namespace gridloc {
 
-// Writes the grid's values as an 8-bit PNG, north (+y) up; occupied cells dark on white.
-// Throws Error(kIo) when the file cannot be written.
-void WriteGridPng(const Grid& grid, const std::string& path);
+struct TrajectoryOverlay {
+  const Trajectory* trajectory = nullptr;
+  uint8_t r = 255, g = 0, b = 0;  // line colour
+  int thickness = 2;              // pixels
+};
+
+struct RenderOptions {
+  // Longest image side in pixels: larger grids are reduced by an integer factor, each pixel
+  // showing the maximum of its cells so that thin facades and curbs stay visible.
+  int max_pixels = 8000;
+};
+
+// Writes the grid's values as a PNG, north (+y) up, occupied cells dark on white, with the
+// overlays drawn in their colours. Throws Error(kIo) when the file cannot be written.
+void WriteGridPng(const Grid& grid, const std::string& path,
+                  const std::vector<TrajectoryOverlay>& overlays = {},
+                  const RenderOptions& options = {});
 
 }  // namespace gridloc

@@ -14,11 +14,11 @@ namespace gridloc {
 
 // Where the map lies: the map-frame position of the corner of cell (0, 0) of tile (0, 0).
 struct MapGeoreference {
-  double origin_x = 0.0;     // metres, map frame
+  double origin_x = 0.0;  // metres, map frame
   double origin_y = 0.0;
-  double resolution = 0.1;   // metres per cell
-  int tile_cells = 1000;     // cells per tile side (1000 x 0.1 m = 100 m)
-  std::string frame = "map"; // name of the map frame (e.g. "utm32n", "kitti-00")
+  double resolution = 0.1;    // metres per cell
+  int tile_cells = 1000;      // cells per tile side (1000 x 0.1 m = 100 m)
+  std::string frame = "map";  // name of the map frame (e.g. "utm32n", "kitti-00")
 };
 
 struct TileKey {
@@ -53,6 +53,8 @@ class TiledMap {
   size_t tile_count() const { return tiles_.size(); }
   // Adds a tile (replacing one with the same key); its geometry must be TileGeometry(key).
   void PutTile(const TileKey& key, Grid tile);
+  // Removes a tile; false when there was none.
+  bool EraseTile(const TileKey& key);
 
   // The cells of `region` copied from the tiles as one contiguous grid (accumulators and values;
   // cells of missing tiles are empty). `region` must lie on the map lattice (same resolution,

@@ -106,6 +106,19 @@ TEST_F(Parity, WeightingOnRandomScans) {
   }
 }
 
+TEST_F(Parity, WeightingOfPlanarScansAllVertical) {
+  for (uint32_t seed = 1; seed <= 3; ++seed) {
+    WeightingOptions o;
+    o.beams = BeamTable::Planar();
+    o.ring_compression = o.vertical_surfaces = false;
+    o.all_points_vertical = true;
+    o.azimuth_bins = 1440;
+    CheckWeighting(testing::RandomScan(seed, 2000, o.beams), o,
+                   "planar seed " + std::to_string(seed));
+  }
+  EXPECT_GT(weighted_cells_, 1000);
+}
+
 TEST_F(Parity, WeightingOnGeneratedStreets) {
   for (uint32_t seed = 1; seed <= 4; ++seed) {
     WeightingOptions o = testing::Vlp16Options();
