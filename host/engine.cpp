@@ -5,6 +5,7 @@
 #include <cstdlib>
 
 #include "gridloc/error.hpp"
+#include "gridloc/tiled_map.hpp"
 #include "host/backend.hpp"
 #include "host/scan_prep.hpp"
 
@@ -54,7 +55,7 @@ WeightedCloud Engine::WeightPoints(const Scan& scan, const WeightingOptions& opt
 }
 
 RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3d& T_map_sensor,
-                              Grid* grid) const {
+                              Grid* grid, const MapGeoreference* lattice) const {
   if (grid == nullptr || grid->cells() == 0)
     throw Error(ErrorCode::kInvalidArgument, "rasterize: no grid given");
   if (!T_map_sensor.matrix().allFinite())
@@ -77,7 +78,14 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
     positive += q.w > 0.0f;
   }
   const float* points4 = reinterpret_cast<const float*>(cloud.points.data());
-  const GlRasterParams p = internal::MakeRasterParams(grid->geometry(), T_map_sensor, stats.points);
+  if (lattice != nullptr &&
+      (lattice->resolution != grid->geometry().resolution || lattice->tile_cells <= 0))
+    throw Error(ErrorCode::kInvalidArgument, "rasterize: the grid is not on the map's lattice");
+  const GlRasterParams p =
+      lattice ? internal::MakeLatticeRasterParams(grid->geometry(), lattice->origin_x,
+                                                  lattice->origin_y, lattice->tile_cells,
+                                                  T_map_sensor, stats.points)
+              : internal::MakeRasterParams(grid->geometry(), T_map_sensor, stats.points);
   const internal::GridWindow window = internal::PointsWindow(p, points4, stats.points);
   stats.outside = window.empty() ? positive : backend_->RasterizePoints(p, points4, window, grid);
   stats.rasterized = positive - stats.outside;

@@ -47,7 +47,7 @@ void MapBuilder::AddCloud(const WeightedCloud& cloud, const Eigen::Isometry3d& T
   for (const TileKey& key : map_.TilesOverlapping(x0, y0, x1, y1)) {
     const bool existed = map_.FindTile(key) != nullptr;
     Grid& tile = map_.Tile(key);
-    const RasterStats s = engine_.Rasterize(cloud, T_map_sensor, &tile);
+    const RasterStats s = engine_.Rasterize(cloud, T_map_sensor, &tile, &map_.georef());
     rasterized += s.rasterized;
     if (!existed && s.rasterized == 0) map_.EraseTile(key);
   }

@@ -6,18 +6,44 @@
 
 namespace gridloc::internal {
 
-GlRasterParams MakeRasterParams(const GridGeometry& g, const Eigen::Isometry3d& T_map_sensor,
-                                int64_t num_points) {
-  Eigen::Isometry3d T_grid_sensor = T_map_sensor;
-  T_grid_sensor.translation() -= Eigen::Vector3d(g.origin_x, g.origin_y, 0.0);
+namespace {
+
+GlRasterParams FrameParams(const GridGeometry& g, double frame_x, double frame_y, int cell_x0,
+                           int cell_y0, const Eigen::Isometry3d& T_map_sensor, int64_t num_points) {
+  Eigen::Isometry3d T_frame_sensor = T_map_sensor;
+  T_frame_sensor.translation() -= Eigen::Vector3d(frame_x, frame_y, 0.0);
   GlRasterParams p{};
   for (int r = 0; r < 3; ++r)
-    for (int c = 0; c < 4; ++c) p.t[4 * r + c] = static_cast<float>(T_grid_sensor.matrix()(r, c));
+    for (int c = 0; c < 4; ++c) p.t[4 * r + c] = static_cast<float>(T_frame_sensor.matrix()(r, c));
   p.inv_resolution = static_cast<float>(1.0 / g.resolution);
   p.width = g.width;
   p.height = g.height;
   p.num_points = static_cast<gl_int>(num_points);
+  p.cell_x0 = cell_x0;
+  p.cell_y0 = cell_y0;
   return p;
+}
+
+}  // namespace
+
+GlRasterParams MakeRasterParams(const GridGeometry& g, const Eigen::Isometry3d& T_map_sensor,
+                                int64_t num_points) {
+  return FrameParams(g, g.origin_x, g.origin_y, 0, 0, T_map_sensor, num_points);
+}
+
+GlRasterParams MakeLatticeRasterParams(const GridGeometry& g, double frame_x, double frame_y,
+                                       int tile_cells, const Eigen::Isometry3d& T_map_sensor,
+                                       int64_t num_points) {
+  // The frame: the lattice origin moved by whole tiles to the tile under the sensor, so the
+  // kernel's floats stay small however large the map is.
+  const double tile_m = tile_cells * g.resolution;
+  const Eigen::Vector3d s = T_map_sensor.translation();
+  const double tx = std::floor((s.x() - frame_x) / tile_m),
+               ty = std::floor((s.y() - frame_y) / tile_m);
+  const double fx = frame_x + tx * tile_m, fy = frame_y + ty * tile_m;
+  const int x0 = static_cast<int>(std::lround((g.origin_x - fx) / g.resolution));
+  const int y0 = static_cast<int>(std::lround((g.origin_y - fy) / g.resolution));
+  return FrameParams(g, fx, fy, x0, y0, T_map_sensor, num_points);
 }
 
 GridWindow PointsWindow(const GlRasterParams& p, const float* points4, int64_t n) {
@@ -37,7 +63,8 @@ GridWindow PointsWindow(const GlRasterParams& p, const float* points4, int64_t n
     for (int r = 0; r < 2; ++r) {
       const double g =
           (p.t[4 * r] * v[0] + p.t[4 * r + 1] * v[1] + p.t[4 * r + 2] * v[2] + p.t[4 * r + 3]) *
-          static_cast<double>(p.inv_resolution);
+              static_cast<double>(p.inv_resolution) -
+          (r == 0 ? p.cell_x0 : p.cell_y0);
       cell_lo[r] = std::min(cell_lo[r], g);
       cell_hi[r] = std::max(cell_hi[r], g);
     }

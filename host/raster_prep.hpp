@@ -21,6 +21,13 @@ struct GridWindow {
 // shifted to the grid origin in double precision, so the kernel's floats stay small.
 GlRasterParams MakeRasterParams(const GridGeometry& grid, const Eigen::Isometry3d& T_map_sensor,
                                 int64_t num_points);
+// The same for a grid that is one tile of a lattice: the transform goes to the lattice frame
+// (origin `frame_x`, `frame_y`: the corner of lattice cell (0,0)), shifted only by whole tiles
+// near the sensor, so that all tiles compute identical cells and share every point exactly.
+// `tile_cells` is the lattice's tile size; the grid's origin must lie on the lattice.
+GlRasterParams MakeLatticeRasterParams(const GridGeometry& grid, double frame_x, double frame_y,
+                                       int tile_cells, const Eigen::Isometry3d& T_map_sensor,
+                                       int64_t num_points);
 
 // The cells that points (4 floats each, sensor frame) can reach under `params`: the transformed
 // bounding box of the points, one cell of margin for float rounding, clipped to the grid. Every

@@ -41,6 +41,7 @@ struct DeviceInfo {
 std::vector<DeviceInfo> ListDevices(std::string* error = nullptr);
 bool BuiltWithOpenCl();
 
+struct MapGeoreference;
 namespace internal {
 class Backend;
 }
@@ -65,9 +66,12 @@ class Engine {
   // invalid input (non-finite points unless skipped, empty scan, ring numbers outside the table).
   WeightedCloud WeightPoints(const Scan& scan, const WeightingOptions& options) const;
 
-  // Guo Algorithm 1: accumulates the points, transformed by T_map_sensor, into the grid.
+  // Guo Algorithm 1: accumulates the points, transformed by T_map_sensor, into the grid. When
+  // the grid is a tile of a map on the lattice `lattice`, the cells are computed on that lattice,
+  // so that each point lands in exactly one of the map's tiles, in the cell it takes in any other
+  // grid on the same lattice (a larger untiled grid gives the same bytes).
   RasterStats Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3d& T_map_sensor,
-                        Grid* grid) const;
+                        Grid* grid, const MapGeoreference* lattice = nullptr) const;
   // Computes every cell value M from the accumulators.
   void Finalize(Grid* grid) const;
 

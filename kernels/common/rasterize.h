@@ -14,13 +14,17 @@
 #define GL_ZMIN_EMPTY 2147483647
 
 /* One rasterization launch: points (x, y, z, w) in the sensor frame, the row-major 3x4 transform
- * T_grid_sensor into grid-local metres (cell (0,0) has its lower-left corner at the origin). */
+ * T_frame_sensor into the metres of a lattice frame whose cell (0,0) has its lower-left corner at
+ * the frame origin, and the grid's place on that lattice: its cell (0,0) is lattice cell
+ * (cell_x0, cell_y0). Tiles of one map share the frame, so every point lands in exactly one. */
 typedef struct {
   float t[12];
   float inv_resolution; /* cells per metre */
   gl_int width;         /* cells along x */
   gl_int height;        /* cells along y */
   gl_int num_points;
+  gl_int cell_x0;       /* lattice cell of the grid's cell (0,0); |offsets| < 2^24 */
+  gl_int cell_y0;
 } GlRasterParams;
 
 /* Cell value f: s = heightGap[m] * gap_per_m + weightSum, both in weight units (1/65536);
@@ -41,8 +45,8 @@ GL_INLINE gl_int gl_raster_point(const GlRasterParams* p, float x, float y, floa
   float gx = p->t[0] * x + p->t[1] * y + p->t[2] * z + p->t[3];
   float gy = p->t[4] * x + p->t[5] * y + p->t[6] * z + p->t[7];
   float gz = p->t[8] * x + p->t[9] * y + p->t[10] * z + p->t[11];
-  float fx = GL_FLOORF(gx * p->inv_resolution);
-  float fy = GL_FLOORF(gy * p->inv_resolution);
+  float fx = GL_FLOORF(gx * p->inv_resolution) - (float)p->cell_x0; /* exact: integers < 2^24 */
+  float fy = GL_FLOORF(gy * p->inv_resolution) - (float)p->cell_y0;
   if (!(fx >= 0.0f) || !(fy >= 0.0f) || !(fx < (float)p->width) || !(fy < (float)p->height))
     return -1;
   float hz = GL_RINTF(gz * GL_HEIGHT_SCALE);
