@@ -57,11 +57,15 @@ class Parity : public ::testing::Test {
   // gl_rasterize_points then gl_finalize_grid on the same cloud and pose, into grids that already
   // hold `before` (so cells outside the cloud's window must come back unchanged).
   void CheckRaster(const WeightedCloud& cloud, const Eigen::Isometry3d& T, const GridGeometry& g,
-                   const std::string& what, const WeightedCloud& before = {}) {
+                   const std::string& what, const WeightedCloud& before = {},
+                   const MapGeoreference* lattice = nullptr) {
     SCOPED_TRACE(what);
     const float* pts = reinterpret_cast<const float*>(cloud.points.data());
+    const int64_t n = static_cast<int64_t>(cloud.points.size());
     const GlRasterParams p =
-        internal::MakeRasterParams(g, T, static_cast<int64_t>(cloud.points.size()));
+        lattice ? internal::MakeLatticeRasterParams(g, lattice->origin_x, lattice->origin_y,
+                                                    lattice->tile_cells, T, n)
+                : internal::MakeRasterParams(g, T, n);
     const internal::GridWindow window = internal::PointsWindow(p, pts, p.num_points);
     Grid a(g);
     if (!before.points.empty()) {
@@ -178,6 +182,28 @@ TEST_F(Parity, RasterizeIntoAWindowOfAFilledGrid) {
       internal::PointsWindow(p, reinterpret_cast<const float*>(small.points.data()), 20000);
   EXPECT_LT(static_cast<int64_t>(win.w) * win.h, 2000 * 2000 / 20)
       << "the window should be a small part of the grid";
+}
+
+TEST_F(Parity, RasterizeIntoALatticeTile) {
+  std::mt19937 rng(33);
+  std::uniform_real_distribution<float> u(-40.0f, 40.0f), w(0.01f, 2.0f);
+  WeightedCloud c;
+  for (int i = 0; i < 30000; ++i) c.points.push_back({u(rng), u(rng), u(rng) * 0.05f, w(rng)});
+  MapGeoreference geo;
+  geo.origin_x = 350000.0;  // far from zero, like UTM coordinates
+  geo.origin_y = 5400000.0;
+  geo.tile_cells = 300;
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(-1.1, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(geo.origin_x + 61.3, geo.origin_y + 29.9, 1.8);
+  for (const TileKey key : {TileKey{2, 1}, TileKey{1, 0}, TileKey{3, 0}}) {
+    GridGeometry g;
+    g.resolution = geo.resolution;
+    g.width = g.height = geo.tile_cells;
+    g.origin_x = geo.origin_x + key.tx * geo.tile_cells * geo.resolution;
+    g.origin_y = geo.origin_y + key.ty * geo.tile_cells * geo.resolution;
+    CheckRaster(c, T, g, "tile " + std::to_string(key.tx), {}, &geo);
+  }
 }
 
 TEST_F(Parity, RasterizeRealKittiWeightedPoints) {
