@@ -14,11 +14,11 @@ namespace gridloc {
 
 // Where the map lies: the map-frame position of the corner of cell (0, 0) of tile (0, 0).
 struct MapGeoreference {
-  double origin_x = 0.0;     // metres, map frame
+  double origin_x = 0.0;  // metres, map frame
   double origin_y = 0.0;
-  double resolution = 0.1;   // metres per cell
-  int tile_cells = 1000;     // cells per tile side (1000 x 0.1 m = 100 m)
-  std::string frame = "map"; // name of the map frame (e.g. "utm32n", "kitti-00")
+  double resolution = 0.1;    // metres per cell
+  int tile_cells = 1000;      // cells per tile side (1000 x 0.1 m = 100 m)
+  std::string frame = "map";  // name of the map frame (e.g. "utm32n", "kitti-00")
 };
 
 struct TileKey {
@@ -51,8 +51,11 @@ class TiledMap {
   Grid* FindTile(const TileKey& key);
   std::vector<TileKey> Keys() const;
   size_t tile_count() const { return tiles_.size(); }
-  // Adds a tile (replacing one with the same key); its geometry must be TileGeometry(key).
+  // Adds a tile (replacing one with the same key); its geometry must be TileGeometry(key) and its
+  // options the map's, else Error(kInvalidArgument).
   void PutTile(const TileKey& key, Grid tile);
+  // Removes a tile (e.g. one a builder created that stayed empty); false when it did not exist.
+  bool RemoveTile(const TileKey& key);
 
   // The cells of `region` copied from the tiles as one contiguous grid (accumulators and values;
   // cells of missing tiles are empty). `region` must lie on the map lattice (same resolution,

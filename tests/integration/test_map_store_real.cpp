@@ -1,0 +1,164 @@
+// The on-disk tiled map on real rasterized data: KITTI scans (../shared/data/kitti) and a
+// simulated VLP-16 street, built scan by scan into 100 m tiles, written, reopened and compared;
+// prints the sizes (bytes per tile, per non-empty cell, per km^2) against Guo Table I.
+#include <gtest/gtest.h>
+
+#include <Eigen/Geometry>
+#include <cstdio>
+#include <filesystem>
+#include <string>
+
+#include "gridloc/map_manager.hpp"
+#include "gridloc/map_store.hpp"
+#include "gridloc/tiled_map.hpp"
+#include "tests/support/inputs.hpp"
+
+namespace gridloc {
+namespace {
+
+namespace fs = std::filesystem;
+
+// Rasterizes one cloud into every tile its transformed bounding box touches (what a MapBuilder
+// does), creating tiles on demand.
+void RasterizeIntoTiles(const Engine& engine, const WeightedCloud& cloud,
+                        const Eigen::Isometry3d& T_map_sensor, TiledMap* map) {
+  if (cloud.points.empty()) return;
+  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
+  for (const WeightedPoint& p : cloud.points) {
+    const Eigen::Vector3d q = T_map_sensor * Eigen::Vector3d(p.x, p.y, p.z);
+    lo = lo.cwiseMin(q.head<2>());
+    hi = hi.cwiseMax(q.head<2>());
+  }
+  for (const TileKey& k : map->TilesOverlapping(lo.x(), lo.y(), hi.x(), hi.y()))
+    engine.Rasterize(cloud, T_map_sensor, &map->Tile(k));
+}
+
+// Finalizes every tile and drops the ones no point reached.
+void FinalizeTiles(const Engine& engine, TiledMap* map) {
+  for (const TileKey& k : map->Keys()) {
+    Grid* t = map->FindTile(k);
+    if (t->TotalCount() == 0) {
+      map->RemoveTile(k);
+      continue;
+    }
+    engine.Finalize(t);
+  }
+}
+
+struct Figures {
+  MapSizeStats stats;
+  int64_t nonempty = 0, cells_in_tiles = 0, differing = 0, compared = 0;
+};
+
+// Writes, reopens and checks the map; compares a submap over the whole area with `whole`
+// (the same scans rasterized into one untiled grid).
+Figures WriteAndCheck(const TiledMap& map, const Grid& whole, const std::string& name) {
+  Figures f;
+  const std::string dir = (fs::path(::testing::TempDir()) / ("gridloc_real_map_" + name)).string();
+  fs::remove_all(dir);
+  f.stats = MapStore::Write(map, dir);
+  MapStore store = MapStore::Open(dir);
+  EXPECT_EQ(store.Keys(), map.Keys());
+  for (const TileKey& k : map.Keys()) {
+    const Grid t = store.LoadTile(k);
+    const Grid& m = *map.FindTile(k);
+    EXPECT_EQ(t.count(), m.count());
+    EXPECT_EQ(t.weight_q(), m.weight_q());
+    EXPECT_EQ(t.zmax_q(), m.zmax_q());
+    EXPECT_EQ(t.zmin_q(), m.zmin_q());
+    EXPECT_EQ(t.value(), m.value());
+    for (int32_t c : m.count()) f.nonempty += c > 0;
+    f.cells_in_tiles += m.cells();
+  }
+  // The untiled grid against the submap of its centre: tiles rasterize relative to their own
+  // origins, so a point within float rounding of a cell border may land one cell over.
+  MapManager mgr(std::move(store), MapManagerOptions{32, 64});
+  const GridGeometry& g = whole.geometry();
+  const double half = 0.5 * g.width * g.resolution - 1.0;
+  const SubmapResult r = mgr.Submap(g.origin_x + half + 1.0, g.origin_y + half + 1.0, half);
+  EXPECT_FALSE(r.is_degraded());
+  const int64_t ox = std::llround((r.grid.geometry().origin_x - g.origin_x) / g.resolution);
+  const int64_t oy = std::llround((r.grid.geometry().origin_y - g.origin_y) / g.resolution);
+  for (int y = 0; y < r.grid.geometry().height; ++y)
+    for (int x = 0; x < r.grid.geometry().width; ++x) {
+      const int64_t sx = ox + x, sy = oy + y;
+      if (sx < 0 || sy < 0 || sx >= g.width || sy >= g.height) continue;
+      const size_t a = static_cast<size_t>(y) * r.grid.geometry().width + x;
+      const size_t b = static_cast<size_t>(sy * g.width + sx);
+      if (whole.count()[b] == 0 && r.grid.count()[a] == 0) continue;
+      ++f.compared;
+      f.differing += whole.count()[b] != r.grid.count()[a] ||
+                     whole.weight_q()[b] != r.grid.weight_q()[a] ||
+                     whole.value()[b] != r.grid.value()[a];
+    }
+  fs::remove_all(dir);
+  return f;
+}
+
+void Print(const std::string& name, const Figures& f) {
+  const MapSizeStats& s = f.stats;
+  std::printf(
+      "%-14s %2zu tiles  %5.2f %% cells with points  %7.0f B/tile (min %llu, max %llu)  %4.1f "
+      "B/non-empty cell  %5.2f MB/km^2 (tiles)  %5.2f MB/km^2 (bbox)  cells differing from the "
+      "untiled grid %lld of %lld\n",
+      name.c_str(), s.tiles, 100.0 * f.nonempty / f.cells_in_tiles, s.mean_tile_bytes,
+      static_cast<unsigned long long>(s.min_tile_bytes),
+      static_cast<unsigned long long>(s.max_tile_bytes),
+      static_cast<double>(s.tile_bytes) / f.nonempty, s.bytes_per_km2 / 1e6,
+      s.bytes_per_km2_bbox / 1e6, static_cast<long long>(f.differing),
+      static_cast<long long>(f.compared));
+  EXPECT_LT(static_cast<double>(s.tile_bytes) / f.nonempty, 12.0) << name;
+  // Float rounding relative to each grid's origin moves ~1 point in 10^3-10^4 across a border.
+  EXPECT_LT(static_cast<double>(f.differing), 0.03 * f.compared + 1) << name;
+}
+
+MapGeoreference Tiles100m(const std::string& frame) {
+  MapGeoreference g;
+  g.resolution = 0.1;
+  g.tile_cells = 1000;
+  g.frame = frame;
+  return g;
+}
+
+TEST(MapStoreReal, KittiTilesRoundTripAndTheirSizes) {
+  const auto seqs = testing::KittiSequences();
+  if (seqs.empty()) GTEST_SKIP() << "no KITTI data in " << testing::DataDir();
+  const Engine engine = testing::MakeEngine("cpu");
+  std::printf("Guo Table I: 45.2 MB for 3000 m x 1500 m at 0.1 m = 10.0 MB/km^2 (values only)\n");
+  for (const std::string& s : seqs) {
+    const KittiSequence seq = KittiSequence::Open(testing::KittiDir(s));
+    TiledMap map(Tiles100m("kitti-" + s), GridOptions{});
+    const Eigen::Vector3d mid =
+        0.5 * (seq.T_w_velo(0).translation() + seq.T_w_velo(seq.size() - 1).translation());
+    Grid whole(map.AlignedRegion(mid.x() - 80, mid.y() - 80, mid.x() + 80, mid.y() + 80));
+    for (int k = 0; k < seq.size(); ++k) {
+      const WeightedCloud cloud = engine.WeightPoints(seq.ReadScan(k), testing::KittiOptions());
+      RasterizeIntoTiles(engine, cloud, seq.T_w_velo(k), &map);
+      engine.Rasterize(cloud, seq.T_w_velo(k), &whole);
+    }
+    FinalizeTiles(engine, &map);
+    engine.Finalize(&whole);
+    Print("kitti " + s, WriteAndCheck(map, whole, "kitti" + s));
+  }
+}
+
+TEST(MapStoreReal, SimulatedStreetTilesRoundTripAndTheirSizes) {
+  const Engine engine = testing::MakeEngine("cpu");
+  const Scene scene = Scene::Street(7, -90.0, 90.0);
+  LidarModel lidar;
+  TiledMap map(Tiles100m("sim-street"), GridOptions{});
+  Grid whole(map.AlignedRegion(-100, -50, 100, 50));
+  for (int i = 0; i < 80; ++i) {  // a VLP-16 sweep every 2 m along the street
+    const Eigen::Isometry3d T = testing::StreetPose(-79.0 + 2.0 * i);
+    const WeightedCloud cloud =
+        engine.WeightPoints(SimulateScan(scene, lidar, T, 500 + i), testing::Vlp16Options());
+    RasterizeIntoTiles(engine, cloud, T, &map);
+    engine.Rasterize(cloud, T, &whole);
+  }
+  FinalizeTiles(engine, &map);
+  engine.Finalize(&whole);
+  Print("sim street", WriteAndCheck(map, whole, "street"));
+}
+
+}  // namespace
+}  // namespace gridloc
