@@ -49,7 +49,7 @@ void MapBuilder::AddCloud(const WeightedCloud& cloud, const Eigen::Isometry3d& T
     Grid& tile = map_.Tile(key);
     const RasterStats s = engine_.Rasterize(cloud, T_map_sensor, &tile, &map_.georef());
     rasterized += s.rasterized;
-    if (!existed && s.rasterized == 0) map_.EraseTile(key);
+    if (!existed && s.rasterized == 0) map_.RemoveTile(key);
   }
   stats_.rasterized += rasterized;
   stats_.outside += positive - rasterized;

@@ -8,6 +8,8 @@
 #include "gridloc/grid.hpp"
 #include "gridloc/kitti.hpp"
 #include "gridloc/map_builder.hpp"
+#include "gridloc/map_manager.hpp"
+#include "gridloc/map_store.hpp"
 #include "gridloc/render.hpp"
 #include "gridloc/scene.hpp"
 #include "gridloc/tiled_map.hpp"

@@ -51,10 +51,11 @@ class TiledMap {
   Grid* FindTile(const TileKey& key);
   std::vector<TileKey> Keys() const;
   size_t tile_count() const { return tiles_.size(); }
-  // Adds a tile (replacing one with the same key); its geometry must be TileGeometry(key).
+  // Adds a tile (replacing one with the same key); its geometry must be TileGeometry(key) and its
+  // options the map's, else Error(kInvalidArgument).
   void PutTile(const TileKey& key, Grid tile);
-  // Removes a tile; false when there was none.
-  bool EraseTile(const TileKey& key);
+  // Removes a tile (e.g. one a builder created that stayed empty); false when it did not exist.
+  bool RemoveTile(const TileKey& key);
 
   // The cells of `region` copied from the tiles as one contiguous grid (accumulators and values;
   // cells of missing tiles are empty). `region` must lie on the map lattice (same resolution,
