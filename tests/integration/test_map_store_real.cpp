@@ -18,33 +18,6 @@ namespace {
 
 namespace fs = std::filesystem;
 
-// Rasterizes one cloud into every tile its transformed bounding box touches (what a MapBuilder
-// does), creating tiles on demand.
-void RasterizeIntoTiles(const Engine& engine, const WeightedCloud& cloud,
-                        const Eigen::Isometry3d& T_map_sensor, TiledMap* map) {
-  if (cloud.points.empty()) return;
-  Eigen::Vector2d lo(1e300, 1e300), hi(-1e300, -1e300);
-  for (const WeightedPoint& p : cloud.points) {
-    const Eigen::Vector3d q = T_map_sensor * Eigen::Vector3d(p.x, p.y, p.z);
-    lo = lo.cwiseMin(q.head<2>());
-    hi = hi.cwiseMax(q.head<2>());
-  }
-  for (const TileKey& k : map->TilesOverlapping(lo.x(), lo.y(), hi.x(), hi.y()))
-    engine.Rasterize(cloud, T_map_sensor, &map->Tile(k));
-}
-
-// Finalizes every tile and drops the ones no point reached.
-void FinalizeTiles(const Engine& engine, TiledMap* map) {
-  for (const TileKey& k : map->Keys()) {
-    Grid* t = map->FindTile(k);
-    if (t->TotalCount() == 0) {
-      map->RemoveTile(k);
-      continue;
-    }
-    engine.Finalize(t);
-  }
-}
-
 struct Figures {
   MapSizeStats stats;
   int64_t nonempty = 0, cells_in_tiles = 0, differing = 0, compared = 0;
@@ -70,8 +43,7 @@ Figures WriteAndCheck(const TiledMap& map, const Grid& whole, const std::string&
     for (int32_t c : m.count()) f.nonempty += c > 0;
     f.cells_in_tiles += m.cells();
   }
-  // The untiled grid against the submap of its centre: tiles rasterize relative to their own
-  // origins, so a point within float rounding of a cell border may land one cell over.
+  // The untiled grid (rasterized on the map's lattice) against the submap of its centre.
   MapManager mgr(std::move(store), MapManagerOptions{32, 64});
   const GridGeometry& g = whole.geometry();
   const double half = 0.5 * g.width * g.resolution - 1.0;
@@ -108,8 +80,9 @@ void Print(const std::string& name, const Figures& f) {
       s.bytes_per_km2_bbox / 1e6, static_cast<long long>(f.differing),
       static_cast<long long>(f.compared));
   EXPECT_LT(static_cast<double>(s.tile_bytes) / f.nonempty, 12.0) << name;
-  // Float rounding relative to each grid's origin moves ~1 point in 10^3-10^4 across a border.
-  EXPECT_LT(static_cast<double>(f.differing), 0.03 * f.compared + 1) << name;
+  // Rasterized on one lattice, the tiles hold exactly the cells of the untiled grid.
+  EXPECT_EQ(f.differing, 0) << name;
+  EXPECT_GT(f.compared, 1000) << name;
 }
 
 MapGeoreference Tiles100m(const std::string& frame) {
@@ -127,16 +100,16 @@ TEST(MapStoreReal, KittiTilesRoundTripAndTheirSizes) {
   std::printf("Guo Table I: 45.2 MB for 3000 m x 1500 m at 0.1 m = 10.0 MB/km^2 (values only)\n");
   for (const std::string& s : seqs) {
     const KittiSequence seq = KittiSequence::Open(testing::KittiDir(s));
-    TiledMap map(Tiles100m("kitti-" + s), GridOptions{});
+    MapBuilder builder(engine, Tiles100m("kitti-" + s), GridOptions{});
     const Eigen::Vector3d mid =
         0.5 * (seq.T_w_velo(0).translation() + seq.T_w_velo(seq.size() - 1).translation());
-    Grid whole(map.AlignedRegion(mid.x() - 80, mid.y() - 80, mid.x() + 80, mid.y() + 80));
+    Grid whole(builder.map().AlignedRegion(mid.x() - 80, mid.y() - 80, mid.x() + 80, mid.y() + 80));
     for (int k = 0; k < seq.size(); ++k) {
       const WeightedCloud cloud = engine.WeightPoints(seq.ReadScan(k), testing::KittiOptions());
-      RasterizeIntoTiles(engine, cloud, seq.T_w_velo(k), &map);
-      engine.Rasterize(cloud, seq.T_w_velo(k), &whole);
+      builder.AddCloud(cloud, seq.T_w_velo(k));
+      engine.Rasterize(cloud, seq.T_w_velo(k), &whole, &builder.map().georef());
     }
-    FinalizeTiles(engine, &map);
+    const TiledMap map = builder.Finish();
     engine.Finalize(&whole);
     Print("kitti " + s, WriteAndCheck(map, whole, "kitti" + s));
   }
@@ -146,16 +119,16 @@ TEST(MapStoreReal, SimulatedStreetTilesRoundTripAndTheirSizes) {
   const Engine engine = testing::MakeEngine("cpu");
   const Scene scene = Scene::Street(7, -90.0, 90.0);
   LidarModel lidar;
-  TiledMap map(Tiles100m("sim-street"), GridOptions{});
-  Grid whole(map.AlignedRegion(-100, -50, 100, 50));
+  MapBuilder builder(engine, Tiles100m("sim-street"), GridOptions{});
+  Grid whole(builder.map().AlignedRegion(-100, -50, 100, 50));
   for (int i = 0; i < 80; ++i) {  // a VLP-16 sweep every 2 m along the street
     const Eigen::Isometry3d T = testing::StreetPose(-79.0 + 2.0 * i);
     const WeightedCloud cloud =
         engine.WeightPoints(SimulateScan(scene, lidar, T, 500 + i), testing::Vlp16Options());
-    RasterizeIntoTiles(engine, cloud, T, &map);
-    engine.Rasterize(cloud, T, &whole);
+    builder.AddCloud(cloud, T);
+    engine.Rasterize(cloud, T, &whole, &builder.map().georef());
   }
-  FinalizeTiles(engine, &map);
+  const TiledMap map = builder.Finish();
   engine.Finalize(&whole);
   Print("sim street", WriteAndCheck(map, whole, "street"));
 }
