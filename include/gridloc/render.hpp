@@ -23,6 +23,14 @@ struct RenderOptions {
   int max_pixels = 8000;
 };
 
+class MapStore;
+
+struct MapRenderStats {
+  int tiles_drawn = 0;
+  int tiles_failed = 0;               // missing or corrupt tile files (left blank)
+  std::vector<std::string> failures;  // their errors
+};
+
 // Writes the grid's values as a PNG, north (+y) up, occupied cells dark on white, with the
 // overlays drawn in their colours. Throws Error(kIo) when the file cannot be written.
 void WriteGridPng(const Grid& grid, const std::string& path,
