@@ -9,6 +9,7 @@
 #include <fstream>
 #include <sstream>
 
+#include "gridloc/carmen.hpp"
 #include "gridloc/error.hpp"
 #include "gridloc/kitti.hpp"
 
@@ -149,6 +150,7 @@ class KittiLayoutDataset final : public Dataset {
 std::unique_ptr<Dataset> OpenDataset(const std::string& path) {
   if (IsDir(path)) return std::make_unique<KittiLayoutDataset>(path);
   if (!IsFile(path)) throw Error(ErrorCode::kIo, "dataset: no such file or folder " + path);
+  if (IsCarmenLogPath(path)) return OpenCarmenLog(path);
   throw Error(ErrorCode::kIo,
               "dataset: " + path + " is neither a KITTI-layout folder nor a CARMEN log");
 }

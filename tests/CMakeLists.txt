@@ -7,7 +7,7 @@ set(GRIDLOC_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache")
 
 function(gridloc_test name label)
   add_executable(${name} ${ARGN})
-  target_link_libraries(${name} PRIVATE gridloc_test_support GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE gridloc_test_support GTest::gtest_main ZLIB::ZLIB BZip2::BZip2)
   target_compile_options(${name} PRIVATE ${GRIDLOC_WARNINGS} ${GRIDLOC_FP_FLAGS})
   gtest_discover_tests(${name} PROPERTIES LABELS ${label} ENVIRONMENT "${GRIDLOC_TEST_ENV}"
                        DISCOVERY_TIMEOUT 120)

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "gridloc/beam_table.hpp"
+#include "gridloc/carmen.hpp"
 #include "gridloc/dataset.hpp"
 #include "gridloc/engine.hpp"
 #include "gridloc/error.hpp"
