@@ -22,6 +22,8 @@ const char* kUsage =
     "commands:\n"
     "  devices      list OpenCL platforms and devices, and the one `auto` picks\n"
     "  rasterize    weight the points of scans and rasterize them into one grid (Guo Alg. 1)\n"
+    "  map build    build a tiled map from a dataset with trusted poses\n"
+    "  map render   render a region of a tiled map as a PNG, with trajectories\n"
     "\n"
     "`gridloc <command> --help` describes a command.\n";
 
@@ -117,6 +119,206 @@ int RunDevices(int argc, char** argv) {
     std::puts("auto -> cpu (no usable device)");
   }
   return 0;
+}
+
+// --frames A:B (A <= k < B); B may be omitted ("A:") for "to the end" (-1).
+void ParseFrames(const std::map<std::string, std::string>& args, int* first, int* last) {
+  *first = 0;
+  *last = -1;
+  auto it = args.find("frames");
+  if (it == args.end()) return;
+  char tail = 0;
+  if (std::sscanf(it->second.c_str(), "%d:%d%c", first, last, &tail) == 2 && *first >= 0 &&
+      *last > *first)
+    return;
+  if (std::sscanf(it->second.c_str(), "%d:%c", first, &tail) == 1 && *first >= 0 &&
+      it->second.back() == ':') {
+    *last = -1;
+    return;
+  }
+  Fail("--frames must be A:B with 0 <= A < B, or A:");
+}
+
+// Progress on stderr, at most a few times a second, with a rate.
+class Progress {
+ public:
+  explicit Progress(std::string what) : what_(std::move(what)), start_(Clock::now()) {}
+  void operator()(int done, int total) {
+    const auto now = Clock::now();
+    if (done < total && now - last_ < std::chrono::milliseconds(250)) return;
+    last_ = now;
+    const double s = std::chrono::duration<double>(now - start_).count();
+    std::fprintf(stderr, "\r%s: %d/%d (%.1f/s)   ", what_.c_str(), done, total,
+                 s > 0 ? done / s : 0.0);
+    if (done == total) std::fprintf(stderr, "\n");
+  }
+
+ private:
+  using Clock = std::chrono::steady_clock;
+  std::string what_;
+  Clock::time_point start_, last_;
+};
+
+std::string BaseName(std::string p) {
+  while (!p.empty() && p.back() == '/') p.pop_back();
+  const auto s = p.find_last_of('/');
+  return s == std::string::npos ? p : p.substr(s + 1);
+}
+
+const char* kMapBuildUsage =
+    "usage: gridloc map build --dataset D --out MAP [options]\n"
+    "\n"
+    "Weights every scan of a dataset with trusted poses (a simulated mapping run, a KITTI "
+    "sequence\n"
+    "with poses.txt, or the corrected poses of a CARMEN log), rasterizes it into 100 m tiles of "
+    "one\n"
+    "global grid and writes the tiled map to the folder MAP.\n"
+    "\n"
+    "  --dataset D          KITTI-layout folder or CARMEN log (.log/.clf, optionally .gz/.bz2)\n"
+    "  --out MAP            map folder to write (created; an existing map is replaced)\n"
+    "  --frames A:B         scans A <= k < B (default: all)\n"
+    "  --resolution M       cell size (default 0.1 m)\n"
+    "  --tile-cells N       cells per tile side (default 1000)\n"
+    "  --min-points N       T_cell (default 2)\n"
+    "  --backend B          auto | opencl | cpu;  --device SPEC  OpenCL device\n";
+
+int RunMapBuild(int argc, char** argv) {
+  auto args = ParseArgs(
+      argc, argv, 3,
+      {"dataset", "out", "frames", "resolution", "tile-cells", "min-points", "backend", "device"});
+  if (args.count("help")) {
+    std::fputs(kMapBuildUsage, stdout);
+    return 0;
+  }
+  if (!args.count("dataset") || !args.count("out"))
+    Fail("map build: --dataset and --out are required");
+  int first, last;
+  ParseFrames(args, &first, &last);
+  gridloc::MapGeoreference geo;
+  if (args.count("resolution")) geo.resolution = ParseNumber(args["resolution"], "--resolution");
+  if (!(geo.resolution >= 0.01 && geo.resolution <= 10.0))
+    Fail("--resolution must be in [0.01, 10] m");
+  if (args.count("tile-cells"))
+    geo.tile_cells = static_cast<int>(ParseNumber(args["tile-cells"], "--tile-cells"));
+  if (geo.tile_cells < 16 || geo.tile_cells > 8192) Fail("--tile-cells must be in [16, 8192]");
+  gridloc::GridOptions go;
+  if (args.count("min-points"))
+    go.min_points = static_cast<int>(ParseNumber(args["min-points"], "--min-points"));
+
+  const auto ds = gridloc::OpenDataset(args["dataset"]);
+  geo.frame = ds->kind() + ":" + BaseName(ds->path());
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
+  std::printf("backend: %s\n", engine.backend_name().c_str());
+  if (!engine.fallback_reason().empty())
+    std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
+  std::printf("dataset: %s (%s, %d scans, beams %s)\n", ds->path().c_str(), ds->kind().c_str(),
+              ds->size(), ds->DefaultWeighting().beams.name.c_str());
+
+  Progress progress("map build: scans");
+  gridloc::MapBuildStats stats;
+  const auto t0 = std::chrono::steady_clock::now();
+  const gridloc::TiledMap map = gridloc::BuildMap(engine, *ds, ds->DefaultWeighting(), geo, go,
+                                                  first, last, std::ref(progress), &stats);
+  const double build_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  const gridloc::MapSizeStats size = gridloc::MapStore::Write(map, args["out"]);
+  int64_t occupied = 0;
+  for (const auto& k : map.Keys()) occupied += map.FindTile(k)->OccupiedCells();
+
+  std::printf("scans: %d in %.1f s (%.1f scans/s, %.1f M points/s), route %.0f m\n", stats.scans,
+              build_s, stats.scans / build_s, stats.points / build_s / 1e6, stats.path_length_m);
+  std::printf("points: %lld, weighted %lld (%.1f%%), rasterized %lld\n",
+              static_cast<long long>(stats.points), static_cast<long long>(stats.weighted),
+              100.0 * stats.weighted / std::max<int64_t>(1, stats.points),
+              static_cast<long long>(stats.rasterized));
+  std::printf("map: %zu tiles of %.0f m (%.2f km^2), %lld occupied cells\n", size.tiles,
+              map.tile_size_m(), size.mapped_area_km2, static_cast<long long>(occupied));
+  std::printf(
+      "disk: %.2f MB (%.1f KB per tile, %.2f MB/km^2 of tiles, %.2f MB per km of route)\n",
+      size.total_bytes / 1e6, size.mean_tile_bytes / 1e3, size.bytes_per_km2 / 1e6,
+      stats.path_length_m > 0 ? size.total_bytes / 1e6 / (stats.path_length_m / 1000.0) : 0.0);
+  std::printf("wrote %s\n", args["out"].c_str());
+  return 0;
+}
+
+const char* kMapRenderUsage =
+    "usage: gridloc map render --map MAP --out FILE.png [options]\n"
+    "\n"
+    "Renders the cell values of a tiled map (dark = high M, like Guo Fig. 4b) with trajectories "
+    "in\n"
+    "colour: the estimate red, the ground truth blue.\n"
+    "\n"
+    "  --map MAP            map folder (gridloc map build)\n"
+    "  --out FILE.png       image to write\n"
+    "  --trajectory TRAJ    estimated trajectory (TUM format), drawn red\n"
+    "  --truth TRAJ         ground-truth trajectory (TUM format), drawn blue\n"
+    "  --region \"X0 Y0 X1 Y1\"  map-frame rectangle (default: the trajectories + 30 m, or all "
+    "tiles)\n"
+    "  --max-pixels N       longest image side (default 8000; larger maps are max-pooled)\n";
+
+int RunMapRender(int argc, char** argv) {
+  auto args =
+      ParseArgs(argc, argv, 3, {"map", "out", "trajectory", "truth", "region", "max-pixels"});
+  if (args.count("help")) {
+    std::fputs(kMapRenderUsage, stdout);
+    return 0;
+  }
+  if (!args.count("map") || !args.count("out")) Fail("map render: --map and --out are required");
+  const gridloc::MapStore store = gridloc::MapStore::Open(args["map"]);
+  gridloc::Trajectory estimate, truth;
+  if (args.count("trajectory")) estimate = gridloc::ReadTum(args["trajectory"]);
+  if (args.count("truth")) truth = gridloc::ReadTum(args["truth"]);
+
+  const gridloc::TiledMap lattice(store.georef(), store.options());
+  double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
+  if (args.count("region")) {
+    if (std::sscanf(args["region"].c_str(), "%lf %lf %lf %lf", &x0, &y0, &x1, &y1) != 4 ||
+        !(x1 > x0) || !(y1 > y0))
+      Fail("--region must be \"X0 Y0 X1 Y1\" with X1 > X0 and Y1 > Y0");
+  } else if (!estimate.empty() || !truth.empty()) {
+    for (const auto* t : {&estimate, &truth})
+      for (const auto& p : *t) {
+        x0 = std::min(x0, p.T.translation().x() - 30.0);
+        y0 = std::min(y0, p.T.translation().y() - 30.0);
+        x1 = std::max(x1, p.T.translation().x() + 30.0);
+        y1 = std::max(y1, p.T.translation().y() + 30.0);
+      }
+  } else {
+    for (const auto& k : store.Keys()) {
+      const gridloc::GridGeometry g = lattice.TileGeometry(k);
+      x0 = std::min(x0, g.origin_x);
+      y0 = std::min(y0, g.origin_y);
+      x1 = std::max(x1, g.origin_x + g.width * g.resolution);
+      y1 = std::max(y1, g.origin_y + g.height * g.resolution);
+    }
+    if (store.Keys().empty()) Fail("map render: the map has no tiles");
+  }
+  gridloc::RenderOptions ro;
+  if (args.count("max-pixels"))
+    ro.max_pixels = static_cast<int>(ParseNumber(args["max-pixels"], "--max-pixels"));
+  if (ro.max_pixels < 16 || ro.max_pixels > 32768) Fail("--max-pixels must be in [16, 32768]");
+  const gridloc::GridGeometry region = lattice.AlignedRegion(x0, y0, x1, y1);
+  const gridloc::MapRenderStats rs = gridloc::WriteMapPng(
+      store, region, args["out"], {{&truth, 0, 0, 255, 2}, {&estimate, 255, 0, 0, 2}}, ro);
+  std::printf("rendered %.0f m x %.0f m (%d tiles) of %s to %s\n", region.width * region.resolution,
+              region.height * region.resolution, rs.tiles_drawn, args["map"].c_str(),
+              args["out"].c_str());
+  for (const auto& f : rs.failures)
+    std::fprintf(stderr, "gridloc: warning: tile left blank: %s\n", f.c_str());
+  return rs.tiles_failed > 0 ? 3 : 0;
+}
+
+int RunMap(int argc, char** argv) {
+  const std::string sub = argc > 2 ? argv[2] : "";
+  if (sub == "build") return RunMapBuild(argc, argv);
+  if (sub == "render") return RunMapRender(argc, argv);
+  if (sub == "--help" || sub == "-h") {
+    std::fputs(kMapBuildUsage, stdout);
+    std::fputs("\n", stdout);
+    std::fputs(kMapRenderUsage, stdout);
+    return 0;
+  }
+  Fail("map: expected 'build' or 'render' (see gridloc map --help)");
 }
 
 struct Frame {
@@ -263,6 +465,7 @@ int main(int argc, char** argv) {
   try {
     if (cmd == "devices") return RunDevices(argc, argv);
     if (cmd == "rasterize") return RunRasterize(argc, argv);
+    if (cmd == "map") return RunMap(argc, argv);
   } catch (const Error& e) {
     std::string msg = e.what();
     if (!e.build_log().empty()) std::fprintf(stderr, "%s\n", e.build_log().c_str());

@@ -37,4 +37,11 @@ void WriteGridPng(const Grid& grid, const std::string& path,
                   const std::vector<TrajectoryOverlay>& overlays = {},
                   const RenderOptions& options = {});
 
+// The same for `region` (on the map's lattice) of a stored tiled map, loading one tile at a time;
+// tiles that fail to load are left blank and reported.
+MapRenderStats WriteMapPng(const MapStore& store, const GridGeometry& region,
+                           const std::string& path,
+                           const std::vector<TrajectoryOverlay>& overlays = {},
+                           const RenderOptions& options = {});
+
 }  // namespace gridloc
