@@ -1,5 +1,7 @@
 // The gridloc command-line tool: `gridloc devices`, `gridloc rasterize` (weighting and grid
 // rasterization of a KITTI sequence or a generated street), more sub-commands as the engine grows.
+#include <sys/stat.h>
+
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
@@ -251,10 +253,23 @@ const char* kMapRenderUsage =
     "  --map MAP            map folder (gridloc map build)\n"
     "  --out FILE.png       image to write\n"
     "  --trajectory TRAJ    estimated trajectory (TUM format), drawn red\n"
-    "  --truth TRAJ         ground-truth trajectory (TUM format), drawn blue\n"
+    "  --truth TRAJ         ground-truth trajectory (TUM file, or a dataset: its trusted poses),\n"
+    "                       drawn blue\n"
     "  --region \"X0 Y0 X1 Y1\"  map-frame rectangle (default: the trajectories + 30 m, or all "
     "tiles)\n"
     "  --max-pixels N       longest image side (default 8000; larger maps are max-pooled)\n";
+
+// A TUM file, or the trusted poses of a dataset (a folder or a CARMEN log).
+gridloc::Trajectory LoadTrajectory(const std::string& path) {
+  struct stat st;
+  const bool dir = stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+  if (!dir && !gridloc::IsCarmenLogPath(path)) return gridloc::ReadTum(path);
+  const auto ds = gridloc::OpenDataset(path);
+  if (!ds->has_poses()) Fail(path + " has no trusted poses to draw");
+  gridloc::Trajectory t;
+  for (int k = 0; k < ds->size(); ++k) t.push_back({ds->stamp(k), ds->T_map_sensor(k)});
+  return t;
+}
 
 int RunMapRender(int argc, char** argv) {
   auto args =
@@ -266,8 +281,8 @@ int RunMapRender(int argc, char** argv) {
   if (!args.count("map") || !args.count("out")) Fail("map render: --map and --out are required");
   const gridloc::MapStore store = gridloc::MapStore::Open(args["map"]);
   gridloc::Trajectory estimate, truth;
-  if (args.count("trajectory")) estimate = gridloc::ReadTum(args["trajectory"]);
-  if (args.count("truth")) truth = gridloc::ReadTum(args["truth"]);
+  if (args.count("trajectory")) estimate = LoadTrajectory(args["trajectory"]);
+  if (args.count("truth")) truth = LoadTrajectory(args["truth"]);
 
   const gridloc::TiledMap lattice(store.georef(), store.options());
   double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
