@@ -3,6 +3,7 @@
 #include <sys/stat.h>
 
 #include <chrono>
+#include <cmath>
 #include <cstdio>
 #include <cstdlib>
 #include <iostream>
@@ -24,6 +25,7 @@ const char* kUsage =
     "commands:\n"
     "  devices      list OpenCL platforms and devices, and the one `auto` picks\n"
     "  rasterize    weight the points of scans and rasterize them into one grid (Guo Alg. 1)\n"
+    "  simulate     generate an urban scenario: a mapping run and a localization run\n"
     "  map build    build a tiled map from a dataset with trusted poses\n"
     "  map render   render a region of a tiled map as a PNG, with trajectories\n"
     "\n"
@@ -336,6 +338,84 @@ int RunMap(int argc, char** argv) {
   Fail("map: expected 'build' or 'render' (see gridloc map --help)");
 }
 
+const char* kSimulateUsage =
+    "usage: gridloc simulate --scenario tiny|small|large --seed N --out DIR [options]\n"
+    "\n"
+    "Generates a procedural city district and two drives through it (deterministic for a seed):\n"
+    "DIR/mapping/ (trusted poses) and DIR/localization/ (recorded 'later': parked cars changed,\n"
+    "other traffic, optionally another LiDAR and mounting height), each a dataset in the KITTI\n"
+    "layout with rings, wheel odometry, IMU, GPS and ground truth (docs/DATASET_LAYOUT.md).\n"
+    "\n"
+    "  --scenario S         tiny (~10 s), small (~1 min) or large (>= 10 km) (default small)\n"
+    "  --seed N             random seed (default 1)\n"
+    "  --out DIR            output folder\n"
+    "  --lidar-map L        vlp16 | hdl64e for the mapping run (default vlp16)\n"
+    "  --lidar-loc L        vlp16 | hdl64e for the localization run (default vlp16)\n"
+    "  --height-map M       mounting height of the mapping run's LiDAR (default 1.8)\n"
+    "  --height-loc M       mounting height of the localization run's LiDAR (default 1.8)\n"
+    "  --parked-change F    share of parked cars moved, removed or added (default 0.3)\n"
+    "  --duration S         seconds of driving instead of the scenario's length\n";
+
+int RunSimulate(int argc, char** argv) {
+  auto args = ParseArgs(argc, argv, 2,
+                        {"scenario", "seed", "out", "lidar-map", "lidar-loc", "height-map",
+                         "height-loc", "parked-change", "duration"});
+  if (args.count("help")) {
+    std::fputs(kSimulateUsage, stdout);
+    return 0;
+  }
+  if (!args.count("out")) Fail("simulate: --out is required");
+  gridloc::SimulatorOptions o;
+  if (args.count("scenario")) o.scenario = args["scenario"];
+  if (args.count("seed")) {
+    const double s = ParseNumber(args["seed"], "--seed");
+    if (s < 0 || s > 4294967295.0 || s != std::floor(s))
+      Fail("--seed must be an integer in [0, 2^32)");
+    o.seed = static_cast<uint32_t>(s);
+  }
+  if (args.count("lidar-map")) o.mapping_lidar = gridloc::BeamTable::ByName(args["lidar-map"]);
+  if (args.count("lidar-loc")) o.localization_lidar = gridloc::BeamTable::ByName(args["lidar-loc"]);
+  if (args.count("height-map")) o.mapping_height = ParseNumber(args["height-map"], "--height-map");
+  if (args.count("height-loc"))
+    o.localization_height = ParseNumber(args["height-loc"], "--height-loc");
+  if (args.count("parked-change"))
+    o.parked_change_share = ParseNumber(args["parked-change"], "--parked-change");
+  if (args.count("duration")) o.duration_s = ParseNumber(args["duration"], "--duration");
+  std::string stage;
+  const auto progress = [&](const std::string& s, double f) {
+    static auto last = std::chrono::steady_clock::now();
+    const auto now = std::chrono::steady_clock::now();
+    if (s == stage && f < 1.0 && now - last < std::chrono::milliseconds(250)) return;
+    last = now;
+    if (s != stage && !stage.empty()) std::fprintf(stderr, "\n");
+    stage = s;
+    std::fprintf(stderr, "\rsimulate: %s %3.0f%%", s.c_str(), 100.0 * f);
+  };
+  const gridloc::SimulationSummary r = gridloc::Simulate(o, args["out"], progress);
+  std::fprintf(stderr, "\n");
+  std::printf("district: %.0f m x %.0f m, %d intersections, %d streets (%.1f km)\n",
+              r.district_width_m, r.district_height_m, r.intersections, r.street_segments,
+              r.street_length_m / 1000.0);
+  std::printf("objects:");
+  for (const auto& [kind, n] : r.objects) std::printf(" %s %d", kind.c_str(), n);
+  std::printf(
+      "\nparked cars changed for the localization run: %d removed, %d moved, %d added (%.0f%%)\n",
+      r.parked_cars_removed, r.parked_cars_moved, r.parked_cars_added,
+      100.0 * r.parked_change_share);
+  for (const auto* run : {&r.mapping, &r.localization})
+    std::printf(
+        "%-12s %s at %.2f m: %d scans, %.1f M points, %.0f m in %.0f s (%.1f km/h), %d turns, "
+        "%.0f m without buildings, GPS error mean %.1f m (max %.1f), odometry scale %.4f, "
+        "%.0f MB, %.0f s\n",
+        run->run.c_str(), run->lidar.c_str(), run->mount_height, run->scans, run->points / 1e6,
+        run->route_length_m, run->duration_s, run->cruise_speed_kmh, run->turns,
+        run->open_stretch_m, run->gps_error_mean_m, run->gps_error_max_m, run->odometry_scale,
+        run->bytes / 1e6, run->seconds);
+  std::printf("wrote %s/mapping and %s/localization in %.0f s\n", args["out"].c_str(),
+              args["out"].c_str(), r.seconds);
+  return 0;
+}
+
 struct Frame {
   gridloc::Scan scan;
   Eigen::Isometry3d T_map_sensor;
@@ -481,6 +561,7 @@ int main(int argc, char** argv) {
     if (cmd == "devices") return RunDevices(argc, argv);
     if (cmd == "rasterize") return RunRasterize(argc, argv);
     if (cmd == "map") return RunMap(argc, argv);
+    if (cmd == "simulate") return RunSimulate(argc, argv);
   } catch (const Error& e) {
     std::string msg = e.what();
     if (!e.build_log().empty()) std::fprintf(stderr, "%s\n", e.build_log().c_str());

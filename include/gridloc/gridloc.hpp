@@ -13,6 +13,7 @@
 #include "gridloc/map_store.hpp"
 #include "gridloc/render.hpp"
 #include "gridloc/scene.hpp"
+#include "gridloc/simulator.hpp"
 #include "gridloc/tiled_map.hpp"
 #include "gridloc/trajectory.hpp"
 #include "gridloc/types.hpp"
