@@ -3,6 +3,7 @@
 
 #include <chrono>
 #include <cmath>
+#include <map>
 
 #include "gridloc/error.hpp"
 
@@ -28,26 +29,33 @@ void MapBuilder::AddCloud(const WeightedCloud& cloud, const Eigen::Isometry3d& T
   last_position_ = p;
   have_last_ = true;
 
-  // The map-frame bounding box of the weighted points decides the tiles to visit; a tile is
-  // created only when a point lands in it.
-  double x0 = INFINITY, y0 = INFINITY, x1 = -INFINITY, y1 = -INFINITY;
+  // Points are sorted into the tiles they fall in (by a double-precision placement; a point
+  // within a cell of a tile border goes to both neighbours). Each tile's kernel then keeps only
+  // the points of its own cells, decided on the shared lattice, so every point is counted once
+  // however the host's and the kernel's rounding differ, and no tile is created for nothing.
+  const MapGeoreference& geo = map_.georef();
+  const double tile_m = map_.tile_size_m();
+  const double margin = geo.resolution / tile_m;  // one cell, in tiles
+  std::map<TileKey, WeightedCloud> buckets;
   int64_t positive = 0;
   for (const WeightedPoint& q : cloud.points) {
     if (!(q.w > 0.0f)) continue;
     ++positive;
     const Eigen::Vector3d m = T_map_sensor * Eigen::Vector3d(q.x, q.y, q.z);
-    x0 = std::min(x0, m.x());
-    y0 = std::min(y0, m.y());
-    x1 = std::max(x1, m.x());
-    y1 = std::max(y1, m.y());
+    const double fx = (m.x() - geo.origin_x) / tile_m, fy = (m.y() - geo.origin_y) / tile_m;
+    const int tx0 = static_cast<int>(std::floor(fx - margin)),
+              tx1 = static_cast<int>(std::floor(fx + margin));
+    const int ty0 = static_cast<int>(std::floor(fy - margin)),
+              ty1 = static_cast<int>(std::floor(fy + margin));
+    for (int ty = ty0; ty <= ty1; ++ty)
+      for (int tx = tx0; tx <= tx1; ++tx) buckets[TileKey{tx, ty}].points.push_back(q);
   }
   stats_.weighted += positive;
-  if (positive == 0) return;
   int64_t rasterized = 0;
-  for (const TileKey& key : map_.TilesOverlapping(x0, y0, x1, y1)) {
+  for (auto& [key, part] : buckets) {
     const bool existed = map_.FindTile(key) != nullptr;
     Grid& tile = map_.Tile(key);
-    const RasterStats s = engine_.Rasterize(cloud, T_map_sensor, &tile, &map_.georef());
+    const RasterStats s = engine_.Rasterize(part, T_map_sensor, &tile, &geo);
     rasterized += s.rasterized;
     if (!existed && s.rasterized == 0) map_.RemoveTile(key);
   }

@@ -3,9 +3,39 @@
 #pragma once
 
 #include <cstdint>
+#include <cstdlib>
+#include <new>
 #include <vector>
 
 namespace gridloc {
+
+// Page-aligned storage for grid arrays, so that an OpenCL device sharing host memory (PoCL,
+// integrated GPUs) can work on them in place without copying.
+template <typename T>
+struct PageAlignedAllocator {
+  using value_type = T;
+  static constexpr size_t kAlignment = 4096;
+  PageAlignedAllocator() = default;
+  template <typename U>
+  PageAlignedAllocator(const PageAlignedAllocator<U>&) {}
+  T* allocate(size_t n) {
+    const size_t bytes = (n * sizeof(T) + kAlignment - 1) / kAlignment * kAlignment;
+    void* p = std::aligned_alloc(kAlignment, bytes == 0 ? kAlignment : bytes);
+    if (p == nullptr) throw std::bad_alloc();
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, size_t) { std::free(p); }
+  template <typename U>
+  bool operator==(const PageAlignedAllocator<U>&) const {
+    return true;
+  }
+  template <typename U>
+  bool operator!=(const PageAlignedAllocator<U>&) const {
+    return false;
+  }
+};
+template <typename T>
+using GridArray = std::vector<T, PageAlignedAllocator<T>>;
 
 // Placement of a grid in the map frame: cell (ix, iy) covers
 // [origin_x + ix * resolution, origin_x + (ix + 1) * resolution) and likewise in y.
@@ -54,16 +84,16 @@ class Grid {
   void Merge(const Grid& other);
 
   // Accumulators, row-major, one entry per cell.
-  std::vector<int32_t>& count() { return count_; }
-  std::vector<int64_t>& weight_q() { return weight_q_; }
-  std::vector<int32_t>& zmax_q() { return zmax_q_; }
-  std::vector<int32_t>& zmin_q() { return zmin_q_; }
-  std::vector<uint8_t>& value() { return value_; }
-  const std::vector<int32_t>& count() const { return count_; }
-  const std::vector<int64_t>& weight_q() const { return weight_q_; }
-  const std::vector<int32_t>& zmax_q() const { return zmax_q_; }
-  const std::vector<int32_t>& zmin_q() const { return zmin_q_; }
-  const std::vector<uint8_t>& value() const { return value_; }
+  GridArray<int32_t>& count() { return count_; }
+  GridArray<int64_t>& weight_q() { return weight_q_; }
+  GridArray<int32_t>& zmax_q() { return zmax_q_; }
+  GridArray<int32_t>& zmin_q() { return zmin_q_; }
+  GridArray<uint8_t>& value() { return value_; }
+  const GridArray<int32_t>& count() const { return count_; }
+  const GridArray<int64_t>& weight_q() const { return weight_q_; }
+  const GridArray<int32_t>& zmax_q() const { return zmax_q_; }
+  const GridArray<int32_t>& zmin_q() const { return zmin_q_; }
+  const GridArray<uint8_t>& value() const { return value_; }
 
   int64_t TotalCount() const;
   double TotalWeight() const;     // sum of all weights, in weight units
@@ -77,11 +107,11 @@ class Grid {
  private:
   GridGeometry geometry_;
   GridOptions options_;
-  std::vector<int32_t> count_;
-  std::vector<int64_t> weight_q_;
-  std::vector<int32_t> zmax_q_;
-  std::vector<int32_t> zmin_q_;
-  std::vector<uint8_t> value_;
+  GridArray<int32_t> count_;
+  GridArray<int64_t> weight_q_;
+  GridArray<int32_t> zmax_q_;
+  GridArray<int32_t> zmin_q_;
+  GridArray<uint8_t> value_;
 };
 
 // What one rasterization did with its points.
