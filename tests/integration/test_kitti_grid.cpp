@@ -31,16 +31,6 @@ Eigen::Vector3d FitGround(const Scan& scan, double h) {
   return abc;
 }
 
-double DistanceToPath(const std::vector<Eigen::Vector2d>& path, const Eigen::Vector2d& q) {
-  double best = 1e300;
-  for (size_t i = 0; i + 1 < path.size(); ++i) {
-    const Eigen::Vector2d d = path[i + 1] - path[i];
-    const double t = std::clamp((q - path[i]).dot(d) / std::max(d.squaredNorm(), 1e-12), 0.0, 1.0);
-    best = std::min(best, (path[i] + t * d - q).norm());
-  }
-  return best;
-}
-
 struct SequenceFigures {
   double ground_share_count = 0, ground_share_weight = 0;
   int64_t facade_cells = 0, curb_cells = 0, corridor_cells = 0, corridor_occupied = 0, occupied = 0;
@@ -85,7 +75,7 @@ SequenceFigures Measure(const Engine& engine, const std::string& seq_name) {
       const Eigen::Vector2d q(gg.origin_x + (ix + 0.5) * gg.resolution,
                               gg.origin_y + (iy + 0.5) * gg.resolution);
       const bool occ = grid.value()[c] > 0;
-      const double d = DistanceToPath(path, q);
+      const double d = testing::DistanceToPath(path, q);
       if (d < 1.0) {  // the lane the car drove: road surface
         ++f.corridor_cells;
         f.corridor_occupied += occ;

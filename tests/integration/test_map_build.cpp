@@ -11,7 +11,9 @@
 namespace gridloc {
 namespace {
 
-std::string FreiburgLog() { return testing::DataDir() + "/carmen/freiburg-campus-corrected.log.gz"; }
+std::string FreiburgLog() {
+  return testing::DataDir() + "/carmen/freiburg-campus-corrected.log.gz";
+}
 
 // Share of the scan's points (placed by T) with an occupied map cell within one cell.
 double ShareOnMap(const TiledMap& map, const Scan& scan, const Eigen::Isometry3d& T, int* counted) {
@@ -23,7 +25,8 @@ double ShareOnMap(const TiledMap& map, const Scan& scan, const Eigen::Isometry3d
     bool found = false;
     for (int dy = -1; dy <= 1 && !found; ++dy)
       for (int dx = -1; dx <= 1 && !found; ++dx) {
-        const double x = m.x() + dx * map.georef().resolution, y = m.y() + dy * map.georef().resolution;
+        const double x = m.x() + dx * map.georef().resolution,
+                     y = m.y() + dy * map.georef().resolution;
         const Grid* tile = map.FindTile(map.TileAt(x, y));
         if (tile == nullptr) continue;
         const int64_t c = tile->CellIndex(x, y);
@@ -72,9 +75,10 @@ TEST(MapBuild, FreiburgFirstHalfMapExplainsTheSecondHalf) {
   ASSERT_GT(scans, 50);
   share /= scans;
   shifted /= scans;
-  std::printf("freiburg: map of scans 0..%d: %zu tiles, %.2f MB; %d revisiting scans of the second "
-              "half: %.1f%% of their points on mapped cells (%.1f%% with the pose 0.7 m off)\n",
-              half, size.tiles, size.total_bytes / 1e6, scans, 100 * share, 100 * shifted);
+  std::printf(
+      "freiburg: map of scans 0..%d: %zu tiles, %.2f MB; %d revisiting scans of the second "
+      "half: %.1f%% of their points on mapped cells (%.1f%% with the pose 0.7 m off)\n",
+      half, size.tiles, size.total_bytes / 1e6, scans, 100 * share, 100 * shifted);
   EXPECT_GT(share, 0.7);
   EXPECT_LT(shifted, 0.5 * share);
   std::filesystem::remove_all(dir);

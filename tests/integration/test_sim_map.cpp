@@ -54,16 +54,6 @@ bool OccupiedNear(const TiledMap& map, const Eigen::Vector2d& p, int cells) {
   return false;
 }
 
-double DistanceToPath(const std::vector<Eigen::Vector2d>& path, const Eigen::Vector2d& q) {
-  double best = 1e300;
-  for (size_t i = 0; i + 1 < path.size(); ++i) {
-    const Eigen::Vector2d d = path[i + 1] - path[i];
-    const double t = std::clamp((q - path[i]).dot(d) / std::max(d.squaredNorm(), 1e-12), 0.0, 1.0);
-    best = std::min(best, (path[i] + t * d - q).norm());
-  }
-  return best;
-}
-
 TEST(SimMap, FacadesAppearWithinOneCellOfTheirPlace) {
   const Built& b = TinyRunMap();
   int facades = 0, well = 0;
@@ -72,8 +62,9 @@ TEST(SimMap, FacadesAppearWithinOneCellOfTheirPlace) {
     const Eigen::Vector2d c(bd.cx, bd.cy), u(std::cos(bd.yaw), std::sin(bd.yaw)), n(-u.y(), u.x());
     for (int s : {-1, 1}) {
       const Eigen::Vector2d mid = c + s * 0.5 * bd.depth * n;
-      const double d = DistanceToPath(b.path, mid);
-      if (d > 15.0 || DistanceToPath(b.path, c) < d) continue;  // far, or the back of the building
+      const double d = testing::DistanceToPath(b.path, mid);
+      if (d > 15.0 || testing::DistanceToPath(b.path, c) < d)
+        continue;  // far, or the back of the building
       int hit = 0, samples = 0;
       for (double a = -0.5 * bd.length + 0.5; a <= 0.5 * bd.length - 0.5; a += 0.5) {
         ++samples;
@@ -104,7 +95,7 @@ TEST(SimMap, CurbsAppearAndTheDrivenLaneStaysFree) {
       for (int side : {-1, 1}) {
         for (double a = road.StartU(k, side) + 1.0; a < road.EndU(k, side, len) - 1.0; a += 0.5) {
           const Eigen::Vector2d q = p0 + a * dir + side * road.half_width * n;
-          if (DistanceToPath(b.path, q) > 8.0) continue;
+          if (testing::DistanceToPath(b.path, q) > 8.0) continue;
           // Skip where a parked car stands in front of the curb.
           bool parked = false;
           for (const sim::ParkedCar& car : b.city.parked)

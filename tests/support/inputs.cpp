@@ -1,8 +1,10 @@
 // Shared test and benchmark inputs.
 #include "tests/support/inputs.hpp"
 
+#include <gtest/gtest.h>
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdlib>
 #include <random>
@@ -81,6 +83,42 @@ Scan RandomScan(uint32_t seed, int n, const BeamTable& beams) {
     s.ring.push_back(static_cast<uint16_t>(i > 0 && i % 17 == 0 ? s.ring.back() : ring(rng)));
   }
   return s;
+}
+
+WeightedCloud RandomWeightedCloud(uint32_t seed, int n, float extent) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> u(-extent, extent), w(0.01f, 3.0f), z(-2.0f, 5.0f);
+  WeightedCloud c;
+  for (int i = 0; i < n; ++i) c.points.push_back({u(rng), u(rng), z(rng), w(rng)});
+  return c;
+}
+
+Eigen::Isometry3d PlanarPose(double x, double y, double yaw, double z) {
+  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
+  T.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+  T.translation() = Eigen::Vector3d(x, y, z);
+  return T;
+}
+
+double DistanceToPath(const std::vector<Eigen::Vector2d>& path, const Eigen::Vector2d& q) {
+  if (path.size() == 1) return (path[0] - q).norm();
+  double best = 1e300;
+  for (size_t i = 0; i + 1 < path.size(); ++i) {
+    const Eigen::Vector2d d = path[i + 1] - path[i];
+    const double t = std::clamp((q - path[i]).dot(d) / std::max(d.squaredNorm(), 1e-12), 0.0, 1.0);
+    best = std::min(best, (path[i] + t * d - q).norm());
+  }
+  return best;
+}
+
+ErrorCode ErrorCodeOf(const std::function<void()>& f) {
+  try {
+    f();
+  } catch (const Error& e) {
+    return e.code();
+  }
+  ADD_FAILURE() << "no gridloc::Error thrown";
+  return ErrorCode::kUnavailable;
 }
 
 bool OpenClRequired() {

@@ -4,6 +4,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -32,6 +33,15 @@ WeightingOptions Vlp16Options(double height = 1.8);
 // `n` random points around the sensor with random ring numbers of `beams`, some duplicates in
 // one range-image cell, and a few out of range: for parity on unstructured input.
 Scan RandomScan(uint32_t seed, int n, const BeamTable& beams);
+
+// `n` weighted points uniform in [-extent, extent]^2 (z in [-2, 5] m, w in [0.01, 3]).
+WeightedCloud RandomWeightedCloud(uint32_t seed, int n, float extent);
+// A planar pose: yaw about z at (x, y, z).
+Eigen::Isometry3d PlanarPose(double x, double y, double yaw, double z);
+// Distance in the plane from q to the polyline `path`.
+double DistanceToPath(const std::vector<Eigen::Vector2d>& path, const Eigen::Vector2d& q);
+// The code of the gridloc::Error that f throws; a test failure when it throws none.
+ErrorCode ErrorCodeOf(const std::function<void()>& f);
 
 // Backend kinds available here: "cpu", plus "opencl" when a usable device exists.
 // With GRIDLOC_REQUIRE_OPENCL=1 (CI) a missing OpenCL device is an error, not a skip.

@@ -44,16 +44,6 @@ std::string MakeSequence(const std::string& name, int n) {
   return d;
 }
 
-ErrorCode CodeOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.code();
-  }
-  ADD_FAILURE() << "no gridloc::Error thrown";
-  return ErrorCode::kInvalidArgument;
-}
-
 TEST(Kitti, RealSequencesOpenWithPosesInTheVelodyneFrame) {
   const auto seqs = testing::KittiSequences();
   if (seqs.empty()) GTEST_SKIP() << "no KITTI data in " << testing::DataDir();
@@ -93,7 +83,8 @@ TEST(Kitti, ConvertsCam0PosesWithTheCalibration) {
 }
 
 TEST(Kitti, RefusesBadFilesWithClearErrors) {
-  EXPECT_EQ(CodeOf([] { KittiSequence::Open("/nonexistent/kitti"); }), ErrorCode::kIo);
+  EXPECT_EQ(testing::ErrorCodeOf([] { KittiSequence::Open("/nonexistent/kitti"); }),
+            ErrorCode::kIo);
   {
     const std::string d = MakeSequence("trunc", 2);
     std::ofstream(d + "/velodyne/000001.bin", std::ios::binary | std::ios::app).write("xyz", 3);
@@ -109,32 +100,32 @@ TEST(Kitti, RefusesBadFilesWithClearErrors) {
   {
     const std::string d = MakeSequence("badpose", 2);
     Write(d + "/poses.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n1 0 0 0 0 1 nan 0 0 0 1 0\n");
-    EXPECT_EQ(CodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
   }
   {
     const std::string d = MakeSequence("shortpose", 3);
     Write(d + "/poses.txt", "1 0 0 0 0 1 0 0 0 0 1 0\n");
-    EXPECT_EQ(CodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
   }
   {
     const std::string d = MakeSequence("notrot", 1);
     Write(d + "/poses.txt", "2 0 0 0 0 1 0 0 0 0 1 0\n");
-    EXPECT_EQ(CodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
   }
   {
     const std::string d = MakeSequence("nocalib", 1);
     Write(d + "/calib.txt", "P0: 1 2 3\n");
-    EXPECT_EQ(CodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
   }
   {
     const std::string d = MakeSequence("backwards", 2);
     Write(d + "/times.txt", "0.5\n0.1\n");
-    EXPECT_EQ(CodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
   }
   {
     const std::string d = MakeSequence("empty", 1);
     std::remove((d + "/velodyne/000000.bin").c_str());
-    EXPECT_EQ(CodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { KittiSequence::Open(d); }), ErrorCode::kIo);
   }
 }
 

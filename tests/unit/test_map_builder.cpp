@@ -10,10 +10,7 @@ namespace gridloc {
 namespace {
 
 WeightedCloud RandomCloud(uint32_t seed, int n, float extent) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-extent, extent), w(0.01f, 3.0f), z(-2.0f, 5.0f);
-  WeightedCloud c;
-  for (int i = 0; i < n; ++i) c.points.push_back({u(rng), u(rng), z(rng), w(rng)});
+  WeightedCloud c = testing::RandomWeightedCloud(seed, n, extent);
   // Points exactly on tile borders of the 20 m lattice below (sensor at (3, -2)).
   for (int i = -20; i <= 20; ++i) c.points.push_back({17.0f, 0.5f * i, 0.0f, 1.0f});
   for (int i = -20; i <= 20; ++i) c.points.push_back({0.5f * i, 2.0f, 0.0f, 1.0f});
@@ -21,10 +18,7 @@ WeightedCloud RandomCloud(uint32_t seed, int n, float extent) {
 }
 
 Eigen::Isometry3d Pose(double x, double y, double yaw) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  T.translation() = Eigen::Vector3d(x, y, 1.8);
-  return T;
+  return testing::PlanarPose(x, y, yaw, 1.8);
 }
 
 class MapBuilding : public ::testing::TestWithParam<std::string> {
@@ -89,13 +83,14 @@ TEST_P(MapBuilding, KittiSequenceBuildsFacadeTiles) {
   MapGeoreference geo;
   MapBuildStats stats;
   int calls = 0;
-  const TiledMap map = BuildMap(engine_, *ds, ds->DefaultWeighting(), geo, GridOptions{}, 0, -1,
-                                [&](int done, int total) {
-                                  ++calls;
-                                  EXPECT_EQ(total, 10);
-                                  EXPECT_EQ(done, calls);
-                                },
-                                &stats);
+  const TiledMap map = BuildMap(
+      engine_, *ds, ds->DefaultWeighting(), geo, GridOptions{}, 0, -1,
+      [&](int done, int total) {
+        ++calls;
+        EXPECT_EQ(total, 10);
+        EXPECT_EQ(done, calls);
+      },
+      &stats);
   EXPECT_EQ(calls, 10);
   EXPECT_EQ(stats.scans, 10);
   EXPECT_EQ(stats.outside, 0);

@@ -15,19 +15,8 @@ class Rasterize : public ::testing::TestWithParam<std::string> {
   Engine engine_ = testing::MakeEngine(GetParam());
 };
 
-WeightedCloud RandomCloud(uint32_t seed, int n, float extent) {
-  std::mt19937 rng(seed);
-  std::uniform_real_distribution<float> u(-extent, extent), w(0.01f, 3.0f), z(-2.0f, 5.0f);
-  WeightedCloud c;
-  for (int i = 0; i < n; ++i) c.points.push_back({u(rng), u(rng), z(rng), w(rng)});
-  return c;
-}
-
 Eigen::Isometry3d Pose(double x, double y, double yaw) {
-  Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
-  T.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-  T.translation() = Eigen::Vector3d(x, y, 1.0);
-  return T;
+  return testing::PlanarPose(x, y, yaw, 1.0);
 }
 
 void ExpectSameGrid(const Grid& a, const Grid& b) {
@@ -40,7 +29,7 @@ void ExpectSameGrid(const Grid& a, const Grid& b) {
 
 TEST_P(Rasterize, ConservesTotalWeightAndCount) {
   for (uint32_t seed : {1u, 2u, 3u}) {
-    const WeightedCloud c = RandomCloud(seed, 20000, 20.0f);
+    const WeightedCloud c = testing::RandomWeightedCloud(seed, 20000, 20.0f);
     Grid grid(GridGeometry::Centered(100.0, -50.0, 30.0, 0.1));
     const RasterStats s = engine_.Rasterize(c, Pose(100.0, -50.0, 0.3 * seed), &grid);
     EXPECT_EQ(s.outside, 0);
@@ -57,7 +46,7 @@ TEST_P(Rasterize, ConservesTotalWeightAndCount) {
 }
 
 TEST_P(Rasterize, CountsPointsOutsideTheGrid) {
-  const WeightedCloud c = RandomCloud(4, 5000, 20.0f);
+  const WeightedCloud c = testing::RandomWeightedCloud(4, 5000, 20.0f);
   Grid grid(GridGeometry::Centered(0.0, 0.0, 10.0, 0.1));
   const RasterStats s = engine_.Rasterize(c, Pose(0, 0, 0), &grid);
   int64_t inside = 0;
@@ -73,7 +62,7 @@ TEST_P(Rasterize, MergeOrderDoesNotChangeTheGrid) {
   std::vector<WeightedCloud> clouds;
   std::vector<Eigen::Isometry3d> poses;
   for (uint32_t k = 0; k < 4; ++k) {
-    clouds.push_back(RandomCloud(10 + k, 8000, 15.0f));
+    clouds.push_back(testing::RandomWeightedCloud(10 + k, 8000, 15.0f));
     poses.push_back(Pose(0.7 * k, -0.4 * k, 0.2 * k));
   }
   Grid forward(g), backward(g), merged(g);

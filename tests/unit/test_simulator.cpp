@@ -25,6 +25,7 @@
 #include "host/sim/route.hpp"
 #include "host/sim/scenario.hpp"
 #include "host/sim/world.hpp"
+#include "tests/support/inputs.hpp"
 
 namespace gridloc {
 namespace {
@@ -88,16 +89,6 @@ SimulatorOptions Tiny(uint32_t seed) {
   o.scenario = "tiny";
   o.seed = seed;
   return o;
-}
-
-ErrorCode CodeOf(const std::function<void()>& f) {
-  try {
-    f();
-  } catch (const Error& e) {
-    return e.code();
-  }
-  ADD_FAILURE() << "no gridloc::Error thrown";
-  return ErrorCode::kUnavailable;
 }
 
 // One tiny simulation (seed 1, default options) shared by the tests.
@@ -492,7 +483,7 @@ TEST(SimulatorOptions, BadOptionsAreRefused) {
   const auto refused = [&](const std::function<void(SimulatorOptions&)>& change) {
     SimulatorOptions o = Tiny(1);
     change(o);
-    return CodeOf([&] { Simulate(o, dir); });
+    return testing::ErrorCodeOf([&] { Simulate(o, dir); });
   };
   const ErrorCode bad = ErrorCode::kInvalidArgument;
   EXPECT_EQ(refused([](SimulatorOptions& o) { o.scenario = "huge"; }), bad);
@@ -513,8 +504,8 @@ TEST(SimulatorOptions, BadOptionsAreRefused) {
   // An output folder that cannot be created.
   fs::create_directories(dir);
   std::ofstream(dir + "/file") << "x";
-  EXPECT_EQ(CodeOf([&] { Simulate(Tiny(1), dir + "/file/sub"); }), ErrorCode::kIo);
-  EXPECT_EQ(CodeOf([&] { Simulate(Tiny(1), ""); }), bad);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { Simulate(Tiny(1), dir + "/file/sub"); }), ErrorCode::kIo);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { Simulate(Tiny(1), ""); }), bad);
   fs::remove_all(dir);
 }
 

@@ -140,13 +140,7 @@ TEST_P(Weighting, KittiRingsComeFromTheAzimuthWrap) {
 }
 
 ErrorCode CodeOf(const Engine& e, const Scan& s, const WeightingOptions& o) {
-  try {
-    e.WeightPoints(s, o);
-  } catch (const Error& err) {
-    return err.code();
-  }
-  ADD_FAILURE() << "accepted";
-  return ErrorCode::kIo;
+  return testing::ErrorCodeOf([&] { e.WeightPoints(s, o); });
 }
 
 TEST_P(Weighting, RefusesInvalidInput) {
