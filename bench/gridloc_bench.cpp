@@ -160,6 +160,30 @@ void BM_WeightAndRasterize(benchmark::State& state, std::shared_ptr<Engine> engi
   state.counters["weighted"] = static_cast<double>(weighted);
 }
 
+// Map building (gridloc map build's inner loop): 40 VLP-16 sweeps 2 m apart along a generated
+// street, each weighted and rasterized into the 100 m tiles of a map. items = scans.
+struct StreetDrive {
+  std::vector<Scan> scans;
+  std::vector<Eigen::Isometry3d, Eigen::aligned_allocator<Eigen::Isometry3d>> poses;
+};
+
+void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
+                 std::shared_ptr<const StreetDrive> drive) {
+  try {
+    const WeightingOptions options = gridloc::testing::Vlp16Options();
+    for (auto _ : state) {
+      gridloc::MapBuilder builder(*engine, gridloc::MapGeoreference{}, gridloc::GridOptions{});
+      for (size_t k = 0; k < drive->scans.size(); ++k)
+        builder.AddScan(drive->scans[k], drive->poses[k], options);
+      benchmark::DoNotOptimize(builder.stats().rasterized);
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(drive->scans.size()));
+}
+
 benchmark::internal::Benchmark* Configure(benchmark::internal::Benchmark* b) {
   return b->Unit(benchmark::kMillisecond)->UseRealTime();
 }
@@ -348,6 +372,19 @@ int main(int argc, char** argv) {
       for (const auto& [impl, engine] : engines)
         Configure(benchmark::RegisterBenchmark(Name("WeightAndRasterize", impl, "kitti").c_str(),
                                                BM_WeightAndRasterize, engine, kitti));
+
+    auto drive = std::make_shared<StreetDrive>();
+    {
+      const gridloc::Scene scene = gridloc::Scene::Street(11, -100.0, 100.0);
+      const gridloc::LidarModel lidar;
+      for (int k = 0; k < 40; ++k) {
+        drive->poses.push_back(gt::StreetPose(-40.0 + 2.0 * k));
+        drive->scans.push_back(gridloc::SimulateScan(scene, lidar, drive->poses.back(), 900 + k));
+      }
+    }
+    for (const auto& [impl, engine] : engines)
+      Configure(benchmark::RegisterBenchmark(Name("MapBuild", impl, "vlp16_street").c_str(),
+                                             BM_MapBuild, engine, drive));
 
     const bool color = flags.color == "auto" ? StdoutIsColorTerminal() : Truthy(flags.color);
     const auto display = MakeReporter(flags.format, color, flags.tabular);
