@@ -32,20 +32,19 @@ const char* kUsage =
     "`gridloc <command> --help` describes a command.\n";
 
 const char* kRasterizeUsage =
-    "usage: gridloc rasterize (--dataset DIR | --scene street) [options]\n"
+    "usage: gridloc rasterize (--dataset D | --scene street) [options]\n"
     "\n"
     "Weights every scan's points (Guo ring compression + Rohde vertical surfaces), rasterizes "
     "them\n"
     "with the dataset's poses into one grid, prints the figures and writes the grid as a PNG.\n"
     "\n"
-    "  --dataset DIR        KITTI odometry sequence folder (velodyne/, poses.txt, calib.txt, "
-    "times.txt)\n"
+    "  --dataset D          a dataset with trusted poses: KITTI-layout folder or CARMEN log\n"
     "  --scene street       a generated street (VLP-16, 10 scans 1 m apart) instead of a dataset\n"
     "  --frames A:B         scans A <= k < B (default: all)\n"
     "  --out FILE.png       grid image (default: grid.png)\n"
     "  --resolution M       cell size in metres (default 0.1)\n"
-    "  --beams NAME         vlp16 | hdl64e (default: hdl64e for KITTI, vlp16 for the scene)\n"
-    "  --height M           sensor mounting height (default 1.73 KITTI, 1.8 scene)\n"
+    "  --beams NAME         vlp16 | hdl64e | planar (default: the dataset's sensor)\n"
+    "  --height M           sensor mounting height (default: the dataset's)\n"
     "  --extractors LIST    ring,vertical (default both)\n"
     "  --min-points N       T_cell (default 2)\n"
     "  --backend B          auto | opencl | cpu (default: $GRIDLOC_BACKEND or auto)\n"
@@ -421,6 +420,14 @@ struct Frame {
   Eigen::Isometry3d T_map_sensor;
 };
 
+// The generated street's VLP-16 at 1.8 m.
+gridloc::WeightingOptions StreetWeighting() {
+  gridloc::WeightingOptions wo;
+  wo.beams = gridloc::BeamTable::Vlp16();
+  wo.mount_height = 1.8f;
+  return wo;
+}
+
 int RunRasterize(int argc, char** argv) {
   auto args = ParseArgs(argc, argv, 2,
                         {"dataset", "scene", "frames", "out", "resolution", "beams", "height",
@@ -431,15 +438,18 @@ int RunRasterize(int argc, char** argv) {
   }
   if (args.count("dataset") == args.count("scene"))
     Fail("rasterize: give exactly one of --dataset or --scene (see --help)");
-  const bool kitti = args.count("dataset") > 0;
-  if (!kitti && args["scene"] != "street")
+  std::unique_ptr<gridloc::Dataset> ds;
+  if (args.count("dataset")) {
+    ds = gridloc::OpenDataset(args["dataset"]);
+    if (!ds->has_poses()) Fail("rasterize: " + args["dataset"] + " has no trusted poses");
+  } else if (args["scene"] != "street") {
     Fail("rasterize: unknown scene '" + args["scene"] + "' (street)");
+  }
 
-  gridloc::WeightingOptions wo;
-  wo.beams = gridloc::BeamTable::ByName(args.count("beams") ? args["beams"]
-                                                            : (kitti ? "hdl64e" : "vlp16"));
-  wo.mount_height = static_cast<float>(
-      args.count("height") ? ParseNumber(args["height"], "--height") : (kitti ? 1.73 : 1.8));
+  gridloc::WeightingOptions wo = ds ? ds->DefaultWeighting() : StreetWeighting();
+  if (args.count("beams")) wo.beams = gridloc::BeamTable::ByName(args["beams"]);
+  if (args.count("height"))
+    wo.mount_height = static_cast<float>(ParseNumber(args["height"], "--height"));
   if (args.count("extractors")) {
     const std::string e = args["extractors"];
     wo.ring_compression = e.find("ring") != std::string::npos;
@@ -460,21 +470,15 @@ int RunRasterize(int argc, char** argv) {
   if (!engine.fallback_reason().empty())
     std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
 
-  // Frames: KITTI scans with their Velodyne poses, or a generated street driven along x.
+  // Frames: the dataset's scans with their trusted poses, or a generated street driven along x.
   std::vector<Frame> frames;
-  int first = 0, last = -1;
-  if (args.count("frames")) {
-    if (std::sscanf(args["frames"].c_str(), "%d:%d", &first, &last) != 2 || first < 0 ||
-        last <= first)
-      Fail("--frames must be A:B with 0 <= A < B");
-  }
-  if (kitti) {
-    const auto seq = gridloc::KittiSequence::Open(args["dataset"]);
-    if (!seq.has_poses()) Fail("rasterize: " + args["dataset"] + " has no poses.txt");
-    if (last < 0) last = seq.size();
-    if (last > seq.size())
-      Fail("--frames: the sequence has " + std::to_string(seq.size()) + " scans");
-    for (int k = first; k < last; ++k) frames.push_back({seq.ReadScan(k), seq.T_w_velo(k)});
+  int first, last;
+  ParseFrames(args, &first, &last);
+  if (ds) {
+    if (last < 0) last = ds->size();
+    if (last > ds->size())
+      Fail("--frames: the dataset has " + std::to_string(ds->size()) + " scans");
+    for (int k = first; k < last; ++k) frames.push_back({ds->ReadScan(k), ds->T_map_sensor(k)});
   } else {
     const gridloc::Scene scene = gridloc::Scene::Street(7);
     gridloc::LidarModel lidar;
@@ -531,7 +535,7 @@ int RunRasterize(int argc, char** argv) {
 
   const double n = static_cast<double>(frames.size());
   std::printf("scans: %zu (%s, beams %s from %s)\n", frames.size(),
-              kitti ? args["dataset"].c_str() : "generated street", wo.beams.name.c_str(),
+              ds ? args["dataset"].c_str() : "generated street", wo.beams.name.c_str(),
               source.c_str());
   std::printf(
       "points: %.0f per scan; weighted %.1f%% (ring compression %.0f, vertical %.0f per scan); "
