@@ -58,6 +58,10 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
                               Grid* grid, const MapGeoreference* lattice) const {
   if (grid == nullptr || grid->cells() == 0)
     throw Error(ErrorCode::kInvalidArgument, "rasterize: no grid given");
+  if (grid->values_only())
+    throw Error(ErrorCode::kInvalidArgument,
+                "rasterize: the grid was read from a values-only map (its accumulators are "
+                "stand-ins)");
   if (!T_map_sensor.matrix().allFinite())
     throw Error(ErrorCode::kInvalidArgument, "rasterize: non-finite pose");
   RasterStats stats;
@@ -95,6 +99,10 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
 void Engine::Finalize(Grid* grid) const {
   if (grid == nullptr || grid->cells() == 0)
     throw Error(ErrorCode::kInvalidArgument, "finalize: no grid given");
+  if (grid->values_only())
+    throw Error(ErrorCode::kInvalidArgument,
+                "finalize: the grid was read from a values-only map; its values cannot be "
+                "recomputed (its accumulators are stand-ins)");
   backend_->FinalizeGrid(internal::MakeFinalizeParams(*grid), grid);
 }
 

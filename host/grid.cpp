@@ -45,11 +45,16 @@ void Grid::Clear() {
   zmax_q_.assign(n, GL_ZMAX_EMPTY);
   zmin_q_.assign(n, GL_ZMIN_EMPTY);
   value_.assign(n, 0);
+  content_ = GridContent::kAccumulators;
 }
 
 void Grid::Merge(const Grid& other) {
   if (other.geometry_ != geometry_)
     throw Error(ErrorCode::kInvalidArgument, "grid: cannot merge grids of different geometry");
+  if (values_only() || other.values_only())
+    throw Error(ErrorCode::kInvalidArgument,
+                "grid: cannot merge a grid read from a values-only map (its accumulators are "
+                "stand-ins)");
   for (size_t c = 0; c < count_.size(); ++c) {
     count_[c] += other.count_[c];
     weight_q_[c] += other.weight_q_[c];

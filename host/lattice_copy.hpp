@@ -10,7 +10,9 @@ namespace gridloc::internal {
 
 // Copies accumulators and values of the cells `src` and `dst` have in common. (sx0, sy0) and
 // (dx0, dy0) are the lattice cells (whole cells from the map origin) of their cell (0, 0); both
-// must have the map's resolution. Returns the number of cells copied.
+// must have the map's resolution. When any cell is copied, `dst` takes the content of `src` if it
+// is poorer (a values-only tile makes the submap values-only). Returns the number of cells
+// copied.
 int64_t CopyOverlap(const Grid& src, int64_t sx0, int64_t sy0, Grid* dst, int64_t dx0, int64_t dy0);
 
 // The number of cells the rectangles [ax0, ax0 + aw) x [ay0, ay0 + ah) and

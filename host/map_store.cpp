@@ -1,5 +1,6 @@
 // gridloc::MapStore: writing, validating and reading the on-disk tiled map (index + one
-// zlib-compressed sparse tile file per tile); docs/MAP_FORMAT.md describes every byte.
+// zlib-compressed sparse tile file per tile, full or values-only); docs/MAP_FORMAT.md describes
+// every byte.
 #include "gridloc/map_store.hpp"
 
 #include <zlib.h>
@@ -26,13 +27,27 @@ using Bytes = std::vector<uint8_t>;
 constexpr char kIndexMagic[8] = {'G', 'L', 'M', 'A', 'P', 'I', 'D', 'X'};
 constexpr char kTileMagic[8] = {'G', 'L', 'M', 'A', 'P', 'T', 'I', 'L'};
 constexpr uint32_t kTileHeaderBytes = 64;
+// Tile encodings: all accumulators (full maps), or the values of the cells with M > 0 without /
+// with their 8-bit height gaps (values-only maps).
 constexpr uint32_t kEncodingSparseShuffledZlib = 1;
+constexpr uint32_t kEncodingSparseValuesZlib = 2;
+constexpr uint32_t kEncodingSparseValuesGapsZlib = 3;
+// Index flags: the tiles are values-only (encoding 2), and also hold height gaps (encoding 3).
+constexpr uint32_t kIndexFlagValuesOnly = 1u << 0;
+constexpr uint32_t kIndexFlagHeightGaps = 1u << 1;
 constexpr uint32_t kMaxFrameBytes = 1024;
 constexpr size_t kMaxFileName = 255;
 // Per-entry index bytes without the name: tx, ty, raw, stored, nonempty, crc, name length.
 constexpr size_t kIndexEntryFixedBytes = 4 + 4 + 8 + 8 + 8 + 4 + 2;
 // Bytes per non-empty cell in the planes: count 4, weight 8, zmax 4, gap 4, value 1.
 constexpr uint64_t kPlaneBytesPerCell = 21;
+// 8-bit height gaps (values-only maps), in the 1/4096 m units of Grid::kHeightScale: level q
+// stands for q * 64 (1/64 m steps) up to q = 128 (2 m), then for 2 m + (q - 128) * 1024 (1/4 m
+// steps) up to q = 255 (33.75 m).
+constexpr int64_t kGapFineStep = 64;
+constexpr int64_t kGapCoarseStep = 1024;
+constexpr int64_t kGapFineLevels = 128;
+constexpr int64_t kGapFineTop = kGapFineLevels * kGapFineStep;
 
 // ---- little-endian bytes ---------------------------------------------------------------------
 
@@ -147,15 +162,42 @@ int32_t WrapAdd(int32_t a, int32_t b) {
 }
 
 // ---- tile payload -----------------------------------------------------------------------------
-// Sparse: run lengths of empty / non-empty cells, then per non-empty cell five planes, each split
-// into byte planes (byte 0 of every element, then byte 1, ...) so that deflate sees long runs of
-// equal high bytes. The planes: count (u32), zigzag(weight_q) (u64), zigzag(zmax_q - previous
-// zmax_q) (u32), zigzag(zmax_q - zmin_q) (u32), value (u8). Measured on KITTI and simulated
-// street tiles this is about half the size of zlib over the plain planar arrays.
+// Both encodings start with a sparse mask: run lengths of cells outside / inside a set (the
+// non-empty cells of a full tile, the cells with M > 0 of a values-only tile), then planes with
+// one element per cell inside, in cell order.
+//
+// Full tiles (encoding 1): five planes, each split into byte planes (byte 0 of every element,
+// then byte 1, ...) so that deflate sees long runs of equal high bytes: count (u32),
+// zigzag(weight_q) (u64), zigzag(zmax_q - previous zmax_q) (u32), zigzag(zmax_q - zmin_q) (u32),
+// value (u8). Measured on KITTI and simulated street tiles this is about half the size of zlib
+// over the plain planar arrays.
+//
+// Values-only tiles (encodings 2 and 3): the values (u8), then for encoding 3 the quantized
+// height gaps (u8). Measured on simulated streets and city districts, about 1 byte per occupied
+// cell (1.5 with gaps) against 7 for the full tile.
 
 bool IsEmptyCell(const Grid& g, size_t c) {
   return g.count()[c] == 0 && g.weight_q()[c] == 0 && g.zmax_q()[c] == GL_ZMAX_EMPTY &&
          g.zmin_q()[c] == GL_ZMIN_EMPTY && g.value()[c] == 0;
+}
+
+// Nearest 8-bit level of a height gap (1/4096 m), saturating at 0 and 33.75 m.
+uint8_t QuantizeGap(int64_t gap_q) {
+  if (gap_q <= 0) return 0;
+  if (gap_q <= kGapFineTop) return static_cast<uint8_t>((gap_q + kGapFineStep / 2) / kGapFineStep);
+  const int64_t q = kGapFineLevels + (gap_q - kGapFineTop + kGapCoarseStep / 2) / kGapCoarseStep;
+  return static_cast<uint8_t>(std::min<int64_t>(q, 255));
+}
+
+int32_t DequantizeGap(uint8_t q) {
+  return q <= kGapFineLevels
+             ? static_cast<int32_t>(q * kGapFineStep)
+             : static_cast<int32_t>(kGapFineTop + (q - kGapFineLevels) * kGapCoarseStep);
+}
+
+// The height gap a cell holds, as Grid::HeightGap (0 without points), in 1/4096 m.
+int64_t CellGap(const Grid& g, size_t c) {
+  return g.count()[c] == 0 ? 0 : static_cast<int64_t>(g.zmax_q()[c]) - g.zmin_q()[c];
 }
 
 template <class T>
@@ -174,24 +216,73 @@ void GetBytePlanes(const uint8_t* src, size_t n, std::vector<T>* v) {
     for (size_t i = 0; i < n; ++i) (*v)[i] |= static_cast<T>(src[k * n + i]) << (8 * k);
 }
 
+// The mask of the cells c < n with inside(c): varint lengths of alternating runs, the first run
+// outside (of length 0 when cell 0 is inside). Returns the number of cells inside.
+template <class Inside>
+uint64_t PutMask(size_t n, Inside inside, Writer* mask) {
+  bool in = false;
+  uint64_t run = 0, cells = 0;
+  for (size_t c = 0; c < n; ++c) {
+    const bool here = inside(c);
+    if (here != in) {
+      mask->Varint(run);
+      run = 0;
+      in = here;
+    }
+    ++run;
+    cells += here;
+  }
+  mask->Varint(run);
+  return cells;
+}
+
+// The runs of cells inside a mask.
+struct MaskRuns {
+  std::vector<uint32_t> starts, lengths;
+  uint64_t cells = 0;
+};
+
+// Reads a mask of exactly n cells and checks that it has `expect` cells inside (the header's
+// count); Error(kIo) with `what` otherwise.
+MaskRuns GetMask(Reader* r, uint64_t n, uint64_t expect, const std::string& what) {
+  MaskRuns m;
+  uint64_t at = 0;
+  bool inside = false;
+  while (at < n) {
+    const uint64_t run = r->Varint();
+    if (run > n - at) throw Error(ErrorCode::kIo, what + ": cell runs exceed the tile");
+    if (inside && run > 0) {
+      m.starts.push_back(static_cast<uint32_t>(at));
+      m.lengths.push_back(static_cast<uint32_t>(run));
+      m.cells += run;
+    }
+    at += run;
+    inside = !inside;
+  }
+  if (m.cells != expect)
+    throw Error(ErrorCode::kIo, what + ": " + std::to_string(m.cells) +
+                                    " non-empty cells where the header says " +
+                                    std::to_string(expect));
+  return m;
+}
+
 Bytes EncodePayload(const Grid& g, uint64_t* nonempty) {
   const size_t n = static_cast<size_t>(g.cells());
   Writer mask;
+  *nonempty = PutMask(
+      n, [&](size_t c) { return !IsEmptyCell(g, c); }, &mask);
+  const size_t m = static_cast<size_t>(*nonempty);
   std::vector<uint32_t> count, dz, gap;
   std::vector<uint64_t> weight;
   std::vector<uint8_t> value;
-  bool in_nonempty = false;
-  uint64_t run = 0;
+  count.reserve(m);
+  weight.reserve(m);
+  dz.reserve(m);
+  gap.reserve(m);
+  value.reserve(m);
   int32_t prev_zmax = 0;
   for (size_t c = 0; c < n; ++c) {
-    const bool filled = !IsEmptyCell(g, c);
-    if (filled != in_nonempty) {
-      mask.Varint(run);
-      run = 0;
-      in_nonempty = filled;
-    }
-    ++run;
-    if (!filled) continue;
+    if (IsEmptyCell(g, c)) continue;
     count.push_back(static_cast<uint32_t>(g.count()[c]));
     weight.push_back(ZigZag64(g.weight_q()[c]));
     dz.push_back(ZigZag32(WrapSub(g.zmax_q()[c], prev_zmax)));
@@ -199,15 +290,36 @@ Bytes EncodePayload(const Grid& g, uint64_t* nonempty) {
     value.push_back(g.value()[c]);
     prev_zmax = g.zmax_q()[c];
   }
-  mask.Varint(run);
   Bytes out = std::move(mask.bytes());
-  out.reserve(out.size() + count.size() * kPlaneBytesPerCell);
+  out.reserve(out.size() + m * kPlaneBytesPerCell);
   PutBytePlanes(count, &out);
   PutBytePlanes(weight, &out);
   PutBytePlanes(dz, &out);
   PutBytePlanes(gap, &out);
   PutBytePlanes(value, &out);
-  *nonempty = count.size();
+  return out;
+}
+
+// Values-only payload: the mask of the cells with M > 0, their values, and with `gaps` their
+// quantized height gaps.
+Bytes EncodeValuesPayload(const Grid& g, bool gaps, uint64_t* occupied) {
+  const size_t n = static_cast<size_t>(g.cells());
+  const GridArray<uint8_t>& v = g.value();
+  Writer w;
+  *occupied = PutMask(
+      n, [&](size_t c) { return v[c] > 0; }, &w);
+  Bytes out = std::move(w.bytes());
+  const size_t at = out.size(), m = static_cast<size_t>(*occupied);
+  out.resize(at + (gaps ? 2 : 1) * m);
+  uint8_t* values = out.data() + at;
+  uint8_t* levels = values + m;
+  size_t i = 0;
+  for (size_t c = 0; c < n; ++c) {
+    if (v[c] == 0) continue;
+    values[i] = v[c];
+    if (gaps) levels[i] = QuantizeGap(CellGap(g, c));
+    ++i;
+  }
   return out;
 }
 
@@ -216,27 +328,10 @@ Bytes EncodePayload(const Grid& g, uint64_t* nonempty) {
 void DecodePayload(const Bytes& raw, const std::string& what, uint64_t expect_nonempty, Grid* g) {
   const uint64_t n = static_cast<uint64_t>(g->cells());
   Reader r(raw.data(), raw.size(), what);
-  std::vector<uint32_t> starts, lengths;  // runs of non-empty cells
-  uint64_t at = 0, nonempty = 0;
-  bool filled = false;
-  while (at < n) {
-    const uint64_t run = r.Varint();
-    if (run > n - at) throw Error(ErrorCode::kIo, what + ": cell runs exceed the tile");
-    if (filled && run > 0) {
-      starts.push_back(static_cast<uint32_t>(at));
-      lengths.push_back(static_cast<uint32_t>(run));
-      nonempty += run;
-    }
-    at += run;
-    filled = !filled;
-  }
-  if (nonempty != expect_nonempty)
-    throw Error(ErrorCode::kIo, what + ": " + std::to_string(nonempty) +
-                                    " non-empty cells where the header says " +
-                                    std::to_string(expect_nonempty));
-  if (r.left() != nonempty * kPlaneBytesPerCell)
+  const MaskRuns mask = GetMask(&r, n, expect_nonempty, what);
+  if (r.left() != mask.cells * kPlaneBytesPerCell)
     throw Error(ErrorCode::kIo, what + ": payload size does not match its cell count");
-  const size_t m = static_cast<size_t>(nonempty);
+  const size_t m = static_cast<size_t>(mask.cells);
   std::vector<uint32_t> count, dz, gap;
   std::vector<uint64_t> weight;
   std::vector<uint8_t> value;
@@ -247,8 +342,8 @@ void DecodePayload(const Bytes& raw, const std::string& what, uint64_t expect_no
   GetBytePlanes(r.Take(m), m, &value);
   size_t i = 0;
   int32_t prev_zmax = 0;
-  for (size_t s = 0; s < starts.size(); ++s) {
-    for (uint32_t c = starts[s], e = starts[s] + lengths[s]; c < e; ++c, ++i) {
+  for (size_t s = 0; s < mask.starts.size(); ++s) {
+    for (uint32_t c = mask.starts[s], e = mask.starts[s] + mask.lengths[s]; c < e; ++c, ++i) {
       const int32_t zmax = WrapAdd(prev_zmax, UnZigZag32(dz[i]));
       g->count()[c] = static_cast<int32_t>(count[i]);
       g->weight_q()[c] = UnZigZag64(weight[i]);
@@ -258,6 +353,58 @@ void DecodePayload(const Bytes& raw, const std::string& what, uint64_t expect_no
       prev_zmax = zmax;
     }
   }
+}
+
+// Decodes a values-only payload into `g` (cleared) and gives it the stand-in accumulators of
+// GridContent: count = min_points, weight_q = 0, zmin_q = 0, zmax_q = the gap (or 0).
+void DecodeValuesPayload(const Bytes& raw, const std::string& what, uint64_t expect_occupied,
+                         bool gaps, Grid* g) {
+  const uint64_t n = static_cast<uint64_t>(g->cells());
+  Reader r(raw.data(), raw.size(), what);
+  const MaskRuns mask = GetMask(&r, n, expect_occupied, what);
+  if (r.left() != mask.cells * (gaps ? 2 : 1))
+    throw Error(ErrorCode::kIo, what + ": payload size does not match its cell count");
+  const size_t m = static_cast<size_t>(mask.cells);
+  const uint8_t* values = r.Take(m);
+  const uint8_t* levels = gaps ? r.Take(m) : nullptr;
+  const int32_t points = g->options().min_points;
+  size_t i = 0;
+  for (size_t s = 0; s < mask.starts.size(); ++s) {
+    for (uint32_t c = mask.starts[s], e = mask.starts[s] + mask.lengths[s]; c < e; ++c, ++i) {
+      if (values[i] == 0)
+        throw Error(ErrorCode::kIo, what + ": cell value 0 inside the mask of occupied cells");
+      g->count()[c] = points;
+      g->weight_q()[c] = 0;
+      g->zmax_q()[c] = gaps ? DequantizeGap(levels[i]) : 0;
+      g->zmin_q()[c] = 0;
+      g->value()[c] = values[i];
+    }
+  }
+  g->set_content(gaps ? GridContent::kValuesAndGaps : GridContent::kValues);
+}
+
+uint32_t EncodingOf(GridContent content) {
+  switch (content) {
+    case GridContent::kAccumulators:
+      return kEncodingSparseShuffledZlib;
+    case GridContent::kValuesAndGaps:
+      return kEncodingSparseValuesGapsZlib;
+    case GridContent::kValues:
+      return kEncodingSparseValuesZlib;
+  }
+  return 0;
+}
+
+uint32_t IndexFlagsOf(GridContent content) {
+  switch (content) {
+    case GridContent::kAccumulators:
+      return 0;
+    case GridContent::kValuesAndGaps:
+      return kIndexFlagValuesOnly | kIndexFlagHeightGaps;
+    case GridContent::kValues:
+      return kIndexFlagValuesOnly;
+  }
+  return 0;
 }
 
 // ---- files ------------------------------------------------------------------------------------
@@ -322,8 +469,9 @@ void RenameFile(const std::string& from, const std::string& to) {
                 "map store: cannot rename " + from + " to " + to + ": " + ec.message());
 }
 
+// The tile file of `tile` stored as `content` (the caller checked that the tile holds it).
 Bytes EncodeTileFile(const Grid& tile, const TileKey& key, int tile_cells, int level,
-                     TileRecord* record) {
+                     GridContent content, TileRecord* record) {
   const size_t n = static_cast<size_t>(tile.cells());
   if (tile.geometry().width != tile_cells || tile.geometry().height != tile_cells ||
       tile.count().size() != n || tile.weight_q().size() != n || tile.zmax_q().size() != n ||
@@ -331,7 +479,10 @@ Bytes EncodeTileFile(const Grid& tile, const TileKey& key, int tile_cells, int l
     throw Error(ErrorCode::kInvalidArgument,
                 "map store: tile " + KeyText(key) + " is not a whole tile (size or arrays)");
   uint64_t nonempty = 0;
-  const Bytes raw = EncodePayload(tile, &nonempty);
+  const Bytes raw =
+      content == GridContent::kAccumulators
+          ? EncodePayload(tile, &nonempty)
+          : EncodeValuesPayload(tile, content == GridContent::kValuesAndGaps, &nonempty);
   uLongf zsize = compressBound(static_cast<uLong>(raw.size()));
   Bytes z(zsize);
   const int rc = compress2(z.data(), &zsize, raw.data(), static_cast<uLong>(raw.size()), level);
@@ -346,7 +497,7 @@ Bytes EncodeTileFile(const Grid& tile, const TileKey& key, int tile_cells, int l
   w.I32(key.tx);
   w.I32(key.ty);
   w.I32(tile_cells);
-  w.U32(kEncodingSparseShuffledZlib);
+  w.U32(EncodingOf(content));
   w.U64(nonempty);
   w.U64(raw.size());
   w.U64(z.size());
@@ -363,11 +514,11 @@ Bytes EncodeTileFile(const Grid& tile, const TileKey& key, int tile_cells, int l
 }
 
 Bytes EncodeIndex(const MapGeoreference& g, const GridOptions& o, uint64_t generation,
-                  const std::vector<TileRecord>& records) {
+                  GridContent content, const std::vector<TileRecord>& records) {
   Writer w;
   w.Raw(kIndexMagic, 8);
   w.U32(MapStore::kFormatVersion);
-  w.U32(0);  // flags
+  w.U32(IndexFlagsOf(content));
   w.U64(generation);
   w.F64(g.origin_x);
   w.F64(g.origin_y);
@@ -418,6 +569,23 @@ MapSizeStats MapStore::Write(const TiledMap& map, const std::string& dir,
     throw Error(ErrorCode::kInvalidArgument, "map store: frame name longer than 1024 bytes");
   if (map.tile_count() > std::numeric_limits<uint32_t>::max())
     throw Error(ErrorCode::kInvalidArgument, "map store: too many tiles");
+  // Never store more than the tiles hold (GridContent runs from more to less information).
+  const GridContent content = !options.values_only  ? GridContent::kAccumulators
+                              : options.height_gaps ? GridContent::kValuesAndGaps
+                                                    : GridContent::kValues;
+  for (const TileKey& key : map.Keys()) {
+    const GridContent has = map.FindTile(key)->content();
+    if (has <= content) continue;
+    throw Error(ErrorCode::kInvalidArgument,
+                has == GridContent::kValues && content == GridContent::kValuesAndGaps
+                    ? "map store: tile " + KeyText(key) +
+                          " holds no height gaps (read from a values-only map without them); "
+                          "write it with MapWriteOptions::height_gaps = false"
+                    : "map store: tile " + KeyText(key) +
+                          " holds only cell values (read from a values-only map), not the "
+                          "accumulators of a full map; write it with "
+                          "MapWriteOptions::values_only");
+  }
 
   // The folder: new, empty, or holding a map (whose files we replace). Anything else is refused.
   const fs::path root(dir);
@@ -457,7 +625,8 @@ MapSizeStats MapStore::Write(const TiledMap& map, const std::string& dir,
     for (const TileKey& key : map.Keys()) {
       const Grid* tile = map.FindTile(key);
       TileRecord rec;
-      const Bytes file = EncodeTileFile(*tile, key, g.tile_cells, options.zlib_level, &rec);
+      const Bytes file =
+          EncodeTileFile(*tile, key, g.tile_cells, options.zlib_level, content, &rec);
       rec.file = TileFileName(key, generation);
       const std::string path = (root / rec.file).string();
       WriteFile(path + ".tmp", file);
@@ -466,7 +635,7 @@ MapSizeStats MapStore::Write(const TiledMap& map, const std::string& dir,
       written.back() = path;
       records.push_back(std::move(rec));
     }
-    const Bytes index = EncodeIndex(g, map.options(), generation, records);
+    const Bytes index = EncodeIndex(g, map.options(), generation, content, records);
     WriteFile(index_path + ".tmp", index);
     written.push_back(index_path + ".tmp");
     RenameFile(index_path + ".tmp", index_path);
@@ -547,7 +716,12 @@ MapStore MapStore::Open(const std::string& dir) {
   if (crc != Crc32(b.data(), body))
     throw Error(ErrorCode::kIo, what + ": corrupt (checksum mismatch)");
   // Semantic checks after the checksum: a clean index that still makes no sense.
-  if (flags != 0) throw Error(ErrorCode::kIo, what + ": unknown flags " + std::to_string(flags));
+  if ((flags & ~(kIndexFlagValuesOnly | kIndexFlagHeightGaps)) != 0 ||
+      flags == kIndexFlagHeightGaps)
+    throw Error(ErrorCode::kIo, what + ": unknown flags " + std::to_string(flags));
+  s.content_ = flags == 0                       ? GridContent::kAccumulators
+               : (flags & kIndexFlagHeightGaps) ? GridContent::kValuesAndGaps
+                                                : GridContent::kValues;
   const MapGeoreference& g = s.georef_;
   if (!(g.resolution > 0.0) || !std::isfinite(g.resolution) || g.tile_cells <= 0 ||
       static_cast<int64_t>(g.tile_cells) * g.tile_cells > (int64_t{1} << 31) - 1 ||
@@ -624,8 +798,13 @@ Grid MapStore::LoadTile(const TileKey& key) const {
     throw Error(ErrorCode::kIo, what + ": holds tile " + KeyText(k) + " of " +
                                     std::to_string(tile_cells) + " cells, not tile " +
                                     KeyText(key) + " of " + std::to_string(georef_.tile_cells));
-  if (encoding != kEncodingSparseShuffledZlib)
+  if (encoding != kEncodingSparseShuffledZlib && encoding != kEncodingSparseValuesZlib &&
+      encoding != kEncodingSparseValuesGapsZlib)
     throw Error(ErrorCode::kIo, what + ": unknown encoding " + std::to_string(encoding));
+  if (encoding != EncodingOf(content_))
+    throw Error(ErrorCode::kIo, what + ": encoding " + std::to_string(encoding) +
+                                    " where the index says " +
+                                    std::to_string(EncodingOf(content_)));
   if (zsize != r.left() || raw_size != t->raw_bytes || nonempty != t->nonempty_cells)
     throw Error(ErrorCode::kIo, what + ": header sizes disagree with the file or the index");
 
@@ -639,7 +818,10 @@ Grid MapStore::LoadTile(const TileKey& key) const {
   if (Crc32(raw.data(), raw.size()) != raw_crc)
     throw Error(ErrorCode::kIo, what + ": corrupt payload (checksum mismatch)");
   Grid grid(EmptyMap().TileGeometry(key), options_);
-  DecodePayload(raw, what, nonempty, &grid);
+  if (content_ == GridContent::kAccumulators)
+    DecodePayload(raw, what, nonempty, &grid);
+  else
+    DecodeValuesPayload(raw, what, nonempty, content_ == GridContent::kValuesAndGaps, &grid);
   return grid;
 }
 

@@ -236,6 +236,8 @@ int64_t CopyOverlap(const Grid& src, int64_t sx0, int64_t sy0, Grid* dst, int64_
     std::memcpy(&dst->zmin_q()[d], &src.zmin_q()[s], run * sizeof(int32_t));
     std::memcpy(&dst->value()[d], &src.value()[s], run * sizeof(uint8_t));
   }
+  // The destination holds what the poorer of the two holds (GridContent runs from more to less).
+  if (src.content() > dst->content()) dst->set_content(src.content());
   return (bx - ax) * (by - ay);
 }
 

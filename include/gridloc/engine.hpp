@@ -72,7 +72,8 @@ class Engine {
   // grid on the same lattice (a larger untiled grid gives the same bytes).
   RasterStats Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3d& T_map_sensor,
                         Grid* grid, const MapGeoreference* lattice = nullptr) const;
-  // Computes every cell value M from the accumulators.
+  // Computes every cell value M from the accumulators. Rasterize and Finalize throw
+  // Error(kInvalidArgument) for a values-only grid (Grid::values_only()).
   void Finalize(Grid* grid) const;
 
   internal::Backend& backend() const { return *backend_; }

@@ -64,6 +64,19 @@ struct GridOptions {
   double knee = 1.0;      // s at which M reaches the middle of its range
 };
 
+// What the accumulators of a grid hold. Rasterizing builds real accumulators; a tile read from a
+// values-only map (MapWriteOptions::values_only, docs/MAP_FORMAT.md) holds exact cell values M
+// over stand-in accumulators: every cell with M > 0 has count = min_points, weight_q = 0,
+// zmin_q = 0 and zmax_q = its height gap (quantized to 8 bits; kValuesAndGaps) or 0 (kValues),
+// every other cell is empty. Such a grid is for matching only: Merge, Engine::Rasterize and
+// Engine::Finalize refuse it, and MapStore::Write stores it only as a values-only map. The order
+// of the enumerators is from more to less information.
+enum class GridContent : uint8_t {
+  kAccumulators = 0,   // the real sums; value() is f of them (after Engine::Finalize)
+  kValuesAndGaps = 1,  // exact values, height gaps to 1/64 m (< 2 m) or 1/4 m, no weights
+  kValues = 2,         // exact values only
+};
+
 class Grid {
  public:
   // Fixed-point scales of the accumulators.
@@ -77,10 +90,19 @@ class Grid {
   const GridOptions& options() const { return options_; }
   int64_t cells() const { return geometry_.cells(); }
 
-  // Empties every cell (values and accumulators).
+  // What the accumulators hold (kAccumulators unless read from a values-only map).
+  GridContent content() const { return content_; }
+  bool values_only() const { return content_ != GridContent::kAccumulators; }
+  // Declares what the cells hold (MapStore sets it on the tiles it decodes). Setting
+  // kAccumulators on a values-only grid makes its stand-ins look real: only for a grid whose
+  // cells were all rewritten since.
+  void set_content(GridContent content) { content_ = content; }
+
+  // Empties every cell (values and accumulators); the grid then holds kAccumulators.
   void Clear();
   // Adds another grid's accumulators (max of max, min of min, sum of sums and counts). Both must
-  // have the same geometry (Error kInvalidArgument otherwise). Values need Engine::Finalize.
+  // have the same geometry and hold kAccumulators (Error kInvalidArgument otherwise). Values need
+  // Engine::Finalize.
   void Merge(const Grid& other);
 
   // Accumulators, row-major, one entry per cell.
@@ -112,6 +134,7 @@ class Grid {
   GridArray<int32_t> zmax_q_;
   GridArray<int32_t> zmin_q_;
   GridArray<uint8_t> value_;
+  GridContent content_ = GridContent::kAccumulators;
 };
 
 // What one rasterization did with its points.

@@ -1,7 +1,9 @@
 // TiledMap lattice and Extract, the on-disk MapStore (bit-exact round trip, refused corrupt,
 // truncated and foreign files), the MapManager (LRU, prefetch, submaps across tiles with
-// degraded-tile reports) and the sizes of realistic sparse maps.
+// degraded-tile reports), the sizes of realistic sparse maps, and values-only maps (exact values,
+// corruption caught, lossy rewrites refused, several times smaller).
 #include <gtest/gtest.h>
+#include <zlib.h>
 
 #include <algorithm>
 #include <chrono>
@@ -16,12 +18,14 @@
 #include <vector>
 
 #include "common/rasterize.h"
+#include "gridloc/engine.hpp"
 #include "gridloc/error.hpp"
 #include "gridloc/grid.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
 #include "gridloc/tiled_map.hpp"
 #include "host/raster_prep.hpp"
+#include "tests/support/inputs.hpp"
 
 namespace gridloc {
 namespace {
@@ -776,6 +780,314 @@ TEST(MapStoreSize, SparseStreetTilesCompressWell) {
   EXPECT_NEAR(BytesPerKm2(st.total_bytes, 2, g), st.bytes_per_km2, 1e-6);
   const MapStore store = MapStore::Open(dir);
   for (const TileKey& k : map.Keys()) ExpectSameGrid(store.LoadTile(k), *map.FindTile(k));
+}
+
+// ---- values-only maps -----------------------------------------------------------------------
+
+MapWriteOptions ValuesOnly(bool height_gaps) {
+  MapWriteOptions o;
+  o.values_only = true;
+  o.height_gaps = height_gaps;
+  return o;
+}
+
+// The height gap (m) a values-only map with gaps gives back for a cell, from MAP_FORMAT.md
+// written out again: the gap as Grid::HeightGap has it, to the nearest 1/64 m up to 2 m, to the
+// nearest 1/4 m above, within [0, 33.75] m.
+double StoredGap(const Grid& g, int64_t c) {
+  const double gap =
+      g.count()[c] == 0 ? 0.0 : (static_cast<double>(g.zmax_q()[c]) - g.zmin_q()[c]) / 4096.0;
+  if (gap <= 0.0) return 0.0;
+  if (gap <= 2.0) return std::round(gap * 64.0) / 64.0;
+  return std::min(33.75, 2.0 + std::round((gap - 2.0) * 4.0) / 4.0);
+}
+
+// Rewrites the flags word of a map's index (bytes 12-15) and its checksum.
+void PatchIndexFlags(const std::string& dir, uint32_t flags) {
+  const std::string path = (fs::path(dir) / MapStore::kIndexFile).string();
+  std::vector<uint8_t> b = ReadBytes(path);
+  for (int i = 0; i < 4; ++i) b[12 + i] = static_cast<uint8_t>(flags >> (8 * i));
+  const uint32_t crc = static_cast<uint32_t>(crc32(0L, b.data(), static_cast<uInt>(b.size() - 4)));
+  for (int i = 0; i < 4; ++i) b[b.size() - 4 + i] = static_cast<uint8_t>(crc >> (8 * i));
+  WriteBytes(path, b);
+}
+
+TEST(MapStoreValues, RoundTripKeepsEveryValueAndDropsTheAccumulators) {
+  TiledMap map(SmallGeoref(), SomeOptions());
+  std::mt19937 rng(17);
+  for (const TileKey& k : std::vector<TileKey>{{-3, -1}, {0, 0}, {2, 5}, {-100000, 70000}})
+    FillRandom(&map.Tile(k), &rng, k.tx == 0 ? 0.9 : 0.2);
+  map.Tile(TileKey{1, 1});  // an empty tile is kept too
+  // Cells with points but M = 0 (free) are not stored; cells with M > 0 whatever they hold are.
+  Grid& t0 = map.Tile(TileKey{0, 0});
+  t0.count()[5] = 7;
+  t0.value()[5] = 0;
+  t0.count()[6] = 0;
+  t0.value()[6] = 9;
+  for (const bool gaps : {true, false}) {
+    SCOPED_TRACE(gaps ? "with gaps" : "values only");
+    const std::string dir = FreshDir(gaps ? "_gaps" : "_values");
+    const MapSizeStats written = MapStore::Write(map, dir, ValuesOnly(gaps));
+    EXPECT_EQ(written.tiles, map.tile_count());
+    const MapStore store = MapStore::Open(dir);
+    EXPECT_TRUE(store.values_only());
+    EXPECT_EQ(store.has_height_gaps(), gaps);
+    EXPECT_EQ(store.content(), gaps ? GridContent::kValuesAndGaps : GridContent::kValues);
+    EXPECT_EQ(store.georef().frame, "utm32n-test");
+    EXPECT_EQ(store.georef().origin_x, map.georef().origin_x);
+    EXPECT_EQ(store.options().min_points, 3);
+    EXPECT_EQ(store.options().knee, 2.0);
+    EXPECT_EQ(store.Keys(), map.Keys());
+    EXPECT_EQ(ReadBytes((fs::path(dir) / MapStore::kIndexFile).string())[12], gaps ? 3 : 1);
+    int64_t occupied = 0, gaps_checked = 0;
+    for (const TileKey& k : map.Keys()) {
+      const Grid t = store.LoadTile(k);
+      const Grid& m = *map.FindTile(k);
+      ASSERT_EQ(t.geometry(), m.geometry());
+      EXPECT_EQ(t.content(), store.content());
+      EXPECT_EQ(t.value(), m.value());  // the value plane, bit for bit
+      EXPECT_EQ(t.OccupiedCells(), m.OccupiedCells());
+      EXPECT_EQ(store.Find(k)->nonempty_cells, static_cast<uint64_t>(m.OccupiedCells()));
+      occupied += m.OccupiedCells();
+      for (int64_t c = 0; c < t.cells(); ++c) {
+        if (m.value()[c] == 0) {  // free: empty, whatever the accumulators held
+          ASSERT_TRUE(t.count()[c] == 0 && t.weight_q()[c] == 0 && t.zmax_q()[c] == GL_ZMAX_EMPTY &&
+                      t.zmin_q()[c] == GL_ZMIN_EMPTY)
+              << c;
+          continue;
+        }
+        // Occupied: the stand-ins of GridContent.
+        ASSERT_EQ(t.count()[c], 3) << c;
+        ASSERT_EQ(t.weight_q()[c], 0) << c;
+        ASSERT_EQ(t.zmin_q()[c], 0) << c;
+        ASSERT_EQ(t.HeightGap(c), gaps ? StoredGap(m, c) : 0.0) << c;
+        const double gap = m.HeightGap(c);
+        if (gaps && gap >= 0.0 && gap <= 33.75) {  // the cells FillRandom makes consistent
+          ASSERT_LE(std::fabs(t.HeightGap(c) - gap), gap <= 2.0 ? 1.0 / 128 : 1.0 / 8) << c;
+          ++gaps_checked;
+        }
+      }
+    }
+    EXPECT_GT(occupied, 900);
+    EXPECT_GT(gaps_checked, gaps ? 800 : -1);
+    const TiledMap back = store.ReadAll();
+    ASSERT_EQ(back.Keys(), map.Keys());
+    for (const TileKey& k : map.Keys()) {
+      EXPECT_EQ(back.FindTile(k)->value(), map.FindTile(k)->value());
+      EXPECT_EQ(back.FindTile(k)->content(), store.content());
+    }
+  }
+  // A full map says so.
+  const std::string full = FreshDir("_full");
+  MapStore::Write(map, full);
+  const MapStore f = MapStore::Open(full);
+  EXPECT_FALSE(f.values_only());
+  EXPECT_TRUE(f.has_height_gaps());
+  EXPECT_EQ(f.content(), GridContent::kAccumulators);
+  EXPECT_EQ(f.LoadTile(TileKey{0, 0}).content(), GridContent::kAccumulators);
+}
+
+TEST(MapStoreValues, FlippedTruncatedOrExtendedTilesAreRefused) {
+  const SplitMap s = MakeSplitMap(29, 0, 0, 2, 1);
+  for (const bool gaps : {true, false}) {
+    SCOPED_TRACE(gaps ? "with gaps" : "values only");
+    const std::string dir = FreshDir(gaps ? "_gaps" : "_values");
+    MapStore::Write(s.map, dir, ValuesOnly(gaps));
+    const MapStore store = MapStore::Open(dir);
+    const TileKey bad{1, 0};
+    const std::string path = store.TilePath(bad);
+    const std::vector<uint8_t> good = ReadBytes(path);
+    ASSERT_GT(good.size(), 100u);
+    std::mt19937 rng(gaps ? 5 : 6);
+    std::vector<size_t> positions = {0, 9, 17, 28, 40, 60, 64, 65, good.size() - 1};
+    for (int i = 0; i < 8; ++i) positions.push_back(64 + rng() % (good.size() - 64));
+    for (size_t pos : positions) {
+      std::vector<uint8_t> b = good;
+      b[pos] ^= static_cast<uint8_t>(1u << (rng() % 8));
+      WriteBytes(path, b);
+      ExpectIoErrorNaming([&] { store.LoadTile(bad); }, path, "flip at " + std::to_string(pos));
+    }
+    for (size_t keep :
+         {size_t{0}, size_t{10}, size_t{63}, size_t{64}, good.size() / 2, good.size() - 1}) {
+      WriteBytes(path, std::vector<uint8_t>(good.begin(), good.begin() + keep));
+      ExpectIoErrorNaming([&] { store.LoadTile(bad); }, path,
+                          "truncated to " + std::to_string(keep));
+    }
+    std::vector<uint8_t> longer = good;
+    longer.push_back(0);
+    WriteBytes(path, longer);
+    ExpectIoErrorNaming([&] { store.LoadTile(bad); }, path, "one byte too many");
+    // The other tile's valid file under this tile's name.
+    fs::remove(path);
+    fs::copy_file(store.TilePath(TileKey{0, 0}), path);
+    ExpectIoErrorNaming([&] { store.LoadTile(bad); }, path, "swapped");
+    WriteBytes(path, good);
+    EXPECT_EQ(store.LoadTile(bad).value(), s.map.FindTile(bad)->value());
+  }
+}
+
+TEST(MapStoreValues, TileEncodingsMustMatchTheIndexFlags) {
+  const SplitMap s = MakeSplitMap(37, 0, 0, 1, 1);
+  const TileKey k{0, 0};
+  // Values-only tiles under an index that claims a full map, or the other kind of values-only.
+  const std::string dir = FreshDir();
+  MapStore::Write(s.map, dir, ValuesOnly(true));
+  const std::string tile = MapStore::Open(dir).TilePath(k);
+  PatchIndexFlags(dir, 0);
+  const MapStore as_full = MapStore::Open(dir);
+  EXPECT_FALSE(as_full.values_only());
+  ExpectIoErrorNaming([&] { as_full.LoadTile(k); }, tile, "values tile in a full map");
+  PatchIndexFlags(dir, 1);
+  ExpectIoErrorNaming([&] { MapStore::Open(dir).LoadTile(k); }, tile, "gaps tile, no gaps");
+  PatchIndexFlags(dir, 3);
+  EXPECT_EQ(MapStore::Open(dir).LoadTile(k).value(), s.map.FindTile(k)->value());
+  // A full tile under an index that claims values only.
+  const std::string full = FreshDir("_full");
+  MapStore::Write(s.map, full);
+  PatchIndexFlags(full, 3);
+  ExpectIoErrorNaming([&] { MapStore::Open(full).LoadTile(k); }, MapStore::Open(full).TilePath(k),
+                      "full tile in a values-only map");
+  // Flags no writer sets: gaps without values-only, unknown bits.
+  const std::string index = (fs::path(dir) / MapStore::kIndexFile).string();
+  for (uint32_t flags : {2u, 4u, 5u, 0x80000001u}) {
+    PatchIndexFlags(dir, flags);
+    ExpectIoErrorNaming([&] { MapStore::Open(dir); }, index, "flags " + std::to_string(flags));
+  }
+}
+
+TEST(MapStoreValues, NothingIsWrittenBackWithMoreThanItHolds) {
+  const SplitMap s = MakeSplitMap(23, -1, 0, 2, 1);
+  const std::string dir = FreshDir();
+  MapStore::Write(s.map, dir, ValuesOnly(true));
+  const MapStore store = MapStore::Open(dir);
+  const TiledMap back = store.ReadAll();
+  const std::string index = (fs::path(dir) / MapStore::kIndexFile).string();
+  const std::vector<uint8_t> index_bytes = ReadBytes(index);
+
+  // As a full map: refused, into its own folder or a new one, before anything is written.
+  EXPECT_EQ(testing::ErrorCodeOf([&] { MapStore::Write(back, dir); }), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(ReadBytes(index), index_bytes);
+  const std::string fresh = FreshDir("_full");
+  EXPECT_EQ(testing::ErrorCodeOf([&] { MapStore::Write(back, fresh); }),
+            ErrorCode::kInvalidArgument);
+  EXPECT_FALSE(fs::exists(fresh));
+  // One values-only tile among full ones is enough to refuse.
+  TiledMap mixed = s.map;
+  mixed.PutTile(TileKey{0, 0}, store.LoadTile(TileKey{0, 0}));
+  try {
+    MapStore::Write(mixed, fresh);
+    ADD_FAILURE() << "a values-only tile was written as a full one";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+    EXPECT_NE(std::string(e.what()).find("(0, 0)"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("values_only"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(fresh));
+
+  // Values-only again: lossless, the very same tile files (the gaps re-quantize to themselves).
+  MapStore::Write(back, dir, ValuesOnly(true));
+  const MapStore again = MapStore::Open(dir);
+  EXPECT_EQ(again.generation(), store.generation() + 1);
+  const std::string other = FreshDir("_again");
+  MapStore::Write(back, other, ValuesOnly(true));
+  for (const TileKey& k : back.Keys()) {
+    EXPECT_EQ(again.Find(k)->crc32, store.Find(k)->crc32);
+    EXPECT_EQ(ReadBytes(MapStore::Open(other).TilePath(k)), ReadBytes(again.TilePath(k)));
+  }
+  // Dropping the gaps is allowed; putting them back is not (they are gone).
+  const std::string no_gaps = FreshDir("_nogaps");
+  MapStore::Write(back, no_gaps, ValuesOnly(false));
+  const TiledMap values = MapStore::Open(no_gaps).ReadAll();
+  const std::string with_gaps = FreshDir("_withgaps");
+  EXPECT_EQ(testing::ErrorCodeOf([&] { MapStore::Write(values, with_gaps, ValuesOnly(true)); }),
+            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { MapStore::Write(values, with_gaps); }),
+            ErrorCode::kInvalidArgument);
+  EXPECT_FALSE(fs::exists(with_gaps));
+  EXPECT_NO_THROW(MapStore::Write(values, with_gaps, ValuesOnly(false)));
+  for (const TileKey& k : back.Keys())
+    EXPECT_EQ(MapStore::Open(with_gaps).LoadTile(k).value(), s.map.FindTile(k)->value());
+}
+
+TEST(MapStoreValues, ValuesOnlyGridsRefuseMergeRasterizeAndFinalize) {
+  const SplitMap s = MakeSplitMap(43, 0, 0, 2, 2);
+  const std::string dir = FreshDir();
+  MapStore::Write(s.map, dir, ValuesOnly(true));
+  const MapStore store = MapStore::Open(dir);
+  Grid t = store.LoadTile(TileKey{0, 0});
+  ASSERT_TRUE(t.values_only());
+  Grid plain(t.geometry(), t.options());
+  EXPECT_EQ(testing::ErrorCodeOf([&] { plain.Merge(t); }), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { t.Merge(plain); }), ErrorCode::kInvalidArgument);
+  const Engine engine = testing::MakeEngine("cpu");
+  WeightedCloud cloud;
+  const GridGeometry& g = t.geometry();
+  cloud.points.push_back(WeightedPoint{static_cast<float>(g.origin_x + 0.55),
+                                       static_cast<float>(g.origin_y + 0.55), 1.0f, 1.0f});
+  EXPECT_EQ(
+      testing::ErrorCodeOf([&] { engine.Rasterize(cloud, Eigen::Isometry3d::Identity(), &t); }),
+      ErrorCode::kInvalidArgument);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { engine.Finalize(&t); }), ErrorCode::kInvalidArgument);
+  EXPECT_EQ(t.value(), s.map.FindTile(TileKey{0, 0})->value());  // untouched
+  // Copies into submaps are values-only too, wherever they cover a values-only tile.
+  const GridGeometry corner = s.map.TileGeometry(TileKey{1, 1});
+  const GridGeometry region = s.map.AlignedRegion(corner.origin_x - 0.5, corner.origin_y - 0.5,
+                                                  corner.origin_x + 0.5, corner.origin_y + 0.5);
+  const Grid extract = store.ReadAll().Extract(region);
+  EXPECT_EQ(extract.content(), GridContent::kValuesAndGaps);
+  EXPECT_EQ(extract.value(), Cut(s.whole, region, SomeOptions()).value());
+  EXPECT_EQ(s.map.Extract(region).content(), GridContent::kAccumulators);
+  MapManager mgr(MapStore::Open(dir));
+  const SubmapResult r = mgr.Submap(corner.origin_x, corner.origin_y, 0.5);
+  EXPECT_EQ(r.tiles.size(), 4u);
+  EXPECT_EQ(r.grid.content(), GridContent::kValuesAndGaps);
+  EXPECT_EQ(r.grid.value(), Cut(s.whole, r.grid.geometry(), SomeOptions()).value());
+  // Cleared, a grid holds accumulators again and takes points.
+  t.Clear();
+  EXPECT_EQ(t.content(), GridContent::kAccumulators);
+  EXPECT_EQ(engine.Rasterize(cloud, Eigen::Isometry3d::Identity(), &t).rasterized, 1);
+  EXPECT_NO_THROW(engine.Finalize(&t));
+  EXPECT_NO_THROW(plain.Merge(t));
+}
+
+TEST(MapStoreSize, ValuesOnlyStreetTilesAreSeveralTimesSmaller) {
+  MapGeoreference g;
+  g.resolution = 0.1;
+  g.tile_cells = 1000;  // 100 m tiles
+  TiledMap map(g, GridOptions{});
+  for (int i = 0; i < 2; ++i) {
+    const TileKey key{i - 1, 0};
+    map.PutTile(key, StreetTile(map.TileGeometry(key), GridOptions{}, 100 + i));
+  }
+  int64_t occupied = 0;
+  for (const TileKey& k : map.Keys()) occupied += map.FindTile(k)->OccupiedCells();
+  const MapSizeStats full = MapStore::Write(map, FreshDir("_full"));
+  const std::string gaps_dir = FreshDir("_gaps"), values_dir = FreshDir("_values");
+  const MapSizeStats gaps = MapStore::Write(map, gaps_dir, ValuesOnly(true));
+  const MapSizeStats values = MapStore::Write(map, values_dir, ValuesOnly(false));
+  for (const auto& [name, st] : {std::pair<const char*, const MapSizeStats&>{"full", full},
+                                 {"values + gaps", gaps},
+                                 {"values only", values}})
+    std::printf(
+        "[ sizes    ] street tiles, %-13s %7.0f bytes per tile, %5.2f bytes per occupied cell, "
+        "%5.2f MB per km^2 (%4.1f x smaller than full)\n",
+        name, st.mean_tile_bytes, static_cast<double>(st.tile_bytes) / occupied,
+        st.bytes_per_km2 / 1e6, static_cast<double>(full.total_bytes) / st.total_bytes);
+  ::testing::Test::RecordProperty("values_bytes_per_km2", std::to_string(values.bytes_per_km2));
+  ::testing::Test::RecordProperty("values_gaps_bytes_per_km2", std::to_string(gaps.bytes_per_km2));
+  // Measured 7.9 and 5.1 times smaller; the values cost about a byte per occupied cell, the gaps
+  // half a byte more. Even these dense tiles (3 % occupied, 3 times the share of the simulated
+  // streets) stay under Guo Table I's 10 MB/km^2.
+  EXPECT_GT(static_cast<double>(full.total_bytes) / values.total_bytes, 6.0);
+  EXPECT_GT(static_cast<double>(full.total_bytes) / gaps.total_bytes, 4.0);
+  EXPECT_LT(static_cast<double>(values.tile_bytes) / occupied, 1.5);
+  EXPECT_LT(gaps.bytes_per_km2, 10e6);
+  EXPECT_LT(values.total_bytes, gaps.total_bytes);
+  for (const std::string& dir : {gaps_dir, values_dir}) {
+    const MapStore store = MapStore::Open(dir);
+    for (const TileKey& k : map.Keys())
+      EXPECT_EQ(store.LoadTile(k).value(), map.FindTile(k)->value());
+  }
 }
 
 }  // namespace
