@@ -183,12 +183,16 @@ const char* kMapBuildUsage =
     "  --resolution M       cell size (default 0.1 m)\n"
     "  --tile-cells N       cells per tile side (default 1000)\n"
     "  --min-points N       T_cell (default 2)\n"
+    "  --values-only K      store a compact vehicle map instead of every accumulator: 'gaps' "
+    "keeps\n"
+    "                       cell values and height gaps, 'values' only the values (such maps\n"
+    "                       cannot be extended or merged later)\n"
     "  --backend B          auto | opencl | cpu;  --device SPEC  OpenCL device\n";
 
 int RunMapBuild(int argc, char** argv) {
-  auto args = ParseArgs(
-      argc, argv, 3,
-      {"dataset", "out", "frames", "resolution", "tile-cells", "min-points", "backend", "device"});
+  auto args = ParseArgs(argc, argv, 3,
+                        {"dataset", "out", "frames", "resolution", "tile-cells", "min-points",
+                         "backend", "device", "values-only"});
   if (args.count("help")) {
     std::fputs(kMapBuildUsage, stdout);
     return 0;
@@ -224,7 +228,14 @@ int RunMapBuild(int argc, char** argv) {
                                                   first, last, std::ref(progress), &stats);
   const double build_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-  const gridloc::MapSizeStats size = gridloc::MapStore::Write(map, args["out"]);
+  gridloc::MapWriteOptions wo;
+  if (args.count("values-only")) {
+    const std::string k = args["values-only"];
+    if (k != "gaps" && k != "values") Fail("--values-only must be 'gaps' or 'values'");
+    wo.values_only = true;
+    wo.height_gaps = k == "gaps";
+  }
+  const gridloc::MapSizeStats size = gridloc::MapStore::Write(map, args["out"], wo);
   int64_t occupied = 0;
   for (const auto& k : map.Keys()) occupied += map.FindTile(k)->OccupiedCells();
 
@@ -237,7 +248,10 @@ int RunMapBuild(int argc, char** argv) {
   std::printf("map: %zu tiles of %.0f m (%.2f km^2), %lld occupied cells\n", size.tiles,
               map.tile_size_m(), size.mapped_area_km2, static_cast<long long>(occupied));
   std::printf(
-      "disk: %.2f MB (%.1f KB per tile, %.2f MB/km^2 of tiles, %.2f MB per km of route)\n",
+      "disk (%s): %.2f MB (%.1f KB per tile, %.2f MB/km^2 of tiles, %.2f MB per km of route)\n",
+      !wo.values_only  ? "all accumulators"
+      : wo.height_gaps ? "values and gaps"
+                       : "values",
       size.total_bytes / 1e6, size.mean_tile_bytes / 1e3, size.bytes_per_km2 / 1e6,
       stats.path_length_m > 0 ? size.total_bytes / 1e6 / (stats.path_length_m / 1000.0) : 0.0);
   std::printf("wrote %s\n", args["out"].c_str());
