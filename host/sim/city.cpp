@@ -133,13 +133,6 @@ bool InsidePolygon(const std::vector<Vector2d>& poly, const Vector2d& p) {
   return in;
 }
 
-// Direction in which road `r` leaves node `n`.
-Vector2d OutDir(const Road& r, int n) {
-  const size_t m = r.line.size();
-  const Vector2d d = n == r.a ? r.line[1] - r.line[0] : r.line[m - 2] - r.line[m - 1];
-  return d.normalized();
-}
-
 struct Candidate {
   int a, b;
   RoadClass cls;
@@ -149,6 +142,12 @@ struct Candidate {
 };
 
 }  // namespace
+
+Vector2d Road::OutDir(int n) const {
+  const size_t m = line.size();
+  const Vector2d d = n == a ? line[1] - line[0] : line[m - 2] - line[m - 1];
+  return d.normalized();
+}
 
 double Road::Length() const {
   double len = 0.0;
@@ -429,14 +428,14 @@ City BuildCity(uint64_t seed, double width, double height) {
     const double outer = r.half_width + r.sidewalk_width;
     for (int end = 0; end < 2; ++end) {
       const int n = end == 0 ? r.a : r.b;
-      const Vector2d de = OutDir(r, n);
+      const Vector2d de = r.OutDir(n);
       double clear[2] = {0.0, 0.0}, ext = 0.0, other_outer = 0.0;
       bool continues = false;
       Vector2d dc(0.0, 0.0);  // where the continuation goes
       for (int f : city.node_roads[n]) {
         const Road& rf = city.roads[f];
         if (&rf == &r) continue;
-        const Vector2d df = OutDir(rf, n);
+        const Vector2d df = rf.OutDir(n);
         const double cos_t = de.dot(df), cross = Cross(de, df);
         other_outer = std::max(other_outer, rf.half_width + rf.sidewalk_width);
         if (cos_t < -0.866) {  // a continuation

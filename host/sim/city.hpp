@@ -46,6 +46,8 @@ struct Road {
   int segments() const { return static_cast<int>(line.size()) - 1; }
   // Start, unit direction and length of segment k.
   void Segment(int k, Eigen::Vector2d* p0, Eigen::Vector2d* dir, double* length) const;
+  // Unit direction in which the road leaves node `n` (one of its ends).
+  Eigen::Vector2d OutDir(int n) const;
 };
 
 // A building: an oriented box, its length along the street it faces.

@@ -18,12 +18,6 @@ constexpr double kAccel = 1.0;
 double Cross(const Vector2d& a, const Vector2d& b) { return a.x() * b.y() - a.y() * b.x(); }
 Vector2d Right(const Vector2d& d) { return Vector2d(d.y(), -d.x()); }
 
-Vector2d OutDir(const Road& r, int n) {
-  const size_t m = r.line.size();
-  const Vector2d d = n == r.a ? r.line[1] - r.line[0] : r.line[m - 2] - r.line[m - 1];
-  return d.normalized();
-}
-
 struct LaneSegment {
   Vector2d q0, q1;
   int road;
@@ -126,13 +120,13 @@ Path PlanRoute(const City& city, uint64_t seed, double length) {
     const Road& r = city.roads[road];
     total += r.Length();
     const int at = from == r.a ? r.b : r.a;
-    const Vector2d d_in = -OutDir(r, at);
+    const Vector2d d_in = -r.OutDir(at);
     std::vector<int> options;
     std::vector<double> weights;
     for (int f : city.node_roads[at]) {
       if (f == road && city.node_roads[at].size() > 1) continue;
       const Road& rf = city.roads[f];
-      const Vector2d d_out = OutDir(rf, at);
+      const Vector2d d_out = rf.OutDir(at);
       const double turn = std::atan2(Cross(d_in, d_out), d_in.dot(d_out));
       double w = std::fabs(turn) < kPi / 6.0 ? 2.5 : 1.0;
       if (rf.left != Landuse::kUrban && rf.right != Landuse::kUrban) w *= 1.5;
