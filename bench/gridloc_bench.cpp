@@ -27,6 +27,7 @@
 
 #include "gridloc/gridloc.hpp"
 #include "host/backend.hpp"
+#include "host/scan_match.hpp"
 #include "host/scan_prep.hpp"
 #include "tests/support/inputs.hpp"
 
@@ -158,6 +159,36 @@ void BM_WeightAndRasterize(benchmark::State& state, std::shared_ptr<Engine> engi
   state.SetItemsProcessed(state.iterations() * points);
   state.counters["points"] = static_cast<double>(points);
   state.counters["weighted"] = static_cast<double>(weighted);
+}
+
+// Candidate scoring (Guo §IV-B): one sweep against the likelihood field of a map of its street,
+// window +-1.5 m x +-1.5 m x +-3 deg at 0.1 m and 0.25 deg (31 x 31 x 25 candidates). Timed: both
+// kernels (rotation per heading, integer gather per candidate) with their transfers.
+// items = point-candidate evaluations.
+struct MatchInput {
+  gridloc::LikelihoodField field;
+  gridloc::internal::PreparedMatch prepared;
+};
+
+void BM_ScoreCandidates(benchmark::State& state, std::shared_ptr<Backend> backend,
+                        std::shared_ptr<const MatchInput> in) {
+  try {
+    gridloc::internal::CandidateScores out;
+    backend->ScoreCandidates(in->prepared, in->field, &out);  // warm-up
+    for (auto _ : state) {
+      backend->ScoreCandidates(in->prepared, in->field, &out);
+      benchmark::DoNotOptimize(out.scores.data());
+      benchmark::ClobberMemory();
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  const int64_t evals =
+      static_cast<int64_t>(in->prepared.params.num_points) * in->prepared.params.num_candidates;
+  state.SetItemsProcessed(state.iterations() * evals);
+  state.counters["points"] = static_cast<double>(in->prepared.params.num_points);
+  state.counters["candidates"] = static_cast<double>(in->prepared.params.num_candidates);
 }
 
 // Map building (gridloc map build's inner loop): 40 VLP-16 sweeps 2 m apart along a generated
@@ -372,6 +403,38 @@ int main(int argc, char** argv) {
       for (const auto& [impl, engine] : engines)
         Configure(benchmark::RegisterBenchmark(Name("WeightAndRasterize", impl, "kitti").c_str(),
                                                BM_WeightAndRasterize, engine, kitti));
+
+    {
+      // The map of Scene::Street(1) (vlp16's scene) from sweeps every 4 m; the vlp16 sweep is
+      // matched from a prediction 0.4 m, -0.3 m, 1 deg off its true pose.
+      const Engine& cpu_engine = *engines.back().second;
+      const gridloc::Scene scene = gridloc::Scene::Street(1);
+      Grid map(GridGeometry::Centered(0.0, -1.5, 60.0, 0.1));
+      for (int k = 0; k <= 12; ++k) {
+        const Eigen::Isometry3d T = gt::StreetPose(-24.0 + 4.0 * k);
+        cpu_engine.Rasterize(cpu_engine.WeightPoints(
+                                 gridloc::SimulateScan(scene, gridloc::LidarModel{}, T, 50 + k),
+                                 gt::Vlp16Options()),
+                             T, &map);
+      }
+      cpu_engine.Finalize(&map);
+      auto match = std::make_shared<MatchInput>();
+      match->field = gridloc::MakeLikelihoodField(map);
+      gridloc::WeightedCloud cloud;
+      for (size_t i = 0; i + 3 < vlp16->weighted4.size(); i += 4)
+        cloud.points.push_back({vlp16->weighted4[i], vlp16->weighted4[i + 1],
+                                vlp16->weighted4[i + 2], vlp16->weighted4[i + 3]});
+      gridloc::SearchParameters search;
+      search.linear_window_cells = 15;
+      search.linear_step_cells = 1;
+      search.angular_window_rad = 3.0 * M_PI / 180.0;
+      search.angular_step_rad = 0.25 * M_PI / 180.0;
+      match->prepared = gridloc::internal::PrepareMatch(cloud, match->field,
+                                                        {0.4, -1.8, M_PI / 180.0}, search);
+      for (const auto& [impl, backend] : backends)
+        Configure(benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16").c_str(),
+                                               BM_ScoreCandidates, backend, match));
+    }
 
     auto drive = std::make_shared<StreetDrive>();
     {

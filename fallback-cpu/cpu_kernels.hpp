@@ -5,6 +5,7 @@
 #include <cstdint>
 
 #include "common/rasterize.h"
+#include "common/score_candidates.h"
 #include "common/weight_points.h"
 
 namespace gridloc::cpu {
@@ -20,5 +21,11 @@ void gl_rasterize_points(const GlRasterParams& p, const float* points4, int32_t*
                          int64_t* weight_q, int32_t* zmax_q, int32_t* zmin_q, int32_t* dropped);
 void gl_finalize_grid(const GlFinalizeParams& p, const int32_t* count, const int64_t* weight_q,
                       const int32_t* zmax_q, const int32_t* zmin_q, uint8_t* value);
+
+// kernels/score_candidates.cl
+void gl_rotate_points(const GlScoreParams& p, const float* points4, const float* trig,
+                      int32_t* cells);
+void gl_score_candidates(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
+                         const uint16_t* field, int64_t* scores);
 
 }  // namespace gridloc::cpu

@@ -9,8 +9,10 @@
 #include <vector>
 
 #include "common/rasterize.h"
+#include "common/score_candidates.h"
 #include "common/weight_points.h"
 #include "gridloc/grid.hpp"
+#include "gridloc/likelihood.hpp"
 #include "gridloc/types.hpp"
 #include "host/raster_prep.hpp"
 
@@ -37,6 +39,22 @@ struct DenseWeights {
   std::vector<uint8_t> flags;   // GL_CELL_*
 };
 
+// Inputs of the scoring kernels, prepared on the host (host/scan_match.cpp).
+struct PreparedMatch {
+  GlScoreParams params{};
+  std::vector<float> points4;  // the weighted points with w > 0: x y z w, sensor frame
+  std::vector<int32_t> wq;     // their quantized weights
+  std::vector<float> trig;     // cos, sin per heading
+  int64_t weight_sum_q = 0;    // sum of wq
+};
+
+// Outputs of the scoring kernels.
+struct CandidateScores {
+  bool keep_cells = false;     // read back the rotated cells (parity tests)
+  std::vector<int32_t> cells;  // gl_rotate_points: 2 per (heading, point), heading-major
+  std::vector<int64_t> scores; // gl_score_candidates: one per candidate
+};
+
 class Backend {
  public:
   virtual ~Backend() = default;
@@ -52,6 +70,10 @@ class Backend {
                                   const GridWindow& window, Grid* grid) = 0;
   // gl_finalize_grid: the cell values from the accumulators.
   virtual void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) = 0;
+  // gl_rotate_points + gl_score_candidates: the integer score of every candidate against the
+  // field (whose size params.width x params.height must be).
+  virtual void ScoreCandidates(const PreparedMatch& in, const LikelihoodField& field,
+                               CandidateScores* out) = 0;
 };
 
 std::unique_ptr<Backend> MakeCpuBackend();

@@ -37,6 +37,16 @@ class CpuBackend final : public Backend {
     cpu::gl_finalize_grid(params, grid->count().data(), grid->weight_q().data(),
                           grid->zmax_q().data(), grid->zmin_q().data(), grid->value().data());
   }
+
+  void ScoreCandidates(const PreparedMatch& in, const LikelihoodField& field,
+                       CandidateScores* out) override {
+    const GlScoreParams& p = in.params;
+    out->cells.resize(2 * static_cast<size_t>(p.num_angles) * p.num_points);
+    out->scores.resize(static_cast<size_t>(p.num_candidates));
+    cpu::gl_rotate_points(p, in.points4.data(), in.trig.data(), out->cells.data());
+    cpu::gl_score_candidates(p, out->cells.data(), in.wq.data(), field.value.data(),
+                             out->scores.data());
+  }
 };
 
 }  // namespace

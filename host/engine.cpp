@@ -7,6 +7,7 @@
 #include "gridloc/error.hpp"
 #include "gridloc/tiled_map.hpp"
 #include "host/backend.hpp"
+#include "host/scan_match.hpp"
 #include "host/scan_prep.hpp"
 
 namespace gridloc {
@@ -104,6 +105,17 @@ void Engine::Finalize(Grid* grid) const {
                 "finalize: the grid was read from a values-only map; its values cannot be "
                 "recomputed (its accumulators are stand-ins)");
   backend_->FinalizeGrid(internal::MakeFinalizeParams(*grid), grid);
+}
+
+ScanMatchResult Engine::ScoreCandidates(const WeightedCloud& cloud, const LikelihoodField& field,
+                                        const Pose2& prediction, const SearchParameters& search,
+                                        const MotionPrior& prior) const {
+  if (!(prior.sigma_xy > 0.0) || !(prior.sigma_yaw > 0.0))
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: prior sigmas must be > 0");
+  const internal::PreparedMatch in = internal::PrepareMatch(cloud, field, prediction, search);
+  internal::CandidateScores out;
+  backend_->ScoreCandidates(in, field, &out);
+  return internal::SummarizeMatch(in, out.scores, field, prediction, search, prior);
 }
 
 }  // namespace gridloc

@@ -311,6 +311,9 @@ class OpenClBackend final : public internal::Backend {
     weight_ = cl::Kernel(weight, "gl_weight_points");
     rasterize_ = cl::Kernel(raster, "gl_rasterize_points");
     finalize_ = cl::Kernel(raster, "gl_finalize_grid");
+    cl::Program score = ctx_->Program("score_candidates");
+    rotate_ = cl::Kernel(score, "gl_rotate_points");
+    score_ = cl::Kernel(score, "gl_score_candidates");
   }
 
   std::string kind() const override { return "opencl"; }
@@ -401,6 +404,54 @@ class OpenClBackend final : public internal::Backend {
     }
   }
 
+  void ScoreCandidates(const internal::PreparedMatch& in, const LikelihoodField& field,
+                       internal::CandidateScores* out) override {
+    try {
+      const auto& c = ctx_->context();
+      const GlScoreParams& p = in.params;
+      const size_t n = static_cast<size_t>(p.num_points);
+      const size_t rotated = static_cast<size_t>(p.num_angles) * n;
+      const size_t candidates = static_cast<size_t>(p.num_candidates);
+      const size_t field_bytes = static_cast<size_t>(field.cells()) * sizeof(uint16_t);
+      cl::Buffer& points = match_points_.Get(c, in.points4.size() * sizeof(float));
+      cl::Buffer& trig = trig_.Get(c, in.trig.size() * sizeof(float));
+      cl::Buffer& wq = wq_.Get(c, in.wq.size() * sizeof(int32_t));
+      cl::Buffer& cells = cells_.Get(c, 2 * rotated * sizeof(int32_t));
+      cl::Buffer& scores = scores_.Get(c, candidates * sizeof(int64_t));
+      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points4.size() * sizeof(float),
+                                in.points4.data());
+      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float),
+                                in.trig.data());
+      queue_.enqueueWriteBuffer(wq, CL_FALSE, 0, in.wq.size() * sizeof(int32_t), in.wq.data());
+      // The field in place on unified memory (it is page-aligned), else copied each call.
+      cl::Buffer field_buffer;
+      if (unified_) {
+        field_buffer = HostBuffer(const_cast<uint16_t*>(field.value.data()), field_bytes,
+                                  CL_MEM_READ_ONLY);
+      } else {
+        field_buffer = field_.Get(c, field_bytes);
+        queue_.enqueueWriteBuffer(field_buffer, CL_FALSE, 0, field_bytes, field.value.data());
+      }
+
+      SetArgs(rotate_, p, points, trig, cells);
+      queue_.enqueueNDRangeKernel(rotate_, cl::NullRange, cl::NDRange(RoundUp(rotated, 64)),
+                                  cl::NullRange);
+      SetArgs(score_, p, cells, wq, field_buffer, scores);
+      queue_.enqueueNDRangeKernel(score_, cl::NullRange, cl::NDRange(RoundUp(candidates, 64)),
+                                  cl::NullRange);
+      out->scores.resize(candidates);
+      if (out->keep_cells) {
+        out->cells.resize(2 * rotated);
+        queue_.enqueueReadBuffer(cells, CL_FALSE, 0, 2 * rotated * sizeof(int32_t),
+                                 out->cells.data());
+      }
+      queue_.enqueueReadBuffer(scores, CL_TRUE, 0, candidates * sizeof(int64_t),
+                               out->scores.data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "score_candidates");
+    }
+  }
+
  private:
   struct GridBuffers {
     cl::Buffer count, weight_q, zmax, zmin;
@@ -474,9 +525,10 @@ class OpenClBackend final : public internal::Backend {
   std::shared_ptr<DeviceContext> ctx_;
   bool unified_ = false;  // device memory is host memory: work on the host arrays in place
   cl::CommandQueue queue_;
-  cl::Kernel scatter_, weight_, rasterize_, finalize_;
+  cl::Kernel scatter_, weight_, rasterize_, finalize_, rotate_, score_;
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
+  PooledBuffer match_points_, trig_, wq_, cells_, scores_, field_;
 };
 
 }  // namespace

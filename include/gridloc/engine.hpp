@@ -8,6 +8,8 @@
 #include <vector>
 
 #include "gridloc/grid.hpp"
+#include "gridloc/likelihood.hpp"
+#include "gridloc/scan_match.hpp"
 #include "gridloc/types.hpp"
 #include "gridloc/weighting.hpp"
 
@@ -75,6 +77,16 @@ class Engine {
   // Computes every cell value M from the accumulators. Rasterize and Finalize throw
   // Error(kInvalidArgument) for a values-only grid (Grid::values_only()).
   void Finalize(Grid* grid) const;
+
+  // Guo §IV-B eqs. (9)-(10): scores every candidate pose of `search` around `prediction`
+  // (T_map_sensor in the plane; cloud in the sensor frame, z ignored) by sum w L / sum w, on the
+  // backend (points rotated once per heading, integer gathers, exact integer scores), then
+  // multiplies in the motion prior and summarizes the surface on the host. Both backends return
+  // the same best index. Throws Error for an empty cloud (no positive weight), non-finite
+  // points or prediction, zero or negative steps, NaN or non-positive prior sigmas.
+  ScanMatchResult ScoreCandidates(const WeightedCloud& cloud, const LikelihoodField& field,
+                                  const Pose2& prediction, const SearchParameters& search,
+                                  const MotionPrior& prior = {}) const;
 
   internal::Backend& backend() const { return *backend_; }
 

@@ -4,6 +4,7 @@
 #define GRIDLOC_KERNELS_COMMON_CL_COMPAT_H_
 
 #ifdef __OPENCL_VERSION__
+typedef ushort gl_ushort;
 typedef int gl_int;
 typedef uint gl_uint;
 typedef long gl_long;
@@ -18,6 +19,7 @@ typedef ulong gl_ulong;
 #else
 #include <cmath>
 #include <cstdint>
+typedef uint16_t gl_ushort;
 typedef int32_t gl_int;
 typedef uint32_t gl_uint;
 typedef int64_t gl_long;

@@ -1,12 +1,13 @@
 // Parity of every OpenCL kernel with its CPU twin (label `parity`), on seeded random, generated
 // and real KITTI inputs. Integer outputs (range-image keys, cell flags, grid accumulators, cell
-// values) must be equal exactly; weights within 1e-6 relative (both sides round division and
+// values, rotated candidate cells, integer candidate scores and the argmax) must be equal exactly; weights within 1e-6 relative (both sides round division and
 // sqrt correctly and contract no multiply-adds, so they are expected to be bit-identical).
 #include <gtest/gtest.h>
 
 #include <cstdlib>
 #include <random>
 
+#include "host/scan_match.hpp"
 #include "host/scan_prep.hpp"
 #include "tests/support/inputs.hpp"
 
@@ -93,6 +94,29 @@ class Parity : public ::testing::Test {
     EXPECT_EQ(a.value(), b.value()) << "gl_finalize_grid values differ";
     EXPECT_EQ(a.value(), c.value()) << "gl_finalize_grid values differ (copying)";
     EXPECT_GT(a.OccupiedCells(), 0);
+  }
+
+  // gl_rotate_points and gl_score_candidates on one cloud, field, prediction and window (in place
+  // and through the copying path): rotated cells and integer scores equal, hence the argmax too.
+  void CheckScoring(const WeightedCloud& cloud, const LikelihoodField& field, const Pose2& pred,
+                    const SearchParameters& s, const std::string& what) {
+    SCOPED_TRACE(what);
+    const internal::PreparedMatch in = internal::PrepareMatch(cloud, field, pred, s);
+    internal::CandidateScores a, b, c;
+    a.keep_cells = b.keep_cells = c.keep_cells = true;
+    cpu_->ScoreCandidates(in, field, &a);
+    ocl_->ScoreCandidates(in, field, &b);
+    ocl_copy_->ScoreCandidates(in, field, &c);
+    EXPECT_EQ(a.cells, b.cells) << "gl_rotate_points cells differ";
+    EXPECT_EQ(a.cells, c.cells) << "gl_rotate_points cells differ (copying)";
+    EXPECT_EQ(a.scores, b.scores) << "gl_score_candidates scores differ";
+    EXPECT_EQ(a.scores, c.scores) << "gl_score_candidates scores differ (copying)";
+    const ScanMatchResult ra = internal::SummarizeMatch(in, a.scores, field, pred, s, {});
+    const ScanMatchResult rb = internal::SummarizeMatch(in, b.scores, field, pred, s, {});
+    EXPECT_EQ(ra.best_index, rb.best_index);
+    int64_t nonzero = 0;
+    for (int64_t v : a.scores) nonzero += v > 0;
+    EXPECT_GT(nonzero, static_cast<int64_t>(a.scores.size()) / 2);
   }
 
   std::unique_ptr<internal::Backend> cpu_, ocl_, ocl_copy_;
@@ -252,6 +276,65 @@ TEST_F(Parity, FinalizeRandomAccumulators) {
     EXPECT_EQ(a.value(), c.value());
     EXPECT_GT(a.OccupiedCells(), g.cells() / 2);
   }
+}
+
+TEST_F(Parity, ScoreCandidatesOnRandomCloudsAndGrids) {
+  for (uint32_t seed = 1; seed <= 4; ++seed) {
+    std::mt19937 rng(seed);
+    const GridGeometry g = GridGeometry::Centered(500.0 * seed, -300.0, 40.0, 0.1);
+    Grid grid(g);
+    std::uniform_int_distribution<int> cell(0, static_cast<int>(g.cells()) - 1), m(1, 255);
+    for (int i = 0; i < 40000; ++i) grid.value()[cell(rng)] = static_cast<uint8_t>(m(rng));
+    const LikelihoodField field = MakeLikelihoodField(grid);
+    // Points on cell borders too (multiples of 0.05 m) to exercise the floor.
+    WeightedCloud cloud = testing::RandomWeightedCloud(seed, 6000, 35.0f);
+    std::uniform_int_distribution<int> k(-600, 600);
+    for (int i = 0; i < 2000; ++i)
+      cloud.points.push_back({0.05f * k(rng), 0.05f * k(rng), 0.0f, 1.0f});
+    SearchParameters s;
+    s.linear_window_cells = 8 + seed;
+    s.linear_step_cells = 1 + seed % 2;
+    s.angular_window_rad = 0.05;
+    s.angular_step_rad = 0.01 * seed;
+    CheckScoring(cloud, field, {500.0 * seed + 0.37 * seed, -300.0 - 0.21, 0.3 * seed}, s,
+                 "random seed " + std::to_string(seed));
+  }
+}
+
+TEST_F(Parity, ScoreCandidatesRealKittiScanAgainstOtherScans) {
+  const auto seqs = testing::KittiSequences();
+  if (seqs.empty()) GTEST_SKIP() << "no KITTI data";
+  const KittiSequence seq = KittiSequence::Open(testing::KittiDir(seqs.front()));
+  const int n = std::min(seq.size(), 10);
+  ASSERT_GE(n, 3);
+  const int probe = n / 2;
+  const auto weighted = [&](int k) {
+    const internal::PreparedScan in =
+        internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
+    internal::DenseWeights dense;
+    cpu_->WeightPoints(in, &dense);
+    return internal::CompactWeights(in, dense);
+  };
+  const Eigen::Isometry3d T = seq.T_w_velo(probe);
+  Grid grid(GridGeometry::Centered(T.translation().x(), T.translation().y(), 70.0, 0.1));
+  for (int k = 0; k < n; ++k) {
+    if (k == probe) continue;
+    const WeightedCloud c = weighted(k);
+    cpu_->RasterizePoints(
+        internal::MakeRasterParams(grid.geometry(), seq.T_w_velo(k),
+                                   static_cast<int64_t>(c.points.size())),
+        reinterpret_cast<const float*>(c.points.data()), internal::GridWindow::Full(grid.geometry()),
+        &grid);
+  }
+  cpu_->FinalizeGrid(internal::MakeFinalizeParams(grid), &grid);
+  const LikelihoodField field = MakeLikelihoodField(grid);
+  const double yaw = std::atan2(T.linear()(1, 0), T.linear()(0, 0));
+  SearchParameters s;
+  s.linear_window_cells = 10;
+  s.angular_window_rad = 0.03;
+  s.angular_step_rad = 0.005;
+  CheckScoring(weighted(probe), field,
+               {T.translation().x() + 0.33, T.translation().y() - 0.21, yaw + 0.01}, s, "kitti");
 }
 
 }  // namespace

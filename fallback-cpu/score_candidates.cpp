@@ -1,0 +1,24 @@
+// CPU twin of kernels/score_candidates.cl.
+#include "fallback-cpu/cpu_kernels.hpp"
+
+namespace gridloc::cpu {
+
+void gl_rotate_points(const GlScoreParams& p, const float* points4, const float* trig,
+                      int32_t* cells) {
+  const int total = p.num_angles * p.num_points;
+#pragma omp parallel for schedule(static)
+  for (int g = 0; g < total; ++g) {
+    const int a = g / p.num_points;
+    const int i = g - a * p.num_points;
+    gl_rotated_cell(&p, trig[2 * a], trig[2 * a + 1], points4[4 * i], points4[4 * i + 1],
+                    &cells[2 * g], &cells[2 * g + 1]);
+  }
+}
+
+void gl_score_candidates(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
+                         const uint16_t* field, int64_t* scores) {
+#pragma omp parallel for schedule(static)
+  for (int c = 0; c < p.num_candidates; ++c) scores[c] = gl_score_candidate(&p, cells, wq, field, c);
+}
+
+}  // namespace gridloc::cpu

@@ -1,0 +1,221 @@
+// Host side of candidate scoring (Guo §IV-B eqs. 9-10): kernel inputs, then the motion prior,
+// argmax, surface statistics, quadratic refinement and Laplace covariance from the scores.
+#include "host/scan_match.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "gridloc/error.hpp"
+
+namespace gridloc::internal {
+namespace {
+
+int AngularHalf(const SearchParameters& s) {
+  return static_cast<int>(std::floor(s.angular_window_rad / s.angular_step_rad + 1e-9));
+}
+
+}  // namespace
+
+PreparedMatch PrepareMatch(const WeightedCloud& cloud, const LikelihoodField& field,
+                           const Pose2& prediction, const SearchParameters& search) {
+  const GridGeometry& g = field.geometry;
+  if (g.cells() == 0 || static_cast<int64_t>(field.value.size()) != g.cells() ||
+      !(g.resolution > 0.0))
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: empty likelihood field");
+  if (!std::isfinite(prediction.x) || !std::isfinite(prediction.y) ||
+      !std::isfinite(prediction.yaw))
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: non-finite prediction");
+  if (search.linear_step_cells <= 0 || search.linear_window_cells < 0 ||
+      search.linear_window_cells > 100000)
+    throw Error(ErrorCode::kInvalidArgument,
+                "score candidates: linear step must be > 0 and the window in [0, 100000] cells");
+  if (!(search.angular_step_rad > 0.0) || !std::isfinite(search.angular_step_rad) ||
+      !(search.angular_window_rad >= 0.0) || !std::isfinite(search.angular_window_rad) ||
+      search.angular_window_rad / search.angular_step_rad > 100000.0)
+    throw Error(ErrorCode::kInvalidArgument,
+                "score candidates: angular step must be > 0 and the window >= 0 (at most 1e5 steps)");
+  PreparedMatch m;
+  float wmax = 0.0f;
+  for (size_t i = 0; i < cloud.points.size(); ++i) {
+    const WeightedPoint& q = cloud.points[i];
+    if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.z) || !std::isfinite(q.w))
+      throw Error(ErrorCode::kInvalidInput,
+                  "score candidates: non-finite weighted point " + std::to_string(i));
+    if (q.w > 0.0f) wmax = std::max(wmax, q.w);
+  }
+  for (const WeightedPoint& q : cloud.points) {
+    if (!(q.w > 0.0f)) continue;
+    m.points4.insert(m.points4.end(), {q.x, q.y, q.z, q.w});
+    const int32_t wq = std::max<int32_t>(
+        1, static_cast<int32_t>(std::lround(static_cast<double>(q.w) / wmax * kScoreWeightMax)));
+    m.wq.push_back(wq);
+    m.weight_sum_q += wq;
+  }
+  if (m.wq.empty())
+    throw Error(ErrorCode::kInvalidInput, "score candidates: no point with positive weight");
+  GlScoreParams& p = m.params;
+  p.num_points = static_cast<int32_t>(m.wq.size());
+  const int half_a = AngularHalf(search);
+  p.num_angles = 2 * half_a + 1;
+  p.step = search.linear_step_cells;
+  p.half_x = p.half_y = search.linear_window_cells / search.linear_step_cells;
+  p.nx = p.ny = 2 * p.half_x + 1;
+  const int64_t candidates = static_cast<int64_t>(p.num_angles) * p.nx * p.ny;
+  const int64_t rotated = static_cast<int64_t>(p.num_angles) * p.num_points;
+  if (candidates > (int64_t{1} << 28) || 2 * rotated > INT32_MAX)
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: the window is too large");
+  p.num_candidates = static_cast<int32_t>(candidates);
+  p.width = g.width;
+  p.height = g.height;
+  p.inv_resolution = static_cast<float>(1.0 / g.resolution);
+  p.px0 = static_cast<float>((prediction.x - g.origin_x) / g.resolution);
+  p.py0 = static_cast<float>((prediction.y - g.origin_y) / g.resolution);
+  m.trig.resize(2 * static_cast<size_t>(p.num_angles));
+  for (int a = 0; a < p.num_angles; ++a) {
+    const double th = prediction.yaw + (a - half_a) * search.angular_step_rad;
+    m.trig[2 * a] = static_cast<float>(std::cos(th));
+    m.trig[2 * a + 1] = static_cast<float>(std::sin(th));
+  }
+  return m;
+}
+
+void CandidateOffset(const GlScoreParams& p, double resolution, double angular_step, int64_t c,
+                     double* dx, double* dy, double* dyaw) {
+  const int64_t per_angle = static_cast<int64_t>(p.nx) * p.ny;
+  const int64_t a = c / per_angle, r = c - a * per_angle;
+  const int64_t jy = r / p.nx, jx = r - jy * p.nx;
+  *dx = static_cast<double>((jx - p.half_x) * p.step) * resolution;
+  *dy = static_cast<double>((jy - p.half_y) * p.step) * resolution;
+  *dyaw = static_cast<double>(a - (p.num_angles - 1) / 2) * angular_step;
+}
+
+ScanMatchResult SummarizeMatch(const PreparedMatch& in, const std::vector<int64_t>& scores,
+                               const LikelihoodField& field, const Pose2& prediction,
+                               const SearchParameters& search, const MotionPrior& prior) {
+  const GlScoreParams& p = in.params;
+  const double res = field.geometry.resolution;
+  const double astep = search.angular_step_rad;
+  ScanMatchResult r;
+  r.candidates = p.num_candidates;
+  r.num_angles = p.num_angles;
+  r.nx = p.nx;
+  r.ny = p.ny;
+  r.points = p.num_points;
+  const double norm =
+      static_cast<double>(in.weight_sum_q) * static_cast<double>(LikelihoodField::kLikelihoodMax);
+  // Guo eq. (9): measurement score times the Gaussian motion prior (applied here, on the host).
+  const double ixy = std::isinf(prior.sigma_xy) ? 0.0 : 1.0 / (prior.sigma_xy * prior.sigma_xy);
+  const double ith = std::isinf(prior.sigma_yaw) ? 0.0 : 1.0 / (prior.sigma_yaw * prior.sigma_yaw);
+  std::vector<double> post(scores.size());
+  double sum = 0.0;
+  for (int64_t c = 0; c < p.num_candidates; ++c) {
+    double dx, dy, dth;
+    CandidateOffset(p, res, astep, c, &dx, &dy, &dth);
+    const double lp = -0.5 * ((dx * dx + dy * dy) * ixy + dth * dth * ith);
+    post[c] = static_cast<double>(scores[c]) / norm * std::exp(lp);
+    sum += post[c];
+    if (r.best_index < 0 || post[c] > post[r.best_index]) r.best_index = c;  // ties: lowest
+  }
+  const int64_t b = r.best_index;
+  r.best_score = r.max_score = post[b];
+  r.best_raw = scores[b];
+  r.best_measurement = static_cast<double>(scores[b]) / norm;
+  r.mean_score = sum / static_cast<double>(p.num_candidates);
+  double dx, dy, dth;
+  CandidateOffset(p, res, astep, b, &dx, &dy, &dth);
+  r.best_pose = {prediction.x + dx, prediction.y + dy, prediction.yaw + dth};
+
+  // Index coordinates (jx, jy, a) of a candidate, and the surface at clamped coordinates.
+  const int n[3] = {p.nx, p.ny, p.num_angles};
+  const auto coords = [&](int64_t c, int* k) {
+    const int64_t per_angle = static_cast<int64_t>(p.nx) * p.ny;
+    k[2] = static_cast<int>(c / per_angle);
+    const int64_t rr = c - k[2] * per_angle;
+    k[1] = static_cast<int>(rr / p.nx);
+    k[0] = static_cast<int>(rr - static_cast<int64_t>(k[1]) * p.nx);
+  };
+  const auto at = [&](const int* k) {
+    return post[(static_cast<int64_t>(k[2]) * p.ny + k[1]) * p.nx + k[0]];
+  };
+  const auto logat = [&](const int* k) { return std::log(std::max(at(k), 1e-300)); };
+  int kb[3];
+  coords(b, kb);
+
+  // Second-best distinct peak: the highest local maximum (3x3x3, non-strict) at least 3 steps
+  // from the best along some axis.
+  r.second_peak = 0.0;
+  for (int64_t c = 0; c < p.num_candidates; ++c) {
+    int k[3];
+    coords(c, k);
+    if (std::max({std::abs(k[0] - kb[0]), std::abs(k[1] - kb[1]), std::abs(k[2] - kb[2])}) < 3)
+      continue;
+    if (post[c] <= r.second_peak) continue;
+    bool peak = true;
+    for (int d2 = -1; d2 <= 1 && peak; ++d2)
+      for (int d1 = -1; d1 <= 1 && peak; ++d1)
+        for (int d0 = -1; d0 <= 1 && peak; ++d0) {
+          const int q[3] = {k[0] + d0, k[1] + d1, k[2] + d2};
+          if (q[0] < 0 || q[1] < 0 || q[2] < 0 || q[0] >= n[0] || q[1] >= n[1] || q[2] >= n[2])
+            continue;
+          peak = at(q) <= post[c];
+        }
+    if (peak) {
+      r.second_peak = post[c];
+      r.second_index = c;
+    }
+  }
+  r.peak_ratio = r.max_score > 0.0 ? r.second_peak / r.max_score : 0.0;
+
+  // Sub-step refinement: parabola through log(score) at the best and its neighbours per axis.
+  const double h[3] = {p.step * res, p.step * res, astep};
+  double delta[3] = {0.0, 0.0, 0.0};
+  for (int ax = 0; ax < 3; ++ax) {
+    if (kb[ax] < 1 || kb[ax] > n[ax] - 2) continue;
+    int lo[3] = {kb[0], kb[1], kb[2]}, hi[3] = {kb[0], kb[1], kb[2]};
+    lo[ax] -= 1;
+    hi[ax] += 1;
+    const double fm = logat(lo), f0 = logat(kb), fp = logat(hi);
+    const double den = fm - 2.0 * f0 + fp;
+    if (den < 0.0) delta[ax] = std::clamp(0.5 * (fm - fp) / den, -0.5, 0.5);
+  }
+  r.refined_pose = {r.best_pose.x + delta[0] * h[0], r.best_pose.y + delta[1] * h[1],
+                    r.best_pose.yaw + delta[2] * h[2]};
+
+  // Laplace approximation: Sigma = (-Hessian of log score)^-1 by central differences around the
+  // best (the stencil moved inside the window at its border), in (m, m, rad).
+  int kc[3];
+  for (int ax = 0; ax < 3; ++ax) kc[ax] = n[ax] < 3 ? kb[ax] : std::clamp(kb[ax], 1, n[ax] - 2);
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();  // -Hessian
+  const double f0 = logat(kc);
+  for (int i = 0; i < 3; ++i) {
+    if (n[i] < 3) continue;
+    int lo[3] = {kc[0], kc[1], kc[2]}, hi[3] = {kc[0], kc[1], kc[2]};
+    lo[i] -= 1;
+    hi[i] += 1;
+    A(i, i) = -(logat(lo) - 2.0 * f0 + logat(hi)) / (h[i] * h[i]);
+    for (int j = i + 1; j < 3; ++j) {
+      if (n[j] < 3) continue;
+      int pp[3] = {kc[0], kc[1], kc[2]}, pm[3] = {kc[0], kc[1], kc[2]};
+      int mp[3] = {kc[0], kc[1], kc[2]}, mm[3] = {kc[0], kc[1], kc[2]};
+      pp[i] += 1, pp[j] += 1, pm[i] += 1, pm[j] -= 1, mp[i] -= 1, mp[j] += 1, mm[i] -= 1,
+          mm[j] -= 1;
+      A(i, j) = A(j, i) =
+          -(logat(pp) - logat(pm) - logat(mp) + logat(mm)) / (4.0 * h[i] * h[j]);
+    }
+  }
+  // In units of the window half-extent, curvatures are floored at 1: no variance beyond it.
+  Eigen::Vector3d half;
+  half << std::max(p.half_x, 1) * h[0], std::max(p.half_y, 1) * h[1],
+      std::max((p.num_angles - 1) / 2, 1) * h[2];
+  const Eigen::Matrix3d D = half.asDiagonal();
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(D * A * D);
+  const Eigen::Vector3d lam = eig.eigenvalues().cwiseMax(1.0);
+  const Eigen::Matrix3d scaled_cov =
+      eig.eigenvectors() * lam.cwiseInverse().asDiagonal() * eig.eigenvectors().transpose();
+  r.covariance = D * scaled_cov * D;
+  return r;
+}
+
+}  // namespace gridloc::internal

@@ -1,0 +1,170 @@
+// Candidate scoring properties for every backend (Guo §IV-B eqs. 9-10): the true pose scores
+// highest, an imposed offset anywhere in the window is recovered (and refined below one step), a
+// featureless corridor is uncertain along itself, bad input is refused; and the likelihood field.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "tests/support/inputs.hpp"
+
+namespace gridloc {
+namespace {
+
+constexpr double kRes = 0.1;
+
+// A map of `scene` from VLP-16 sweeps along y = -1.5 every 4 m over [-24, 24] m.
+Grid BuildMap(const Engine& engine, const Scene& scene, uint32_t seed) {
+  Grid grid(GridGeometry::Centered(0.0, -1.5, 45.0, kRes));
+  const LidarModel lidar;
+  for (int k = 0; k <= 12; ++k) {
+    const Eigen::Isometry3d T = testing::StreetPose(-24.0 + 4.0 * k);
+    engine.Rasterize(engine.WeightPoints(SimulateScan(scene, lidar, T, seed + k),
+                                         testing::Vlp16Options()),
+                     T, &grid);
+  }
+  engine.Finalize(&grid);
+  return grid;
+}
+
+SearchParameters Window() {
+  SearchParameters s;
+  s.linear_window_cells = 10;  // +-1 m
+  s.linear_step_cells = 1;
+  s.angular_window_rad = 2.0 * M_PI / 180.0;
+  s.angular_step_rad = 0.5 * M_PI / 180.0;
+  return s;
+}
+
+class ScoreCandidates : public ::testing::TestWithParam<std::string> {
+ protected:
+  Engine engine_ = testing::MakeEngine(GetParam());
+};
+
+TEST(LikelihoodField, PeaksOnOccupiedCellsAndFallsOff) {
+  Grid grid(GridGeometry::Centered(0.0, 0.0, 2.0, kRes));
+  const int64_t c = grid.CellIndex(0.05, 0.05);
+  grid.value()[c] = 255;
+  const LikelihoodField f = MakeLikelihoodField(grid);
+  const int w = grid.geometry().width;
+  EXPECT_EQ(f.value[c], LikelihoodField::kLikelihoodMax);
+  EXPECT_LT(f.value[c + 1], f.value[c]);
+  EXPECT_EQ(f.value[c + 1], f.value[c - 1]);
+  EXPECT_EQ(f.value[c + 1], f.value[c + w]);
+  EXPECT_LT(f.value[c + w + 1], f.value[c + 1]);
+  EXPECT_NEAR(f.value[c + 1], 65535.0 * std::exp(-0.5 / (1.5 * 1.5)), 1.0);
+  EXPECT_EQ(f.value[c + 5], 0) << "beyond radius_cells";
+  EXPECT_THROW(MakeLikelihoodField(Grid{}), Error);
+  LikelihoodOptions bad;
+  bad.sigma_cells = 0.0;
+  EXPECT_THROW(MakeLikelihoodField(grid, bad), Error);
+}
+
+TEST_P(ScoreCandidates, TruePoseScoresHighestOnRandomStreets) {
+  for (uint32_t seed : {3u, 8u}) {
+    const Scene scene = Scene::Street(seed);
+    const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 100 * seed));
+    const double x = -6.0 + 3.0 * seed;
+    const WeightedCloud cloud = engine_.WeightPoints(
+        SimulateScan(scene, LidarModel{}, testing::StreetPose(x), 7 * seed), testing::Vlp16Options());
+    const ScanMatchResult r = engine_.ScoreCandidates(cloud, field, {x, -1.5, 0.0}, Window());
+    SCOPED_TRACE("seed " + std::to_string(seed));
+    EXPECT_EQ(r.candidates, 9 * 21 * 21);
+    EXPECT_EQ(r.best_index, (4 * 21 + 10) * 21 + 10) << "the prediction is the true pose";
+    EXPECT_NEAR(r.best_pose.x, x, 1e-9);
+    EXPECT_GT(r.best_measurement, 0.3);
+    EXPECT_GT(r.max_score, r.mean_score);
+    EXPECT_LT(r.peak_ratio, 1.0);
+  }
+}
+
+TEST_P(ScoreCandidates, RecoversAnImposedOffsetAnywhereInTheWindow) {
+  const Scene scene = Scene::Street(5);
+  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 500));
+  const WeightedCloud cloud = engine_.WeightPoints(
+      SimulateScan(scene, LidarModel{}, testing::StreetPose(2.0), 77), testing::Vlp16Options());
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> lin(-0.9, 0.9), ang(-1.8, 1.8);
+  const SearchParameters s = Window();
+  double refined_err = 0.0;
+  for (int t = 0; t < 5; ++t) {
+    const double ox = lin(rng), oy = lin(rng), oth = ang(rng) * M_PI / 180.0;
+    const Pose2 prediction{2.0 + ox, -1.5 + oy, oth};
+    const ScanMatchResult r = engine_.ScoreCandidates(cloud, field, prediction, s);
+    SCOPED_TRACE("offset " + std::to_string(ox) + " " + std::to_string(oy) + " " +
+                 std::to_string(oth));
+    EXPECT_LE(std::fabs(r.best_pose.x - 2.0), kRes + 1e-6);
+    EXPECT_LE(std::fabs(r.best_pose.y + 1.5), kRes + 1e-6);
+    EXPECT_LE(std::fabs(r.best_pose.yaw), s.angular_step_rad + 1e-9);
+    EXPECT_LT(std::fabs(r.refined_pose.x - 2.0), 0.5 * kRes);
+    EXPECT_LT(std::fabs(r.refined_pose.y + 1.5), 0.5 * kRes);
+    EXPECT_LT(std::fabs(r.refined_pose.yaw), 0.5 * s.angular_step_rad);
+    refined_err = std::max({refined_err, std::fabs(r.refined_pose.x - 2.0),
+                            std::fabs(r.refined_pose.y + 1.5)});
+  }
+  RecordProperty("max_refined_error_m", std::to_string(refined_err));
+}
+
+TEST_P(ScoreCandidates, MotionPriorPullsTowardsThePrediction) {
+  const Scene scene = Scene::Street(5);
+  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 500));
+  const WeightedCloud cloud = engine_.WeightPoints(
+      SimulateScan(scene, LidarModel{}, testing::StreetPose(2.0), 78), testing::Vlp16Options());
+  const Pose2 prediction{2.5, -1.5, 0.0};
+  const ScanMatchResult free = engine_.ScoreCandidates(cloud, field, prediction, Window());
+  MotionPrior tight;
+  tight.sigma_xy = 0.02;
+  tight.sigma_yaw = 0.001;
+  const ScanMatchResult held = engine_.ScoreCandidates(cloud, field, prediction, Window(), tight);
+  EXPECT_NEAR(free.best_pose.x, 2.0, kRes + 1e-6);
+  EXPECT_NEAR(held.best_pose.x, 2.5, kRes + 1e-6) << "a tight prior keeps the prediction";
+  EXPECT_LE(held.best_score, held.best_measurement);
+}
+
+TEST_P(ScoreCandidates, CorridorIsUncertainAlongItself) {
+  Scene corridor;
+  corridor.boxes.push_back({{-400.0, 4.0, 0.0}, {400.0, 4.5, 6.0}});
+  corridor.boxes.push_back({{-400.0, -7.5, 0.0}, {400.0, -7.0, 6.0}});
+  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, corridor, 900));
+  const WeightedCloud cloud = engine_.WeightPoints(
+      SimulateScan(corridor, LidarModel{}, testing::StreetPose(0.0), 901), testing::Vlp16Options());
+  const ScanMatchResult r = engine_.ScoreCandidates(cloud, field, {0.0, -1.5, 0.0}, Window());
+  EXPECT_NEAR(r.best_pose.y, -1.5, kRes + 1e-6);
+  EXPECT_GT(r.covariance(0, 0), 10.0 * r.covariance(1, 1))
+      << "along the corridor " << r.covariance(0, 0) << " across " << r.covariance(1, 1);
+  EXPECT_GT(r.peak_ratio, 0.0);
+}
+
+TEST_P(ScoreCandidates, RefusesBadInput) {
+  Grid grid(GridGeometry::Centered(0.0, 0.0, 5.0, kRes));
+  grid.value()[grid.CellIndex(1.0, 0.0)] = 200;
+  const LikelihoodField field = MakeLikelihoodField(grid);
+  WeightedCloud cloud;
+  cloud.points = {{1.0f, 0.0f, 0.0f, 1.0f}};
+  EXPECT_NO_THROW(engine_.ScoreCandidates(cloud, field, {}, Window()));
+  EXPECT_THROW(engine_.ScoreCandidates(WeightedCloud{}, field, {}, Window()), Error);
+  WeightedCloud zero;
+  zero.points = {{1.0f, 0.0f, 0.0f, 0.0f}};
+  EXPECT_THROW(engine_.ScoreCandidates(zero, field, {}, Window()), Error);
+  WeightedCloud nan = cloud;
+  nan.points[0].x = std::nanf("");
+  EXPECT_THROW(engine_.ScoreCandidates(nan, field, {}, Window()), Error);
+  SearchParameters s = Window();
+  s.linear_step_cells = 0;
+  EXPECT_THROW(engine_.ScoreCandidates(cloud, field, {}, s), Error);
+  s = Window();
+  s.angular_step_rad = 0.0;
+  EXPECT_THROW(engine_.ScoreCandidates(cloud, field, {}, s), Error);
+  EXPECT_THROW(engine_.ScoreCandidates(cloud, field, {std::nan(""), 0.0, 0.0}, Window()), Error);
+  EXPECT_THROW(engine_.ScoreCandidates(cloud, field, {0.0, 0.0, std::nan("")}, Window()), Error);
+  MotionPrior p;
+  p.sigma_xy = std::nan("");
+  EXPECT_THROW(engine_.ScoreCandidates(cloud, field, {}, Window(), p), Error);
+  EXPECT_THROW(engine_.ScoreCandidates(cloud, LikelihoodField{}, {}, Window()), Error);
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, ScoreCandidates, ::testing::ValuesIn(testing::BackendKinds()),
+                         [](const auto& info) { return info.param; });
+
+}  // namespace
+}  // namespace gridloc
