@@ -70,7 +70,9 @@ if(GRIDLOC_HAVE_OPENCL)
   target_link_libraries(gridloc PRIVATE OpenCL::OpenCL)
 endif()
 
-add_executable(gridloc_cli apps/gridloc_main.cpp)
+# The CLI: apps/gridloc_main.cpp dispatches to the sub-commands of apps/*.cpp.
+file(GLOB GRIDLOC_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/apps/*.cpp)
+add_executable(gridloc_cli ${GRIDLOC_APP_SOURCES})
 set_target_properties(gridloc_cli PROPERTIES OUTPUT_NAME gridloc)
 target_link_libraries(gridloc_cli PRIVATE gridloc::gridloc)
 target_compile_options(gridloc_cli PRIVATE ${GRIDLOC_WARNINGS})
