@@ -1,7 +1,5 @@
 // The gridloc command-line tool: `gridloc devices`, `gridloc rasterize` (weighting and grid
 // rasterization of a KITTI sequence or a generated street), more sub-commands as the engine grows.
-#include <sys/stat.h>
-
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -12,6 +10,8 @@
 #include <string>
 #include <vector>
 
+#include "cli_util.hpp"
+#include "commands.hpp"
 #include "gridloc/gridloc.hpp"
 
 namespace {
@@ -28,6 +28,7 @@ const char* kUsage =
     "  simulate     generate an urban scenario: a mapping run and a localization run\n"
     "  map build    build a tiled map from a dataset with trusted poses\n"
     "  map render   render a region of a tiled map as a PNG, with trajectories\n"
+    "  eval         errors of an estimated trajectory against ground truth: report and plots\n"
     "\n"
     "`gridloc <command> --help` describes a command.\n";
 
@@ -50,39 +51,10 @@ const char* kRasterizeUsage =
     "  --backend B          auto | opencl | cpu (default: $GRIDLOC_BACKEND or auto)\n"
     "  --device SPEC        OpenCL device 'P:D' or name substring (default: $GRIDLOC_DEVICE)\n";
 
-[[noreturn]] void Fail(const std::string& why) {
-  std::fprintf(stderr, "gridloc: %s\n", why.c_str());
-  std::exit(2);
-}
-
-// --key value pairs; a bare --help is allowed.
-std::map<std::string, std::string> ParseArgs(int argc, char** argv, int first,
-                                             const std::vector<std::string>& known) {
-  std::map<std::string, std::string> args;
-  for (int i = first; i < argc; ++i) {
-    const std::string a = argv[i];
-    if (a == "--help" || a == "-h") {
-      args["help"] = "1";
-      continue;
-    }
-    if (a.rfind("--", 0) != 0) Fail("unexpected argument '" + a + "'");
-    const std::string key = a.substr(2);
-    bool ok = false;
-    for (const auto& k : known) ok = ok || k == key;
-    if (!ok) Fail("unknown option '" + a + "' (see --help)");
-    if (i + 1 >= argc) Fail("option '" + a + "' needs a value");
-    args[key] = argv[++i];
-  }
-  return args;
-}
-
-double ParseNumber(const std::string& s, const std::string& what) {
-  char* end = nullptr;
-  const double v = std::strtod(s.c_str(), &end);
-  if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
-    Fail(what + " must be a number, got '" + s + "'");
-  return v;
-}
+using gridloc::cli::Fail;
+using gridloc::cli::LoadTrajectory;
+using gridloc::cli::ParseArgs;
+using gridloc::cli::ParseNumber;
 
 int RunDevices(int argc, char** argv) {
   auto args = ParseArgs(argc, argv, 2, {});
@@ -273,18 +245,6 @@ const char* kMapRenderUsage =
     "  --region \"X0 Y0 X1 Y1\"  map-frame rectangle (default: the trajectories + 30 m, or all "
     "tiles)\n"
     "  --max-pixels N       longest image side (default 8000; larger maps are max-pooled)\n";
-
-// A TUM file, or the trusted poses of a dataset (a folder or a CARMEN log).
-gridloc::Trajectory LoadTrajectory(const std::string& path) {
-  struct stat st;
-  const bool dir = stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
-  if (!dir && !gridloc::IsCarmenLogPath(path)) return gridloc::ReadTum(path);
-  const auto ds = gridloc::OpenDataset(path);
-  if (!ds->has_poses()) Fail(path + " has no trusted poses to draw");
-  gridloc::Trajectory t;
-  for (int k = 0; k < ds->size(); ++k) t.push_back({ds->stamp(k), ds->T_map_sensor(k)});
-  return t;
-}
 
 int RunMapRender(int argc, char** argv) {
   auto args =
@@ -580,6 +540,7 @@ int main(int argc, char** argv) {
     if (cmd == "rasterize") return RunRasterize(argc, argv);
     if (cmd == "map") return RunMap(argc, argv);
     if (cmd == "simulate") return RunSimulate(argc, argv);
+    if (cmd == "eval") return RunEval(argc, argv);
   } catch (const Error& e) {
     std::string msg = e.what();
     if (!e.build_log().empty()) std::fprintf(stderr, "%s\n", e.build_log().c_str());

@@ -1,0 +1,67 @@
+// Helpers shared by the CLI's sub-commands: one-line failures, --key value parsing, numbers, and
+// loading a trajectory from a TUM file or a dataset's trusted poses.
+#pragma once
+
+#include <sys/stat.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "gridloc/carmen.hpp"
+#include "gridloc/dataset.hpp"
+#include "gridloc/trajectory.hpp"
+
+namespace gridloc::cli {
+
+// Prints "gridloc: WHY" on stderr and exits with status 2.
+[[noreturn]] inline void Fail(const std::string& why) {
+  std::fprintf(stderr, "gridloc: %s\n", why.c_str());
+  std::exit(2);
+}
+
+// --key value pairs from argv[first..]; a bare --help (or -h) is stored as "help".
+inline std::map<std::string, std::string> ParseArgs(int argc, char** argv, int first,
+                                                    const std::vector<std::string>& known) {
+  std::map<std::string, std::string> args;
+  for (int i = first; i < argc; ++i) {
+    const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      args["help"] = "1";
+      continue;
+    }
+    if (a.rfind("--", 0) != 0) Fail("unexpected argument '" + a + "'");
+    const std::string key = a.substr(2);
+    bool ok = false;
+    for (const auto& k : known) ok = ok || k == key;
+    if (!ok) Fail("unknown option '" + a + "' (see --help)");
+    if (i + 1 >= argc) Fail("option '" + a + "' needs a value");
+    args[key] = argv[++i];
+  }
+  return args;
+}
+
+inline double ParseNumber(const std::string& s, const std::string& what) {
+  char* end = nullptr;
+  const double v = std::strtod(s.c_str(), &end);
+  if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
+    Fail(what + " must be a number, got '" + s + "'");
+  return v;
+}
+
+// A TUM file, or the trusted poses of a dataset (a folder or a CARMEN log).
+inline Trajectory LoadTrajectory(const std::string& path) {
+  struct stat st;
+  const bool dir = stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode);
+  if (!dir && !IsCarmenLogPath(path)) return ReadTum(path);
+  const auto ds = OpenDataset(path);
+  if (!ds->has_poses()) Fail(path + " has no trusted poses");
+  Trajectory t;
+  for (int k = 0; k < ds->size(); ++k) t.push_back({ds->stamp(k), ds->T_map_sensor(k)});
+  return t;
+}
+
+}  // namespace gridloc::cli

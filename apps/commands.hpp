@@ -1,0 +1,6 @@
+// The sub-commands of the gridloc CLI that live in their own apps/*.cpp files; gridloc_main.cpp
+// dispatches to them.
+#pragma once
+
+// `gridloc eval`: errors of an estimated trajectory against ground truth (apps/eval_command.cpp).
+int RunEval(int argc, char** argv);
