@@ -6,6 +6,7 @@
 #include "gridloc/dataset.hpp"
 #include "gridloc/engine.hpp"
 #include "gridloc/error.hpp"
+#include "gridloc/evaluation.hpp"
 #include "gridloc/grid.hpp"
 #include "gridloc/kitti.hpp"
 #include "gridloc/likelihood.hpp"
