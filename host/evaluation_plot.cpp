@@ -41,9 +41,12 @@ void DrawPanel(cv::Mat& img, const cv::Rect& area, const std::string& title,
   if (!(x1 > x0)) x1 = x0 + 1.0;
   double y0 = std::min(0.0, *std::min_element(ys.begin(), ys.end()));
   double y1 = std::max(0.0, *std::max_element(ys.begin(), ys.end()));
-  if (!(y1 - y0 > 1e-9)) {
-    y0 -= 0.1;
-    y1 += 0.1;
+  // At least 1 mm / 0.001 deg of range: rounding noise of a perfect estimate is not magnified
+  // into a full-height signal with unreadable tick labels.
+  if (!(y1 - y0 > 2e-3)) {
+    const double mid = 0.5 * (y0 + y1);
+    y0 = std::min(y0, mid - 1e-3);
+    y1 = std::max(y1, mid + 1e-3);
   }
   const double pad = 0.05 * (y1 - y0);
   y0 -= y0 < 0.0 ? pad : 0.0;
