@@ -12,6 +12,8 @@
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
+#include "gridloc/ml_localizer.hpp"
+#include "gridloc/motion_model.hpp"
 #include "gridloc/render.hpp"
 #include "gridloc/scan_match.hpp"
 #include "gridloc/scene.hpp"

@@ -1,0 +1,241 @@
+// The ML tracking loop (Guo §IV-B): motion-model prediction, cached submap likelihood field,
+// candidate scoring with the motion prior, and the tracking / degraded / lost decision.
+#include "gridloc/ml_localizer.hpp"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <sstream>
+
+#include "gridloc/error.hpp"
+
+namespace gridloc {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double MsSince(Clock::time_point t) {
+  return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
+}
+
+void Require(bool ok, const std::string& message) {
+  if (!ok) throw Error(ErrorCode::kInvalidArgument, "MlLocalizer: " + message);
+}
+
+// Square root of the largest eigenvalue of the position block (m).
+double PositionSigma(const Eigen::Matrix3d& cov) {
+  const double a = cov(0, 0), d = cov(1, 1), b = 0.5 * (cov(0, 1) + cov(1, 0));
+  return std::sqrt(std::max(0.5 * (a + d) + std::hypot(0.5 * (a - d), b), 0.0));
+}
+
+}  // namespace
+
+const char* TrackStatusName(TrackStatus status) {
+  switch (status) {
+    case TrackStatus::kTracking:
+      return "tracking";
+    case TrackStatus::kDegraded:
+      return "degraded";
+    case TrackStatus::kLost:
+      return "lost";
+  }
+  return "?";
+}
+
+struct MlLocalizer::FieldCache {
+  bool valid = false;
+  double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
+  double degraded_share = 0.0;
+  LikelihoodField field;
+};
+
+MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
+                         MotionModel motion, const MlLocalizerOptions& options)
+    : engine_(engine),
+      maps_(maps),
+      weighting_(weighting),
+      motion_(std::move(motion)),
+      options_(options),
+      field_(std::make_unique<FieldCache>()) {
+  const MlLocalizerOptions& o = options_;
+  Require(o.sensor_range_m > 0.0 && std::isfinite(o.sensor_range_m), "sensor_range_m must be > 0");
+  Require(o.recenter_distance_m >= 0.0 && std::isfinite(o.recenter_distance_m),
+          "recenter_distance_m must be >= 0");
+  Require(o.min_linear_window_m >= 0.0 && o.min_linear_window_m <= o.max_linear_window_m &&
+              std::isfinite(o.max_linear_window_m),
+          "linear window: need 0 <= min <= max");
+  Require(o.min_angular_window_rad >= 0.0 && o.min_angular_window_rad <= o.max_angular_window_rad &&
+              o.max_angular_window_rad < M_PI,
+          "angular window: need 0 <= min <= max < pi");
+  Require(o.linear_step_cells > 0 && o.angular_step_rad > 0.0, "steps must be > 0");
+  Require(o.prior_sigma_xy_floor_m > 0.0 && o.prior_sigma_yaw_floor_rad > 0.0,
+          "prior sigma floors must be > 0");
+  Require(o.lost_after >= 1, "lost_after must be >= 1");
+  Require(o.min_position_var >= 0.0 && o.min_yaw_var >= 0.0, "covariance floors must be >= 0");
+}
+
+MlLocalizer::~MlLocalizer() = default;
+
+void MlLocalizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double sigma_yaw) {
+  Require(std::isfinite(pose.x) && std::isfinite(pose.y) && std::isfinite(pose.yaw) &&
+              std::isfinite(stamp),
+          "non-finite initial pose or stamp");
+  Require(sigma_xy > 0.0 && sigma_yaw > 0.0 && std::isfinite(sigma_xy) && std::isfinite(sigma_yaw),
+          "initial sigmas must be finite and > 0");
+  pose_ = Pose2{pose.x, pose.y, WrapAngle(pose.yaw)};
+  covariance_ =
+      Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
+  stamp_ = stamp;
+  frame_ = 0;
+  consecutive_degraded_ = 0;
+  status_ = TrackStatus::kTracking;
+  initialized_ = true;
+}
+
+FrameResult MlLocalizer::Process(const Scan& scan) {
+  Require(initialized_, "Process before Reset");
+  const Clock::time_point t_frame = Clock::now();
+  FrameResult r;
+  r.frame = frame_++;
+  r.stamp = scan.stamp;
+
+  // Predict (Guo eqs. 6-8). Throws for time going backwards.
+  const MotionIncrement inc = motion_.Increment(stamp_, scan.stamp);
+  const Pose2 prediction = ComposePose(pose_, inc);
+  const Eigen::Matrix3d predicted_cov = ComposeCovariance(pose_, covariance_, inc);
+  stamp_ = scan.stamp;
+  r.prediction = prediction;
+  r.motion = inc.status;
+
+  auto fall_back = [&](const std::string& why) {
+    pose_ = prediction;
+    covariance_ = predicted_cov;
+    ++consecutive_degraded_;
+    status_ =
+        consecutive_degraded_ >= options_.lost_after ? TrackStatus::kLost : TrackStatus::kDegraded;
+    r.status = status_;
+    r.reason = why;
+    if (inc.status != MotionStatus::kOk) r.reason += "; prediction: " + inc.reason;
+    r.pose = pose_;
+    r.covariance = covariance_;
+    r.total_ms = MsSince(t_frame);
+    return r;
+  };
+
+  if (status_ == TrackStatus::kLost) {
+    --consecutive_degraded_;  // stays lost; the count does not matter any more
+    return fall_back("lost: re-initialization needed");
+  }
+
+  // Weight the scan and keep the points within the sensor range.
+  Clock::time_point t = Clock::now();
+  WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
+  const float range2 = static_cast<float>(options_.sensor_range_m * options_.sensor_range_m);
+  cloud.points.erase(std::remove_if(cloud.points.begin(), cloud.points.end(),
+                                    [&](const WeightedPoint& p) {
+                                      return !(p.w > 0.0f) || p.x * p.x + p.y * p.y > range2;
+                                    }),
+                     cloud.points.end());
+  r.weight_ms = MsSince(t);
+  r.points = static_cast<int64_t>(cloud.points.size());
+  if (cloud.points.empty()) return fall_back("no weighted points within the sensor range");
+
+  // Candidate window: 3 sigma of the prediction, clamped.
+  const double res = maps_.georef().resolution;
+  double lin_win = options_.min_linear_window_m, ang_win = options_.min_angular_window_rad;
+  if (options_.adaptive_window) {
+    lin_win = std::clamp(3.0 * PositionSigma(predicted_cov), options_.min_linear_window_m,
+                         options_.max_linear_window_m);
+    ang_win = std::clamp(3.0 * std::sqrt(std::max(predicted_cov(2, 2), 0.0)),
+                         options_.min_angular_window_rad, options_.max_angular_window_rad);
+  }
+  SearchParameters search;
+  search.linear_step_cells = options_.linear_step_cells;
+  search.linear_window_cells =
+      std::max(options_.linear_step_cells,
+               static_cast<int>(std::ceil(lin_win / (res * options_.linear_step_cells))) *
+                   options_.linear_step_cells);
+  search.angular_step_rad = options_.angular_step_rad;
+  search.angular_window_rad =
+      std::ceil(ang_win / options_.angular_step_rad - 1e-9) * options_.angular_step_rad;
+
+  // The submap and its likelihood field, rebuilt only when the prediction left the cached one.
+  t = Clock::now();
+  const double needed =
+      SubmapRadius(options_.sensor_range_m, search.linear_window_cells * res / 3.0);
+  FieldCache& fc = *field_;
+  const double moved = std::hypot(prediction.x - fc.cx, prediction.y - fc.cy);
+  if (!fc.valid || moved + needed > fc.radius) {
+    const double radius = needed + options_.recenter_distance_m;
+    SubmapResult sub = maps_.Submap(prediction.x, prediction.y, radius);
+    fc.field = MakeLikelihoodField(sub.grid, options_.likelihood);
+    fc.cx = prediction.x;
+    fc.cy = prediction.y;
+    fc.radius = radius;
+    fc.degraded_share = sub.degraded_share;
+    fc.valid = true;
+    ++fields_built_;
+    r.field_rebuilt = true;
+  }
+  r.submap_ms = MsSince(t);
+  if (fc.degraded_share > options_.max_degraded_share) {
+    std::ostringstream m;
+    m << "submap: " << 100.0 * fc.degraded_share << " % of the cells in tiles that failed to load";
+    return fall_back(m.str());
+  }
+
+  // Score the candidates (Guo eqs. 9-10).
+  t = Clock::now();
+  MotionPrior prior;
+  if (options_.use_motion_prior) {
+    prior.sigma_xy = std::max(PositionSigma(predicted_cov), options_.prior_sigma_xy_floor_m);
+    prior.sigma_yaw =
+        std::max(std::sqrt(std::max(predicted_cov(2, 2), 0.0)), options_.prior_sigma_yaw_floor_rad);
+  }
+  const ScanMatchResult m = engine_.ScoreCandidates(cloud, fc.field, prediction, search, prior);
+  r.score_ms = MsSince(t);
+  r.candidates = m.candidates;
+  r.score = m.best_score;
+  r.measurement = m.best_measurement;
+  r.peak_ratio = m.peak_ratio;
+
+  // Accept or reject the match.
+  std::ostringstream why;
+  why.precision(3);
+  if (m.best_index < 0) {
+    why << "no candidate scored";
+  } else if (m.best_measurement < options_.min_measurement) {
+    why << "low score: measurement " << m.best_measurement << " < " << options_.min_measurement;
+  } else if (m.peak_ratio > options_.max_peak_ratio) {
+    why << "ambiguous peak: ratio " << m.peak_ratio << " > " << options_.max_peak_ratio;
+  } else if (options_.reject_border_peak) {
+    const int64_t plane = static_cast<int64_t>(m.nx) * m.ny;
+    const int a = static_cast<int>(m.best_index / plane);
+    const int jy = static_cast<int>((m.best_index % plane) / m.nx);
+    const int jx = static_cast<int>(m.best_index % m.nx);
+    const bool border = jx == 0 || jx == m.nx - 1 || jy == 0 || jy == m.ny - 1 ||
+                        (m.num_angles > 1 && (a == 0 || a == m.num_angles - 1));
+    if (border) why << "peak on the border of the candidate window";
+  }
+  if (!why.str().empty()) return fall_back(why.str());
+
+  pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
+  covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
+  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
+  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
+  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  consecutive_degraded_ = 0;
+  status_ = TrackStatus::kTracking;
+  r.status = status_;
+  if (inc.status != MotionStatus::kOk) r.reason = "prediction: " + inc.reason;
+  r.pose = pose_;
+  r.covariance = covariance_;
+  if (r.field_rebuilt) {
+    const double speed = inc.t1 > inc.t0 ? inc.distance_m / (inc.t1 - inc.t0) : 0.0;
+    maps_.Prefetch(pose_, std::fabs(speed), 5.0, fc.radius);
+  }
+  r.total_ms = MsSince(t_frame);
+  return r;
+}
+
+}  // namespace gridloc

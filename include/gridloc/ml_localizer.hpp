@@ -1,0 +1,138 @@
+// gridloc::MlLocalizer: Guo §IV-B tracking — per frame predict with the motion model, cut the
+// submap around the prediction, score candidate poses (ML with the motion prior), report status.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+#include <memory>
+#include <string>
+
+#include "gridloc/dataset.hpp"
+#include "gridloc/engine.hpp"
+#include "gridloc/likelihood.hpp"
+#include "gridloc/map_manager.hpp"
+#include "gridloc/motion_model.hpp"
+#include "gridloc/scan_match.hpp"
+#include "gridloc/weighting.hpp"
+
+namespace gridloc {
+
+// kTracking: the frame's pose is the match. kDegraded: the match was rejected (see
+// FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
+// consecutive degraded frames; sticky until Reset (re-initialization is the caller's job), the
+// pose is dead reckoning and no matching is attempted.
+enum class TrackStatus { kTracking, kDegraded, kLost };
+const char* TrackStatusName(TrackStatus status);
+
+struct MlLocalizerOptions {
+  MotionModelOptions motion;
+  LikelihoodOptions likelihood;
+  // Weighted points farther than this from the sensor (horizontally, m) are not matched. The
+  // submap has the radius SubmapRadius(sensor_range_m, sigma) + recenter_distance_m, so it still
+  // covers the range around any prediction within recenter_distance_m of its centre; the field
+  // is rebuilt only when the prediction moves farther than that (or the uncertainty grows).
+  double sensor_range_m = 50.0;
+  double recenter_distance_m = 10.0;
+  // Candidate window (Guo §IV-B): half-extents in metres and radians, steps in cells and radians.
+  // With adaptive_window the half-extents are 3 sigma of the predicted covariance, clamped to
+  // [min, max].
+  bool adaptive_window = true;
+  double min_linear_window_m = 0.5;
+  double max_linear_window_m = 1.0;
+  double min_angular_window_rad = 1.0 * M_PI / 180.0;
+  double max_angular_window_rad = 2.0 * M_PI / 180.0;
+  int linear_step_cells = 1;  // 0.1 m on a 0.1 m map
+  double angular_step_rad = 0.25 * M_PI / 180.0;
+  // Guo eq. (9): the prior is the Gaussian of the predicted covariance, its sigmas floored here.
+  // The floors are wide on purpose: the eq. (10) score is a normalized sum (a best candidate of
+  // 0.9 has neighbours of 0.8 a few cells away), not a product of per-point likelihoods, so a
+  // prior as tight as the odometry (centimetres) outweighs it and the estimate lags behind the
+  // truth. Measured on the tiny simulated run: floors 0.1 m / 0.5 deg gave 0.12 m mean error
+  // (0.17 m along the road at worst), 1 m / 2 deg about 0.02 m. The prior then only breaks ties
+  // along degenerate directions (a featureless road).
+  bool use_motion_prior = true;
+  double prior_sigma_xy_floor_m = 1.0;
+  double prior_sigma_yaw_floor_rad = 2.0 * M_PI / 180.0;
+  // Acceptance of a match: measurement score (Guo eq. 10, in [0, 1]) at least this, peak ratio
+  // (second distinct peak over the best) at most this, best candidate not on the window border.
+  // Measured on the tiny simulated run (VLP-16, 30 % of the parked cars changed): 0.62..0.97 at
+  // the true pose, at most 0.18 around a pose 8 m off.
+  double min_measurement = 0.35;
+  double max_peak_ratio = 0.95;
+  bool reject_border_peak = true;
+  // At most this share of the submap's cells in tiles that failed to load.
+  double max_degraded_share = 0.5;
+  int lost_after = 10;  // consecutive degraded frames
+  // Floor of the reported covariance of a matched pose (variances, m^2 and rad^2).
+  double min_position_var = 0.02 * 0.02;
+  double min_yaw_var = std::pow(0.1 * M_PI / 180.0, 2);
+};
+
+struct FrameResult {
+  int frame = -1;  // running count since the last Reset (0 = first processed frame)
+  double stamp = 0.0;
+  Pose2 pose;                                            // T_map_sensor in the plane
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();  // (x, y, yaw), m^2 / rad^2
+  Pose2 prediction;                                      // the motion model's prediction
+  double score = 0.0;        // posterior of the best candidate (measurement x prior)
+  double measurement = 0.0;  // Guo eq. (10) of the best candidate, in [0, 1]
+  double peak_ratio = 0.0;   // second distinct peak over the best
+  TrackStatus status = TrackStatus::kTracking;
+  std::string reason;                       // why degraded or lost; empty when tracking
+  MotionStatus motion = MotionStatus::kOk;  // whether the prediction bridged missing data
+  bool field_rebuilt = false;               // the submap and its likelihood field were (re)built
+  int64_t candidates = 0;
+  int64_t points = 0;  // weighted points matched
+  // Stage timings, milliseconds of wall time: weighting, submap + likelihood field (0 when the
+  // cached field was used), candidate scoring; total of the frame.
+  double weight_ms = 0.0, submap_ms = 0.0, score_ms = 0.0, total_ms = 0.0;
+};
+
+class MlLocalizer {
+ public:
+  // The engine and the manager must outlive the localizer. Throws Error(kInvalidArgument) for
+  // inconsistent options (non-positive steps or ranges, min > max windows, lost_after < 1).
+  MlLocalizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
+              MotionModel motion, const MlLocalizerOptions& options = {});
+  ~MlLocalizer();
+  MlLocalizer(const MlLocalizer&) = delete;
+  MlLocalizer& operator=(const MlLocalizer&) = delete;
+
+  // Starts tracking from `pose` (map frame) at time `stamp` (s) with this uncertainty: sigma of
+  // the position in metres and of the heading in radians (both > 0). Clears the lost state.
+  void Reset(const Pose2& pose, double stamp, double sigma_xy, double sigma_yaw);
+
+  // Processes one scan (sensor frame) at scan.stamp. Throws Error(kInvalidArgument) before Reset
+  // or for a stamp earlier than the previous frame's, and whatever WeightPoints throws for a bad
+  // scan. A scan without weighted points or a poor match is a degraded frame, not an error.
+  FrameResult Process(const Scan& scan);
+
+  const MlLocalizerOptions& options() const { return options_; }
+  const MotionModel& motion_model() const { return motion_; }
+  TrackStatus status() const { return status_; }
+  const Pose2& pose() const { return pose_; }
+  const Eigen::Matrix3d& covariance() const { return covariance_; }
+  // Likelihood fields built since construction.
+  int fields_built() const { return fields_built_; }
+
+ private:
+  struct FieldCache;
+
+  const Engine& engine_;
+  MapManager& maps_;
+  WeightingOptions weighting_;
+  MotionModel motion_;
+  MlLocalizerOptions options_;
+  std::unique_ptr<FieldCache> field_;
+
+  bool initialized_ = false;
+  Pose2 pose_;
+  Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();
+  double stamp_ = 0.0;
+  int frame_ = 0;
+  int consecutive_degraded_ = 0;
+  TrackStatus status_ = TrackStatus::kTracking;
+  int fields_built_ = 0;
+};
+
+}  // namespace gridloc
