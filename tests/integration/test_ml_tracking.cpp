@@ -189,13 +189,14 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
       "%s: %zu frames (%d tracking, %d degraded, %d lost, %d tracking > 1 m off), translation "
       "error mean %.3f median %.3f max %.3f m, rotation error mean %.3f max %.3f deg; lowest "
       "measurement %.3f; reported sigma_xy median %.3f m; per frame median: weight %.1f, submap "
-      "%.1f, score %.1f, total %.1f ms (%d fields built, backend "
+      "%.1f, score %.1f, total %.1f ms (%d fields built, at most %.1f ms each, backend "
       "%s)\n",
       label, s.err_m.size(), s.tracking, s.degraded, s.lost, s.tracking_far, mean, Median(s.err_m),
       *std::max_element(s.err_m.begin(), s.err_m.end()), mean_deg,
       *std::max_element(s.err_deg.begin(), s.err_deg.end()), s.min_measurement,
       Median(s.sigma_xy_m), Median(s.weight_ms), Median(s.submap_ms), Median(s.score_ms),
-      Median(s.total_ms), s.fields, engine.backend_kind().c_str());
+      Median(s.total_ms), s.fields, *std::max_element(s.submap_ms.begin(), s.submap_ms.end()),
+      engine.backend_kind().c_str());
   return s;
 }
 
