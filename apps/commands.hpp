@@ -4,3 +4,6 @@
 
 // `gridloc eval`: errors of an estimated trajectory against ground truth (apps/eval_command.cpp).
 int RunEval(int argc, char** argv);
+
+// `gridloc localize`: tracks a log on a tiled map (apps/localize_command.cpp).
+int RunLocalize(int argc, char** argv);

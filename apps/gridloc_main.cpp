@@ -29,6 +29,7 @@ const char* kUsage =
     "  map build    build a tiled map from a dataset with trusted poses\n"
     "  map render   render a region of a tiled map as a PNG, with trajectories\n"
     "  eval         errors of an estimated trajectory against ground truth: report and plots\n"
+    "  localize     track a log on a tiled map (maximum-likelihood matching, Guo)\n"
     "\n"
     "`gridloc <command> --help` describes a command.\n";
 
@@ -541,6 +542,7 @@ int main(int argc, char** argv) {
     if (cmd == "map") return RunMap(argc, argv);
     if (cmd == "simulate") return RunSimulate(argc, argv);
     if (cmd == "eval") return RunEval(argc, argv);
+    if (cmd == "localize") return RunLocalize(argc, argv);
   } catch (const Error& e) {
     std::string msg = e.what();
     if (!e.build_log().empty()) std::fprintf(stderr, "%s\n", e.build_log().c_str());

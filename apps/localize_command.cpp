@@ -1,0 +1,154 @@
+// `gridloc localize`: runs a whole log against a tiled map with the maximum-likelihood tracker
+// (Guo §IV-B), writes the trajectory (TUM, optionally KITTI) and the report of the contract.
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "cli_util.hpp"
+#include "commands.hpp"
+#include "gridloc/gridloc.hpp"
+
+namespace {
+
+using gridloc::cli::Fail;
+using gridloc::cli::ParseArgs;
+
+const char* kLocalizeUsage =
+    "usage: gridloc localize --dataset D --map MAP --method ml --out TRAJ --report R.json "
+    "--init \"x y yaw\" [options]\n"
+    "\n"
+    "Tracks the vehicle through every scan of D on the tiled map MAP: motion model from wheel\n"
+    "odometry and IMU yaw rate (Guo eqs. 6-8), maximum-likelihood candidate matching against the\n"
+    "submap's likelihood field (eqs. 9-10). Writes the trajectory (TUM) and a JSON report; with\n"
+    "ground truth in D the report has the accuracy keys.\n"
+    "\n"
+    "  --dataset D          simulated run, KITTI sequence or CARMEN log\n"
+    "  --map MAP            tiled map (gridloc map build)\n"
+    "  --method M           ml (fmt and fused come with the spectral localizer)\n"
+    "  --out TRAJ           estimated trajectory, TUM format\n"
+    "  --kitti-out FILE     the same as KITTI poses\n"
+    "  --report R.json      report\n"
+    "  --frames A:B         scans A <= k < B\n"
+    "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); required for now:\n"
+    "                       initialization from the GPS fix is not implemented yet\n"
+    "  --init-sigma \"sxy syaw\"  its uncertainty (default \"0.5 0.05\")\n"
+    "  --backend B          auto | opencl | cpu;  --device SPEC\n";
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  const size_t i =
+      std::min(v.size() - 1, static_cast<size_t>(std::ceil(q * v.size())) - (q > 0 ? 1 : 0));
+  return v[i];
+}
+
+}  // namespace
+
+int RunLocalize(int argc, char** argv) {
+  auto args = ParseArgs(argc, argv, 2,
+                        {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init",
+                         "init-sigma", "backend", "device"});
+  if (args.count("help")) {
+    std::fputs(kLocalizeUsage, stdout);
+    return 0;
+  }
+  for (const char* k : {"dataset", "map", "out", "report"})
+    if (!args.count(k)) Fail(std::string("localize: --") + k + " is required (see --help)");
+  const std::string method = args.count("method") ? args["method"] : "ml";
+  if (method == "fmt" || method == "fused")
+    Fail("localize: --method " + method + " is not implemented yet (the spectral localizer)");
+  if (method != "ml") Fail("localize: unknown method '" + method + "' (ml|fmt|fused)");
+  if (!args.count("init"))
+    Fail(
+        "localize: --init \"x y yaw\" is required: initialization from the GPS fix is not "
+        "implemented yet");
+  gridloc::Pose2 init;
+  if (std::sscanf(args["init"].c_str(), "%lf %lf %lf", &init.x, &init.y, &init.yaw) != 3 ||
+      !std::isfinite(init.x) || !std::isfinite(init.y) || !std::isfinite(init.yaw))
+    Fail("--init must be three numbers \"x y yaw\"");
+  double sxy = 0.5, syaw = 0.05;
+  if (args.count("init-sigma") &&
+      (std::sscanf(args["init-sigma"].c_str(), "%lf %lf", &sxy, &syaw) != 2 || !(sxy > 0) ||
+       !(syaw > 0)))
+    Fail("--init-sigma must be two positive numbers \"sxy syaw\"");
+  int first = 0, last = -1;
+  if (args.count("frames")) {
+    char tail = 0;
+    if (std::sscanf(args["frames"].c_str(), "%d:%d%c", &first, &last, &tail) != 2 || first < 0 ||
+        last <= first)
+      Fail("--frames must be A:B with 0 <= A < B");
+  }
+
+  const auto ds = gridloc::OpenDataset(args["dataset"]);
+  if (last < 0 || last > ds->size()) last = ds->size();
+  if (first >= last) Fail("--frames: the dataset has " + std::to_string(ds->size()) + " scans");
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
+  gridloc::MapManager maps(gridloc::MapStore::Open(args["map"]));
+  gridloc::MlLocalizer loc(engine, maps, ds->DefaultWeighting(),
+                           gridloc::MotionModel(ds->odometry(), ds->imu()));
+  loc.Reset(init, ds->stamp(first), sxy, syaw);
+  std::printf("backend: %s\ndataset: %s (%s, scans %d:%d), map %s, method ml\n",
+              engine.backend_name().c_str(), ds->path().c_str(), ds->kind().c_str(), first, last,
+              args["map"].c_str());
+
+  gridloc::Trajectory estimate;
+  std::vector<double> ms;
+  int lost = 0, degraded = 0;
+  const auto start = std::chrono::steady_clock::now();
+  auto last_print = start;
+  for (int k = first; k < last; ++k) {
+    gridloc::Scan scan = ds->ReadScan(k);
+    scan.stamp = ds->stamp(k);
+    const gridloc::FrameResult r = loc.Process(scan);
+    ms.push_back(r.total_ms);
+    lost += r.status == gridloc::TrackStatus::kLost;
+    degraded += r.status == gridloc::TrackStatus::kDegraded;
+    gridloc::StampedPose p;
+    p.stamp = r.stamp;
+    p.T.linear() = Eigen::AngleAxisd(r.pose.yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    p.T.translation() = Eigen::Vector3d(r.pose.x, r.pose.y, 0.0);
+    estimate.push_back(p);
+    const auto now = std::chrono::steady_clock::now();
+    if (now - last_print > std::chrono::milliseconds(500) || k + 1 == last) {
+      last_print = now;
+      std::fprintf(stderr, "\rlocalize: %d/%d frames, %s   ", k - first + 1, last - first,
+                   gridloc::TrackStatusName(r.status));
+    }
+  }
+  std::fprintf(stderr, "\n");
+  gridloc::WriteTum(estimate, args["out"]);
+  if (args.count("kitti-out")) gridloc::WriteKittiPoses(estimate, args["kitti-out"]);
+
+  gridloc::JsonReport report;
+  if (ds->has_poses()) {
+    gridloc::Trajectory truth;
+    for (int k = first; k < last; ++k) truth.push_back({ds->stamp(k), ds->T_map_sensor(k)});
+    const gridloc::EvaluationResult e = gridloc::Evaluate(estimate, truth, {});
+    gridloc::AddEvaluationKeys(e, &report);
+    std::printf(
+        "translation error: mean %.3f m, median %.3f m, RMSE %.3f m; lateral mean %.3f m, "
+        "longitudinal mean %.3f m; rotation mean %.3f deg; %lld frames over 0.5 m\n",
+        e.translation_mean_m, e.translation_median_m, e.translation_rmse_m, e.lateral_mean_m,
+        e.longitudinal_mean_m, e.rotation_mean_deg, static_cast<long long>(e.frames_over_0_5m));
+  } else {
+    report.Set("frames", static_cast<int64_t>(estimate.size()));
+  }
+  report.Set("lost_frames", lost);
+  report.Set("degraded_frames", degraded);
+  report.Set("rejected_matches", degraded);
+  report.Set("ms_per_frame_median", Percentile(ms, 0.5));
+  report.Set("ms_per_frame_p99", Percentile(ms, 0.99));
+  report.Set("backend", engine.backend_kind());
+  report.Set("method", "ml");
+  report.Write(args["report"]);
+  const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  std::printf(
+      "frames: %zu in %.1f s (%.1f frames/s), %d degraded, %d lost; ms per frame median "
+      "%.1f, p99 %.1f\nwrote %s and %s\n",
+      estimate.size(), s, estimate.size() / s, degraded, lost, Percentile(ms, 0.5),
+      Percentile(ms, 0.99), args["out"].c_str(), args["report"].c_str());
+  return 0;
+}
