@@ -52,6 +52,24 @@ inline double ParseNumber(const std::string& s, const std::string& what) {
   return v;
 }
 
+// --frames A:B (A <= k < B); B may be omitted ("A:") for "to the end" (-1).
+inline void ParseFrames(const std::map<std::string, std::string>& args, int* first, int* last) {
+  *first = 0;
+  *last = -1;
+  auto it = args.find("frames");
+  if (it == args.end()) return;
+  char tail = 0;
+  if (std::sscanf(it->second.c_str(), "%d:%d%c", first, last, &tail) == 2 && *first >= 0 &&
+      *last > *first)
+    return;
+  if (std::sscanf(it->second.c_str(), "%d:%c", first, &tail) == 1 && *first >= 0 &&
+      it->second.back() == ':') {
+    *last = -1;
+    return;
+  }
+  Fail("--frames must be A:B with 0 <= A < B, or A:");
+}
+
 // A TUM file, or the trusted poses of a dataset (a folder or a CARMEN log).
 inline Trajectory LoadTrajectory(const std::string& path) {
   struct stat st;

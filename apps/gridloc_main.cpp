@@ -55,6 +55,7 @@ const char* kRasterizeUsage =
 using gridloc::cli::Fail;
 using gridloc::cli::LoadTrajectory;
 using gridloc::cli::ParseArgs;
+using gridloc::cli::ParseFrames;
 using gridloc::cli::ParseNumber;
 
 int RunDevices(int argc, char** argv) {
@@ -95,24 +96,6 @@ int RunDevices(int argc, char** argv) {
     std::puts("auto -> cpu (no usable device)");
   }
   return 0;
-}
-
-// --frames A:B (A <= k < B); B may be omitted ("A:") for "to the end" (-1).
-void ParseFrames(const std::map<std::string, std::string>& args, int* first, int* last) {
-  *first = 0;
-  *last = -1;
-  auto it = args.find("frames");
-  if (it == args.end()) return;
-  char tail = 0;
-  if (std::sscanf(it->second.c_str(), "%d:%d%c", first, last, &tail) == 2 && *first >= 0 &&
-      *last > *first)
-    return;
-  if (std::sscanf(it->second.c_str(), "%d:%c", first, &tail) == 1 && *first >= 0 &&
-      it->second.back() == ':') {
-    *last = -1;
-    return;
-  }
-  Fail("--frames must be A:B with 0 <= A < B, or A:");
 }
 
 // Progress on stderr, at most a few times a second, with a rate.

@@ -74,13 +74,8 @@ int RunLocalize(int argc, char** argv) {
       (std::sscanf(args["init-sigma"].c_str(), "%lf %lf", &sxy, &syaw) != 2 || !(sxy > 0) ||
        !(syaw > 0)))
     Fail("--init-sigma must be two positive numbers \"sxy syaw\"");
-  int first = 0, last = -1;
-  if (args.count("frames")) {
-    char tail = 0;
-    if (std::sscanf(args["frames"].c_str(), "%d:%d%c", &first, &last, &tail) != 2 || first < 0 ||
-        last <= first)
-      Fail("--frames must be A:B with 0 <= A < B");
-  }
+  int first, last;
+  gridloc::cli::ParseFrames(args, &first, &last);
 
   const auto ds = gridloc::OpenDataset(args["dataset"]);
   if (last < 0 || last > ds->size()) last = ds->size();
