@@ -4,9 +4,11 @@
 
 #include <sys/stat.h>
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <initializer_list>
 #include <map>
 #include <string>
 #include <vector>
@@ -50,6 +52,19 @@ inline double ParseNumber(const std::string& s, const std::string& what) {
   if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
     Fail(what + " must be a number, got '" + s + "'");
   return v;
+}
+
+// Grows the rectangle [x0, x1] x [y0, y1] to hold every pose of the trajectories plus `margin`
+// metres (the region drawn around trajectories over a map).
+inline void ExtendByTrajectories(std::initializer_list<const Trajectory*> trajectories,
+                                 double margin, double* x0, double* y0, double* x1, double* y1) {
+  for (const Trajectory* t : trajectories)
+    for (const StampedPose& p : *t) {
+      *x0 = std::min(*x0, p.T.translation().x() - margin);
+      *y0 = std::min(*y0, p.T.translation().y() - margin);
+      *x1 = std::max(*x1, p.T.translation().x() + margin);
+      *y1 = std::max(*y1, p.T.translation().y() + margin);
+    }
 }
 
 // --frames A:B (A <= k < B); B may be omitted ("A:") for "to the end" (-1).

@@ -85,13 +85,7 @@ int RunEval(int argc, char** argv) {
   if (args.count("map")) {
     const gridloc::MapStore store = gridloc::MapStore::Open(args["map"]);
     double x0 = 1e300, y0 = 1e300, x1 = -1e300, y1 = -1e300;
-    for (const auto* t : {&estimate, &truth})
-      for (const auto& p : *t) {
-        x0 = std::min(x0, p.T.translation().x() - 30.0);
-        y0 = std::min(y0, p.T.translation().y() - 30.0);
-        x1 = std::max(x1, p.T.translation().x() + 30.0);
-        y1 = std::max(y1, p.T.translation().y() + 30.0);
-      }
+    gridloc::cli::ExtendByTrajectories({&estimate, &truth}, 30.0, &x0, &y0, &x1, &y1);
     const gridloc::GridGeometry region = store.EmptyMap().AlignedRegion(x0, y0, x1, y1);
     const gridloc::MapRenderStats rs = gridloc::WriteMapPng(
         store, region, args["map-plot"], {{&truth, 0, 0, 255, 2}, {&estimate, 255, 0, 0, 2}});

@@ -250,13 +250,7 @@ int RunMapRender(int argc, char** argv) {
         !(x1 > x0) || !(y1 > y0))
       Fail("--region must be \"X0 Y0 X1 Y1\" with X1 > X0 and Y1 > Y0");
   } else if (!estimate.empty() || !truth.empty()) {
-    for (const auto* t : {&estimate, &truth})
-      for (const auto& p : *t) {
-        x0 = std::min(x0, p.T.translation().x() - 30.0);
-        y0 = std::min(y0, p.T.translation().y() - 30.0);
-        x1 = std::max(x1, p.T.translation().x() + 30.0);
-        y1 = std::max(y1, p.T.translation().y() + 30.0);
-      }
+    gridloc::cli::ExtendByTrajectories({&estimate, &truth}, 30.0, &x0, &y0, &x1, &y1);
   } else {
     for (const auto& k : store.Keys()) {
       const gridloc::GridGeometry g = lattice.TileGeometry(k);
