@@ -18,7 +18,7 @@ using gridloc::cli::ParseArgs;
 
 const char* kLocalizeUsage =
     "usage: gridloc localize --dataset D --map MAP --method ml --out TRAJ --report R.json "
-    "--init \"x y yaw\" [options]\n"
+    "[options]\n"
     "\n"
     "Tracks the vehicle through every scan of D on the tiled map MAP: motion model from wheel\n"
     "odometry and IMU yaw rate (Guo eqs. 6-8), maximum-likelihood candidate matching against the\n"
@@ -32,8 +32,9 @@ const char* kLocalizeUsage =
     "  --kitti-out FILE     the same as KITTI poses\n"
     "  --report R.json      report\n"
     "  --frames A:B         scans A <= k < B\n"
-    "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); required for now:\n"
-    "                       initialization from the GPS fix is not implemented yet\n"
+    "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); without it the\n"
+    "                       dataset's GPS: branch-and-bound search around each fix (Guo\n"
+    "                       IV-A) until one is accepted; frames before that are not written\n"
     "  --init-sigma \"sxy syaw\"  its uncertainty (default \"0.5 0.05\")\n"
     "  --backend B          auto | opencl | cpu;  --device SPEC\n";
 
@@ -61,13 +62,10 @@ int RunLocalize(int argc, char** argv) {
   if (method == "fmt" || method == "fused")
     Fail("localize: --method " + method + " is not implemented yet (the spectral localizer)");
   if (method != "ml") Fail("localize: unknown method '" + method + "' (ml|fmt|fused)");
-  if (!args.count("init"))
-    Fail(
-        "localize: --init \"x y yaw\" is required: initialization from the GPS fix is not "
-        "implemented yet");
   gridloc::Pose2 init;
-  if (std::sscanf(args["init"].c_str(), "%lf %lf %lf", &init.x, &init.y, &init.yaw) != 3 ||
-      !std::isfinite(init.x) || !std::isfinite(init.y) || !std::isfinite(init.yaw))
+  if (args.count("init") &&
+      (std::sscanf(args["init"].c_str(), "%lf %lf %lf", &init.x, &init.y, &init.yaw) != 3 ||
+       !std::isfinite(init.x) || !std::isfinite(init.y) || !std::isfinite(init.yaw)))
     Fail("--init must be three numbers \"x y yaw\"");
   double sxy = 0.5, syaw = 0.05;
   if (args.count("init-sigma") &&
@@ -84,34 +82,58 @@ int RunLocalize(int argc, char** argv) {
   gridloc::MapManager maps(gridloc::MapStore::Open(args["map"]));
   gridloc::MlLocalizer loc(engine, maps, ds->DefaultWeighting(),
                            gridloc::MotionModel(ds->odometry(), ds->imu()));
-  loc.Reset(init, ds->stamp(first), sxy, syaw);
+  if (args.count("init")) {
+    loc.Reset(init, ds->stamp(first), sxy, syaw);
+  } else {
+    if (ds->gps().empty())
+      Fail("localize: the dataset has no GPS; give the initial pose with --init \"x y yaw\"");
+    loc.StartFromGps(ds->gps());
+  }
   std::printf("backend: %s\ndataset: %s (%s, scans %d:%d), map %s, method ml\n",
               engine.backend_name().c_str(), ds->path().c_str(), ds->kind().c_str(), first, last,
               args["map"].c_str());
 
   gridloc::Trajectory estimate;
   std::vector<double> ms;
-  int lost = 0, degraded = 0;
+  int lost = 0, degraded = 0, initializing = 0, attempts = 0;
+  double init_ms = 0.0;
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start;
   for (int k = first; k < last; ++k) {
     gridloc::Scan scan = ds->ReadScan(k);
     scan.stamp = ds->stamp(k);
     const gridloc::FrameResult r = loc.Process(scan);
-    ms.push_back(r.total_ms);
     lost += r.status == gridloc::TrackStatus::kLost;
     degraded += r.status == gridloc::TrackStatus::kDegraded;
-    gridloc::StampedPose p;
-    p.stamp = r.stamp;
-    p.T.linear() = Eigen::AngleAxisd(r.pose.yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
-    p.T.translation() = Eigen::Vector3d(r.pose.x, r.pose.y, 0.0);
-    estimate.push_back(p);
+    attempts += r.init_attempted;
+    if (r.init_attempted) init_ms += r.total_ms;
+    if (r.status == gridloc::TrackStatus::kInitializing) {
+      ++initializing;  // no pose yet: not in the trajectory
+    } else {
+      ms.push_back(r.total_ms);
+    }
     const auto now = std::chrono::steady_clock::now();
     if (now - last_print > std::chrono::milliseconds(500) || k + 1 == last) {
       last_print = now;
       std::fprintf(stderr, "\rlocalize: %d/%d frames, %s   ", k - first + 1, last - first,
                    gridloc::TrackStatusName(r.status));
     }
+    if (r.init_attempted)
+      std::fprintf(stderr,
+                   "\rlocalize: frame %d: initialization %s in %.0f ms (submap + pyramid %.0f, "
+                   "search %.0f: %lld nodes, %lld of %lld candidates, %d headings, %lld points)%s%s\n",
+                   k, r.status == gridloc::TrackStatus::kTracking ? "accepted" : "refused",
+                   r.total_ms, r.submap_ms, r.score_ms, static_cast<long long>(r.init.nodes_scored),
+                   static_cast<long long>(r.init.leaves_scored),
+                   static_cast<long long>(r.init.exhaustive), r.init.num_angles,
+                   static_cast<long long>(r.init.points),
+                   r.reason.empty() ? "" : ": ", r.reason.c_str());
+    if (r.status == gridloc::TrackStatus::kInitializing) continue;
+    gridloc::StampedPose p;
+    p.stamp = r.stamp;
+    p.T.linear() = Eigen::AngleAxisd(r.pose.yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();
+    p.T.translation() = Eigen::Vector3d(r.pose.x, r.pose.y, 0.0);
+    estimate.push_back(p);
   }
   std::fprintf(stderr, "\n");
   gridloc::WriteTum(estimate, args["out"]);
@@ -121,6 +143,7 @@ int RunLocalize(int argc, char** argv) {
   if (ds->has_poses()) {
     gridloc::Trajectory truth;
     for (int k = first; k < last; ++k) truth.push_back({ds->stamp(k), ds->T_map_sensor(k)});
+    if (estimate.empty()) Fail("localize: never initialized, no pose to evaluate");
     const gridloc::EvaluationResult e = gridloc::Evaluate(estimate, truth, {});
     gridloc::AddEvaluationKeys(e, &report);
     std::printf(
@@ -131,6 +154,9 @@ int RunLocalize(int argc, char** argv) {
   } else {
     report.Set("frames", static_cast<int64_t>(estimate.size()));
   }
+  report.Set("initializing_frames", initializing);
+  report.Set("init_attempts", attempts);
+  report.Set("init_ms_total", init_ms);
   report.Set("lost_frames", lost);
   report.Set("degraded_frames", degraded);
   report.Set("rejected_matches", degraded);
@@ -141,9 +167,10 @@ int RunLocalize(int argc, char** argv) {
   report.Write(args["report"]);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf(
-      "frames: %zu in %.1f s (%.1f frames/s), %d degraded, %d lost; ms per frame median "
-      "%.1f, p99 %.1f\nwrote %s and %s\n",
-      estimate.size(), s, estimate.size() / s, degraded, lost, Percentile(ms, 0.5),
+      "frames: %zu with a pose in %.1f s (%.1f frames/s), %d initializing (%d attempts, %.0f "
+      "ms), %d degraded, %d lost; ms per frame median %.1f, p99 %.1f\nwrote %s and %s\n",
+      estimate.size(), s, estimate.size() / s, initializing, attempts, init_ms, degraded, lost,
+      Percentile(ms, 0.5),
       Percentile(ms, 0.99), args["out"].c_str(), args["report"].c_str());
   return 0;
 }

@@ -27,5 +27,7 @@ void gl_rotate_points(const GlScoreParams& p, const float* points4, const float*
                       int32_t* cells);
 void gl_score_candidates(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
                          const uint16_t* field, int64_t* scores);
+void gl_score_candidate_list(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
+                             const uint16_t* field, const int32_t* list, int64_t* scores);
 
 }  // namespace gridloc::cpu

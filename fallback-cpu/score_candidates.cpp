@@ -21,4 +21,11 @@ void gl_score_candidates(const GlScoreParams& p, const int32_t* cells, const int
   for (int c = 0; c < p.num_candidates; ++c) scores[c] = gl_score_candidate(&p, cells, wq, field, c);
 }
 
+void gl_score_candidate_list(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
+                             const uint16_t* field, const int32_t* list, int64_t* scores) {
+#pragma omp parallel for schedule(static)
+  for (int k = 0; k < p.num_candidates; ++k)
+    scores[k] = gl_score_listed(&p, cells, wq, field, list, k);
+}
+
 }  // namespace gridloc::cpu

@@ -46,6 +46,7 @@ struct PreparedMatch {
   std::vector<int32_t> wq;     // their quantized weights
   std::vector<float> trig;     // cos, sin per heading
   int64_t weight_sum_q = 0;    // sum of wq
+  double effective_points = 0; // Kish's effective number of independent points (scan_match.cpp)
 };
 
 // Outputs of the scoring kernels.
@@ -74,6 +75,15 @@ class Backend {
   // field (whose size params.width x params.height must be).
   virtual void ScoreCandidates(const PreparedMatch& in, const LikelihoodField& field,
                                CandidateScores* out) = 0;
+  // Branch and bound (host/pose_init.cpp). BeginCandidateSearch runs gl_rotate_points for
+  // in.params and keeps the rotated cells and the pyramid's levels on the backend (a device
+  // uploads each level once; the pyramid must outlive the search). ScoreCandidateList runs
+  // gl_score_candidate_list: scores[k] of listed candidate k (4 ints: heading, x and y offset in
+  // cells including the level's pad, unused) against pyramid level `level`. A ScoreCandidates
+  // call in between ends the search.
+  virtual void BeginCandidateSearch(const PreparedMatch& in, const LikelihoodPyramid& pyramid) = 0;
+  virtual void ScoreCandidateList(int level, const std::vector<int32_t>& list,
+                                  std::vector<int64_t>* scores) = 0;
 };
 
 std::unique_ptr<Backend> MakeCpuBackend();

@@ -47,6 +47,31 @@ class CpuBackend final : public Backend {
     cpu::gl_score_candidates(p, out->cells.data(), in.wq.data(), field.value.data(),
                              out->scores.data());
   }
+
+  void BeginCandidateSearch(const PreparedMatch& in, const LikelihoodPyramid& pyramid) override {
+    search_params_ = in.params;
+    search_wq_ = in.wq;
+    search_cells_.resize(2 * static_cast<size_t>(in.params.num_angles) * in.params.num_points);
+    cpu::gl_rotate_points(in.params, in.points4.data(), in.trig.data(), search_cells_.data());
+    pyramid_ = &pyramid;
+  }
+
+  void ScoreCandidateList(int level, const std::vector<int32_t>& list,
+                          std::vector<int64_t>* scores) override {
+    const LikelihoodLevel& lv = pyramid_->levels.at(level);
+    GlScoreParams p = search_params_;
+    p.width = lv.width;
+    p.height = lv.height;
+    p.num_candidates = static_cast<int32_t>(list.size() / 4);
+    scores->resize(static_cast<size_t>(p.num_candidates));
+    cpu::gl_score_candidate_list(p, search_cells_.data(), search_wq_.data(), lv.value.data(),
+                                 list.data(), scores->data());
+  }
+
+ private:
+  GlScoreParams search_params_{};
+  std::vector<int32_t> search_wq_, search_cells_;
+  const LikelihoodPyramid* pyramid_ = nullptr;
 };
 
 }  // namespace

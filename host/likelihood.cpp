@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <deque>
 #include <vector>
 
 #include "gridloc/error.hpp"
@@ -54,6 +55,86 @@ LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& o
     }
   }
   return field;
+}
+
+namespace {
+
+// out[j] = max of in[(j - w + 1) * stride .. j * stride] (indices clipped to [0, n)) for
+// j in [0, n + w - 1): a trailing sliding-window max with a monotonic deque, O(n).
+void TrailingMax(const uint16_t* in, int n, int64_t stride, int w, uint16_t* out,
+                 int64_t out_stride, std::deque<int>* dq) {
+  dq->clear();
+  for (int j = 0; j < n + w - 1; ++j) {
+    if (j < n) {
+      const uint16_t v = in[j * stride];
+      while (!dq->empty() && in[dq->back() * stride] <= v) dq->pop_back();
+      dq->push_back(j);
+    }
+    while (dq->front() <= j - w) dq->pop_front();
+    out[j * out_stride] = in[dq->front() * stride];
+  }
+}
+
+}  // namespace
+
+LikelihoodField CoarsenField(const LikelihoodField& field, int factor) {
+  const GridGeometry& g = field.geometry;
+  if (g.cells() == 0 || static_cast<int64_t>(field.value.size()) != g.cells())
+    throw Error(ErrorCode::kInvalidArgument, "coarsen field: empty field");
+  if (factor < 1 || factor > 64)
+    throw Error(ErrorCode::kInvalidArgument, "coarsen field: factor must be in [1, 64]");
+  LikelihoodField out;
+  out.geometry = g;
+  out.geometry.resolution = g.resolution * factor;
+  out.geometry.width = (g.width + factor - 1) / factor;
+  out.geometry.height = (g.height + factor - 1) / factor;
+  out.value.assign(static_cast<size_t>(out.geometry.cells()), 0);
+  for (int y = 0; y < g.height; ++y)
+    for (int x = 0; x < g.width; ++x) {
+      uint16_t& v = out.value[static_cast<int64_t>(y / factor) * out.geometry.width + x / factor];
+      v = std::max(v, field.value[static_cast<int64_t>(y) * g.width + x]);
+    }
+  return out;
+}
+
+LikelihoodPyramid MakeLikelihoodPyramid(const LikelihoodField& field, int depth) {
+  const GridGeometry& g = field.geometry;
+  if (g.cells() == 0 || static_cast<int64_t>(field.value.size()) != g.cells())
+    throw Error(ErrorCode::kInvalidArgument, "likelihood pyramid: empty field");
+  if (depth < 0 || depth > 12)
+    throw Error(ErrorCode::kInvalidArgument, "likelihood pyramid: depth must be in [0, 12]");
+  LikelihoodPyramid pyr;
+  pyr.geometry = g;
+  pyr.levels.resize(depth + 1);
+  pyr.levels[0].width = g.width;
+  pyr.levels[0].height = g.height;
+  pyr.levels[0].value.assign(field.value.begin(), field.value.end());
+  for (int h = 1; h <= depth; ++h) {
+    LikelihoodLevel& lv = pyr.levels[h];
+    const int w = 1 << h;
+    lv.pad = w - 1;
+    lv.width = g.width + lv.pad;
+    lv.height = g.height + lv.pad;
+    // Rows, then columns of the row maxima.
+    std::vector<uint16_t> rows(static_cast<size_t>(lv.width) * g.height);
+#pragma omp parallel
+    {
+      std::deque<int> dq;
+#pragma omp for schedule(static)
+      for (int y = 0; y < g.height; ++y)
+        TrailingMax(field.value.data() + static_cast<int64_t>(y) * g.width, g.width, 1, w,
+                    rows.data() + static_cast<int64_t>(y) * lv.width, 1, &dq);
+    }
+    lv.value.assign(static_cast<size_t>(lv.width) * lv.height, 0);
+#pragma omp parallel
+    {
+      std::deque<int> dq;
+#pragma omp for schedule(static)
+      for (int x = 0; x < lv.width; ++x)
+        TrailingMax(rows.data() + x, g.height, lv.width, w, lv.value.data() + x, lv.width, &dq);
+    }
+  }
+  return pyr;
 }
 
 }  // namespace gridloc

@@ -32,6 +32,8 @@ double PositionSigma(const Eigen::Matrix3d& cov) {
 
 const char* TrackStatusName(TrackStatus status) {
   switch (status) {
+    case TrackStatus::kInitializing:
+      return "initializing";
     case TrackStatus::kTracking:
       return "tracking";
     case TrackStatus::kDegraded:
@@ -72,6 +74,9 @@ MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const Weighting
           "prior sigma floors must be > 0");
   Require(o.lost_after >= 1, "lost_after must be >= 1");
   Require(o.min_position_var >= 0.0 && o.min_yaw_var >= 0.0, "covariance floors must be >= 0");
+  Require(o.gps_sigmas > 0.0 && o.init_interval_s >= 0.0 && o.max_gps_age_s >= 0.0 &&
+              o.refine_window_m > 0.0 && o.refine_window_rad > 0.0,
+          "initialization: gps_sigmas, refine windows must be > 0, intervals >= 0");
 }
 
 MlLocalizer::~MlLocalizer() = default;
@@ -90,14 +95,145 @@ void MlLocalizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double
   consecutive_degraded_ = 0;
   status_ = TrackStatus::kTracking;
   initialized_ = true;
+  gps_.clear();
+}
+
+void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
+  for (size_t i = 0; i < gps.size(); ++i) {
+    const GpsFix& f = gps[i];
+    Require(std::isfinite(f.stamp) && std::isfinite(f.x) && std::isfinite(f.y) &&
+                f.sigma_m > 0.0 && std::isfinite(f.sigma_m),
+            "GPS fix " + std::to_string(i) + " is not finite or has sigma <= 0");
+    Require(i == 0 || f.stamp >= gps[i - 1].stamp, "GPS stamps go backwards at fix " +
+                                                       std::to_string(i));
+  }
+  gps_ = std::move(gps);
+  stamp_ = -INFINITY;
+  frame_ = 0;
+  consecutive_degraded_ = 0;
+  status_ = TrackStatus::kInitializing;
+  last_attempt_ = -INFINITY;
+  initialized_ = true;
+  field_->valid = false;
+}
+
+const GpsFix* MlLocalizer::FixAt(double t) const {
+  auto it = std::upper_bound(gps_.begin(), gps_.end(), t,
+                             [](double v, const GpsFix& f) { return v < f.stamp; });
+  if (it == gps_.begin()) return nullptr;
+  return &*(it - 1);
+}
+
+// Guo §IV-A: branch and bound around the latest GPS fix; on success the refined pose starts the
+// track at this scan, otherwise the frame stays initializing and a later one retries.
+FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
+  const Clock::time_point t_frame = Clock::now();
+  r.status = TrackStatus::kInitializing;
+  const GpsFix* fix = FixAt(scan.stamp);
+  const auto finish = [&](const std::string& why) {
+    r.reason = why;
+    r.total_ms = MsSince(t_frame);
+    return r;
+  };
+  if (fix == nullptr || scan.stamp - fix->stamp > options_.max_gps_age_s) {
+    r.pose = pose_;
+    return finish("initializing: no GPS fix in the last " +
+                  std::to_string(options_.max_gps_age_s) + " s");
+  }
+  // The fix, moved by nothing (the heading is unknown) but widened by the distance driven since.
+  const double driven = std::fabs(motion_.DistanceAt(scan.stamp) - motion_.DistanceAt(fix->stamp));
+  r.pose = Pose2{fix->x, fix->y, 0.0};
+  r.covariance = Eigen::Vector3d(std::pow(fix->sigma_m + driven, 2), std::pow(fix->sigma_m + driven, 2),
+                                 M_PI * M_PI)
+                     .asDiagonal();
+  r.prediction = r.pose;
+  if (scan.stamp - last_attempt_ < options_.init_interval_s)
+    return finish("initializing: next attempt " +
+                  std::to_string(options_.init_interval_s - (scan.stamp - last_attempt_)) +
+                  " s later");
+  last_attempt_ = scan.stamp;
+  r.init_attempted = true;
+
+  Clock::time_point t = Clock::now();
+  WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
+  r.weight_ms = MsSince(t);
+  PoseInitOptions io = options_.init;
+  io.linear_window_m =
+      std::min(options_.gps_sigmas * fix->sigma_m + driven, options_.init.linear_window_m);
+  t = Clock::now();
+  SubmapResult sub = maps_.Submap(fix->x, fix->y,
+                                  io.linear_window_m + std::min(io.max_range_m,
+                                                                options_.sensor_range_m) + 2.0);
+  const LikelihoodField field = MakeLikelihoodField(sub.grid, options_.likelihood);
+  r.submap_ms = MsSince(t);
+  if (sub.degraded_share > options_.max_degraded_share) return finish("initializing: submap degraded");
+  t = Clock::now();
+  try {
+    r.init = InitializePose(engine_, cloud, field, {fix->x, fix->y, 0.0}, io);
+  } catch (const Error& e) {
+    if (e.code() != ErrorCode::kInvalidInput) throw;
+    r.score_ms = MsSince(t);
+    return finish(std::string("initializing: ") + e.what());
+  }
+  if (!r.init.accepted) {
+    r.score_ms = MsSince(t);
+    r.measurement = r.init.score;
+    r.peak_ratio = r.init.peak_ratio;
+    return finish("initializing: " + r.init.reason);
+  }
+  // Refine on the full cloud with the tracking matcher (sub-cell pose and covariance).
+  const float range2 = static_cast<float>(options_.sensor_range_m * options_.sensor_range_m);
+  cloud.points.erase(std::remove_if(cloud.points.begin(), cloud.points.end(),
+                                    [&](const WeightedPoint& p) {
+                                      return !(p.w > 0.0f) || p.x * p.x + p.y * p.y > range2;
+                                    }),
+                     cloud.points.end());
+  SearchParameters search;
+  search.linear_step_cells = 1;
+  search.linear_window_cells = std::max(
+      1, static_cast<int>(std::ceil(options_.refine_window_m / field.geometry.resolution)));
+  search.angular_step_rad = options_.angular_step_rad;
+  search.angular_window_rad =
+      std::ceil(options_.refine_window_rad / options_.angular_step_rad - 1e-9) *
+      options_.angular_step_rad;
+  const ScanMatchResult m = engine_.ScoreCandidates(cloud, field, r.init.pose, search);
+  r.score_ms = MsSince(t);
+  r.candidates = m.candidates;
+  r.points = m.points;
+  r.measurement = m.best_measurement;
+  r.score = m.best_score;
+  r.peak_ratio = r.init.peak_ratio;
+  if (m.best_measurement < options_.min_measurement)
+    return finish("initializing: refined measurement below min_measurement");
+  pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
+  covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
+  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
+  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
+  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  stamp_ = scan.stamp;
+  consecutive_degraded_ = 0;
+  status_ = TrackStatus::kTracking;
+  field_->valid = false;
+  r.status = status_;
+  r.pose = pose_;
+  r.covariance = covariance_;
+  r.prediction = r.init.pose;
+  r.total_ms = MsSince(t_frame);
+  return r;
 }
 
 FrameResult MlLocalizer::Process(const Scan& scan) {
-  Require(initialized_, "Process before Reset");
+  Require(initialized_, "Process before Reset or StartFromGps");
   const Clock::time_point t_frame = Clock::now();
   FrameResult r;
   r.frame = frame_++;
   r.stamp = scan.stamp;
+  if (status_ == TrackStatus::kLost && !gps_.empty()) status_ = TrackStatus::kInitializing;
+  if (status_ == TrackStatus::kInitializing) {
+    Require(!(scan.stamp < stamp_), "time goes backwards");
+    stamp_ = scan.stamp;
+    return Initialize(scan, r);
+  }
 
   // Predict (Guo eqs. 6-8). Throws for time going backwards.
   const MotionIncrement inc = motion_.Increment(stamp_, scan.stamp);

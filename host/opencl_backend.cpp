@@ -314,6 +314,7 @@ class OpenClBackend final : public internal::Backend {
     cl::Program score = ctx_->Program("score_candidates");
     rotate_ = cl::Kernel(score, "gl_rotate_points");
     score_ = cl::Kernel(score, "gl_score_candidates");
+    score_list_ = cl::Kernel(score, "gl_score_candidate_list");
   }
 
   std::string kind() const override { return "opencl"; }
@@ -452,6 +453,68 @@ class OpenClBackend final : public internal::Backend {
     }
   }
 
+  void BeginCandidateSearch(const internal::PreparedMatch& in,
+                            const LikelihoodPyramid& pyramid) override {
+    try {
+      const auto& c = ctx_->context();
+      search_params_ = in.params;
+      const size_t rotated = static_cast<size_t>(in.params.num_angles) * in.params.num_points;
+      cl::Buffer& points = match_points_.Get(c, in.points4.size() * sizeof(float));
+      cl::Buffer& trig = trig_.Get(c, in.trig.size() * sizeof(float));
+      cl::Buffer& wq = wq_.Get(c, in.wq.size() * sizeof(int32_t));
+      cl::Buffer& cells = cells_.Get(c, 2 * rotated * sizeof(int32_t));
+      queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points4.size() * sizeof(float),
+                                in.points4.data());
+      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float),
+                                in.trig.data());
+      queue_.enqueueWriteBuffer(wq, CL_FALSE, 0, in.wq.size() * sizeof(int32_t), in.wq.data());
+      SetArgs(rotate_, in.params, points, trig, cells);
+      queue_.enqueueNDRangeKernel(rotate_, cl::NullRange, cl::NDRange(RoundUp(rotated, 64)),
+                                  cl::NullRange);
+      // Each level once: in place on unified memory (page-aligned arrays), else copied.
+      levels_.clear();
+      level_size_.clear();
+      for (const LikelihoodLevel& lv : pyramid.levels) {
+        const size_t bytes = lv.value.size() * sizeof(uint16_t);
+        if (unified_) {
+          levels_.push_back(
+              HostBuffer(const_cast<uint16_t*>(lv.value.data()), bytes, CL_MEM_READ_ONLY));
+        } else {
+          levels_.emplace_back(c, CL_MEM_READ_ONLY, bytes);
+          queue_.enqueueWriteBuffer(levels_.back(), CL_FALSE, 0, bytes, lv.value.data());
+        }
+        level_size_.emplace_back(lv.width, lv.height);
+      }
+      queue_.finish();
+    } catch (const cl::Error& e) {
+      throw ToError(e, "begin_candidate_search");
+    }
+  }
+
+  void ScoreCandidateList(int level, const std::vector<int32_t>& list,
+                          std::vector<int64_t>* scores) override {
+    try {
+      const auto& c = ctx_->context();
+      GlScoreParams p = search_params_;
+      p.width = level_size_.at(level).first;
+      p.height = level_size_.at(level).second;
+      const size_t n = list.size() / 4;
+      p.num_candidates = static_cast<int32_t>(n);
+      scores->resize(n);
+      if (n == 0) return;
+      cl::Buffer& buf = list_.Get(c, list.size() * sizeof(int32_t));
+      cl::Buffer& out = scores_.Get(c, n * sizeof(int64_t));
+      queue_.enqueueWriteBuffer(buf, CL_FALSE, 0, list.size() * sizeof(int32_t), list.data());
+      // cells_ and wq_ hold what BeginCandidateSearch put there (Get never shrinks a buffer).
+      SetArgs(score_list_, p, cells_.Get(c, 0), wq_.Get(c, 0), levels_.at(level), buf, out);
+      queue_.enqueueNDRangeKernel(score_list_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
+                                  cl::NullRange);
+      queue_.enqueueReadBuffer(out, CL_TRUE, 0, n * sizeof(int64_t), scores->data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "score_candidate_list");
+    }
+  }
+
  private:
   struct GridBuffers {
     cl::Buffer count, weight_q, zmax, zmin;
@@ -525,10 +588,14 @@ class OpenClBackend final : public internal::Backend {
   std::shared_ptr<DeviceContext> ctx_;
   bool unified_ = false;  // device memory is host memory: work on the host arrays in place
   cl::CommandQueue queue_;
-  cl::Kernel scatter_, weight_, rasterize_, finalize_, rotate_, score_;
+  cl::Kernel scatter_, weight_, rasterize_, finalize_, rotate_, score_, score_list_;
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
-  PooledBuffer match_points_, trig_, wq_, cells_, scores_, field_;
+  PooledBuffer match_points_, trig_, wq_, cells_, scores_, field_, list_;
+  // The current candidate search: its parameters and the pyramid's levels on the device.
+  GlScoreParams search_params_{};
+  std::vector<cl::Buffer> levels_;
+  std::vector<std::pair<int, int>> level_size_;  // width, height per level
 };
 
 }  // namespace

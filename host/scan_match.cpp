@@ -18,24 +18,15 @@ int AngularHalf(const SearchParameters& s) {
 
 }  // namespace
 
-PreparedMatch PrepareMatch(const WeightedCloud& cloud, const LikelihoodField& field,
-                           const Pose2& prediction, const SearchParameters& search) {
-  const GridGeometry& g = field.geometry;
-  if (g.cells() == 0 || static_cast<int64_t>(field.value.size()) != g.cells() ||
-      !(g.resolution > 0.0))
+PreparedMatch PrepareHeadings(const WeightedCloud& cloud, const GridGeometry& g, double x,
+                              double y, const std::vector<double>& headings) {
+  if (g.cells() == 0 || !(g.resolution > 0.0))
     throw Error(ErrorCode::kInvalidArgument, "score candidates: empty likelihood field");
-  if (!std::isfinite(prediction.x) || !std::isfinite(prediction.y) ||
-      !std::isfinite(prediction.yaw))
+  if (!std::isfinite(x) || !std::isfinite(y))
     throw Error(ErrorCode::kInvalidArgument, "score candidates: non-finite prediction");
-  if (search.linear_step_cells <= 0 || search.linear_window_cells < 0 ||
-      search.linear_window_cells > 100000)
-    throw Error(ErrorCode::kInvalidArgument,
-                "score candidates: linear step must be > 0 and the window in [0, 100000] cells");
-  if (!(search.angular_step_rad > 0.0) || !std::isfinite(search.angular_step_rad) ||
-      !(search.angular_window_rad >= 0.0) || !std::isfinite(search.angular_window_rad) ||
-      search.angular_window_rad / search.angular_step_rad > 100000.0)
-    throw Error(ErrorCode::kInvalidArgument,
-                "score candidates: angular step must be > 0 and the window >= 0 (at most 1e5 steps)");
+  for (double th : headings)
+    if (!std::isfinite(th))
+      throw Error(ErrorCode::kInvalidArgument, "score candidates: non-finite heading");
   PreparedMatch m;
   float wmax = 0.0f;
   for (size_t i = 0; i < cloud.points.size(); ++i) {
@@ -57,27 +48,77 @@ PreparedMatch PrepareMatch(const WeightedCloud& cloud, const LikelihoodField& fi
     throw Error(ErrorCode::kInvalidInput, "score candidates: no point with positive weight");
   GlScoreParams& p = m.params;
   p.num_points = static_cast<int32_t>(m.wq.size());
+  p.num_angles = static_cast<int32_t>(headings.size());
+  if (2 * static_cast<int64_t>(p.num_angles) * p.num_points > INT32_MAX)
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: too many headings x points");
+  p.step = 1;
+  p.nx = p.ny = 1;
+  p.num_candidates = p.num_angles;
+  p.width = g.width;
+  p.height = g.height;
+  p.inv_resolution = static_cast<float>(1.0 / g.resolution);
+  p.px0 = static_cast<float>((x - g.origin_x) / g.resolution);
+  p.py0 = static_cast<float>((y - g.origin_y) / g.resolution);
+  m.trig.resize(2 * headings.size());
+  for (size_t a = 0; a < headings.size(); ++a) {
+    m.trig[2 * a] = static_cast<float>(std::cos(headings[a]));
+    m.trig[2 * a + 1] = static_cast<float>(std::sin(headings[a]));
+  }
+  // Kish's effective sample size of the weights binned at two field cells in the sensor frame:
+  // points on the same bit of wall are not independent observations.
+  {
+    const double bin = 2.0 * g.resolution;
+    std::vector<std::pair<int64_t, double>> bins;
+    bins.reserve(m.wq.size());
+    for (size_t i = 0; i < m.wq.size(); ++i) {
+      const int64_t bx = static_cast<int64_t>(std::floor(m.points4[4 * i] / bin));
+      const int64_t by = static_cast<int64_t>(std::floor(m.points4[4 * i + 1] / bin));
+      bins.emplace_back((bx << 32) ^ (by & 0xffffffffLL), m.wq[i]);
+    }
+    std::sort(bins.begin(), bins.end());
+    double sum = 0.0, sum2 = 0.0, acc = 0.0;
+    for (size_t i = 0; i < bins.size(); ++i) {
+      acc += bins[i].second;
+      if (i + 1 == bins.size() || bins[i + 1].first != bins[i].first) {
+        sum += acc;
+        sum2 += acc * acc;
+        acc = 0.0;
+      }
+    }
+    m.effective_points = sum2 > 0.0 ? sum * sum / sum2 : 0.0;
+  }
+  return m;
+}
+
+PreparedMatch PrepareMatch(const WeightedCloud& cloud, const LikelihoodField& field,
+                           const Pose2& prediction, const SearchParameters& search) {
+  const GridGeometry& g = field.geometry;
+  if (static_cast<int64_t>(field.value.size()) != g.cells())
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: empty likelihood field");
+  if (!std::isfinite(prediction.yaw))
+    throw Error(ErrorCode::kInvalidArgument, "score candidates: non-finite prediction");
+  if (search.linear_step_cells <= 0 || search.linear_window_cells < 0 ||
+      search.linear_window_cells > 100000)
+    throw Error(ErrorCode::kInvalidArgument,
+                "score candidates: linear step must be > 0 and the window in [0, 100000] cells");
+  if (!(search.angular_step_rad > 0.0) || !std::isfinite(search.angular_step_rad) ||
+      !(search.angular_window_rad >= 0.0) || !std::isfinite(search.angular_window_rad) ||
+      search.angular_window_rad / search.angular_step_rad > 100000.0)
+    throw Error(ErrorCode::kInvalidArgument,
+                "score candidates: angular step must be > 0 and the window >= 0 (at most 1e5 steps)");
   const int half_a = AngularHalf(search);
-  p.num_angles = 2 * half_a + 1;
+  std::vector<double> headings(2 * half_a + 1);
+  for (int a = 0; a <= 2 * half_a; ++a)
+    headings[a] = prediction.yaw + (a - half_a) * search.angular_step_rad;
+  PreparedMatch m = PrepareHeadings(cloud, g, prediction.x, prediction.y, headings);
+  GlScoreParams& p = m.params;
   p.step = search.linear_step_cells;
   p.half_x = p.half_y = search.linear_window_cells / search.linear_step_cells;
   p.nx = p.ny = 2 * p.half_x + 1;
   const int64_t candidates = static_cast<int64_t>(p.num_angles) * p.nx * p.ny;
-  const int64_t rotated = static_cast<int64_t>(p.num_angles) * p.num_points;
-  if (candidates > (int64_t{1} << 28) || 2 * rotated > INT32_MAX)
+  if (candidates > (int64_t{1} << 28))
     throw Error(ErrorCode::kInvalidArgument, "score candidates: the window is too large");
   p.num_candidates = static_cast<int32_t>(candidates);
-  p.width = g.width;
-  p.height = g.height;
-  p.inv_resolution = static_cast<float>(1.0 / g.resolution);
-  p.px0 = static_cast<float>((prediction.x - g.origin_x) / g.resolution);
-  p.py0 = static_cast<float>((prediction.y - g.origin_y) / g.resolution);
-  m.trig.resize(2 * static_cast<size_t>(p.num_angles));
-  for (int a = 0; a < p.num_angles; ++a) {
-    const double th = prediction.yaw + (a - half_a) * search.angular_step_rad;
-    m.trig[2 * a] = static_cast<float>(std::cos(th));
-    m.trig[2 * a + 1] = static_cast<float>(std::sin(th));
-  }
   return m;
 }
 
@@ -183,18 +224,25 @@ ScanMatchResult SummarizeMatch(const PreparedMatch& in, const std::vector<int64_
   r.refined_pose = {r.best_pose.x + delta[0] * h[0], r.best_pose.y + delta[1] * h[1],
                     r.best_pose.yaw + delta[2] * h[2]};
 
-  // Laplace approximation: Sigma = (-Hessian of log score)^-1 by central differences around the
-  // best (the stencil moved inside the window at its border), in (m, m, rad).
+  // Laplace approximation: Sigma = (-Hessian of the log posterior)^-1 at the best, by central
+  // differences (the stencil moved inside the window at its border), in (m, m, rad). The eq. (10)
+  // score is a normalized sum, not a likelihood: read as the mean of per-point log-likelihoods,
+  // the log-likelihood of the scan is n_eff * log(score), with n_eff the effective number of
+  // independent points (PreparedMatch::effective_points). The prior adds its own information.
   int kc[3];
   for (int ax = 0; ax < 3; ++ax) kc[ax] = n[ax] < 3 ? kb[ax] : std::clamp(kb[ax], 1, n[ax] - 2);
-  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();  // -Hessian
-  const double f0 = logat(kc);
+  const auto logmeas = [&](const int* k) {
+    const int64_t c = (static_cast<int64_t>(k[2]) * p.ny + k[1]) * p.nx + k[0];
+    return std::log(std::max(static_cast<double>(scores[c]) / norm, 1e-300));
+  };
+  Eigen::Matrix3d A = Eigen::Matrix3d::Zero();  // -Hessian of log(measurement)
+  const double f0 = logmeas(kc);
   for (int i = 0; i < 3; ++i) {
     if (n[i] < 3) continue;
     int lo[3] = {kc[0], kc[1], kc[2]}, hi[3] = {kc[0], kc[1], kc[2]};
     lo[i] -= 1;
     hi[i] += 1;
-    A(i, i) = -(logat(lo) - 2.0 * f0 + logat(hi)) / (h[i] * h[i]);
+    A(i, i) = -(logmeas(lo) - 2.0 * f0 + logmeas(hi)) / (h[i] * h[i]);
     for (int j = i + 1; j < 3; ++j) {
       if (n[j] < 3) continue;
       int pp[3] = {kc[0], kc[1], kc[2]}, pm[3] = {kc[0], kc[1], kc[2]};
@@ -202,9 +250,12 @@ ScanMatchResult SummarizeMatch(const PreparedMatch& in, const std::vector<int64_
       pp[i] += 1, pp[j] += 1, pm[i] += 1, pm[j] -= 1, mp[i] -= 1, mp[j] += 1, mm[i] -= 1,
           mm[j] -= 1;
       A(i, j) = A(j, i) =
-          -(logat(pp) - logat(pm) - logat(mp) + logat(mm)) / (4.0 * h[i] * h[j]);
+          -(logmeas(pp) - logmeas(pm) - logmeas(mp) + logmeas(mm)) / (4.0 * h[i] * h[j]);
     }
   }
+  r.effective_points = in.effective_points;
+  A *= std::max(in.effective_points, 1.0);
+  A += Eigen::Vector3d(ixy, ixy, ith).asDiagonal();
   // In units of the window half-extent, curvatures are floored at 1: no variance beyond it.
   Eigen::Vector3d half;
   half << std::max(p.half_x, 1) * h[0], std::max(p.half_y, 1) * h[1],

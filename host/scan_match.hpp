@@ -3,6 +3,8 @@
 // integer scores.
 #pragma once
 
+#include <vector>
+
 #include "gridloc/likelihood.hpp"
 #include "gridloc/scan_match.hpp"
 #include "gridloc/types.hpp"
@@ -13,8 +15,15 @@ namespace gridloc::internal {
 // Quantized weights: the largest weight maps to this (sum w_q * L_max fits 64 bits for 2^31 points).
 constexpr int32_t kScoreWeightMax = 4096;
 
-// Throws Error(kInvalidInput) for a cloud without positive-weight points or with non-finite
-// ones, Error(kInvalidArgument) for a bad window, prediction or field.
+// The kernel inputs for the positive-weight points of `cloud` placed at (x, y) of the field with
+// geometry g and rotated to each of `headings` (a window of one candidate per heading). Throws
+// Error(kInvalidInput) for a cloud without positive-weight points or with non-finite ones,
+// Error(kInvalidArgument) for a non-finite position or heading or an empty field.
+PreparedMatch PrepareHeadings(const WeightedCloud& cloud, const GridGeometry& g, double x,
+                              double y, const std::vector<double>& headings);
+
+// The same for the window `search` around `prediction`; also Error(kInvalidArgument) for a bad
+// window.
 PreparedMatch PrepareMatch(const WeightedCloud& cloud, const LikelihoodField& field,
                            const Pose2& prediction, const SearchParameters& search);
 

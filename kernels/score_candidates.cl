@@ -30,3 +30,14 @@ __kernel void gl_score_candidates(const GlScoreParams p, __global const int* cel
   if (c >= p.num_candidates) return;
   scores[c] = gl_score_candidate(&p, cells, wq, field, c);
 }
+
+/* One work-item per listed candidate (heading, x offset, y offset, unused): its integer score
+ * against `field` (a likelihood pyramid level of p.width x p.height cells); p.num_candidates is
+ * the list's length. The points were rotated by gl_rotate_points once for all levels. */
+__kernel void gl_score_candidate_list(const GlScoreParams p, __global const int* cells,
+                                      __global const int* wq, __global const ushort* field,
+                                      __global const int* list, __global long* scores) {
+  const int k = get_global_id(0);
+  if (k >= p.num_candidates) return;
+  scores[k] = gl_score_listed(&p, cells, wq, field, list, k);
+}

@@ -15,6 +15,7 @@
 #include "gridloc/map_store.hpp"
 #include "gridloc/ml_localizer.hpp"
 #include "gridloc/motion_model.hpp"
+#include "gridloc/pose_init.hpp"
 #include "gridloc/render.hpp"
 #include "gridloc/scan_match.hpp"
 #include "gridloc/scene.hpp"

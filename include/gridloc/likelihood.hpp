@@ -3,6 +3,7 @@
 #pragma once
 
 #include <cstdint>
+#include <vector>
 
 #include "gridloc/grid.hpp"
 
@@ -29,5 +30,33 @@ struct LikelihoodField {
 
 // Throws Error(kInvalidArgument) for an empty grid, sigma <= 0 or a radius outside [0, 64].
 LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& options = {});
+
+// The precomputation grids of branch-and-bound matching (Hess et al. 2016, Guo §IV-A): level h
+// holds, for every cell offset x of a search node, the max of L over the 2^h x 2^h block of the
+// field starting there, at full resolution (a sliding-window max, not a 2x2 pyramid: a node at
+// any offset then bounds all of its children exactly). Level h has pad = 2^h - 1 extra cells on
+// the low side of each axis, so blocks that start outside the field still see the part inside:
+// value at (X, Y) = max of L(x, y) over x in [X - pad, X], y in [Y - pad, Y] (0 outside).
+struct LikelihoodLevel {
+  int pad = 0;                  // 2^h - 1
+  int width = 0, height = 0;    // field width + pad, field height + pad
+  GridArray<uint16_t> value;    // row-major, width x height
+};
+
+struct LikelihoodPyramid {
+  GridGeometry geometry;                // the level-0 field's geometry
+  std::vector<LikelihoodLevel> levels;  // levels[0] is the field itself (pad 0)
+  int depth() const { return static_cast<int>(levels.size()) - 1; }
+};
+
+// The field on cells `factor` times larger (same origin; the last row and column may be
+// partial): each coarse cell holds the max of its fine cells, so a score on it bounds the fine
+// score of the same pose from above. Throws Error(kInvalidArgument) for an empty field or a
+// factor outside [1, 64].
+LikelihoodField CoarsenField(const LikelihoodField& field, int factor);
+
+// Levels 0..depth of `field`. Throws Error(kInvalidArgument) for an empty field or a depth
+// outside [0, 12].
+LikelihoodPyramid MakeLikelihoodPyramid(const LikelihoodField& field, int depth);
 
 }  // namespace gridloc

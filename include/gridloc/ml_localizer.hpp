@@ -6,22 +6,27 @@
 #include <cmath>
 #include <memory>
 #include <string>
+#include <vector>
 
 #include "gridloc/dataset.hpp"
 #include "gridloc/engine.hpp"
 #include "gridloc/likelihood.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/motion_model.hpp"
+#include "gridloc/pose_init.hpp"
 #include "gridloc/scan_match.hpp"
 #include "gridloc/weighting.hpp"
 
 namespace gridloc {
 
-// kTracking: the frame's pose is the match. kDegraded: the match was rejected (see
-// FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
-// consecutive degraded frames; sticky until Reset (re-initialization is the caller's job), the
-// pose is dead reckoning and no matching is attempted.
-enum class TrackStatus { kTracking, kDegraded, kLost };
+// kInitializing: no pose yet (started from GPS, or lost with GPS at hand); the frame's pose is
+// the GPS fix with its uncertainty and no heading, and a branch-and-bound search around the fix
+// runs every init_interval_s until it accepts a pose (Guo §IV-A: otherwise dead-reckon and retry
+// on later frames). kTracking: the frame's pose is the match. kDegraded: the match was rejected
+// (see FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
+// consecutive degraded frames; without GPS sticky until Reset, the pose is dead reckoning and no
+// matching is attempted; with GPS the next frame re-initializes.
+enum class TrackStatus { kInitializing, kTracking, kDegraded, kLost };
 const char* TrackStatusName(TrackStatus status);
 
 struct MlLocalizerOptions {
@@ -64,8 +69,19 @@ struct MlLocalizerOptions {
   double max_degraded_share = 0.5;
   int lost_after = 10;  // consecutive degraded frames
   // Floor of the reported covariance of a matched pose (variances, m^2 and rad^2).
-  double min_position_var = 0.02 * 0.02;
-  double min_yaw_var = std::pow(0.1 * M_PI / 180.0, 2);
+  double min_position_var = 0.005 * 0.005;
+  double min_yaw_var = std::pow(0.01 * M_PI / 180.0, 2);
+  // Initialization from GPS (Guo §IV-A): the search window is gps_sigmas times the fix's sigma
+  // plus the distance driven since the fix, at most init.linear_window_m; all headings (or
+  // init.angular_window_rad around 0); at most one attempt per init_interval_s, with a fix at
+  // most max_gps_age_s old. An accepted pose is refined by the tracking matcher over
+  // +-refine_window_m and +-refine_window_rad before tracking starts.
+  PoseInitOptions init;
+  double gps_sigmas = 3.0;
+  double init_interval_s = 1.0;
+  double max_gps_age_s = 2.0;
+  double refine_window_m = 0.3;
+  double refine_window_rad = 1.0 * M_PI / 180.0;
 };
 
 struct FrameResult {
@@ -83,6 +99,9 @@ struct FrameResult {
   bool field_rebuilt = false;               // the submap and its likelihood field were (re)built
   int64_t candidates = 0;
   int64_t points = 0;  // weighted points matched
+  // Initialization: whether this frame ran the search, and its result.
+  bool init_attempted = false;
+  PoseInitResult init;
   // Stage timings, milliseconds of wall time: weighting, submap + likelihood field (0 when the
   // cached field was used), candidate scoring; total of the frame.
   double weight_ms = 0.0, submap_ms = 0.0, score_ms = 0.0, total_ms = 0.0;
@@ -102,8 +121,12 @@ class MlLocalizer {
   // the position in metres and of the heading in radians (both > 0). Clears the lost state.
   void Reset(const Pose2& pose, double stamp, double sigma_xy, double sigma_yaw);
 
+  // Starts without a pose: frames initialize from these GPS fixes (stamps non-decreasing, finite,
+  // sigma > 0; else Error(kInvalidArgument)), and a lost track re-initializes from them.
+  void StartFromGps(std::vector<GpsFix> gps);
+
   // Processes one scan (sensor frame) at scan.stamp. Throws Error(kInvalidArgument) before Reset
-  // or for a stamp earlier than the previous frame's, and whatever WeightPoints throws for a bad
+  // or StartFromGps, or for a stamp earlier than the previous frame's, and whatever WeightPoints throws for a bad
   // scan. A scan without weighted points or a poor match is a degraded frame, not an error.
   FrameResult Process(const Scan& scan);
 
@@ -117,6 +140,9 @@ class MlLocalizer {
 
  private:
   struct FieldCache;
+  FrameResult Initialize(const Scan& scan, FrameResult r);
+  // The latest fix at or before t, or nullptr.
+  const GpsFix* FixAt(double t) const;
 
   const Engine& engine_;
   MapManager& maps_;
@@ -126,6 +152,8 @@ class MlLocalizer {
   std::unique_ptr<FieldCache> field_;
 
   bool initialized_ = false;
+  std::vector<GpsFix> gps_;
+  double last_attempt_ = -INFINITY;
   Pose2 pose_;
   Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();
   double stamp_ = 0.0;

@@ -46,10 +46,14 @@ struct ScanMatchResult {
   // Sub-cell refinement: a parabola through the best and its two neighbours on each axis
   // (offset clamped to half a step; none on an axis where the best is on the window border).
   Pose2 refined_pose;
-  // Laplace approximation: the inverse of the negative Hessian of log(score) at the peak, in
-  // (x [m], y [m], yaw [rad]); curvatures are floored so no variance exceeds the window's
-  // half-extent squared (a flat direction reads as "anywhere in the window").
+  // Laplace approximation: the inverse of the negative Hessian at the peak of
+  // effective_points * log(measurement) + log(prior), in (x [m], y [m], yaw [rad]); curvatures
+  // are floored so no variance exceeds the window's half-extent squared (a flat direction reads
+  // as "anywhere in the window").
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Zero();
+  // Kish's effective number of independent points: the weights summed per 2 x 2 field cells of
+  // the sensor frame, (sum w)^2 / sum w^2.
+  double effective_points = 0.0;
   int64_t points = 0;  // weighted points scored
 };
 

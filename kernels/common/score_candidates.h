@@ -43,19 +43,13 @@ GL_INLINE void gl_rotated_cell(const GlScoreParams* p, float c, float s, float x
   *iy = ok ? (gl_int)fy : GL_SCORE_OUTSIDE;
 }
 
-/* Guo eq. (10), unnormalized: sum over the points of w_q * L(cell + offset) for candidate c, in
- * exact 64-bit integer arithmetic (cells outside the field count 0). `cells` holds 2 ints per
- * (angle, point), angle-major; `wq` the quantized weights; `field` the likelihood L per cell. */
-GL_INLINE gl_long gl_score_candidate(const GlScoreParams* p, GL_GLOBAL const gl_int* cells,
-                                     GL_GLOBAL const gl_int* wq,
-                                     GL_GLOBAL const gl_ushort* field, gl_int c) {
-  const gl_int per_angle = p->nx * p->ny;
-  const gl_int a = c / per_angle;
-  const gl_int r = c - a * per_angle;
-  const gl_int jy = r / p->nx;
-  const gl_int jx = r - jy * p->nx;
-  const gl_int ox = (jx - p->half_x) * p->step;
-  const gl_int oy = (jy - p->half_y) * p->step;
+/* Guo eq. (10), unnormalized: sum over the points of w_q * L(cell + (ox, oy)) for the points
+ * rotated to heading a, in exact 64-bit integer arithmetic (cells outside the field count 0).
+ * `cells` holds 2 ints per (angle, point), angle-major; `wq` the quantized weights; `field` the
+ * likelihood L per cell, p->width x p->height. */
+GL_INLINE gl_long gl_score_offset(const GlScoreParams* p, GL_GLOBAL const gl_int* cells,
+                                  GL_GLOBAL const gl_int* wq, GL_GLOBAL const gl_ushort* field,
+                                  gl_int a, gl_int ox, gl_int oy) {
   GL_GLOBAL const gl_int* base = cells + 2 * (gl_long)a * p->num_points;
   gl_long sum = 0;
   for (gl_int i = 0; i < p->num_points; ++i) {
@@ -65,6 +59,28 @@ GL_INLINE gl_long gl_score_candidate(const GlScoreParams* p, GL_GLOBAL const gl_
       sum += (gl_long)wq[i] * (gl_long)field[(gl_long)y * p->width + x];
   }
   return sum;
+}
+
+/* The score of window candidate c (heading a, offset ((jx - half_x) step, (jy - half_y) step)). */
+GL_INLINE gl_long gl_score_candidate(const GlScoreParams* p, GL_GLOBAL const gl_int* cells,
+                                     GL_GLOBAL const gl_int* wq,
+                                     GL_GLOBAL const gl_ushort* field, gl_int c) {
+  const gl_int per_angle = p->nx * p->ny;
+  const gl_int a = c / per_angle;
+  const gl_int r = c - a * per_angle;
+  const gl_int jy = r / p->nx;
+  const gl_int jx = r - jy * p->nx;
+  return gl_score_offset(p, cells, wq, field, a, (jx - p->half_x) * p->step,
+                         (jy - p->half_y) * p->step);
+}
+
+/* The score of listed candidate k: heading list[4k], offset (list[4k + 1], list[4k + 2]) cells
+ * (list[4k + 3] unused). Branch and bound scores its nodes with it: on a level field of the
+ * likelihood pyramid the offset includes the level's padding. */
+GL_INLINE gl_long gl_score_listed(const GlScoreParams* p, GL_GLOBAL const gl_int* cells,
+                                  GL_GLOBAL const gl_int* wq, GL_GLOBAL const gl_ushort* field,
+                                  GL_GLOBAL const gl_int* list, gl_int k) {
+  return gl_score_offset(p, cells, wq, field, list[4 * k], list[4 * k + 1], list[4 * k + 2]);
 }
 
 #endif /* GRIDLOC_KERNELS_COMMON_SCORE_CANDIDATES_H_ */

@@ -2,14 +2,13 @@
 // reckoning drifts as the simulated sensor errors predict, tracking from a perturbed true pose
 // stays within centimetres, and a wrong initial pose is not reported as tracking.
 #include <gtest/gtest.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
-#include <filesystem>
 #include <numeric>
+#include <random>
 
 #include "gridloc/error.hpp"
 #include "gridloc/map_builder.hpp"
@@ -18,63 +17,16 @@
 #include "gridloc/ml_localizer.hpp"
 #include "gridloc/motion_model.hpp"
 #include "gridloc/simulator.hpp"
+#include "tests/support/sim_run.hpp"
 
 namespace gridloc {
 namespace {
 
-namespace fs = std::filesystem;
-
 constexpr double kDeg = M_PI / 180.0;
 
-Pose2 PlanarPose(const Eigen::Isometry3d& T) {
-  const Eigen::Matrix3d R = T.rotation();
-  return Pose2{T.translation().x(), T.translation().y(), std::atan2(R(1, 0), R(0, 0))};
-}
+using testing::SimRun;
 
-struct SimRun {
-  std::string dir;
-  SimulationSummary summary;
-  std::unique_ptr<Dataset> localization;
-  std::vector<Pose2> truth;  // per scan of the localization run
-};
-
-std::string& RunDir() {
-  static std::string dir;
-  return dir;
-}
-
-// The tiny scenario simulated once per process; with_map also builds and writes the map of the
-// mapping run into dir/map.
-SimRun& TinyRun(bool with_map) {
-  static SimRun* run = [] {
-    auto* r = new SimRun;
-    r->dir = ::testing::TempDir() + "gridloc_ml_tracking_" + std::to_string(getpid());
-    fs::remove_all(r->dir);
-    RunDir() = r->dir;
-    std::atexit([] {
-      std::error_code ec;
-      fs::remove_all(RunDir(), ec);
-    });
-    SimulatorOptions options;
-    options.scenario = "tiny";
-    options.seed = 4;
-    r->summary = Simulate(options, r->dir);
-    r->localization = OpenDataset(r->dir + "/localization");
-    for (int k = 0; k < r->localization->size(); ++k)
-      r->truth.push_back(PlanarPose(r->localization->T_map_sensor(k)));
-    return r;
-  }();
-  static bool mapped = false;
-  if (with_map && !mapped) {
-    const auto mapping = OpenDataset(run->dir + "/mapping");
-    const Engine engine;
-    const TiledMap map = BuildMap(engine, *mapping, mapping->DefaultWeighting(), MapGeoreference{},
-                                  GridOptions{}, 0, -1);
-    MapStore::Write(map, run->dir + "/map");
-    mapped = true;
-  }
-  return *run;
-}
+SimRun& TinyRun(bool with_map) { return testing::SimulatedRun("tiny", 4, with_map); }
 
 MotionModel ModelOf(const Dataset& ds) { return MotionModel(ds.odometry(), ds.imu()); }
 
@@ -128,35 +80,58 @@ TEST(MotionModelSim, DeadReckoningDriftsAsTheSensorErrorsPredict) {
 
 struct TrackSummary {
   std::vector<double> err_m, err_deg;
-  int tracking = 0, degraded = 0, lost = 0;
+  int initializing = 0, tracking = 0, degraded = 0, lost = 0;
   int tracking_far = 0;  // tracking with a translation error > 1 m
   std::vector<double> weight_ms, submap_ms, score_ms, total_ms;
   int fields = 0;
   double min_measurement = 1.0;    // over the frames that were matched
   std::vector<double> sigma_xy_m;  // reported sqrt(max(var x, var y)) of the matched frames
+  std::vector<double> lon_m, lat_m;  // |longitudinal|, |lateral| error of the frames with a pose
+  std::vector<double> init_ms;       // initialization attempts
+  // The frames whose error exceeds 3 reported sigmas (matched frames).
+  int outside_3_sigma = 0;
 };
 
+double Mean(const std::vector<double>& v) {
+  return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+}
+
+// Tracks the whole localization run, from `start` (Reset) or, with from_gps, from the run's GPS.
 TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, double sigma_yaw,
-                   const char* label, const MlLocalizerOptions& options = {}) {
+                   const char* label, const MlLocalizerOptions& options = {},
+                   bool from_gps = false) {
   const Dataset& ds = *run.localization;
   // The CPU backend: on the two-core test machines it scores faster than PoCL, and the parity
   // tests already hold the two backends to the same best index.
   const Engine engine(EngineOptions{"cpu", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), options);
-  loc.Reset(start, ds.stamp(0), sigma_xy, sigma_yaw);
+  if (from_gps)
+    loc.StartFromGps(ds.gps());
+  else
+    loc.Reset(start, ds.stamp(0), sigma_xy, sigma_yaw);
   TrackSummary s;
   TrackStatus previous = TrackStatus::kTracking;
   for (int k = 0; k < ds.size(); ++k) {
     Scan scan = ds.ReadScan(k);
     scan.stamp = ds.stamp(k);
     const FrameResult f = loc.Process(scan);
+    if (f.init_attempted) s.init_ms.push_back(f.total_ms);
+    if (f.status == TrackStatus::kInitializing) {
+      ++s.initializing;
+      if (f.init_attempted)
+        std::printf("%s frame %3d: %s (score %.3f, ratio %.3f)\n", label, k, f.reason.c_str(),
+                    f.init.score, f.init.peak_ratio);
+      continue;
+    }
     const Pose2& t = run.truth[k];
     const double e = std::hypot(f.pose.x - t.x, f.pose.y - t.y);
     // The error in the true heading's frame: along and across the direction of travel.
     const double lon = std::cos(t.yaw) * (f.pose.x - t.x) + std::sin(t.yaw) * (f.pose.y - t.y);
     const double lat = -std::sin(t.yaw) * (f.pose.x - t.x) + std::cos(t.yaw) * (f.pose.y - t.y);
     s.err_m.push_back(e);
+    s.lon_m.push_back(std::fabs(lon));
+    s.lat_m.push_back(std::fabs(lat));
     s.err_deg.push_back(std::fabs(WrapAngle(f.pose.yaw - t.yaw)) / kDeg);
     s.tracking += f.status == TrackStatus::kTracking;
     s.degraded += f.status == TrackStatus::kDegraded;
@@ -168,8 +143,11 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
       s.score_ms.push_back(f.score_ms);
     }
     s.total_ms.push_back(f.total_ms);
-    if (f.status == TrackStatus::kTracking)
+    if (f.status == TrackStatus::kTracking) {
       s.sigma_xy_m.push_back(std::sqrt(std::max(f.covariance(0, 0), f.covariance(1, 1))));
+      const Eigen::Vector2d d(f.pose.x - t.x, f.pose.y - t.y);
+      s.outside_3_sigma += d.dot(f.covariance.topLeftCorner<2, 2>().inverse() * d) > 9.0;
+    }
     s.min_measurement = f.status == TrackStatus::kLost ? s.min_measurement
                                                        : std::min(s.min_measurement, f.measurement);
     if (k % 10 == 0 || f.status != previous)
@@ -186,15 +164,17 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
   const double mean_deg =
       std::accumulate(s.err_deg.begin(), s.err_deg.end(), 0.0) / s.err_deg.size();
   std::printf(
-      "%s: %zu frames (%d tracking, %d degraded, %d lost, %d tracking > 1 m off), translation "
-      "error mean %.3f median %.3f max %.3f m, rotation error mean %.3f max %.3f deg; lowest "
-      "measurement %.3f; reported sigma_xy median %.3f m; per frame median: weight %.1f, submap "
-      "%.1f, score %.1f, total %.1f ms (%d fields built, at most %.1f ms each, backend "
-      "%s)\n",
-      label, s.err_m.size(), s.tracking, s.degraded, s.lost, s.tracking_far, mean, Median(s.err_m),
-      *std::max_element(s.err_m.begin(), s.err_m.end()), mean_deg,
-      *std::max_element(s.err_deg.begin(), s.err_deg.end()), s.min_measurement,
-      Median(s.sigma_xy_m), Median(s.weight_ms), Median(s.submap_ms), Median(s.score_ms),
+      "%s: %zu frames with a pose (%d initializing, %d tracking, %d degraded, %d lost, %d "
+      "tracking > 1 m off), translation error mean %.3f median %.3f max %.3f m, lateral mean "
+      "%.3f, longitudinal mean %.3f m, rotation error mean %.3f max %.3f deg; lowest "
+      "measurement %.3f; reported sigma_xy median %.4f m, %d frames outside 3 sigma; per frame "
+      "median: weight %.1f, submap %.1f, score %.1f, total %.1f ms (%d fields built, at most "
+      "%.1f ms each, backend %s)\n",
+      label, s.err_m.size(), s.initializing, s.tracking, s.degraded, s.lost, s.tracking_far, mean,
+      Median(s.err_m), *std::max_element(s.err_m.begin(), s.err_m.end()), Mean(s.lat_m),
+      Mean(s.lon_m), mean_deg, *std::max_element(s.err_deg.begin(), s.err_deg.end()),
+      s.min_measurement, Median(s.sigma_xy_m), s.outside_3_sigma, Median(s.weight_ms),
+      Median(s.submap_ms), Median(s.score_ms),
       Median(s.total_ms), s.fields, *std::max_element(s.submap_ms.begin(), s.submap_ms.end()),
       engine.backend_kind().c_str());
   return s;
@@ -226,6 +206,84 @@ TEST(MlTracking, AWrongInitialPoseIsNotReportedAsTracking) {
   const TrackSummary r = Track(run, wrong, 1.0, 2.0 * kDeg, "wrong-init");
   EXPECT_LE(r.tracking_far, 3) << "frames reported as tracking more than 1 m off";
   EXPECT_GT(r.lost, 0) << "lost after lost_after degraded frames";
+}
+
+// Issue 4's end-to-end target: the small scenario (30 % of the parked cars changed, other
+// traffic) localized from its consumer GPS alone, no initial pose given.
+TEST(MlTracking, SmallRunFromGpsAloneMeetsTheAccuracyTargets) {
+  SimRun& run = testing::SimulatedRun("small", 1, true);
+  const TrackSummary s = Track(run, {}, 1.0, 1.0, "small-gps", {}, true);
+  EXPECT_LE(s.initializing, 20) << "accepted within two attempts";
+  EXPECT_EQ(s.lost, 0);
+  EXPECT_EQ(s.tracking_far, 0);
+  EXPECT_LT(Mean(s.err_m), 0.10);
+  EXPECT_LT(Mean(s.lat_m), 0.05);
+  EXPECT_LT(Mean(s.err_deg), 0.1);
+  EXPECT_LT(s.outside_3_sigma, static_cast<int>(s.err_m.size()) / 10)
+      << "the reported covariance is not overconfident";
+}
+
+// Initialization from random GPS fixes 10 m off the truth (a persistent error, as a consumer
+// receiver's is), at random frames of the small run: each trial gets 5 attempts (one per second,
+// dead reckoning between) and must accept a pose within 0.3 m; a pose more than 1 m off must never
+// be accepted. GRIDLOC_INIT_TRIALS sets the number of trials (default 8; the closing note's
+// figure is from 100).
+TEST(MlInit, RandomGpsFixesTenMetresOff) {
+  SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const char* env = std::getenv("GRIDLOC_INIT_TRIALS");
+  const int trials = env ? std::max(1, std::atoi(env)) : 8;
+  const Engine engine(EngineOptions{"cpu", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  std::mt19937 rng(2026);
+  std::uniform_int_distribution<int> frame(0, ds.size() - 60);
+  std::uniform_real_distribution<double> dir(-M_PI, M_PI);
+  int accepted = 0, wrong = 0, first_attempt = 0;
+  std::vector<double> errors, attempt_ms;
+  for (int t = 0; t < trials; ++t) {
+    const int k0 = frame(rng);
+    const double a = dir(rng);
+    const Pose2& truth = run.truth[k0];
+    std::vector<GpsFix> gps;
+    for (int j = 0; j <= 6; ++j)
+      gps.push_back({ds.stamp(k0) + j, truth.x + 10.0 * std::cos(a), truth.y + 10.0 * std::sin(a),
+                     10.0});
+    MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
+    loc.StartFromGps(gps);
+    int attempts = 0;
+    for (int k = k0; k < ds.size() && attempts < 5; ++k) {
+      Scan scan = ds.ReadScan(k);
+      scan.stamp = ds.stamp(k);
+      const FrameResult f = loc.Process(scan);
+      attempts += f.init_attempted;
+      if (f.init_attempted) {
+        attempt_ms.push_back(f.total_ms);
+        std::printf("trial %2d frame %3d attempt %d: %.0f ms (submap %.0f, search %.0f: %lld nodes, %lld leaves, %lld points) %s\n",
+                    t, k, attempts, f.total_ms, f.submap_ms, f.score_ms,
+                    static_cast<long long>(f.init.nodes_scored),
+                    static_cast<long long>(f.init.leaves_scored),
+                    static_cast<long long>(f.init.points), f.reason.c_str());
+      }
+      if (f.status == TrackStatus::kInitializing) continue;
+      const double e = std::hypot(f.pose.x - run.truth[k].x, f.pose.y - run.truth[k].y);
+      std::printf("trial %2d frame %3d: accepted at attempt %d, error %.3f m, score %.3f, ratio %.3f\n",
+                  t, k0, attempts, e, f.init.score, f.init.peak_ratio);
+      errors.push_back(e);
+      accepted += e < 0.3;
+      wrong += e > 1.0;
+      first_attempt += attempts == 1;
+      break;
+    }
+    if (static_cast<int>(errors.size()) < t + 1)
+      std::printf("trial %2d frame %3d: not accepted in 5 attempts\n", t, k0);
+  }
+  std::printf(
+      "initialization: %d trials, %d accepted within 0.3 m (%d at the first attempt), %d "
+      "accepted more than 1 m off; median error %.3f m; attempt median %.0f ms, max %.0f ms\n",
+      trials, accepted, first_attempt, wrong, Median(errors), Median(attempt_ms),
+      attempt_ms.empty() ? 0.0 : *std::max_element(attempt_ms.begin(), attempt_ms.end()));
+  EXPECT_EQ(wrong, 0);
+  EXPECT_GE(accepted, trials - trials / 100);
 }
 
 TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {

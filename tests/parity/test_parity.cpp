@@ -337,5 +337,50 @@ TEST_F(Parity, ScoreCandidatesRealKittiScanAgainstOtherScans) {
                {T.translation().x() + 0.33, T.translation().y() - 0.21, yaw + 0.01}, s, "kitti");
 }
 
+// gl_score_candidate_list on every level of a likelihood pyramid (branch and bound), with
+// candidates whose blocks start outside the field and inside its padding; level 0 also equals
+// gl_score_candidates on the same offsets.
+TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
+  std::mt19937 rng(21);
+  const GridGeometry g = GridGeometry::Centered(-2000.0, 700.0, 20.0, 0.1);
+  Grid grid(g);
+  std::uniform_int_distribution<int> cell(0, static_cast<int>(g.cells()) - 1), m(1, 255);
+  for (int i = 0; i < 8000; ++i) grid.value()[cell(rng)] = static_cast<uint8_t>(m(rng));
+  const LikelihoodField field = MakeLikelihoodField(grid);
+  const LikelihoodPyramid pyr = MakeLikelihoodPyramid(field, 5);
+  const WeightedCloud cloud = testing::RandomWeightedCloud(5, 3000, 18.0f);
+  SearchParameters s;
+  s.linear_window_cells = 6;
+  s.angular_window_rad = 0.02;
+  s.angular_step_rad = 0.01;
+  const Pose2 pred{-2000.0 + 0.31, 700.0 - 0.17, 0.4};
+  const internal::PreparedMatch in = internal::PrepareMatch(cloud, field, pred, s);
+  for (auto* b : {cpu_.get(), ocl_.get(), ocl_copy_.get()}) b->BeginCandidateSearch(in, pyr);
+  std::uniform_int_distribution<int> a(0, in.params.num_angles - 1), o(-260, 260);
+  for (int h = 0; h <= pyr.depth(); ++h) {
+    SCOPED_TRACE("level " + std::to_string(h));
+    std::vector<int32_t> list;
+    for (int k = 0; k < 2000; ++k) list.insert(list.end(), {a(rng), o(rng), o(rng), 0});
+    std::vector<int64_t> sa, sb, sc;
+    cpu_->ScoreCandidateList(h, list, &sa);
+    ocl_->ScoreCandidateList(h, list, &sb);
+    ocl_copy_->ScoreCandidateList(h, list, &sc);
+    EXPECT_EQ(sa, sb) << "gl_score_candidate_list scores differ";
+    EXPECT_EQ(sa, sc) << "gl_score_candidate_list scores differ (copying)";
+    EXPECT_GT(std::count_if(sa.begin(), sa.end(), [](int64_t v) { return v > 0; }), 1000);
+  }
+  // Level 0 against the window kernel: candidate c = (a, jy, jx) has offset (jx - 6, jy - 6).
+  std::vector<int32_t> list;
+  const GlScoreParams& p = in.params;
+  for (int aa = 0; aa < p.num_angles; ++aa)
+    for (int jy = 0; jy < p.ny; ++jy)
+      for (int jx = 0; jx < p.nx; ++jx) list.insert(list.end(), {aa, jx - p.half_x, jy - p.half_y, 0});
+  std::vector<int64_t> listed;
+  ocl_->ScoreCandidateList(0, list, &listed);
+  internal::CandidateScores window;
+  cpu_->ScoreCandidates(in, field, &window);
+  EXPECT_EQ(listed, window.scores);
+}
+
 }  // namespace
 }  // namespace gridloc
