@@ -8,6 +8,7 @@
 #include <sstream>
 
 #include "gridloc/error.hpp"
+#include "host/scan_match.hpp"
 
 namespace gridloc {
 namespace {
@@ -61,6 +62,7 @@ MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const Weighting
       field_(std::make_unique<FieldCache>()) {
   const MlLocalizerOptions& o = options_;
   Require(o.sensor_range_m > 0.0 && std::isfinite(o.sensor_range_m), "sensor_range_m must be > 0");
+  Require(o.match_cell_m >= 0.0 && std::isfinite(o.match_cell_m), "match_cell_m must be >= 0");
   Require(o.recenter_distance_m >= 0.0 && std::isfinite(o.recenter_distance_m),
           "recenter_distance_m must be >= 0");
   Require(o.min_linear_window_m >= 0.0 && o.min_linear_window_m <= o.max_linear_window_m &&
@@ -115,6 +117,11 @@ void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
   last_attempt_ = -INFINITY;
   initialized_ = true;
   field_->valid = false;
+}
+
+WeightedCloud MlLocalizer::MatchedPoints(const WeightedCloud& cloud) const {
+  return internal::MergePoints(cloud, options_.match_cell_m, options_.sensor_range_m,
+                               "MlLocalizer");
 }
 
 const GpsFix* MlLocalizer::FixAt(double t) const {
@@ -181,13 +188,9 @@ FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
     r.peak_ratio = r.init.peak_ratio;
     return finish("initializing: " + r.init.reason);
   }
-  // Refine on the full cloud with the tracking matcher (sub-cell pose and covariance).
-  const float range2 = static_cast<float>(options_.sensor_range_m * options_.sensor_range_m);
-  cloud.points.erase(std::remove_if(cloud.points.begin(), cloud.points.end(),
-                                    [&](const WeightedPoint& p) {
-                                      return !(p.w > 0.0f) || p.x * p.x + p.y * p.y > range2;
-                                    }),
-                     cloud.points.end());
+  // Refine with the tracking matcher (sub-cell pose and covariance).
+  const WeightedCloud matched = MatchedPoints(cloud);
+  if (matched.points.empty()) return finish("initializing: no weighted point within the sensor range");
   SearchParameters search;
   search.linear_step_cells = 1;
   search.linear_window_cells = std::max(
@@ -196,7 +199,7 @@ FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
   search.angular_window_rad =
       std::ceil(options_.refine_window_rad / options_.angular_step_rad - 1e-9) *
       options_.angular_step_rad;
-  const ScanMatchResult m = engine_.ScoreCandidates(cloud, field, r.init.pose, search);
+  const ScanMatchResult m = engine_.ScoreCandidates(matched, field, r.init.pose, search);
   r.score_ms = MsSince(t);
   r.candidates = m.candidates;
   r.points = m.points;
@@ -265,13 +268,7 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
 
   // Weight the scan and keep the points within the sensor range.
   Clock::time_point t = Clock::now();
-  WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
-  const float range2 = static_cast<float>(options_.sensor_range_m * options_.sensor_range_m);
-  cloud.points.erase(std::remove_if(cloud.points.begin(), cloud.points.end(),
-                                    [&](const WeightedPoint& p) {
-                                      return !(p.w > 0.0f) || p.x * p.x + p.y * p.y > range2;
-                                    }),
-                     cloud.points.end());
+  const WeightedCloud cloud = MatchedPoints(engine_.WeightPoints(scan, weighting_));
   r.weight_ms = MsSince(t);
   r.points = static_cast<int64_t>(cloud.points.size());
   if (cloud.points.empty()) return fall_back("no weighted points within the sensor range");

@@ -4,10 +4,8 @@
 #include "gridloc/pose_init.hpp"
 
 #include <algorithm>
-#include <array>
 #include <chrono>
 #include <cmath>
-#include <map>
 #include <queue>
 #include <sstream>
 #include <tuple>
@@ -45,37 +43,6 @@ void CheckOptions(const PoseInitOptions& o) {
   Require(o.max_peak_ratio > 0.0 && o.max_peak_ratio <= 1.0, "max_peak_ratio must be in (0, 1]");
   Require(o.distinct_m >= 0.0 && o.distinct_rad >= 0.0, "distinct_m and distinct_rad must be >= 0");
   Require(o.batch >= 1, "batch must be >= 1");
-}
-
-// The positive-weight points within range, merged per cell of the sensor frame: weighted
-// centroid, summed weight (sorted by cell, so the result does not depend on the scan's order).
-WeightedCloud MergePoints(const WeightedCloud& cloud, const PoseInitOptions& o) {
-  WeightedCloud out;
-  out.stamp = cloud.stamp;
-  const double r2 = o.max_range_m * o.max_range_m;
-  std::map<std::pair<int64_t, int64_t>, std::array<double, 3>> cells;
-  int64_t index = 0;
-  for (const WeightedPoint& p : cloud.points) {
-    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) || !std::isfinite(p.w))
-      throw Error(ErrorCode::kInvalidInput, "pose initialization: non-finite weighted point");
-    if (!(p.w > 0.0f) || static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y > r2)
-      continue;
-    const auto key = o.point_cell_m > 0.0
-                         ? std::make_pair(static_cast<int64_t>(std::floor(p.x / o.point_cell_m)),
-                                          static_cast<int64_t>(std::floor(p.y / o.point_cell_m)))
-                         : std::make_pair(index++, int64_t{0});
-    auto& c = cells[key];
-    c[0] += static_cast<double>(p.w) * p.x;
-    c[1] += static_cast<double>(p.w) * p.y;
-    c[2] += p.w;
-  }
-  for (const auto& [key, c] : cells)
-    out.points.push_back({static_cast<float>(c[0] / c[2]), static_cast<float>(c[1] / c[2]), 0.0f,
-                          static_cast<float>(c[2])});
-  if (out.points.empty())
-    throw Error(ErrorCode::kInvalidInput,
-                "pose initialization: no weighted point within max_range_m of the sensor");
-  return out;
 }
 
 // A search node: the block [ox, ox + 2^level) x [oy, oy + 2^level) of cell offsets (clipped to
@@ -248,7 +215,11 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
   Require(field.geometry.cells() > 0 &&
               static_cast<int64_t>(field.value.size()) == field.geometry.cells(),
           "empty likelihood field");
-  const WeightedCloud merged = MergePoints(cloud, options);
+  const WeightedCloud merged =
+      internal::MergePoints(cloud, options.point_cell_m, options.max_range_m, "pose initialization");
+  if (merged.points.empty())
+    throw Error(ErrorCode::kInvalidInput,
+                "pose initialization: no weighted point within max_range_m of the sensor");
   PoseInitResult r;
   Clock::time_point t0 = Clock::now();
   const LikelihoodPyramid pyramid = MakeLikelihoodPyramid(

@@ -4,8 +4,10 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
+#include <array>
 #include <cmath>
 #include <limits>
+#include <map>
 
 #include "gridloc/error.hpp"
 
@@ -17,6 +19,34 @@ int AngularHalf(const SearchParameters& s) {
 }
 
 }  // namespace
+
+WeightedCloud MergePoints(const WeightedCloud& cloud, double cell_m, double max_range_m,
+                          const std::string& what) {
+  WeightedCloud out;
+  out.stamp = cloud.stamp;
+  const double r2 = max_range_m * max_range_m;
+  std::map<std::pair<int64_t, int64_t>, std::array<double, 3>> cells;
+  int64_t index = 0;
+  for (const WeightedPoint& p : cloud.points) {
+    if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) || !std::isfinite(p.w))
+      throw Error(ErrorCode::kInvalidInput, what + ": non-finite weighted point");
+    if (!(p.w > 0.0f) || static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y > r2)
+      continue;
+    const auto key = cell_m > 0.0
+                         ? std::make_pair(static_cast<int64_t>(std::floor(p.x / cell_m)),
+                                          static_cast<int64_t>(std::floor(p.y / cell_m)))
+                         : std::make_pair(index++, int64_t{0});
+    auto& c = cells[key];
+    c[0] += static_cast<double>(p.w) * p.x;
+    c[1] += static_cast<double>(p.w) * p.y;
+    c[2] += p.w;
+  }
+  out.points.reserve(cells.size());
+  for (const auto& [key, c] : cells)
+    out.points.push_back({static_cast<float>(c[0] / c[2]), static_cast<float>(c[1] / c[2]), 0.0f,
+                          static_cast<float>(c[2])});
+  return out;
+}
 
 PreparedMatch PrepareHeadings(const WeightedCloud& cloud, const GridGeometry& g, double x,
                               double y, const std::vector<double>& headings) {

@@ -3,6 +3,7 @@
 // integer scores.
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "gridloc/likelihood.hpp"
@@ -14,6 +15,13 @@ namespace gridloc::internal {
 
 // Quantized weights: the largest weight maps to this (sum w_q * L_max fits 64 bits for 2^31 points).
 constexpr int32_t kScoreWeightMax = 4096;
+
+// The positive-weight points of `cloud` within max_range_m of the sensor (horizontally), merged
+// per cell_m x cell_m cell of the sensor frame: weighted centroid, summed weight, z 0, sorted by
+// cell (independent of the scan's order); empty when none is in range. cell_m = 0 keeps every
+// point. Throws Error(kInvalidInput) for non-finite points (`what` starts the message).
+WeightedCloud MergePoints(const WeightedCloud& cloud, double cell_m, double max_range_m,
+                          const std::string& what);
 
 // The kernel inputs for the positive-weight points of `cloud` placed at (x, y) of the field with
 // geometry g and rotated to each of `headings` (a window of one candidate per heading). Throws

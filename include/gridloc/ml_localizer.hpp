@@ -38,6 +38,9 @@ struct MlLocalizerOptions {
   // is rebuilt only when the prediction moves farther than that (or the uncertainty grows).
   double sensor_range_m = 50.0;
   double recenter_distance_m = 10.0;
+  // The matched points are merged per match_cell_m cell of the sensor frame (weighted centroid,
+  // summed weight; 0 keeps every point): a wall seen by several beams costs one gather per cell.
+  double match_cell_m = 0.1;
   // Candidate window (Guo §IV-B): half-extents in metres and radians, steps in cells and radians.
   // With adaptive_window the half-extents are 3 sigma of the predicted covariance, clamped to
   // [min, max].
@@ -141,6 +144,8 @@ class MlLocalizer {
  private:
   struct FieldCache;
   FrameResult Initialize(const Scan& scan, FrameResult r);
+  // The weighted points within sensor_range_m, merged per match_cell_m (empty when none).
+  WeightedCloud MatchedPoints(const WeightedCloud& cloud) const;
   // The latest fix at or before t, or nullptr.
   const GpsFix* FixAt(double t) const;
 

@@ -251,7 +251,8 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
     MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
     loc.StartFromGps(gps);
     int attempts = 0;
-    for (int k = k0; k < ds.size() && attempts < 5; ++k) {
+    bool done = false;
+    for (int k = k0; k < ds.size() && attempts < 5 && !done; ++k) {
       Scan scan = ds.ReadScan(k);
       scan.stamp = ds.stamp(k);
       const FrameResult f = loc.Process(scan);
@@ -272,9 +273,9 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
       accepted += e < 0.3;
       wrong += e > 1.0;
       first_attempt += attempts == 1;
-      break;
+      done = true;
     }
-    if (static_cast<int>(errors.size()) < t + 1)
+    if (!done)
       std::printf("trial %2d frame %3d: not accepted in 5 attempts\n", t, k0);
   }
   std::printf(
