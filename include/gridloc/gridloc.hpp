@@ -10,6 +10,7 @@
 #include "gridloc/grid.hpp"
 #include "gridloc/kitti.hpp"
 #include "gridloc/likelihood.hpp"
+#include "gridloc/localizer_presets.hpp"
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"

@@ -1,0 +1,12 @@
+// MlLocalizerOptions per dataset kind (see gridloc/localizer_presets.hpp for the measurements).
+#include "gridloc/localizer_presets.hpp"
+
+namespace gridloc {
+
+MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset) {
+  MlLocalizerOptions options;
+  if (dataset.kind() == "carmen") options.min_measurement = kPlanarLaserMinMeasurement;
+  return options;
+}
+
+}  // namespace gridloc

@@ -1,0 +1,28 @@
+// MlLocalizerOptions that suit a dataset's sensor: the defaults (tuned on simulated VLP-16 runs)
+// for 3D LiDAR logs, a lower acceptance threshold for the 2D laser scans of CARMEN logs.
+#pragma once
+
+#include "gridloc/dataset.hpp"
+#include "gridloc/ml_localizer.hpp"
+
+namespace gridloc {
+
+// The acceptance threshold of a match (Guo eq. 10 measurement) for CARMEN 2D laser logs.
+// Measured on freiburg-campus-corrected against the map of its first half (every 4th scan of
+// the second half, at the corrected pose, points within 50 m): median 0.45, lower quartile 0.22
+// over all 251 scans; median 0.67, 5th percentile 0.22 over the 127 within 5 m of a first-half
+// pose. A planar scan has 100-250 weighted points, and where the route leaves the mapped places
+// many of them hit structure the map never saw, so the VLP-16 threshold (0.35, where the true
+// pose scores 0.62-0.97) rejects correct matches until the tracker is lost (frame 1069 of the
+// second half, 0.2 m off); 0.2 tracks to frame 1430. The measurement does not separate wrong
+// poses a few metres off for such scans (their best score in a 1 m window reaches 0.5-0.7
+// along parallel walls), so it guards the tracker's +-1 m window rather than global integrity;
+// started 8 m off (scans 1849 and 1242), the tracker still tracks no frame and is lost after 10.
+constexpr double kPlanarLaserMinMeasurement = 0.2;
+
+// MlLocalizerOptions{} for every dataset kind except "carmen", which gets
+// min_measurement = kPlanarLaserMinMeasurement. The sensor range stays 50 m: on the Freiburg
+// log 80 m (the SICK's reach) changes the measurement at the true pose by under 0.01.
+MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset);
+
+}  // namespace gridloc
