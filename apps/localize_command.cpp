@@ -35,6 +35,10 @@ const char* kLocalizeUsage =
     "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); required for now:\n"
     "                       initialization from the GPS fix is not implemented yet\n"
     "  --init-sigma \"sxy syaw\"  its uncertainty (default \"0.5 0.05\")\n"
+    "  --synthetic-odometry \"SCALE_ERR BIAS_DEG_S [SEED]\"  odometry and IMU derived from D's\n"
+    "                       trusted poses instead of D's own streams (for logs without them),\n"
+    "                       e.g. \"0.01 0.2 1\": 1 % distance scale error, 0.2 deg/s gyro bias,\n"
+    "                       white noise as gridloc/synthetic_odometry.hpp (seed default 1)\n"
     "  --backend B          auto | opencl | cpu;  --device SPEC\n";
 
 double Percentile(std::vector<double> v, double q) {
@@ -45,12 +49,33 @@ double Percentile(std::vector<double> v, double q) {
   return v[i];
 }
 
+// --synthetic-odometry "SCALE_ERR BIAS_DEG_S [SEED]": the motion model over streams derived from
+// the dataset's trusted poses (gridloc/synthetic_odometry.hpp).
+gridloc::MotionModel SyntheticMotion(const gridloc::Dataset& ds, const std::string& spec) {
+  gridloc::SyntheticOdometryOptions o;
+  double bias_deg_s = 0.0;
+  unsigned long long seed = o.seed;
+  char tail = 0;
+  const int n = std::sscanf(spec.c_str(), "%lf %lf %llu %c", &o.distance_scale_error, &bias_deg_s,
+                            &seed, &tail);
+  if ((n != 2 && n != 3) || !std::isfinite(o.distance_scale_error) || !std::isfinite(bias_deg_s))
+    Fail("--synthetic-odometry must be \"SCALE_ERR BIAS_DEG_S [SEED]\", e.g. \"0.01 0.2 1\"");
+  o.gyro_bias_rad_s = bias_deg_s * M_PI / 180.0;
+  o.seed = seed;
+  const gridloc::SyntheticOdometry s = gridloc::SynthesizeOdometry(ds, o);
+  std::printf(
+      "synthetic odometry from %d trusted-pose steps (%.1f m, %d reversed): scale error "
+      "%g, gyro bias %g deg/s, seed %llu\n",
+      s.steps, s.path_length_m, s.reversed_steps, o.distance_scale_error, bias_deg_s, seed);
+  return gridloc::MotionModel(s.odometry, s.imu);
+}
+
 }  // namespace
 
 int RunLocalize(int argc, char** argv) {
   auto args = ParseArgs(argc, argv, 2,
                         {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init",
-                         "init-sigma", "backend", "device"});
+                         "init-sigma", "backend", "device", "synthetic-odometry"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
     return 0;
@@ -82,8 +107,10 @@ int RunLocalize(int argc, char** argv) {
   if (first >= last) Fail("--frames: the dataset has " + std::to_string(ds->size()) + " scans");
   gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
   gridloc::MapManager maps(gridloc::MapStore::Open(args["map"]));
-  gridloc::MlLocalizer loc(engine, maps, ds->DefaultWeighting(),
-                           gridloc::MotionModel(ds->odometry(), ds->imu()));
+  gridloc::MotionModel motion(ds->odometry(), ds->imu());
+  if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
+  gridloc::MlLocalizer loc(engine, maps, ds->DefaultWeighting(), motion,
+                           gridloc::MlLocalizerOptionsFor(*ds));
   loc.Reset(init, ds->stamp(first), sxy, syaw);
   std::printf("backend: %s\ndataset: %s (%s, scans %d:%d), map %s, method ml\n",
               engine.backend_name().c_str(), ds->path().c_str(), ds->kind().c_str(), first, last,
