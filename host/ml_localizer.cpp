@@ -79,6 +79,8 @@ MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const Weighting
   Require(o.gps_sigmas > 0.0 && o.init_interval_s >= 0.0 && o.max_gps_age_s >= 0.0 &&
               o.refine_window_m > 0.0 && o.refine_window_rad > 0.0,
           "initialization: gps_sigmas, refine windows must be > 0, intervals >= 0");
+  Require(o.min_relocalize_window_m >= 0.0 && o.min_relocalize_window_rad >= 0.0,
+          "relocalization windows must be >= 0");
 }
 
 MlLocalizer::~MlLocalizer() = default;
@@ -131,66 +133,48 @@ const GpsFix* MlLocalizer::FixAt(double t) const {
   return &*(it - 1);
 }
 
-// Guo §IV-A: branch and bound around the latest GPS fix; on success the refined pose starts the
-// track at this scan, otherwise the frame stays initializing and a later one retries.
-FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
-  const Clock::time_point t_frame = Clock::now();
-  r.status = TrackStatus::kInitializing;
-  const GpsFix* fix = FixAt(scan.stamp);
-  const auto finish = [&](const std::string& why) {
-    r.reason = why;
-    r.total_ms = MsSince(t_frame);
-    return r;
-  };
-  if (fix == nullptr || scan.stamp - fix->stamp > options_.max_gps_age_s) {
-    r.pose = pose_;
-    return finish("initializing: no GPS fix in the last " +
-                  std::to_string(options_.max_gps_age_s) + " s");
-  }
-  // The fix, moved by nothing (the heading is unknown) but widened by the distance driven since.
-  const double driven = std::fabs(motion_.DistanceAt(scan.stamp) - motion_.DistanceAt(fix->stamp));
-  r.pose = Pose2{fix->x, fix->y, 0.0};
-  r.covariance = Eigen::Vector3d(std::pow(fix->sigma_m + driven, 2), std::pow(fix->sigma_m + driven, 2),
-                                 M_PI * M_PI)
-                     .asDiagonal();
-  r.prediction = r.pose;
-  if (scan.stamp - last_attempt_ < options_.init_interval_s)
-    return finish("initializing: next attempt " +
-                  std::to_string(options_.init_interval_s - (scan.stamp - last_attempt_)) +
-                  " s later");
+// Guo §IV-A: branch and bound over the prior's window; on success the refined pose starts the
+// track at this scan (true), otherwise r->reason says why (false).
+bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r) {
   last_attempt_ = scan.stamp;
-  r.init_attempted = true;
-
+  r->init_attempted = true;
   Clock::time_point t = Clock::now();
-  WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
-  r.weight_ms = MsSince(t);
+  const WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
+  r->weight_ms = MsSince(t);
   PoseInitOptions io = options_.init;
-  io.linear_window_m =
-      std::min(options_.gps_sigmas * fix->sigma_m + driven, options_.init.linear_window_m);
+  io.linear_window_m = prior.window_m;
+  io.angular_window_rad = prior.yaw_window_rad;
   t = Clock::now();
-  SubmapResult sub = maps_.Submap(fix->x, fix->y,
-                                  io.linear_window_m + std::min(io.max_range_m,
-                                                                options_.sensor_range_m) + 2.0);
+  const SubmapResult sub = maps_.Submap(
+      prior.x, prior.y, io.linear_window_m + std::min(io.max_range_m, options_.sensor_range_m) + 2.0);
   const LikelihoodField field = MakeLikelihoodField(sub.grid, options_.likelihood);
-  r.submap_ms = MsSince(t);
-  if (sub.degraded_share > options_.max_degraded_share) return finish("initializing: submap degraded");
+  r->submap_ms = MsSince(t);
+  if (sub.degraded_share > options_.max_degraded_share) {
+    r->reason = "submap degraded";
+    return false;
+  }
   t = Clock::now();
   try {
-    r.init = InitializePose(engine_, cloud, field, {fix->x, fix->y, 0.0}, io);
+    r->init = InitializePose(engine_, cloud, field, {prior.x, prior.y, prior.yaw}, io);
   } catch (const Error& e) {
     if (e.code() != ErrorCode::kInvalidInput) throw;
-    r.score_ms = MsSince(t);
-    return finish(std::string("initializing: ") + e.what());
+    r->score_ms = MsSince(t);
+    r->reason = e.what();
+    return false;
   }
-  if (!r.init.accepted) {
-    r.score_ms = MsSince(t);
-    r.measurement = r.init.score;
-    r.peak_ratio = r.init.peak_ratio;
-    return finish("initializing: " + r.init.reason);
+  r->measurement = r->init.score;
+  r->peak_ratio = r->init.peak_ratio;
+  if (!r->init.accepted) {
+    r->score_ms = MsSince(t);
+    r->reason = r->init.reason;
+    return false;
   }
   // Refine with the tracking matcher (sub-cell pose and covariance).
   const WeightedCloud matched = MatchedPoints(cloud);
-  if (matched.points.empty()) return finish("initializing: no weighted point within the sensor range");
+  if (matched.points.empty()) {
+    r->reason = "no weighted point within the sensor range";
+    return false;
+  }
   SearchParameters search;
   search.linear_step_cells = 1;
   search.linear_window_cells = std::max(
@@ -199,15 +183,16 @@ FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
   search.angular_window_rad =
       std::ceil(options_.refine_window_rad / options_.angular_step_rad - 1e-9) *
       options_.angular_step_rad;
-  const ScanMatchResult m = engine_.ScoreCandidates(matched, field, r.init.pose, search);
-  r.score_ms = MsSince(t);
-  r.candidates = m.candidates;
-  r.points = m.points;
-  r.measurement = m.best_measurement;
-  r.score = m.best_score;
-  r.peak_ratio = r.init.peak_ratio;
-  if (m.best_measurement < options_.min_measurement)
-    return finish("initializing: refined measurement below min_measurement");
+  const ScanMatchResult m = engine_.ScoreCandidates(matched, field, r->init.pose, search);
+  r->score_ms = MsSince(t);
+  r->candidates = m.candidates;
+  r->points = m.points;
+  r->measurement = m.best_measurement;
+  r->score = m.best_score;
+  if (m.best_measurement < options_.min_measurement) {
+    r->reason = "refined measurement below min_measurement";
+    return false;
+  }
   pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
   covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
   covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
@@ -217,12 +202,39 @@ FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
   consecutive_degraded_ = 0;
   status_ = TrackStatus::kTracking;
   field_->valid = false;
-  r.status = status_;
-  r.pose = pose_;
-  r.covariance = covariance_;
-  r.prediction = r.init.pose;
-  r.total_ms = MsSince(t_frame);
-  return r;
+  r->status = status_;
+  r->pose = pose_;
+  r->covariance = covariance_;
+  r->prediction = r->init.pose;
+  return true;
+}
+
+// From the latest GPS fix: all headings, the window widened by the distance driven since the fix.
+FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
+  const Clock::time_point t_frame = Clock::now();
+  r.status = TrackStatus::kInitializing;
+  const GpsFix* fix = FixAt(scan.stamp);
+  const auto finish = [&](const std::string& why) {
+    r.reason = why.empty() ? why : "initializing: " + why;
+    r.total_ms = MsSince(t_frame);
+    return r;
+  };
+  if (fix == nullptr || scan.stamp - fix->stamp > options_.max_gps_age_s)
+    return finish("no GPS fix in the last " + std::to_string(options_.max_gps_age_s) + " s");
+  const double driven = std::fabs(motion_.DistanceAt(scan.stamp) - motion_.DistanceAt(fix->stamp));
+  const double sigma = fix->sigma_m + driven;
+  r.pose = r.prediction = Pose2{fix->x, fix->y, 0.0};
+  r.covariance = Eigen::Vector3d(sigma * sigma, sigma * sigma, M_PI * M_PI).asDiagonal();
+  if (scan.stamp - last_attempt_ < options_.init_interval_s)
+    return finish("next attempt " +
+                  std::to_string(options_.init_interval_s - (scan.stamp - last_attempt_)) +
+                  " s later");
+  const SearchPrior prior{fix->x, fix->y,
+                          std::min(options_.gps_sigmas * fix->sigma_m + driven,
+                                   options_.init.linear_window_m),
+                          0.0, M_PI};
+  if (Relocalize(scan, prior, &r)) return finish("");
+  return finish(r.reason);
 }
 
 FrameResult MlLocalizer::Process(const Scan& scan) {
@@ -262,8 +274,27 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   };
 
   if (status_ == TrackStatus::kLost) {
+    // Without GPS: relocalize around the dead reckoning, over 3 sigma of its uncertainty.
+    if (options_.relocalize_when_lost && scan.stamp - last_attempt_ >= options_.init_interval_s) {
+      const double sxy = PositionSigma(predicted_cov);
+      const double syaw = std::sqrt(std::max(predicted_cov(2, 2), 0.0));
+      const SearchPrior prior{
+          prediction.x, prediction.y,
+          std::clamp(options_.gps_sigmas * sxy, options_.min_relocalize_window_m,
+                     options_.init.linear_window_m),
+          prediction.yaw,
+          std::clamp(options_.gps_sigmas * syaw, options_.min_relocalize_window_rad, M_PI)};
+      if (Relocalize(scan, prior, &r)) {
+        r.reason = "relocalized";
+        r.total_ms = MsSince(t_frame);
+        return r;
+      }
+      --consecutive_degraded_;
+      return fall_back("lost: relocalization refused: " + r.reason);
+    }
     --consecutive_degraded_;  // stays lost; the count does not matter any more
-    return fall_back("lost: re-initialization needed");
+    return fall_back(options_.relocalize_when_lost ? "lost: next relocalization later"
+                                                   : "lost: re-initialization needed");
   }
 
   // Weight the scan and keep the points within the sensor range.

@@ -24,8 +24,9 @@ namespace gridloc {
 // runs every init_interval_s until it accepts a pose (Guo §IV-A: otherwise dead-reckon and retry
 // on later frames). kTracking: the frame's pose is the match. kDegraded: the match was rejected
 // (see FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
-// consecutive degraded frames; without GPS sticky until Reset, the pose is dead reckoning and no
-// matching is attempted; with GPS the next frame re-initializes.
+// consecutive degraded frames; the pose is dead reckoning; with GPS the next frame
+// re-initializes, without it the same search runs around the dead reckoning every
+// init_interval_s (relocalize_when_lost) until it accepts a pose.
 enum class TrackStatus { kInitializing, kTracking, kDegraded, kLost };
 const char* TrackStatusName(TrackStatus status);
 
@@ -85,6 +86,12 @@ struct MlLocalizerOptions {
   double max_gps_age_s = 2.0;
   double refine_window_m = 0.3;
   double refine_window_rad = 1.0 * M_PI / 180.0;
+  // Lost without GPS: every init_interval_s the same search around the dead-reckoned pose, over
+  // gps_sigmas times its predicted sigmas (at least the minimum windows below, at most
+  // init.linear_window_m and all headings).
+  bool relocalize_when_lost = true;
+  double min_relocalize_window_m = 10.0;
+  double min_relocalize_window_rad = 5.0 * M_PI / 180.0;
 };
 
 struct FrameResult {
@@ -143,6 +150,11 @@ class MlLocalizer {
 
  private:
   struct FieldCache;
+  // A branch-and-bound search window: centre, half-extent (m), heading centre and half-window.
+  struct SearchPrior {
+    double x, y, window_m, yaw, yaw_window_rad;
+  };
+  bool Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r);
   FrameResult Initialize(const Scan& scan, FrameResult r);
   // The weighted points within sensor_range_m, merged per match_cell_m (empty when none).
   WeightedCloud MatchedPoints(const WeightedCloud& cloud) const;

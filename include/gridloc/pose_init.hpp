@@ -47,7 +47,7 @@ struct PoseInitOptions {
   int depth = 5;  // pyramid levels above the coarse field: coarsest node 2^depth cells wide
   // Points used: within max_range_m of the sensor, merged per point_cell_m cell of the sensor
   // frame (weighted centroid, summed weight) so dense walls cost no more than they are worth.
-  double max_range_m = 30.0;
+  double max_range_m = 50.0;
   double point_cell_m = 0.2;
   // Acceptance.
   double min_score = 0.5;       // measurement (eq. 10, in [0, 1]) of the best

@@ -182,8 +182,9 @@ TEST(FreiburgLocalization, TracksRevisitsOfTheFirstHalfFromSyntheticOdometry) {
 }
 
 // The lower CARMEN acceptance threshold still does not take a wrong start for tracking: 8 m off
-// (across and along the path) with a confident sigma, the tracker rejects the matches and is
-// lost after lost_after frames. Measured: 0 frames tracking in both cases.
+// (across and along the path) with a confident sigma, the tracker rejects the matches, is lost
+// after lost_after frames, and then relocalizes by branch and bound over at least 10 m around its
+// dead reckoning. Measured: 20 of 30 frames tracking in both cases, none more than 1 m off.
 TEST(FreiburgLocalization, AWrongInitialPoseIsNotReportedAsTracking) {
   if (!fs::exists(FreiburgLog())) GTEST_SKIP() << "no CARMEN data";
   const Freiburg& f = Log();

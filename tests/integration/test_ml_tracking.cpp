@@ -206,6 +206,10 @@ TEST(MlTracking, AWrongInitialPoseIsNotReportedAsTracking) {
   const TrackSummary r = Track(run, wrong, 1.0, 2.0 * kDeg, "wrong-init");
   EXPECT_LE(r.tracking_far, 3) << "frames reported as tracking more than 1 m off";
   EXPECT_GT(r.lost, 0) << "lost after lost_after degraded frames";
+  // Measured: relocalized (branch and bound around the dead reckoning) at the first lost frame,
+  // then 91 frames tracking with a median error of 0.010 m.
+  EXPECT_GT(r.tracking, 50) << "relocalized";
+  EXPECT_LT(Median(r.err_m), 0.05);
 }
 
 // Issue 4's end-to-end target: the small scenario (30 % of the parked cars changed, other
@@ -224,9 +228,10 @@ TEST(MlTracking, SmallRunFromGpsAloneMeetsTheAccuracyTargets) {
 }
 
 // Initialization from random GPS fixes 10 m off the truth (a persistent error, as a consumer
-// receiver's is), at random frames of the small run: each trial gets 5 attempts (one per second,
-// dead reckoning between) and must accept a pose within 0.3 m; a pose more than 1 m off must never
-// be accepted. GRIDLOC_INIT_TRIALS sets the number of trials (default 8; the closing note's
+// receiver's is), at random frames of the small run: each trial gets 15 attempts (one per second
+// while driving on: Guo's "dead-reckon and retry"; a long street of uniform facades is ambiguous
+// along itself until a cross street comes into view) and must accept a pose within 0.3 m; a pose
+// more than 1 m off must never be accepted. GRIDLOC_INIT_TRIALS sets the number of trials (default 8; the closing note's
 // figure is from 100).
 TEST(MlInit, RandomGpsFixesTenMetresOff) {
   SimRun& run = testing::SimulatedRun("small", 1, true);
@@ -236,7 +241,8 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
   const Engine engine(EngineOptions{"cpu", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   std::mt19937 rng(2026);
-  std::uniform_int_distribution<int> frame(0, ds.size() - 60);
+  constexpr int kAttempts = 15;
+  std::uniform_int_distribution<int> frame(0, ds.size() - 10 * (kAttempts + 1));
   std::uniform_real_distribution<double> dir(-M_PI, M_PI);
   int accepted = 0, wrong = 0, first_attempt = 0;
   std::vector<double> errors, attempt_ms;
@@ -245,14 +251,14 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
     const double a = dir(rng);
     const Pose2& truth = run.truth[k0];
     std::vector<GpsFix> gps;
-    for (int j = 0; j <= 6; ++j)
+    for (int j = 0; j <= kAttempts + 1; ++j)
       gps.push_back({ds.stamp(k0) + j, truth.x + 10.0 * std::cos(a), truth.y + 10.0 * std::sin(a),
                      10.0});
     MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
     loc.StartFromGps(gps);
     int attempts = 0;
     bool done = false;
-    for (int k = k0; k < ds.size() && attempts < 5 && !done; ++k) {
+    for (int k = k0; k < ds.size() && attempts < kAttempts && !done; ++k) {
       Scan scan = ds.ReadScan(k);
       scan.stamp = ds.stamp(k);
       const FrameResult f = loc.Process(scan);
@@ -276,7 +282,7 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
       done = true;
     }
     if (!done)
-      std::printf("trial %2d frame %3d: not accepted in 5 attempts\n", t, k0);
+      std::printf("trial %2d frame %3d: not accepted in %d attempts\n", t, k0, kAttempts);
   }
   std::printf(
       "initialization: %d trials, %d accepted within 0.3 m (%d at the first attempt), %d "
