@@ -111,6 +111,7 @@ int RunLocalize(int argc, char** argv) {
                            gridloc::MlLocalizerOptionsFor(*ds));
   if (args.count("init")) {
     loc.Reset(init, ds->stamp(first), sxy, syaw);
+    loc.UseGps(ds->gps());  // for relocalization when lost
   } else {
     if (ds->gps().empty())
       Fail("localize: the dataset has no GPS; give the initial pose with --init \"x y yaw\"");

@@ -198,6 +198,34 @@ struct StreetDrive {
   std::vector<Eigen::Isometry3d, Eigen::aligned_allocator<Eigen::Isometry3d>> poses;
 };
 
+// Branch-and-bound initialization (Guo IV-A) of one VLP-16 sweep: +-30 m around a fix 8.6 m off,
+// all headings; items are initializations.
+struct InitInput {
+  gridloc::LikelihoodField field;
+  gridloc::WeightedCloud cloud;
+  gridloc::Pose2 center;
+};
+
+void BM_PoseInit(benchmark::State& state, std::shared_ptr<Engine> engine,
+                 std::shared_ptr<const InitInput> in) {
+  gridloc::PoseInitResult r;
+  try {
+    gridloc::PoseInitOptions o;
+    o.linear_window_m = 30.0;
+    for (auto _ : state) {
+      r = gridloc::InitializePose(*engine, in->cloud, in->field, in->center, o);
+      benchmark::DoNotOptimize(r.score);
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["nodes"] = static_cast<double>(r.nodes_scored);
+  state.counters["exhaustive"] = static_cast<double>(r.exhaustive);
+  state.counters["accepted"] = r.accepted ? 1.0 : 0.0;
+}
+
 void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
                  std::shared_ptr<const StreetDrive> drive) {
   try {
@@ -434,6 +462,13 @@ int main(int argc, char** argv) {
       for (const auto& [impl, backend] : backends)
         Configure(benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16").c_str(),
                                                BM_ScoreCandidates, backend, match));
+      auto init = std::make_shared<InitInput>();
+      init->field = match->field;
+      init->cloud = cloud;
+      init->center = {6.0, -1.5 - 6.2, 2.0};  // the sweep is at (0, -1.5, 0)
+      for (const auto& [impl, engine] : engines)
+        Configure(benchmark::RegisterBenchmark(Name("PoseInit", impl, "vlp16_30m").c_str(),
+                                               BM_PoseInit, engine, init));
     }
 
     auto drive = std::make_shared<StreetDrive>();

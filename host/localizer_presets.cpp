@@ -5,7 +5,10 @@ namespace gridloc {
 
 MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset) {
   MlLocalizerOptions options;
-  if (dataset.kind() == "carmen") options.min_measurement = kPlanarLaserMinMeasurement;
+  if (dataset.kind() == "carmen") {
+    options.min_measurement = kPlanarLaserMinMeasurement;
+    options.init.min_points = kPlanarLaserMinInitPoints;
+  }
   return options;
 }
 

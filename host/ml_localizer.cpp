@@ -81,6 +81,9 @@ MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const Weighting
           "initialization: gps_sigmas, refine windows must be > 0, intervals >= 0");
   Require(o.min_relocalize_window_m >= 0.0 && o.min_relocalize_window_rad >= 0.0,
           "relocalization windows must be >= 0");
+  Require(o.init_confirmations >= 1 && o.confirm_tolerance_m >= 0.0 &&
+              o.confirm_tolerance_rad >= 0.0,
+          "init_confirmations must be >= 1, confirmation tolerances >= 0");
 }
 
 MlLocalizer::~MlLocalizer() = default;
@@ -97,12 +100,12 @@ void MlLocalizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double
   stamp_ = stamp;
   frame_ = 0;
   consecutive_degraded_ = 0;
+  candidate_count_ = 0;
   status_ = TrackStatus::kTracking;
   initialized_ = true;
-  gps_.clear();
 }
 
-void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
+void MlLocalizer::UseGps(std::vector<GpsFix> gps) {
   for (size_t i = 0; i < gps.size(); ++i) {
     const GpsFix& f = gps[i];
     Require(std::isfinite(f.stamp) && std::isfinite(f.x) && std::isfinite(f.y) &&
@@ -112,11 +115,16 @@ void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
                                                        std::to_string(i));
   }
   gps_ = std::move(gps);
+}
+
+void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
+  UseGps(std::move(gps));
   stamp_ = -INFINITY;
   frame_ = 0;
   consecutive_degraded_ = 0;
   status_ = TrackStatus::kInitializing;
   last_attempt_ = -INFINITY;
+  candidate_count_ = 0;
   initialized_ = true;
   field_->valid = false;
 }
@@ -137,6 +145,8 @@ const GpsFix* MlLocalizer::FixAt(double t) const {
 // track at this scan (true), otherwise r->reason says why (false).
 bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r) {
   last_attempt_ = scan.stamp;
+  const int candidates = candidate_count_;
+  candidate_count_ = 0;  // restored below when this attempt accepts a pose
   r->init_attempted = true;
   Clock::time_point t = Clock::now();
   const WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
@@ -193,7 +203,37 @@ bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameRe
     r->reason = "refined measurement below min_measurement";
     return false;
   }
-  pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
+  // Confirmation: the previous attempt's pose, dead-reckoned to this scan, must agree.
+  const Pose2 found{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
+  bool agrees = false;
+  if (candidates > 0) {
+    const MotionIncrement inc = motion_.Increment(candidate_stamp_, scan.stamp);
+    const Pose2 expected = ComposePose(candidate_, inc);
+    const double dpos = std::hypot(found.x - expected.x, found.y - expected.y);
+    const double dyaw = std::fabs(WrapAngle(found.yaw - expected.yaw));
+    const double tol_m = options_.confirm_tolerance_m +
+                         3.0 * std::sqrt(std::max(inc.covariance.topLeftCorner<2, 2>().trace(), 0.0));
+    const double tol_rad =
+        options_.confirm_tolerance_rad + 3.0 * std::sqrt(std::max(inc.covariance(2, 2), 0.0));
+    agrees = dpos <= tol_m && dyaw <= tol_rad;
+    if (!agrees) {
+      std::ostringstream why;
+      why.precision(3);
+      why << "disagrees with the previous attempt by " << dpos << " m, " << dyaw * 180.0 / M_PI
+          << " deg; ";
+      r->reason = why.str();
+    }
+  }
+  candidate_count_ = agrees ? candidates + 1 : 1;
+  candidate_ = found;
+  candidate_stamp_ = scan.stamp;
+  if (candidate_count_ < options_.init_confirmations) {
+    r->reason += "awaiting confirmation (" + std::to_string(candidate_count_) + " of " +
+                 std::to_string(options_.init_confirmations) + ")";
+    return false;
+  }
+  candidate_count_ = 0;
+  pose_ = found;
   covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
   covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
   covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
@@ -243,7 +283,6 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   FrameResult r;
   r.frame = frame_++;
   r.stamp = scan.stamp;
-  if (status_ == TrackStatus::kLost && !gps_.empty()) status_ = TrackStatus::kInitializing;
   if (status_ == TrackStatus::kInitializing) {
     Require(!(scan.stamp < stamp_), "time goes backwards");
     stamp_ = scan.stamp;
@@ -274,16 +313,27 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   };
 
   if (status_ == TrackStatus::kLost) {
-    // Without GPS: relocalize around the dead reckoning, over 3 sigma of its uncertainty.
+    // Relocalize around the dead reckoning over 3 sigma of its uncertainty, or around the GPS fix
+    // where that is tighter; the heading window is the dead reckoning's either way.
     if (options_.relocalize_when_lost && scan.stamp - last_attempt_ >= options_.init_interval_s) {
-      const double sxy = PositionSigma(predicted_cov);
       const double syaw = std::sqrt(std::max(predicted_cov(2, 2), 0.0));
-      const SearchPrior prior{
-          prediction.x, prediction.y,
-          std::clamp(options_.gps_sigmas * sxy, options_.min_relocalize_window_m,
-                     options_.init.linear_window_m),
-          prediction.yaw,
-          std::clamp(options_.gps_sigmas * syaw, options_.min_relocalize_window_rad, M_PI)};
+      SearchPrior prior{prediction.x, prediction.y,
+                        std::clamp(options_.gps_sigmas * PositionSigma(predicted_cov),
+                                   options_.min_relocalize_window_m, options_.init.linear_window_m),
+                        prediction.yaw,
+                        std::clamp(options_.gps_sigmas * syaw, options_.min_relocalize_window_rad,
+                                   M_PI)};
+      const GpsFix* fix = FixAt(scan.stamp);
+      if (fix != nullptr && scan.stamp - fix->stamp <= options_.max_gps_age_s) {
+        const double driven =
+            std::fabs(motion_.DistanceAt(scan.stamp) - motion_.DistanceAt(fix->stamp));
+        const double gps_window = options_.gps_sigmas * fix->sigma_m + driven;
+        if (gps_window < prior.window_m) {
+          prior.x = fix->x;
+          prior.y = fix->y;
+          prior.window_m = std::max(gps_window, options_.min_relocalize_window_m);
+        }
+      }
       if (Relocalize(scan, prior, &r)) {
         r.reason = "relocalized";
         r.total_ms = MsSince(t_frame);

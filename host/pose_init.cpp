@@ -43,6 +43,7 @@ void CheckOptions(const PoseInitOptions& o) {
   Require(o.max_peak_ratio > 0.0 && o.max_peak_ratio <= 1.0, "max_peak_ratio must be in (0, 1]");
   Require(o.distinct_m >= 0.0 && o.distinct_rad >= 0.0, "distinct_m and distinct_rad must be >= 0");
   Require(o.batch >= 1, "batch must be >= 1");
+  Require(o.min_points >= 1, "min_points must be >= 1");
 }
 
 // A search node: the block [ox, ox + 2^level) x [oy, oy + 2^level) of cell offsets (clipped to
@@ -221,6 +222,12 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
     throw Error(ErrorCode::kInvalidInput,
                 "pose initialization: no weighted point within max_range_m of the sensor");
   PoseInitResult r;
+  r.points = static_cast<int64_t>(merged.points.size());
+  if (r.points < options.min_points) {
+    r.reason = "too little structure: " + std::to_string(r.points) + " merged points < " +
+               std::to_string(options.min_points);
+    return r;
+  }
   Clock::time_point t0 = Clock::now();
   const LikelihoodPyramid pyramid = MakeLikelihoodPyramid(
       options.coarsen > 1 ? CoarsenField(field, options.coarsen) : field, options.depth);

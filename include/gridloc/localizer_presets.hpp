@@ -20,8 +20,12 @@ namespace gridloc {
 // started 8 m off (scans 1849 and 1242), the tracker still tracks no frame and is lost after 10.
 constexpr double kPlanarLaserMinMeasurement = 0.2;
 
+// The least merged points (0.2 m cells) for a branch-and-bound (re)localization of a planar scan:
+// a 360-beam scan of the Freiburg campus merges into 100-250 points, below the 3D default (200).
+constexpr int kPlanarLaserMinInitPoints = 60;
+
 // MlLocalizerOptions{} for every dataset kind except "carmen", which gets
-// min_measurement = kPlanarLaserMinMeasurement. The sensor range stays 50 m: on the Freiburg
+// min_measurement = kPlanarLaserMinMeasurement and init.min_points = kPlanarLaserMinInitPoints. The sensor range stays 50 m: on the Freiburg
 // log 80 m (the SICK's reach) changes the measurement at the true pose by under 0.01.
 MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset);
 

@@ -19,14 +19,14 @@
 
 namespace gridloc {
 
-// kInitializing: no pose yet (started from GPS, or lost with GPS at hand); the frame's pose is
-// the GPS fix with its uncertainty and no heading, and a branch-and-bound search around the fix
+// kInitializing: no pose yet (started from GPS); the frame's pose is the GPS fix with its
+// uncertainty and no heading, and a branch-and-bound search around the fix
 // runs every init_interval_s until it accepts a pose (Guo §IV-A: otherwise dead-reckon and retry
 // on later frames). kTracking: the frame's pose is the match. kDegraded: the match was rejected
 // (see FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
-// consecutive degraded frames; the pose is dead reckoning; with GPS the next frame
-// re-initializes, without it the same search runs around the dead reckoning every
-// init_interval_s (relocalize_when_lost) until it accepts a pose.
+// consecutive degraded frames; the pose is dead reckoning, and the same search runs every
+// init_interval_s (relocalize_when_lost) around the dead reckoning, or around the GPS fix where
+// that is tighter, until it accepts a pose.
 enum class TrackStatus { kInitializing, kTracking, kDegraded, kLost };
 const char* TrackStatusName(TrackStatus status);
 
@@ -86,9 +86,16 @@ struct MlLocalizerOptions {
   double max_gps_age_s = 2.0;
   double refine_window_m = 0.3;
   double refine_window_rad = 1.0 * M_PI / 180.0;
-  // Lost without GPS: every init_interval_s the same search around the dead-reckoned pose, over
-  // gps_sigmas times its predicted sigmas (at least the minimum windows below, at most
-  // init.linear_window_m and all headings).
+  // A pose is taken only when this many consecutive attempts accept poses that agree after dead
+  // reckoning between them (within confirm_tolerance_m + 3 sigma of the increment, and
+  // confirm_tolerance_rad + 3 sigma): one scan can match a wrong place when the GPS fix is
+  // farther off than it claims (multipath) and the truth lies outside the window.
+  int init_confirmations = 2;
+  double confirm_tolerance_m = 0.3;
+  double confirm_tolerance_rad = 1.0 * M_PI / 180.0;
+  // Lost: every init_interval_s the same search around the dead-reckoned pose, over gps_sigmas
+  // times its predicted sigmas (at least the minimum windows below, at most init.linear_window_m
+  // and all headings), or around the GPS fix where its window is smaller.
   bool relocalize_when_lost = true;
   double min_relocalize_window_m = 10.0;
   double min_relocalize_window_rad = 5.0 * M_PI / 180.0;
@@ -131,8 +138,10 @@ class MlLocalizer {
   // the position in metres and of the heading in radians (both > 0). Clears the lost state.
   void Reset(const Pose2& pose, double stamp, double sigma_xy, double sigma_yaw);
 
-  // Starts without a pose: frames initialize from these GPS fixes (stamps non-decreasing, finite,
-  // sigma > 0; else Error(kInvalidArgument)), and a lost track re-initializes from them.
+  // GPS fixes (stamps non-decreasing, finite, sigma > 0; else Error(kInvalidArgument)) that a
+  // lost track relocalizes with; kept across Reset.
+  void UseGps(std::vector<GpsFix> gps);
+  // UseGps, then starts without a pose: frames initialize from the fixes.
   void StartFromGps(std::vector<GpsFix> gps);
 
   // Processes one scan (sensor frame) at scan.stamp. Throws Error(kInvalidArgument) before Reset
@@ -171,6 +180,11 @@ class MlLocalizer {
   bool initialized_ = false;
   std::vector<GpsFix> gps_;
   double last_attempt_ = -INFINITY;
+  // The accepted but not yet confirmed pose of the last attempt, its stamp and how many
+  // consecutive attempts agreed with it.
+  int candidate_count_ = 0;
+  Pose2 candidate_;
+  double candidate_stamp_ = 0.0;
   Pose2 pose_;
   Eigen::Matrix3d covariance_ = Eigen::Matrix3d::Zero();
   double stamp_ = 0.0;

@@ -50,6 +50,7 @@ struct PoseInitOptions {
   double max_range_m = 50.0;
   double point_cell_m = 0.2;
   // Acceptance.
+  int min_points = 200;         // merged points: fewer is too little evidence (no search)
   double min_score = 0.5;       // measurement (eq. 10, in [0, 1]) of the best
   double max_peak_ratio = 0.8;  // best distinct second mode over the best
   double distinct_m = 1.5;      // modes closer than this in position ...

@@ -183,8 +183,10 @@ TEST(FreiburgLocalization, TracksRevisitsOfTheFirstHalfFromSyntheticOdometry) {
 
 // The lower CARMEN acceptance threshold still does not take a wrong start for tracking: 8 m off
 // (across and along the path) with a confident sigma, the tracker rejects the matches, is lost
-// after lost_after frames, and then relocalizes by branch and bound over at least 10 m around its
-// dead reckoning. Measured: 20 of 30 frames tracking in both cases, none more than 1 m off.
+// after lost_after frames, and then tries to relocalize by branch and bound over at least 10 m
+// around its dead reckoning (a pose is taken when two consecutive attempts agree). Measured: from
+// 1849 relocalized after 20 frames (10 tracking, none more than 1 m off), from 1242 not within
+// the 30 frames (0 tracking).
 TEST(FreiburgLocalization, AWrongInitialPoseIsNotReportedAsTracking) {
   if (!fs::exists(FreiburgLog())) GTEST_SKIP() << "no CARMEN data";
   const Freiburg& f = Log();
