@@ -44,6 +44,7 @@ void CheckOptions(const PoseInitOptions& o) {
   Require(o.distinct_m >= 0.0 && o.distinct_rad >= 0.0, "distinct_m and distinct_rad must be >= 0");
   Require(o.batch >= 1, "batch must be >= 1");
   Require(o.min_points >= 1, "min_points must be >= 1");
+  Require(o.max_nodes >= 1, "max_nodes must be >= 1");
 }
 
 // A search node: the block [ox, ox + 2^level) x [oy, oy + 2^level) of cell offsets (clipped to
@@ -56,8 +57,9 @@ struct Node {
 class Search {
  public:
   Search(internal::Backend& backend, const LikelihoodPyramid& pyramid, int window_cells,
-         const std::vector<double>& headings, bool full_circle, int top)
-      : backend_(backend),
+         const std::vector<double>& headings, bool full_circle, int top, int64_t max_nodes)
+      : max_nodes_(max_nodes),
+        backend_(backend),
         pyramid_(pyramid),
         wc_(window_cells),
         headings_(headings),
@@ -151,6 +153,10 @@ class Search {
     std::vector<Node> children[13];
     std::vector<Node> expand;
     while (!heap.empty() && heap.top().bound >= best_score) {
+      if (nodes_scored_ >= max_nodes_) {
+        exceeded_ = true;
+        return false;
+      }
       expand.clear();
       while (!heap.empty() && heap.top().bound >= best_score &&
              static_cast<int>(expand.size()) < batch) {
@@ -190,9 +196,12 @@ class Search {
   }
 
   int64_t nodes_scored() const { return nodes_scored_; }
+  bool exceeded() const { return exceeded_; }
   int64_t leaves_scored() const { return leaves_scored_; }
 
  private:
+  const int64_t max_nodes_;
+  bool exceeded_ = false;
   internal::Backend& backend_;
   const LikelihoodPyramid& pyramid_;
   const int wc_;
@@ -258,7 +267,8 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
 
   internal::Backend& backend = engine.backend();
   backend.BeginCandidateSearch(in, pyramid);
-  Search search(backend, pyramid, wc, headings, options.angular_window_rad >= M_PI, options.depth);
+  Search search(backend, pyramid, wc, headings, options.angular_window_rad >= M_PI, options.depth,
+                options.max_nodes);
   search.ScoreTop();
 
   r.num_angles = static_cast<int>(headings.size());
@@ -276,7 +286,10 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
       search.Run(floor, none, distinct_cells, options.distinct_rad, false, options.batch, &best);
   std::ostringstream why;
   why.precision(3);
-  if (!r.found) {
+  if (search.exceeded()) {
+    r.found = false;
+    why << "search budget of " << options.max_nodes << " nodes exceeded";
+  } else if (!r.found) {
     why << "no pose scores " << options.min_score << " or more";
   } else {
     r.pose = pose_of(best);
@@ -293,13 +306,16 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
       r.second_score = static_cast<double>(second.bound) / norm;
       r.peak_ratio = r.second_score / r.score;
     }
-    if (r.peak_ratio > options.max_peak_ratio)
+    if (search.exceeded())
+      why << "search budget of " << options.max_nodes << " nodes exceeded (second mode)";
+    else if (r.peak_ratio > options.max_peak_ratio)
       why << "ambiguous: a distinct mode " << std::hypot(r.second_pose.x - r.pose.x,
                                                            r.second_pose.y - r.pose.y)
           << " m away scores " << r.peak_ratio << " of the best (> " << options.max_peak_ratio
           << ")";
   }
   r.reason = why.str();
+  r.budget_exceeded = search.exceeded();
   r.accepted = r.found && r.reason.empty();
   r.nodes_scored = search.nodes_scored();
   r.leaves_scored = search.leaves_scored();

@@ -57,10 +57,14 @@ struct PoseInitOptions {
   double distinct_rad = 10.0 * M_PI / 180.0;  // ... and in heading are one mode
   // Nodes expanded per launch.
   int batch = 512;
+  // A bounded worst case: a search that has scored this many nodes stops and refuses (weak
+  // bounds everywhere mean a poor, ambiguous scan; a later frame retries).
+  int64_t max_nodes = 1500000;
 };
 
 struct PoseInitResult {
   bool found = false;     // a candidate reached min_score
+  bool budget_exceeded = false;  // max_nodes reached: refused without an answer
   bool accepted = false;  // found, and the second mode is clearly lower
   std::string reason;     // why not accepted; empty when accepted
   Pose2 pose;             // the best candidate (map frame)

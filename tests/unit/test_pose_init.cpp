@@ -138,6 +138,14 @@ TEST_P(PoseInit, FindsTheStreetPoseFromAFixMetresOffWithAnyHeading) {
     EXPECT_LT(r.peak_ratio, o.max_peak_ratio);
     EXPECT_LT(r.leaves_scored, r.exhaustive / 100) << "bounds prune most of the window";
     RecordProperty("nodes_scored", std::to_string(r.nodes_scored));
+    // The same search on a budget it cannot finish in refuses instead of answering.
+    PoseInitOptions tight = o;
+    tight.max_nodes = r.nodes_scored / 4;
+    const PoseInitResult cut =
+        InitializePose(engine_, cloud, field, {x + fx, -1.5 + fy, 2.0}, tight);
+    EXPECT_TRUE(cut.budget_exceeded);
+    EXPECT_FALSE(cut.accepted);
+    EXPECT_NE(cut.reason.find("budget"), std::string::npos) << cut.reason;
   }
 }
 
@@ -205,6 +213,8 @@ TEST_P(PoseInit, RefusesBadInput) {
                    +[](PoseInitOptions* p) { p->linear_window_m = -1.0; },
                    +[](PoseInitOptions* p) { p->batch = 0; },
                    +[](PoseInitOptions* p) { p->coarsen = 0; },
+                   +[](PoseInitOptions* p) { p->max_nodes = 0; },
+                   +[](PoseInitOptions* p) { p->min_points = 0; },
                    +[](PoseInitOptions* p) { p->max_range_m = 0.0; }}) {
     PoseInitOptions b = o;
     bad(&b);
