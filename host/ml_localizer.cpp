@@ -134,6 +134,16 @@ WeightedCloud MlLocalizer::MatchedPoints(const WeightedCloud& cloud) const {
                                "MlLocalizer");
 }
 
+void MlLocalizer::Accept(const ScanMatchResult& m) {
+  pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
+  covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
+  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
+  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
+  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  consecutive_degraded_ = 0;
+  status_ = TrackStatus::kTracking;
+}
+
 const GpsFix* MlLocalizer::FixAt(double t) const {
   auto it = std::upper_bound(gps_.begin(), gps_.end(), t,
                              [](double v, const GpsFix& f) { return v < f.stamp; });
@@ -233,14 +243,8 @@ bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameRe
     return false;
   }
   candidate_count_ = 0;
-  pose_ = found;
-  covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
-  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
-  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
-  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  Accept(m);
   stamp_ = scan.stamp;
-  consecutive_degraded_ = 0;
-  status_ = TrackStatus::kTracking;
   field_->valid = false;
   r->status = status_;
   r->pose = pose_;
@@ -433,13 +437,7 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   }
   if (!why.str().empty()) return fall_back(why.str());
 
-  pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
-  covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
-  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
-  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
-  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
-  consecutive_degraded_ = 0;
-  status_ = TrackStatus::kTracking;
+  Accept(m);
   r.status = status_;
   if (inc.status != MotionStatus::kOk) r.reason = "prediction: " + inc.reason;
   r.pose = pose_;

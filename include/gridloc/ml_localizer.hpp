@@ -165,6 +165,8 @@ class MlLocalizer {
   };
   bool Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r);
   FrameResult Initialize(const Scan& scan, FrameResult r);
+  // Takes the match's refined pose and floored covariance; status tracking.
+  void Accept(const ScanMatchResult& m);
   // The weighted points within sensor_range_m, merged per match_cell_m (empty when none).
   WeightedCloud MatchedPoints(const WeightedCloud& cloud) const;
   // The latest fix at or before t, or nullptr.
