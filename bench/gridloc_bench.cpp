@@ -437,15 +437,7 @@ int main(int argc, char** argv) {
       // matched from a prediction 0.4 m, -0.3 m, 1 deg off its true pose.
       const Engine& cpu_engine = *engines.back().second;
       const gridloc::Scene scene = gridloc::Scene::Street(1);
-      Grid map(GridGeometry::Centered(0.0, -1.5, 60.0, 0.1));
-      for (int k = 0; k <= 12; ++k) {
-        const Eigen::Isometry3d T = gt::StreetPose(-24.0 + 4.0 * k);
-        cpu_engine.Rasterize(cpu_engine.WeightPoints(
-                                 gridloc::SimulateScan(scene, gridloc::LidarModel{}, T, 50 + k),
-                                 gt::Vlp16Options()),
-                             T, &map);
-      }
-      cpu_engine.Finalize(&map);
+      const Grid map = gt::StreetMap(cpu_engine, scene, 50);
       auto match = std::make_shared<MatchInput>();
       match->field = gridloc::MakeLikelihoodField(map);
       gridloc::WeightedCloud cloud;

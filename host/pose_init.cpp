@@ -14,15 +14,13 @@
 #include "gridloc/error.hpp"
 #include "host/backend.hpp"
 #include "host/scan_match.hpp"
+#include "host/stopwatch.hpp"
 
 namespace gridloc {
 namespace {
 
-using Clock = std::chrono::steady_clock;
-
-double MsSince(Clock::time_point t) {
-  return std::chrono::duration<double, std::milli>(Clock::now() - t).count();
-}
+using internal::Clock;
+using internal::MsSince;
 
 void Require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, "pose initialization: " + message);

@@ -249,11 +249,11 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
   for (int t = 0; t < trials; ++t) {
     const int k0 = frame(rng);
     const double a = dir(rng);
-    const Pose2& truth = run.truth[k0];
     std::vector<GpsFix> gps;
-    for (int j = 0; j <= kAttempts + 1; ++j)
-      gps.push_back({ds.stamp(k0) + j, truth.x + 10.0 * std::cos(a), truth.y + 10.0 * std::sin(a),
-                     10.0});
+    for (int j = 0; j <= kAttempts + 1; ++j) {  // 1 Hz fixes along the drive, all 10 m off
+      const Pose2& at = run.truth[std::min(k0 + 10 * j, ds.size() - 1)];
+      gps.push_back({ds.stamp(k0) + j, at.x + 10.0 * std::cos(a), at.y + 10.0 * std::sin(a), 10.0});
+    }
     MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
     loc.StartFromGps(gps);
     int attempts = 0;

@@ -143,4 +143,16 @@ std::unique_ptr<internal::Backend> MakeBackend(const std::string& kind) {
 
 Engine MakeEngine(const std::string& kind) { return Engine(EngineOptions{kind, ""}); }
 
+Grid StreetMap(const Engine& engine, const Scene& scene, uint32_t seed, double x0, double x1) {
+  Grid grid(GridGeometry::Centered(0.5 * (x0 + x1), -1.5, 0.5 * (x1 - x0) + 40.0, 0.1));
+  const LidarModel lidar;
+  for (double x = x0; x <= x1 + 1e-9; x += 4.0) {
+    const Eigen::Isometry3d T = StreetPose(x);
+    engine.Rasterize(engine.WeightPoints(SimulateScan(scene, lidar, T, seed++), Vlp16Options()), T,
+                     &grid);
+  }
+  engine.Finalize(&grid);
+  return grid;
+}
+
 }  // namespace gridloc::testing

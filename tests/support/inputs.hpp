@@ -29,6 +29,10 @@ Eigen::Isometry3d StreetPose(double x, double y = -1.5, double height = 1.8);
 // A VLP-16 sweep (16 beams x 1875 firings, about 30 000 points) of Scene::Street(seed).
 Scan Vlp16StreetScan(uint32_t seed, double x = 0.0);
 WeightingOptions Vlp16Options(double height = 1.8);
+// The 0.1 m map of `scene` from VLP-16 sweeps at StreetPose(x) every 4 m over [x0, x1] (sweep
+// seeds seed, seed + 1, ...), covering 40 m beyond the ends; finalized.
+Grid StreetMap(const Engine& engine, const Scene& scene, uint32_t seed, double x0 = -24.0,
+               double x1 = 24.0);
 
 // `n` random points around the sensor with random ring numbers of `beams`, some duplicates in
 // one range-image cell, and a few out of range: for parity on unstructured input.

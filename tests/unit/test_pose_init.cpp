@@ -14,20 +14,7 @@ namespace {
 
 constexpr double kRes = 0.1;
 
-// A map of `scene` from VLP-16 sweeps along y = -1.5 every 4 m over [x0, x1].
-Grid BuildMap(const Engine& engine, const Scene& scene, uint32_t seed, double x0 = -24.0,
-              double x1 = 24.0) {
-  Grid grid(GridGeometry::Centered(0.5 * (x0 + x1), -1.5, 0.5 * (x1 - x0) + 40.0, kRes));
-  const LidarModel lidar;
-  for (double x = x0; x <= x1 + 1e-9; x += 4.0) {
-    const Eigen::Isometry3d T = testing::StreetPose(x);
-    engine.Rasterize(engine.WeightPoints(SimulateScan(scene, lidar, T, seed++),
-                                         testing::Vlp16Options()),
-                     T, &grid);
-  }
-  engine.Finalize(&grid);
-  return grid;
-}
+using testing::StreetMap;
 
 class PoseInit : public ::testing::TestWithParam<std::string> {
  protected:
@@ -119,7 +106,7 @@ TEST_P(PoseInit, EqualsTheExhaustiveArgmaxOnRandomScenes) {
 
 TEST_P(PoseInit, FindsTheStreetPoseFromAFixMetresOffWithAnyHeading) {
   const Scene scene = Scene::Street(5);
-  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 500));
+  const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 500));
   for (const auto& [x, yaw, fx, fy] : {std::array<double, 4>{3.0, 0.0, 6.0, -4.0},
                                       std::array<double, 4>{-5.0, M_PI, -7.5, 2.5}}) {
     // yaw = pi: driving the other way along the street.
@@ -158,7 +145,7 @@ TEST_P(PoseInit, RefusesAnAmbiguousCorridorOfIdenticalFacades) {
     corridor.boxes.push_back({{x - 5.0, 5.0, 0.0}, {x + 5.0, 12.0, 9.0}});
     corridor.boxes.push_back({{x - 5.0, -12.0, 0.0}, {x + 5.0, -5.0, 9.0}});
   }
-  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, corridor, 800, -36, 36));
+  const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, corridor, 800, -36, 36));
   const Eigen::Isometry3d T = testing::PlanarPose(1.0, 0.0, 0.0, 1.8);
   const WeightedCloud cloud = engine_.WeightPoints(SimulateScan(corridor, LidarModel{}, T, 3),
                                                    testing::Vlp16Options());
@@ -173,7 +160,7 @@ TEST_P(PoseInit, RefusesAnAmbiguousCorridorOfIdenticalFacades) {
 
 TEST_P(PoseInit, ReportsNoMatchAwayFromTheMappedStreet) {
   const Scene scene = Scene::Street(5);
-  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 500));
+  const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 500));
   Scene other = Scene::Street(77);  // another street, not in the map
   const WeightedCloud cloud = engine_.WeightPoints(
       SimulateScan(other, LidarModel{}, testing::StreetPose(0.0), 5), testing::Vlp16Options());

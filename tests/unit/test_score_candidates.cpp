@@ -13,19 +13,7 @@ namespace {
 
 constexpr double kRes = 0.1;
 
-// A map of `scene` from VLP-16 sweeps along y = -1.5 every 4 m over [-24, 24] m.
-Grid BuildMap(const Engine& engine, const Scene& scene, uint32_t seed) {
-  Grid grid(GridGeometry::Centered(0.0, -1.5, 45.0, kRes));
-  const LidarModel lidar;
-  for (int k = 0; k <= 12; ++k) {
-    const Eigen::Isometry3d T = testing::StreetPose(-24.0 + 4.0 * k);
-    engine.Rasterize(engine.WeightPoints(SimulateScan(scene, lidar, T, seed + k),
-                                         testing::Vlp16Options()),
-                     T, &grid);
-  }
-  engine.Finalize(&grid);
-  return grid;
-}
+using testing::StreetMap;
 
 SearchParameters Window() {
   SearchParameters s;
@@ -63,7 +51,7 @@ TEST(LikelihoodField, PeaksOnOccupiedCellsAndFallsOff) {
 TEST_P(ScoreCandidates, TruePoseScoresHighestOnRandomStreets) {
   for (uint32_t seed : {3u, 8u}) {
     const Scene scene = Scene::Street(seed);
-    const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 100 * seed));
+    const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 100 * seed));
     const double x = -6.0 + 3.0 * seed;
     const WeightedCloud cloud = engine_.WeightPoints(
         SimulateScan(scene, LidarModel{}, testing::StreetPose(x), 7 * seed), testing::Vlp16Options());
@@ -80,7 +68,7 @@ TEST_P(ScoreCandidates, TruePoseScoresHighestOnRandomStreets) {
 
 TEST_P(ScoreCandidates, RecoversAnImposedOffsetAnywhereInTheWindow) {
   const Scene scene = Scene::Street(5);
-  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 500));
+  const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 500));
   const WeightedCloud cloud = engine_.WeightPoints(
       SimulateScan(scene, LidarModel{}, testing::StreetPose(2.0), 77), testing::Vlp16Options());
   std::mt19937 rng(11);
@@ -107,7 +95,7 @@ TEST_P(ScoreCandidates, RecoversAnImposedOffsetAnywhereInTheWindow) {
 
 TEST_P(ScoreCandidates, MotionPriorPullsTowardsThePrediction) {
   const Scene scene = Scene::Street(5);
-  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, scene, 500));
+  const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 500));
   const WeightedCloud cloud = engine_.WeightPoints(
       SimulateScan(scene, LidarModel{}, testing::StreetPose(2.0), 78), testing::Vlp16Options());
   const Pose2 prediction{2.5, -1.5, 0.0};
@@ -125,7 +113,7 @@ TEST_P(ScoreCandidates, CorridorIsUncertainAlongItself) {
   Scene corridor;
   corridor.boxes.push_back({{-400.0, 4.0, 0.0}, {400.0, 4.5, 6.0}});
   corridor.boxes.push_back({{-400.0, -7.5, 0.0}, {400.0, -7.0, 6.0}});
-  const LikelihoodField field = MakeLikelihoodField(BuildMap(engine_, corridor, 900));
+  const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, corridor, 900));
   const WeightedCloud cloud = engine_.WeightPoints(
       SimulateScan(corridor, LidarModel{}, testing::StreetPose(0.0), 901), testing::Vlp16Options());
   const ScanMatchResult r = engine_.ScoreCandidates(cloud, field, {0.0, -1.5, 0.0}, Window());
