@@ -8,6 +8,8 @@ MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset) {
   if (dataset.kind() == "carmen") {
     options.min_measurement = kPlanarLaserMinMeasurement;
     options.init.min_points = kPlanarLaserMinInitPoints;
+    options.init.max_peak_ratio = kPlanarLaserMaxPeakRatio;
+    options.init_confirmations = kPlanarLaserConfirmations;
   }
   return options;
 }

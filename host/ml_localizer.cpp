@@ -96,6 +96,7 @@ void MlLocalizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double
   covariance_ =
       Eigen::Vector3d(sigma_xy * sigma_xy, sigma_xy * sigma_xy, sigma_yaw * sigma_yaw).asDiagonal();
   stamp_ = stamp;
+  SetAnchor();
   frame_ = 0;
   consecutive_degraded_ = 0;
   candidate_count_ = 0;
@@ -132,14 +133,22 @@ WeightedCloud MlLocalizer::MatchedPoints(const WeightedCloud& cloud) const {
                                "MlLocalizer");
 }
 
-void MlLocalizer::Accept(const ScanMatchResult& m) {
+void MlLocalizer::Accept(const ScanMatchResult& m, double stamp) {
   pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
   covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
   covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
   covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
   covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  stamp_ = stamp;
+  SetAnchor();
   consecutive_degraded_ = 0;
   status_ = TrackStatus::kTracking;
+}
+
+void MlLocalizer::SetAnchor() {
+  anchor_pose_ = pose_;
+  anchor_covariance_ = covariance_;
+  anchor_stamp_ = stamp_;
 }
 
 const GpsFix* MlLocalizer::FixAt(double t) const {
@@ -241,8 +250,7 @@ bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameRe
     return false;
   }
   candidate_count_ = 0;
-  Accept(m);
-  stamp_ = scan.stamp;
+  Accept(m, scan.stamp);
   field_->valid = false;
   r->status = status_;
   r->pose = pose_;
@@ -315,13 +323,19 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   };
 
   if (status_ == TrackStatus::kLost) {
-    // Relocalize around the dead reckoning over 3 sigma of its uncertainty, or around the GPS fix
-    // where that is tighter; the heading window is the dead reckoning's either way.
+    // Relocalize around the GPS fix when there is one (its error bound does not depend on how
+    // long the track has been lost), else around the dead reckoning. The dead reckoning's
+    // uncertainty is that of one increment from the last matched pose: chaining per-frame
+    // increments would add the gyro bias as white noise and understate the heading error of a
+    // long outage (the bias is constant, its heading error grows linearly).
     if (options_.relocalize_when_lost && scan.stamp - last_attempt_ >= options_.init_interval_s) {
-      const double syaw = std::sqrt(std::max(predicted_cov(2, 2), 0.0));
+      const Eigen::Matrix3d since = ComposeCovariance(
+          anchor_pose_, anchor_covariance_, motion_.Increment(anchor_stamp_, scan.stamp));
+      const double syaw = std::sqrt(std::max({predicted_cov(2, 2), since(2, 2), 0.0}));
+      const double sxy = std::max(PositionSigma(predicted_cov), PositionSigma(since));
       SearchPrior prior{prediction.x, prediction.y,
-                        std::clamp(options_.gps_sigmas * PositionSigma(predicted_cov),
-                                   options_.min_relocalize_window_m, options_.init.linear_window_m),
+                        std::clamp(options_.gps_sigmas * sxy, options_.min_relocalize_window_m,
+                                   options_.init.linear_window_m),
                         prediction.yaw,
                         std::clamp(options_.gps_sigmas * syaw, options_.min_relocalize_window_rad,
                                    M_PI)};
@@ -329,12 +343,10 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
       if (fix != nullptr && scan.stamp - fix->stamp <= options_.max_gps_age_s) {
         const double driven =
             std::fabs(motion_.DistanceAt(scan.stamp) - motion_.DistanceAt(fix->stamp));
-        const double gps_window = options_.gps_sigmas * fix->sigma_m + driven;
-        if (gps_window < prior.window_m) {
-          prior.x = fix->x;
-          prior.y = fix->y;
-          prior.window_m = std::max(gps_window, options_.min_relocalize_window_m);
-        }
+        prior.x = fix->x;
+        prior.y = fix->y;
+        prior.window_m =
+            std::min(options_.gps_sigmas * fix->sigma_m + driven, options_.init.linear_window_m);
       }
       if (Relocalize(scan, prior, &r)) {
         r.reason = "relocalized";
@@ -435,7 +447,7 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   }
   if (!why.str().empty()) return fall_back(why.str());
 
-  Accept(m);
+  Accept(m, scan.stamp);
   r.status = status_;
   if (inc.status != MotionStatus::kOk) r.reason = "prediction: " + inc.reason;
   r.pose = pose_;

@@ -23,9 +23,15 @@ constexpr double kPlanarLaserMinMeasurement = 0.2;
 // The least merged points (0.2 m cells) for a branch-and-bound (re)localization of a planar scan:
 // a 360-beam scan of the Freiburg campus merges into 100-250 points, below the 3D default (200).
 constexpr int kPlanarLaserMinInitPoints = 60;
+// Planar scans are weak evidence for a search over tens of metres and all headings: on the
+// Freiburg second half the defaults (distinct modes up to 0.8 of the best, two agreeing attempts)
+// relocalized once 23 m and 67 degrees off; these accept only a clearer best confirmed three times.
+constexpr double kPlanarLaserMaxPeakRatio = 0.7;
+constexpr int kPlanarLaserConfirmations = 3;
 
 // MlLocalizerOptions{} for every dataset kind except "carmen", which gets
-// min_measurement = kPlanarLaserMinMeasurement and init.min_points = kPlanarLaserMinInitPoints. The sensor range stays 50 m: on the Freiburg
+// min_measurement = kPlanarLaserMinMeasurement, init.min_points = kPlanarLaserMinInitPoints,
+// init.max_peak_ratio = kPlanarLaserMaxPeakRatio and kPlanarLaserConfirmations confirmations. The sensor range stays 50 m: on the Freiburg
 // log 80 m (the SICK's reach) changes the measurement at the true pose by under 0.01.
 MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset);
 

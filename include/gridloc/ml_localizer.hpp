@@ -25,8 +25,8 @@ namespace gridloc {
 // on later frames). kTracking: the frame's pose is the match. kDegraded: the match was rejected
 // (see FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
 // consecutive degraded frames; the pose is dead reckoning, and the same search runs every
-// init_interval_s (relocalize_when_lost) around the dead reckoning, or around the GPS fix where
-// that is tighter, until it accepts a pose.
+// init_interval_s (relocalize_when_lost) around the GPS fix, or without GPS around the dead
+// reckoning, until it accepts a pose.
 enum class TrackStatus { kInitializing, kTracking, kDegraded, kLost };
 const char* TrackStatusName(TrackStatus status);
 
@@ -93,9 +93,10 @@ struct MlLocalizerOptions {
   int init_confirmations = 2;
   double confirm_tolerance_m = 0.3;
   double confirm_tolerance_rad = 1.0 * M_PI / 180.0;
-  // Lost: every init_interval_s the same search around the dead-reckoned pose, over gps_sigmas
-  // times its predicted sigmas (at least the minimum windows below, at most init.linear_window_m
-  // and all headings), or around the GPS fix where its window is smaller.
+  // Lost: every init_interval_s the same search around the GPS fix (as for initialization), or
+  // without GPS around the dead-reckoned pose, over gps_sigmas times its sigmas (at least the
+  // minimum windows below, at most init.linear_window_m); the heading window is gps_sigmas times
+  // the dead reckoning's heading sigma either way (at least min_relocalize_window_rad).
   bool relocalize_when_lost = true;
   double min_relocalize_window_m = 10.0;
   double min_relocalize_window_rad = 5.0 * M_PI / 180.0;
@@ -165,8 +166,10 @@ class MlLocalizer {
   };
   bool Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r);
   FrameResult Initialize(const Scan& scan, FrameResult r);
-  // Takes the match's refined pose and floored covariance; status tracking.
-  void Accept(const ScanMatchResult& m);
+  // Takes the match's refined pose and floored covariance at `stamp`; status tracking.
+  void Accept(const ScanMatchResult& m, double stamp);
+  // The last matched (or given) pose, what dead reckoning's uncertainty is measured from.
+  void SetAnchor();
   // The weighted points within sensor_range_m, merged per match_cell_m (empty when none).
   WeightedCloud MatchedPoints(const WeightedCloud& cloud) const;
   // The latest fix at or before t, or nullptr.
@@ -184,6 +187,9 @@ class MlLocalizer {
   double last_attempt_ = -INFINITY;
   // The accepted but not yet confirmed pose of the last attempt, its stamp and how many
   // consecutive attempts agreed with it.
+  Pose2 anchor_pose_;
+  Eigen::Matrix3d anchor_covariance_ = Eigen::Matrix3d::Zero();
+  double anchor_stamp_ = 0.0;
   int candidate_count_ = 0;
   Pose2 candidate_;
   double candidate_stamp_ = 0.0;
