@@ -10,9 +10,11 @@
 
 #include "common/rasterize.h"
 #include "common/score_candidates.h"
+#include "common/spectral.h"
 #include "common/weight_points.h"
 #include "gridloc/grid.hpp"
 #include "gridloc/likelihood.hpp"
+#include "gridloc/spectral.hpp"
 #include "gridloc/types.hpp"
 #include "host/raster_prep.hpp"
 
@@ -56,6 +58,60 @@ struct CandidateScores {
   std::vector<int64_t> scores; // gl_score_candidates: one per candidate
 };
 
+// A batch of phase correlations (Rohde §III-B), prepared on the host (host/spectral_prep.cpp):
+// params.num_pairs pairs of width x height images, each a reference and a moving image (which
+// the pair may ask to be sampled rotated), with every table the kernels read.
+struct SpectralInput {
+  GlSpectralParams params{};
+  const float* references = nullptr;  // num_references images, row-major, contiguous
+  int num_references = 0;
+  const float* moving = nullptr;  // num_moving images
+  int num_moving = 0;
+  std::vector<int32_t> pairs;               // 4 per pair (GlSpectralParams)
+  std::vector<float> pair_f;                // 4 per pair
+  std::vector<float> window_x, window_y;    // the reference's apodization per column / row
+  std::vector<float> window_mx, window_my;  // the moving side's, per pair (pairs x width, x height)
+  std::vector<float> twiddle_x, twiddle_y;  // e^{-2 pi i j / n}, j < n = width / height (re, im)
+  std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
+  SubPixel subpixel = SubPixel::kUpsampledDft;
+  int sidelobe_radius = 5;  // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
+};
+
+// The correlation peak of one pair.
+struct SpectralPeak {
+  int32_t x = 0, y = 0;         // integer peak in [0, width) x [0, height), lowest index on ties
+  float value = 0.0f;           // the correlation surface there
+  double sub_x = 0, sub_y = 0;  // sub-pixel peak in pixels, within about one pixel of (x, y)
+  double sub_value = 0;         // the (interpolated) surface at the sub-pixel peak
+  double psr = 0;               // (value - sidelobe mean) / sidelobe standard deviation
+};
+
+// Outputs of PhaseCorrelate. With keep_stages, every stage's result is read back as well.
+struct SpectralOutput {
+  bool keep_stages = false;
+  std::vector<SpectralPeak> peaks;  // one per pair
+  // Per pair, width x height complex values (re, im): gl_spectral_pack's z, its forward FFT,
+  // gl_cross_power's Q and the inverse FFT of Q (whose real part is the correlation surface).
+  std::vector<float> packed, spectrum, cross_power, correlation;
+  // The last upsampled-DFT level: its tables (GlUpsampleParams) and samples (samples^2 per pair).
+  GlUpsampleParams upsample_params{};
+  std::vector<float> upsample_kx, upsample_ky, upsampled;
+};
+
+// Polar resampling of the high-pass emphasized magnitude spectra of both images of every pair of
+// a SpectralInput (Rohde §III-B: the rotation is a shift along the angle axis).
+struct PolarRequest {
+  GlPolarParams params{};
+  std::vector<float> hx, hy;  // cos(pi xi) per column, cos(pi eta) per row of the spectrum
+  std::vector<float> trig;    // cos, sin per angle
+};
+
+struct PolarOutput {
+  bool keep_stages = false;
+  std::vector<float> polar;      // 2 images per pair (reference, moving): angles x radii each
+  std::vector<float> magnitude;  // with keep_stages: 2 width x height images per pair
+};
+
 class Backend {
  public:
   virtual ~Backend() = default;
@@ -84,6 +140,14 @@ class Backend {
   virtual void BeginCandidateSearch(const PreparedMatch& in, const LikelihoodPyramid& pyramid) = 0;
   virtual void ScoreCandidateList(int level, const std::vector<int32_t>& list,
                                   std::vector<int64_t>* scores) = 0;
+  // Phase correlation of every pair (kernels/spectral.cl): gl_spectral_pack, 2D FFT,
+  // gl_cross_power, inverse FFT, gl_peak_rows, gl_gather_peak and, for SubPixel::kUpsampledDft,
+  // gl_dft_upsample_rows/cols, in one launch per stage for the whole batch; the host decisions
+  // between the stages are the shared RunPhaseCorrelation (host/spectral_prep.hpp).
+  virtual void PhaseCorrelate(const SpectralInput& in, SpectralOutput* out) = 0;
+  // gl_spectral_pack, 2D FFT, gl_magnitude_spectra and gl_polar_resample for every pair.
+  virtual void PolarSpectra(const SpectralInput& in, const PolarRequest& request,
+                            PolarOutput* out) = 0;
 };
 
 std::unique_ptr<Backend> MakeCpuBackend();

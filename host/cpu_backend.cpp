@@ -3,9 +3,78 @@
 
 #include "fallback-cpu/cpu_kernels.hpp"
 #include "host/backend.hpp"
+#include "host/spectral_prep.hpp"
 
 namespace gridloc::internal {
 namespace {
+
+// The spectral stages on host arrays: the CPU twins of kernels/spectral.cl, cv::dft for the FFT.
+class CpuSpectral final : public SpectralStages {
+ public:
+  void Correlate(const SpectralInput& in, SpectralOutput* out) override {
+    const GlSpectralParams& p = in.params;
+    const size_t n = 2 * static_cast<size_t>(p.num_pairs) * p.width * p.height;
+    Forward(in, n);
+    cross_.resize(n);
+    corr_.resize(n);
+    cpu::gl_cross_power(p, spectrum_.data(), in.pair_f.data(), in.lowpass_x.data(),
+                        in.lowpass_y.data(), cross_.data());
+    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(), corr_.data());
+    if (out->keep_stages) {
+      out->packed = packed_;
+      out->spectrum = spectrum_;
+      out->cross_power = cross_;
+      out->correlation = corr_;
+    }
+  }
+
+  void PeakRows(const SpectralInput& in, std::vector<float>* stats,
+                std::vector<int32_t>* arg) override {
+    const size_t rows = static_cast<size_t>(in.params.num_pairs) * in.params.height;
+    stats->resize(3 * rows);
+    arg->resize(rows);
+    cpu::gl_peak_rows(in.params, corr_.data(), stats->data(), arg->data());
+  }
+
+  void GatherPeaks(const SpectralInput& in, const std::vector<int32_t>& peaks, int radius,
+                   std::vector<float>* window) override {
+    window->resize(static_cast<size_t>(in.params.num_pairs) * (2 * radius + 1) * (2 * radius + 1));
+    cpu::gl_gather_peak(in.params, corr_.data(), peaks.data(), radius, window->data());
+  }
+
+  void Upsample(const GlUpsampleParams& p, const std::vector<float>& kx,
+                const std::vector<float>& ky, std::vector<float>* samples) override {
+    t_.resize(2 * static_cast<size_t>(p.num_pairs) * p.height * p.samples);
+    samples->resize(static_cast<size_t>(p.num_pairs) * p.samples * p.samples);
+    cpu::gl_dft_upsample_rows(p, cross_.data(), kx.data(), t_.data());
+    cpu::gl_dft_upsample_cols(p, t_.data(), ky.data(), samples->data());
+  }
+
+  void Polar(const SpectralInput& in, const PolarRequest& r, PolarOutput* out) {
+    const GlSpectralParams& p = in.params;
+    const size_t plane = static_cast<size_t>(p.width) * p.height;
+    Forward(in, 2 * p.num_pairs * plane);
+    mag_.resize(2 * p.num_pairs * plane);
+    cpu::gl_magnitude_spectra(p, spectrum_.data(), r.hx.data(), r.hy.data(), mag_.data());
+    out->polar.resize(static_cast<size_t>(r.params.images) * r.params.angles * r.params.radii);
+    cpu::gl_polar_resample(r.params, mag_.data(), r.trig.data(), out->polar.data());
+    if (out->keep_stages) out->magnitude = mag_;
+  }
+
+ private:
+  // gl_spectral_pack and the forward FFT into spectrum_ (n floats).
+  void Forward(const SpectralInput& in, size_t n) {
+    const GlSpectralParams& p = in.params;
+    packed_.resize(n);
+    spectrum_.resize(n);
+    cpu::gl_spectral_pack(p, in.references, in.moving, in.window_x.data(), in.window_y.data(),
+                          in.window_mx.data(), in.window_my.data(), in.pairs.data(),
+                          in.pair_f.data(), packed_.data());
+    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(), spectrum_.data());
+  }
+
+  std::vector<float> packed_, spectrum_, cross_, corr_, t_, mag_;
+};
 
 class CpuBackend final : public Backend {
  public:
@@ -68,10 +137,20 @@ class CpuBackend final : public Backend {
                                  list.data(), scores->data());
   }
 
+  void PhaseCorrelate(const SpectralInput& in, SpectralOutput* out) override {
+    RunPhaseCorrelation(&spectral_, in, out);
+  }
+
+  void PolarSpectra(const SpectralInput& in, const PolarRequest& request,
+                    PolarOutput* out) override {
+    spectral_.Polar(in, request, out);
+  }
+
  private:
   GlScoreParams search_params_{};
   std::vector<int32_t> search_wq_, search_cells_;
   const LikelihoodPyramid* pyramid_ = nullptr;
+  CpuSpectral spectral_;
 };
 
 }  // namespace

@@ -12,6 +12,7 @@
 #include "gridloc/error.hpp"
 #include "host/backend.hpp"
 #include "host/kernel_sources.hpp"
+#include "host/spectral_prep.hpp"
 
 #ifdef GRIDLOC_HAVE_OPENCL
 #include <CL/opencl.hpp>
@@ -298,6 +299,239 @@ bool EnvFlag(const char* name) {
   return v != nullptr && std::string(v) == "1";
 }
 
+// The spectral stages (kernels/spectral.cl) on one queue: the batch's images and tables are
+// uploaded once per call, the spectra and correlation surfaces stay on the device between the
+// stages, and only the per-row peak statistics, the windows around the peaks and the upsampled
+// samples come back.
+class OpenClSpectral final : public internal::SpectralStages {
+ public:
+  OpenClSpectral(std::shared_ptr<DeviceContext> ctx, const cl::CommandQueue& queue)
+      : ctx_(std::move(ctx)), queue_(queue) {
+    cl::Program program = ctx_->Program("spectral");
+    pack_ = cl::Kernel(program, "gl_spectral_pack");
+    fft_ = cl::Kernel(program, "gl_fft_rows");
+    cross_ = cl::Kernel(program, "gl_cross_power");
+    peak_rows_ = cl::Kernel(program, "gl_peak_rows");
+    gather_ = cl::Kernel(program, "gl_gather_peak");
+    up_rows_ = cl::Kernel(program, "gl_dft_upsample_rows");
+    up_cols_ = cl::Kernel(program, "gl_dft_upsample_cols");
+    magnitude_ = cl::Kernel(program, "gl_magnitude_spectra");
+    polar_ = cl::Kernel(program, "gl_polar_resample");
+    const cl::Device& d = ctx_->device();
+    local_bytes_ = d.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
+    size_t wg = std::min(d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>(),
+                         fft_.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(d));
+    fft_group_ = 1;
+    while (fft_group_ * 2 <= std::min<size_t>(wg, 256)) fft_group_ *= 2;
+  }
+
+  void Correlate(const internal::SpectralInput& in, internal::SpectralOutput* out) override {
+    try {
+      const GlSpectralParams& p = in.params;
+      const size_t total = static_cast<size_t>(p.num_pairs) * p.width * p.height;
+      Forward(in);
+      cl::Buffer& q = q_.Get(ctx_->context(), 2 * total * sizeof(float));
+      cl::Buffer& corr = corr_.Get(ctx_->context(), 2 * total * sizeof(float));
+      SetArgs(cross_, p, spectrum_.Get(ctx_->context(), 0), pair_f_.Get(ctx_->context(), 0),
+              lx_.Get(ctx_->context(), 0), ly_.Get(ctx_->context(), 0), q);
+      queue_.enqueueNDRangeKernel(cross_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
+                                  cl::NullRange);
+      Fft2d(q, corr, p.width, p.height, p.num_pairs, +1, p.scale);
+      if (out->keep_stages) {
+        const size_t bytes = 2 * total * sizeof(float);
+        for (auto [buffer, host] :
+             {std::make_pair(&z_, &out->packed), std::make_pair(&spectrum_, &out->spectrum),
+              std::make_pair(&q_, &out->cross_power), std::make_pair(&corr_, &out->correlation)}) {
+          host->resize(2 * total);
+          queue_.enqueueReadBuffer(buffer->Get(ctx_->context(), 0), CL_FALSE, 0, bytes,
+                                   host->data());
+        }
+        queue_.finish();
+      }
+    } catch (const cl::Error& e) {
+      throw ToError(e, "phase_correlate");
+    }
+  }
+
+  void PeakRows(const internal::SpectralInput& in, std::vector<float>* stats,
+                std::vector<int32_t>* arg) override {
+    try {
+      const auto& c = ctx_->context();
+      const size_t rows = static_cast<size_t>(in.params.num_pairs) * in.params.height;
+      cl::Buffer& s = row_stats_.Get(c, 3 * rows * sizeof(float));
+      cl::Buffer& a = row_arg_.Get(c, rows * sizeof(int32_t));
+      SetArgs(peak_rows_, in.params, corr_.Get(c, 0), s, a);
+      queue_.enqueueNDRangeKernel(peak_rows_, cl::NullRange, cl::NDRange(RoundUp(rows, 64)),
+                                  cl::NullRange);
+      stats->resize(3 * rows);
+      arg->resize(rows);
+      queue_.enqueueReadBuffer(s, CL_FALSE, 0, 3 * rows * sizeof(float), stats->data());
+      queue_.enqueueReadBuffer(a, CL_TRUE, 0, rows * sizeof(int32_t), arg->data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "peak_rows");
+    }
+  }
+
+  void GatherPeaks(const internal::SpectralInput& in, const std::vector<int32_t>& peaks, int radius,
+                   std::vector<float>* window) override {
+    try {
+      const auto& c = ctx_->context();
+      const size_t total =
+          static_cast<size_t>(in.params.num_pairs) * (2 * radius + 1) * (2 * radius + 1);
+      cl::Buffer& pk = peaks_.Get(c, peaks.size() * sizeof(int32_t));
+      cl::Buffer& win = window_.Get(c, total * sizeof(float));
+      queue_.enqueueWriteBuffer(pk, CL_FALSE, 0, peaks.size() * sizeof(int32_t), peaks.data());
+      SetArgs(gather_, in.params, corr_.Get(c, 0), pk, cl_int{radius}, win);
+      queue_.enqueueNDRangeKernel(gather_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
+                                  cl::NullRange);
+      window->resize(total);
+      queue_.enqueueReadBuffer(win, CL_TRUE, 0, total * sizeof(float), window->data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "gather_peak");
+    }
+  }
+
+  void Upsample(const GlUpsampleParams& p, const std::vector<float>& kx,
+                const std::vector<float>& ky, std::vector<float>* samples) override {
+    try {
+      const auto& c = ctx_->context();
+      const size_t rows = static_cast<size_t>(p.num_pairs) * p.height * p.samples;
+      const size_t total = static_cast<size_t>(p.num_pairs) * p.samples * p.samples;
+      cl::Buffer& bx = up_kx_.Get(c, kx.size() * sizeof(float));
+      cl::Buffer& by = up_ky_.Get(c, ky.size() * sizeof(float));
+      cl::Buffer& t = up_t_.Get(c, 2 * rows * sizeof(float));
+      cl::Buffer& o = up_out_.Get(c, total * sizeof(float));
+      queue_.enqueueWriteBuffer(bx, CL_FALSE, 0, kx.size() * sizeof(float), kx.data());
+      queue_.enqueueWriteBuffer(by, CL_FALSE, 0, ky.size() * sizeof(float), ky.data());
+      SetArgs(up_rows_, p, q_.Get(c, 0), bx, t);
+      queue_.enqueueNDRangeKernel(up_rows_, cl::NullRange, cl::NDRange(RoundUp(rows, 64)),
+                                  cl::NullRange);
+      SetArgs(up_cols_, p, t, by, o);
+      queue_.enqueueNDRangeKernel(up_cols_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
+                                  cl::NullRange);
+      samples->resize(total);
+      queue_.enqueueReadBuffer(o, CL_TRUE, 0, total * sizeof(float), samples->data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "dft_upsample");
+    }
+  }
+
+  void Polar(const internal::SpectralInput& in, const internal::PolarRequest& r,
+             internal::PolarOutput* out) {
+    try {
+      const auto& c = ctx_->context();
+      const GlSpectralParams& p = in.params;
+      const size_t total = static_cast<size_t>(p.num_pairs) * p.width * p.height;
+      const size_t polar_n =
+          static_cast<size_t>(r.params.images) * r.params.angles * r.params.radii;
+      Forward(in);
+      cl::Buffer& hx = hx_.Get(c, r.hx.size() * sizeof(float));
+      cl::Buffer& hy = hy_.Get(c, r.hy.size() * sizeof(float));
+      cl::Buffer& trig = trig_.Get(c, r.trig.size() * sizeof(float));
+      cl::Buffer& mag = mag_.Get(c, 2 * total * sizeof(float));
+      cl::Buffer& polar = polar_out_.Get(c, polar_n * sizeof(float));
+      queue_.enqueueWriteBuffer(hx, CL_FALSE, 0, r.hx.size() * sizeof(float), r.hx.data());
+      queue_.enqueueWriteBuffer(hy, CL_FALSE, 0, r.hy.size() * sizeof(float), r.hy.data());
+      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, r.trig.size() * sizeof(float), r.trig.data());
+      SetArgs(magnitude_, p, spectrum_.Get(c, 0), hx, hy, mag);
+      queue_.enqueueNDRangeKernel(magnitude_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
+                                  cl::NullRange);
+      SetArgs(polar_, r.params, mag, trig, polar);
+      queue_.enqueueNDRangeKernel(polar_, cl::NullRange, cl::NDRange(RoundUp(polar_n, 64)),
+                                  cl::NullRange);
+      out->polar.resize(polar_n);
+      if (out->keep_stages) {
+        out->magnitude.resize(2 * total);
+        queue_.enqueueReadBuffer(mag, CL_FALSE, 0, 2 * total * sizeof(float),
+                                 out->magnitude.data());
+      }
+      queue_.enqueueReadBuffer(polar, CL_TRUE, 0, polar_n * sizeof(float), out->polar.data());
+    } catch (const cl::Error& e) {
+      throw ToError(e, "polar_spectra");
+    }
+  }
+
+ private:
+  // Uploads the batch's images and tables, runs gl_spectral_pack into z_ and the forward FFT
+  // into spectrum_.
+  void Forward(const internal::SpectralInput& in) {
+    const auto& c = ctx_->context();
+    const GlSpectralParams& p = in.params;
+    const size_t plane = static_cast<size_t>(p.width) * p.height;
+    const size_t total = plane * p.num_pairs;
+    auto upload = [&](PooledBuffer& pool, const void* data, size_t bytes) -> cl::Buffer& {
+      cl::Buffer& b = pool.Get(c, bytes);
+      queue_.enqueueWriteBuffer(b, CL_FALSE, 0, bytes, data);
+      return b;
+    };
+    cl::Buffer& refs = upload(refs_, in.references, in.num_references * plane * sizeof(float));
+    cl::Buffer& movs = upload(movs_, in.moving, in.num_moving * plane * sizeof(float));
+    cl::Buffer& wx = upload(wx_, in.window_x.data(), in.window_x.size() * sizeof(float));
+    cl::Buffer& wy = upload(wy_, in.window_y.data(), in.window_y.size() * sizeof(float));
+    cl::Buffer& wmx = upload(wmx_, in.window_mx.data(), in.window_mx.size() * sizeof(float));
+    cl::Buffer& wmy = upload(wmy_, in.window_my.data(), in.window_my.size() * sizeof(float));
+    cl::Buffer& pairs = upload(pairs_, in.pairs.data(), in.pairs.size() * sizeof(int32_t));
+    cl::Buffer& pair_f = upload(pair_f_, in.pair_f.data(), in.pair_f.size() * sizeof(float));
+    upload(lx_, in.lowpass_x.data(), in.lowpass_x.size() * sizeof(float));
+    upload(ly_, in.lowpass_y.data(), in.lowpass_y.size() * sizeof(float));
+    upload(tw_x_, in.twiddle_x.data(), in.twiddle_x.size() * sizeof(float));
+    upload(tw_y_, in.twiddle_y.data(), in.twiddle_y.size() * sizeof(float));
+    cl::Buffer& z = z_.Get(c, 2 * total * sizeof(float));
+    SetArgs(pack_, p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, z);
+    queue_.enqueueNDRangeKernel(pack_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
+                                cl::NullRange);
+    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height, p.num_pairs, -1, 1.0f);
+  }
+
+  // Two gl_fft_rows passes (rows, then the columns of the transposed result), src -> dst
+  // through fft_tmp_; the twiddle tables of tw_x_ and tw_y_ must be current.
+  void Fft2d(const cl::Buffer& src, const cl::Buffer& dst, int width, int height, int images,
+             int sign, float scale) {
+    const auto& c = ctx_->context();
+    const size_t total = static_cast<size_t>(width) * height * images;
+    cl::Buffer& tmp = fft_tmp_.Get(c, 2 * total * sizeof(float));
+    struct Pass {
+      int n, rows;
+      const cl::Buffer* in;
+      const cl::Buffer* out;
+      PooledBuffer* twiddle;
+      float scale;
+    };
+    const Pass passes[2] = {{width, height, &src, &tmp, &tw_x_, 1.0f},
+                            {height, width, &tmp, &dst, &tw_y_, scale}};
+    for (const Pass& pass : passes) {
+      const size_t local = 2 * static_cast<size_t>(pass.n) * 2 * sizeof(float);
+      if (local > local_bytes_)
+        throw Error(ErrorCode::kInvalidArgument,
+                    "phase correlation: an FFT of " + std::to_string(pass.n) + " points needs " +
+                        std::to_string(local) + " bytes of local memory, the device has " +
+                        std::to_string(local_bytes_));
+      GlFftParams fp{};
+      fp.n = pass.n;
+      while ((1 << fp.log2n) < pass.n) ++fp.log2n;
+      fp.rows = pass.rows;
+      fp.images = images;
+      fp.sign = sign;
+      fp.transpose = 1;
+      fp.scale = pass.scale;
+      const size_t group = std::min<size_t>(fft_group_, pass.n / 4);
+      SetArgs(fft_, fp, *pass.in, *pass.out, pass.twiddle->Get(c, 0), cl::Local(local));
+      queue_.enqueueNDRangeKernel(fft_, cl::NullRange, cl::NDRange(group * pass.rows * images),
+                                  cl::NDRange(group));
+    }
+  }
+
+  std::shared_ptr<DeviceContext> ctx_;
+  cl::CommandQueue queue_;
+  cl::Kernel pack_, fft_, cross_, peak_rows_, gather_, up_rows_, up_cols_, magnitude_, polar_;
+  size_t local_bytes_ = 0;
+  size_t fft_group_ = 1;  // work-items per FFT row (a power of two, at most 256)
+  PooledBuffer refs_, movs_, wx_, wy_, wmx_, wmy_, pairs_, pair_f_, tw_x_, tw_y_, z_, spectrum_,
+      fft_tmp_;
+  PooledBuffer q_, corr_, row_stats_, row_arg_, peaks_, window_, up_kx_, up_ky_, up_t_, up_out_;
+  PooledBuffer lx_, ly_, hx_, hy_, trig_, mag_, polar_out_;
+};
+
 class OpenClBackend final : public internal::Backend {
  public:
   explicit OpenClBackend(const FoundDevice& found)
@@ -315,6 +549,7 @@ class OpenClBackend final : public internal::Backend {
     rotate_ = cl::Kernel(score, "gl_rotate_points");
     score_ = cl::Kernel(score, "gl_score_candidates");
     score_list_ = cl::Kernel(score, "gl_score_candidate_list");
+    spectral_ = std::make_unique<OpenClSpectral>(ctx_, queue_);
   }
 
   std::string kind() const override { return "opencl"; }
@@ -515,6 +750,15 @@ class OpenClBackend final : public internal::Backend {
     }
   }
 
+  void PhaseCorrelate(const internal::SpectralInput& in, internal::SpectralOutput* out) override {
+    internal::RunPhaseCorrelation(spectral_.get(), in, out);
+  }
+
+  void PolarSpectra(const internal::SpectralInput& in, const internal::PolarRequest& request,
+                    internal::PolarOutput* out) override {
+    spectral_->Polar(in, request, out);
+  }
+
  private:
   struct GridBuffers {
     cl::Buffer count, weight_q, zmax, zmin;
@@ -596,6 +840,7 @@ class OpenClBackend final : public internal::Backend {
   GlScoreParams search_params_{};
   std::vector<cl::Buffer> levels_;
   std::vector<std::pair<int, int>> level_size_;  // width, height per level
+  std::unique_ptr<OpenClSpectral> spectral_;
 };
 
 }  // namespace

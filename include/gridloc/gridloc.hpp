@@ -20,6 +20,7 @@
 #include "gridloc/scan_match.hpp"
 #include "gridloc/scene.hpp"
 #include "gridloc/simulator.hpp"
+#include "gridloc/spectral.hpp"
 #include "gridloc/tiled_map.hpp"
 #include "gridloc/trajectory.hpp"
 #include "gridloc/types.hpp"

@@ -1,0 +1,76 @@
+// CPU twin of kernels/spectral.cl (Rohde §III-B phase correlation, Guizar-Sicairos upsampled
+// DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
+// OpenMP, and OpenCV's cv::dft in place of the device's Stockham FFT passes.
+#include <opencv2/core.hpp>
+
+#include "fallback-cpu/cpu_kernels.hpp"
+
+namespace gridloc::cpu {
+
+void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
+                      const float* wx, const float* wy, const float* wmx, const float* wmy,
+                      const int32_t* pairs, const float* pair_f, float* z) {
+  const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
+#pragma omp parallel for schedule(static)
+  for (int64_t g = 0; g < total; ++g)
+    gl_pack_pixel(&p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, g, z);
+}
+
+void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
+               float* out) {
+  const size_t plane = static_cast<size_t>(width) * height;
+  const int flags = sign > 0 ? cv::DFT_INVERSE : 0;
+  for (int m = 0; m < images; ++m) {
+    const cv::Mat src(height, width, CV_32FC2, const_cast<float*>(in + 2 * plane * m));
+    cv::Mat dst(height, width, CV_32FC2, out + 2 * plane * m);
+    cv::dft(src, dst, flags);
+    if (scale != 1.0f) dst *= scale;
+  }
+}
+
+void gl_cross_power(const GlSpectralParams& p, const float* z, const float* pair_f, const float* lx,
+                    const float* ly, float* q) {
+  const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
+#pragma omp parallel for schedule(static)
+  for (int64_t g = 0; g < total; ++g) gl_cross_power_at(&p, z, pair_f, lx, ly, g, q);
+}
+
+void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats,
+                  int32_t* row_arg) {
+  const int rows = p.num_pairs * p.height;
+#pragma omp parallel for schedule(static)
+  for (int r = 0; r < rows; ++r) gl_peak_row(&p, corr, r, row_stats, row_arg);
+}
+
+void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t* peaks,
+                    int32_t radius, float* window) {
+  const int total = p.num_pairs * (2 * radius + 1) * (2 * radius + 1);
+  for (int g = 0; g < total; ++g) gl_gather_at(&p, corr, peaks, radius, g, window);
+}
+
+void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float* kx, float* t) {
+  const int total = p.num_pairs * p.height * p.samples;
+#pragma omp parallel for schedule(static)
+  for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
+}
+
+void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float* ky, float* out) {
+  const int total = p.num_pairs * p.samples * p.samples;
+#pragma omp parallel for schedule(static)
+  for (int g = 0; g < total; ++g) gl_upsample_col_at(&p, t, ky, g, out);
+}
+
+void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const float* hx,
+                          const float* hy, float* mag) {
+  const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
+#pragma omp parallel for schedule(static)
+  for (int64_t g = 0; g < total; ++g) gl_magnitude_at(&p, z, hx, hy, g, mag);
+}
+
+void gl_polar_resample(const GlPolarParams& p, const float* mag, const float* trig, float* polar) {
+  const int64_t total = static_cast<int64_t>(p.images) * p.angles * p.radii;
+#pragma omp parallel for schedule(static)
+  for (int64_t g = 0; g < total; ++g) gl_polar_at(&p, mag, trig, g, polar);
+}
+
+}  // namespace gridloc::cpu

@@ -1,0 +1,230 @@
+// Spectral registration (include/gridloc/spectral.hpp; Rohde §III-B): images from grids and
+// clouds, batched phase correlation on the engine's backend, and Fourier-Mellin registration
+// (polar magnitude correlation for the rotation modulo pi, both candidates and a batched
+// rotation refinement in one launch, then the translation).
+#include "gridloc/spectral.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "gridloc/engine.hpp"
+#include "gridloc/error.hpp"
+#include "host/backend.hpp"
+#include "host/spectral_prep.hpp"
+
+namespace gridloc {
+namespace {
+
+void CheckImage(const Image& img, const char* what) {
+  if (img.width <= 0 || img.height <= 0 || img.data.empty())
+    throw Error(ErrorCode::kInvalidArgument,
+                std::string("phase correlation: the ") + what + " image is empty");
+  if (img.data.size() != static_cast<size_t>(img.width) * img.height)
+    throw Error(ErrorCode::kInvalidArgument, std::string("phase correlation: the ") + what +
+                                                 " image holds " + std::to_string(img.data.size()) +
+                                                 " values for " + std::to_string(img.width) +
+                                                 " x " + std::to_string(img.height) + " pixels");
+}
+
+void CheckSameSize(const Image& reference, const Image& moving) {
+  CheckImage(reference, "reference");
+  CheckImage(moving, "moving");
+  if (reference.width != moving.width || reference.height != moving.height)
+    throw Error(ErrorCode::kInvalidArgument,
+                "phase correlation: the images differ in size (" + std::to_string(reference.width) +
+                    " x " + std::to_string(reference.height) + " and " +
+                    std::to_string(moving.width) + " x " + std::to_string(moving.height) + ")");
+}
+
+// Runs the pairs over one reference and num_moving moving images on the engine's backend.
+std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, int height,
+                                              const float* reference, const float* moving,
+                                              int num_moving,
+                                              const std::vector<internal::PairSpec>& pairs,
+                                              const PhaseCorrelationOptions& options,
+                                              bool apodize_x, bool apodize_y) {
+  const internal::SpectralInput in = internal::PrepareSpectral(
+      width, height, reference, 1, moving, num_moving, pairs, options, apodize_x, apodize_y);
+  internal::SpectralOutput out;
+  engine.backend().PhaseCorrelate(in, &out);
+  return out.peaks;
+}
+
+// Correlate, then (options.recentre_window, with a window) again with each pair's moving
+// window centred on the first pass's shift.
+std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
+                                                 const float* reference, const float* moving,
+                                                 int num_moving,
+                                                 std::vector<internal::PairSpec> pairs,
+                                                 const PhaseCorrelationOptions& options,
+                                                 bool apodize_x, bool apodize_y) {
+  const bool again = options.recentre_window && options.apodize;
+  std::vector<PhaseCorrelation> out;
+  for (int pass = 0; pass < (again ? 2 : 1); ++pass) {
+    const std::vector<internal::SpectralPeak> peaks = Correlate(
+        engine, width, height, reference, moving, num_moving, pairs, options, apodize_x, apodize_y);
+    out.clear();
+    for (size_t i = 0; i < peaks.size(); ++i) {
+      out.push_back(internal::ToPhaseCorrelation(peaks[i], width, height));
+      pairs[i].window_dx = apodize_x ? out.back().dx : 0.0;
+      pairs[i].window_dy = apodize_y ? out.back().dy : 0.0;
+    }
+  }
+  return out;
+}
+
+double WrapAngle(double a) {
+  a = std::remainder(a, 2.0 * M_PI);
+  return a >= M_PI ? a - 2.0 * M_PI : a;
+}
+
+}  // namespace
+
+Image::Image(int w, int h, float fill) : width(w), height(h) {
+  if (w < 0 || h < 0) throw Error(ErrorCode::kInvalidArgument, "image: negative size");
+  data.assign(static_cast<size_t>(w) * h, fill);
+}
+
+Image ImageFromGrid(const Grid& grid) {
+  const GridGeometry& g = grid.geometry();
+  if (g.cells() == 0 || static_cast<int64_t>(grid.value().size()) != g.cells())
+    throw Error(ErrorCode::kInvalidArgument, "image from grid: empty grid");
+  Image img(g.width, g.height);
+  std::copy(grid.value().begin(), grid.value().end(), img.data.begin());
+  return img;
+}
+
+Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry) {
+  if (geometry.cells() == 0 || !(geometry.resolution > 0.0))
+    throw Error(ErrorCode::kInvalidArgument, "image from cloud: empty geometry");
+  if (!std::isfinite(pose.x) || !std::isfinite(pose.y) || !std::isfinite(pose.yaw))
+    throw Error(ErrorCode::kInvalidArgument, "image from cloud: non-finite pose");
+  Image img(geometry.width, geometry.height);
+  const double c = std::cos(pose.yaw), s = std::sin(pose.yaw);
+  for (size_t i = 0; i < cloud.points.size(); ++i) {
+    const WeightedPoint& q = cloud.points[i];
+    if (!std::isfinite(q.x) || !std::isfinite(q.y) || !std::isfinite(q.w))
+      throw Error(ErrorCode::kInvalidInput,
+                  "image from cloud: non-finite weighted point " + std::to_string(i));
+    if (!(q.w > 0.0f)) continue;
+    // Position in cells, relative to the centre of cell (0, 0).
+    const double u = (pose.x + c * q.x - s * q.y - geometry.origin_x) / geometry.resolution - 0.5;
+    const double v = (pose.y + s * q.x + c * q.y - geometry.origin_y) / geometry.resolution - 0.5;
+    const double fu = std::floor(u), fv = std::floor(v);
+    const double tu = u - fu, tv = v - fv;
+    for (int j = 0; j < 2; ++j) {
+      for (int i2 = 0; i2 < 2; ++i2) {
+        const double x = fu + i2, y = fv + j;
+        if (x < 0 || y < 0 || x >= geometry.width || y >= geometry.height) continue;
+        const double wgt = (i2 ? tu : 1.0 - tu) * (j ? tv : 1.0 - tv);
+        img.at(static_cast<int>(x), static_cast<int>(y)) += static_cast<float>(q.w * wgt);
+      }
+    }
+  }
+  return img;
+}
+
+std::vector<PhaseCorrelation> PhaseCorrelate(const Engine& engine, const Image& reference,
+                                             const std::vector<Image>& moving,
+                                             const PhaseCorrelationOptions& options) {
+  if (moving.empty()) return {};
+  for (const Image& m : moving) CheckSameSize(reference, m);
+  const size_t plane = reference.data.size();
+  std::vector<float> stacked;
+  const float* movs = moving[0].data.data();
+  if (moving.size() > 1) {
+    stacked.resize(plane * moving.size());
+    for (size_t i = 0; i < moving.size(); ++i)
+      std::copy(moving[i].data.begin(), moving[i].data.end(), stacked.begin() + plane * i);
+    movs = stacked.data();
+  }
+  std::vector<internal::PairSpec> pairs(moving.size());
+  for (size_t i = 0; i < moving.size(); ++i) pairs[i].moving = static_cast<int>(i);
+  return CorrelateRecentred(engine, reference.width, reference.height, reference.data.data(), movs,
+                            static_cast<int>(moving.size()), pairs, options, true, true);
+}
+
+PhaseCorrelation PhaseCorrelate(const Engine& engine, const Image& reference, const Image& moving,
+                                const PhaseCorrelationOptions& options) {
+  CheckSameSize(reference, moving);
+  return CorrelateRecentred(engine, reference.width, reference.height, reference.data.data(),
+                            moving.data.data(), 1, {internal::PairSpec{}}, options, true, true)[0];
+}
+
+Registration FmtRegister(const Engine& engine, const Image& reference, const Image& moving,
+                         const FmtOptions& options) {
+  CheckSameSize(reference, moving);
+  const int w = reference.width, h = reference.height;
+  const int angles = options.angles > 0 ? options.angles : std::max(w, h);
+  const int radii = options.radii > 0 ? options.radii : std::min(w, h) / 2;
+  if (options.refine_steps < 0 || !(options.refine_step >= 0.0))
+    throw Error(ErrorCode::kInvalidArgument, "fmt: refine_steps and refine_step must be >= 0");
+  const PhaseCorrelationOptions& co = options.correlation;
+  const float* ref = reference.data.data();
+  const float* mov = moving.data.data();
+
+  // Rotation modulo pi: the polar magnitude spectra, correlated along the angle (rows, periodic:
+  // no window) and the radius (columns, apodized).
+  const internal::SpectralInput spectra =
+      internal::PrepareSpectral(w, h, ref, 1, mov, 1, {internal::PairSpec{}}, co, true, true);
+  const internal::PolarRequest request =
+      internal::PreparePolar(spectra, angles, radii, options.min_radius);
+  internal::PolarOutput polar;
+  engine.backend().PolarSpectra(spectra, request, &polar);
+  const size_t polar_plane = static_cast<size_t>(angles) * radii;
+  const PhaseCorrelation rot = internal::ToPhaseCorrelation(
+      Correlate(engine, radii, angles, polar.polar.data(), polar.polar.data() + polar_plane, 1,
+                {internal::PairSpec{}}, co, true, false)[0],
+      radii, angles);
+  const double angle_step = M_PI / angles;
+  const double theta0 = rot.dy * angle_step;
+
+  // theta0 or theta0 + pi: the moving image sampled unrotated by each, against the reference;
+  // the higher peak wins.
+  const std::vector<internal::SpectralPeak> branches =
+      Correlate(engine, w, h, ref, mov, 1, {{0, 0, true, theta0}, {0, 0, true, theta0 + M_PI}}, co,
+                true, true);
+  const bool flipped = branches[1].sub_value > branches[0].sub_value;
+  double theta = theta0 + (flipped ? M_PI : 0.0);
+  PhaseCorrelation t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
+
+  // Refinement: 2 K + 1 rotations around theta in one batch, the moving window centred on the
+  // translation found; a parabola through the peak heights around the highest.
+  const int k_steps = options.refine_steps;
+  if (k_steps > 0) {
+    const double step = options.refine_step > 0.0 ? options.refine_step : angle_step / 4.0;
+    std::vector<internal::PairSpec> pairs;
+    for (int k = -k_steps; k <= k_steps; ++k)
+      pairs.push_back({0, 0, true, theta + k * step, t.dx, t.dy});
+    const std::vector<internal::SpectralPeak> tried =
+        Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true);
+    size_t best = 0;
+    for (size_t i = 1; i < tried.size(); ++i)
+      if (tried[i].sub_value > tried[best].sub_value) best = i;
+    theta = pairs[best].rotation;
+    if (best > 0 && best + 1 < tried.size()) {
+      const double vm = tried[best - 1].sub_value, v0 = tried[best].sub_value,
+                   vp = tried[best + 1].sub_value;
+      const double den = vm - 2.0 * v0 + vp;
+      if (den < 0.0) theta += std::clamp(0.5 * (vm - vp) / den, -0.5, 0.5) * step;
+    }
+  }
+  // The translation of the moving image unrotated by theta (window centred on the estimate).
+  t = CorrelateRecentred(engine, w, h, ref, mov, 1, {{0, 0, true, theta, t.dx, t.dy}}, co, true,
+                         true)[0];
+
+  Registration r;
+  r.rotation = WrapAngle(theta);
+  const double c = std::cos(theta), s = std::sin(theta);
+  r.dx = c * t.dx - s * t.dy;
+  r.dy = s * t.dx + c * t.dy;
+  r.peak = t.peak;
+  r.psr = t.psr;
+  r.rotation_peak = rot.peak;
+  r.rotation_psr = rot.psr;
+  r.flipped = flipped;
+  return r;
+}
+
+}  // namespace gridloc

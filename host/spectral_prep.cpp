@@ -1,0 +1,354 @@
+// Host side of phase correlation (Rohde §III-B; Guizar-Sicairos et al. 2008): kernel inputs,
+// polar tables and the shared driver (integer peak, paraboloid, PSR, upsampled-DFT levels).
+#include "host/spectral_prep.hpp"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <string>
+
+#include "gridloc/error.hpp"
+
+namespace gridloc::internal {
+namespace {
+
+Error Invalid(const std::string& message) {
+  return Error(ErrorCode::kInvalidArgument, "phase correlation: " + message);
+}
+
+bool IsPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
+
+// The periodic Hann window of n samples, symmetric about n/2 + offset (n/2: the rotation
+// centre); or ones.
+std::vector<float> Window(int n, bool apodize, double offset = 0.0) {
+  std::vector<float> w(static_cast<size_t>(n), 1.0f);
+  if (apodize)
+    for (int i = 0; i < n; ++i)
+      w[i] = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * (i - offset) / n));
+  return w;
+}
+
+// The Gaussian frequency weight of sigma cycles per pixel over the n bins, of mean 1; or ones.
+std::vector<float> Lowpass(int n, double sigma) {
+  std::vector<float> w(static_cast<size_t>(n), 1.0f);
+  if (sigma <= 0.0) return w;
+  std::vector<double> v(n);
+  double sum = 0.0;
+  for (int k = 0; k < n; ++k) {
+    const double f = static_cast<double>(gl_signed_frequency(k, n)) / n;
+    v[k] = std::exp(-0.5 * f * f / (sigma * sigma));
+    sum += v[k];
+  }
+  for (int k = 0; k < n; ++k) w[k] = static_cast<float>(v[k] * n / sum);
+  return w;
+}
+
+// e^{-2 pi i j / n} for j < n, interleaved.
+std::vector<float> Twiddles(int n) {
+  std::vector<float> t(2 * static_cast<size_t>(n));
+  for (int j = 0; j < n; ++j) {
+    const double a = -2.0 * M_PI * j / n;
+    t[2 * j] = static_cast<float>(std::cos(a));
+    t[2 * j + 1] = static_cast<float>(std::sin(a));
+  }
+  return t;
+}
+
+// The RMS magnitude of the spectrum of the windowed image (Parseval: mean |X|^2 over the
+// frequencies = sum of the squared windowed pixels). Throws for non-finite pixels and for an
+// image that is zero under the window.
+double SpectralRms(const float* img, int width, int height, const std::vector<float>& wx,
+                   const std::vector<float>& wy, const std::string& what) {
+  double sum = 0.0;
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const float v = img[static_cast<size_t>(y) * width + x];
+      if (!std::isfinite(v))
+        throw Invalid(what + " has a non-finite pixel at (" + std::to_string(x) + ", " +
+                      std::to_string(y) + ")");
+      const double w = static_cast<double>(wx[x]) * wy[y] * v;
+      sum += w * w;
+    }
+  }
+  if (!(sum > 0.0))
+    throw Invalid(what + " is zero everywhere (under the window): nothing to match");
+  return std::sqrt(sum);
+}
+
+}  // namespace
+
+void CheckSpectralSize(int n, const char* what) {
+  if (!IsPowerOfTwo(n) || n < kMinSpectralSize || n > kMaxSpectralSize)
+    throw Invalid(std::string(what) + " " + std::to_string(n) + " is not a power of two in [" +
+                  std::to_string(kMinSpectralSize) + ", " + std::to_string(kMaxSpectralSize) + "]");
+}
+
+SpectralInput PrepareSpectral(int width, int height, const float* references, int num_references,
+                              const float* moving, int num_moving,
+                              const std::vector<PairSpec>& pairs,
+                              const PhaseCorrelationOptions& options, bool apodize_x,
+                              bool apodize_y) {
+  CheckSpectralSize(width, "image width");
+  CheckSpectralSize(height, "image height");
+  if (references == nullptr || moving == nullptr || num_references <= 0 || num_moving <= 0)
+    throw Invalid("no images given");
+  if (pairs.empty()) throw Invalid("no image pairs given");
+  if (!(options.epsilon >= 0.0) || !std::isfinite(options.epsilon))
+    throw Invalid("epsilon must be finite and >= 0");
+  const int side = 2 * options.sidelobe_radius + 1;
+  if (options.sidelobe_radius < 1 || static_cast<int64_t>(side) * side >= int64_t{width} * height)
+    throw Invalid("sidelobe_radius " + std::to_string(options.sidelobe_radius) +
+                  " leaves no sidelobe on a " + std::to_string(width) + " x " +
+                  std::to_string(height) + " image (need >= 1 and (2r + 1)^2 < pixels)");
+
+  SpectralInput in;
+  GlSpectralParams& p = in.params;
+  p.width = width;
+  p.height = height;
+  p.num_pairs = static_cast<int32_t>(pairs.size());
+  p.mode = options.cross_power == CrossPower::kPomf ? GL_POMF : GL_SPOMF;
+  p.epsilon = static_cast<float>(options.epsilon);
+  p.scale = static_cast<float>(1.0 / (static_cast<double>(width) * height));
+  in.references = references;
+  in.num_references = num_references;
+  in.moving = moving;
+  in.num_moving = num_moving;
+  in.window_x = Window(width, options.apodize && apodize_x);
+  in.window_y = Window(height, options.apodize && apodize_y);
+  if (!(options.lowpass_sigma >= 0.0) || !std::isfinite(options.lowpass_sigma))
+    throw Invalid("lowpass_sigma must be finite and >= 0");
+  in.lowpass_x = Lowpass(width, options.lowpass_sigma);
+  in.lowpass_y = Lowpass(height, options.lowpass_sigma);
+  in.twiddle_x = Twiddles(width);
+  in.twiddle_y = Twiddles(height);
+  in.subpixel = options.subpixel;
+  in.sidelobe_radius = options.sidelobe_radius;
+
+  const size_t plane = static_cast<size_t>(width) * height;
+  std::vector<double> s_ref(num_references, -1.0), s_mov(num_moving, -1.0);
+  for (const PairSpec& s : pairs) {
+    if (s.reference < 0 || s.reference >= num_references || s.moving < 0 || s.moving >= num_moving)
+      throw Invalid("a pair names an image that is not given");
+    if (!std::isfinite(s.rotation) || !std::isfinite(s.window_dx) || !std::isfinite(s.window_dy))
+      throw Invalid("non-finite rotation or window offset");
+    if (s_ref[s.reference] < 0.0)
+      s_ref[s.reference] = SpectralRms(references + plane * s.reference, width, height, in.window_x,
+                                       in.window_y, "the reference image");
+    if (s_mov[s.moving] < 0.0)
+      s_mov[s.moving] = SpectralRms(moving + plane * s.moving, width, height, in.window_x,
+                                    in.window_y, "the moving image");
+    const std::vector<float> wmx = Window(width, options.apodize && apodize_x, s.window_dx);
+    const std::vector<float> wmy = Window(height, options.apodize && apodize_y, s.window_dy);
+    in.window_mx.insert(in.window_mx.end(), wmx.begin(), wmx.end());
+    in.window_my.insert(in.window_my.end(), wmy.begin(), wmy.end());
+    in.pairs.insert(in.pairs.end(), {s.reference, s.moving, s.rotate ? 1 : 0, 0});
+    in.pair_f.insert(
+        in.pair_f.end(),
+        {static_cast<float>(std::cos(s.rotation)), static_cast<float>(std::sin(s.rotation)),
+         static_cast<float>(s_ref[s.reference]), static_cast<float>(s_mov[s.moving])});
+  }
+  return in;
+}
+
+PolarRequest PreparePolar(const SpectralInput& in, int angles, int radii, double min_radius) {
+  CheckSpectralSize(angles, "polar angles");
+  CheckSpectralSize(radii, "polar radii");
+  if (!(min_radius >= 0.0 && min_radius < 0.5))
+    throw Invalid("min_radius must be in [0, 0.5) cycles per pixel");
+  PolarRequest r;
+  GlPolarParams& p = r.params;
+  p.width = in.params.width;
+  p.height = in.params.height;
+  p.images = 2 * in.params.num_pairs;
+  p.angles = angles;
+  p.radii = radii;
+  p.rho0 = static_cast<float>(min_radius);
+  p.drho = static_cast<float>((0.5 - min_radius) / radii);
+  r.hx.resize(p.width);
+  r.hy.resize(p.height);
+  for (int k = 0; k < p.width; ++k)
+    r.hx[k] = static_cast<float>(std::cos(M_PI * gl_signed_frequency(k, p.width) / p.width));
+  for (int k = 0; k < p.height; ++k)
+    r.hy[k] = static_cast<float>(std::cos(M_PI * gl_signed_frequency(k, p.height) / p.height));
+  r.trig.resize(2 * static_cast<size_t>(angles));
+  for (int j = 0; j < angles; ++j) {
+    r.trig[2 * j] = static_cast<float>(std::cos(M_PI * j / angles));
+    r.trig[2 * j + 1] = static_cast<float>(std::sin(M_PI * j / angles));
+  }
+  return r;
+}
+
+void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
+                    const std::vector<double>& cy, double h, GlUpsampleParams* p,
+                    std::vector<float>* kx, std::vector<float>* ky) {
+  const int w = in.params.width, hh = in.params.height, n = in.params.num_pairs;
+  const int s = kUpsampleSamples;
+  p->width = w;
+  p->height = hh;
+  p->num_pairs = n;
+  p->samples = s;
+  p->scale = in.params.scale;
+  kx->resize(2 * static_cast<size_t>(n) * s * w);
+  ky->resize(2 * static_cast<size_t>(n) * s * hh);
+  // e^{2 pi i f pos / len}, the phase reduced exactly before the trigonometry.
+  auto fill = [s, h](std::vector<float>* e, int b, double centre, int len) {
+    for (int i = 0; i < s; ++i) {
+      const double pos = centre + (i - (s - 1) / 2) * h;
+      float* row = e->data() + 2 * (static_cast<size_t>(b) * s + i) * len;
+      for (int k = 0; k < len; ++k) {
+        const double cycles = std::remainder(gl_signed_frequency(k, len) * pos, len) / len;
+        row[2 * k] = static_cast<float>(std::cos(2.0 * M_PI * cycles));
+        row[2 * k + 1] = static_cast<float>(std::sin(2.0 * M_PI * cycles));
+      }
+    }
+  };
+  for (int b = 0; b < n; ++b) {
+    fill(kx, b, cx[b], w);
+    fill(ky, b, cy[b], hh);
+  }
+}
+
+void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {
+  // Least squares of z = a + b x + c y + d x^2 + e x y + f y^2 on x, y in {-1, 0, 1}.
+  double sz = 0, sx = 0, sy = 0, sxy = 0, sx2 = 0, sy2 = 0;
+  for (int j = -1; j <= 1; ++j) {
+    for (int i = -1; i <= 1; ++i) {
+      const double v = z[(j + 1) * 3 + (i + 1)];
+      sz += v;
+      sx += i * v;
+      sy += j * v;
+      sxy += i * j * v;
+      sx2 += i * i * v;
+      sy2 += j * j * v;
+    }
+  }
+  const double b = sx / 6.0, c = sy / 6.0, e = sxy / 4.0;
+  const double u = 0.5 * (sx2 + sy2 - 4.0 * sz / 3.0);  // d + f
+  const double d = 0.5 * (u + 0.5 * (sx2 - sy2));
+  const double f = 0.5 * (u - 0.5 * (sx2 - sy2));
+  const double a = (sz - 6.0 * u) / 9.0;
+  const double det = 4.0 * d * f - e * e;
+  double x = 0.0, y = 0.0;
+  bool ok = false;
+  if (d < 0.0 && det > 0.0) {
+    x = (c * e - 2.0 * b * f) / det;
+    y = (b * e - 2.0 * c * d) / det;
+    ok = std::fabs(x) <= 1.0 && std::fabs(y) <= 1.0;
+  }
+  if (!ok) {  // a parabola along each axis through the centre row and column
+    const double dx = z[3] - 2.0 * z[4] + z[5];
+    const double dy = z[1] - 2.0 * z[4] + z[7];
+    x = dx < 0.0 ? std::clamp(0.5 * (z[3] - z[5]) / dx, -1.0, 1.0) : 0.0;
+    y = dy < 0.0 ? std::clamp(0.5 * (z[1] - z[7]) / dy, -1.0, 1.0) : 0.0;
+  }
+  *ox = x;
+  *oy = y;
+  *value = a + b * x + c * y + d * x * x + e * x * y + f * y * y;
+}
+
+void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, SpectralOutput* out) {
+  const GlSpectralParams& p = in.params;
+  const int n = p.num_pairs, w = p.width, h = p.height;
+  stages->Correlate(in, out);
+
+  std::vector<float> stats;
+  std::vector<int32_t> arg;
+  stages->PeakRows(in, &stats, &arg);
+  out->peaks.assign(n, SpectralPeak{});
+  std::vector<int32_t> peak_xy(2 * static_cast<size_t>(n));
+  std::vector<double> sum(n, 0.0), sum2(n, 0.0);
+  for (int b = 0; b < n; ++b) {
+    SpectralPeak& pk = out->peaks[b];
+    pk.value = -std::numeric_limits<float>::infinity();
+    for (int y = 0; y < h; ++y) {
+      const size_t r = static_cast<size_t>(b) * h + y;
+      if (stats[3 * r] > pk.value) {  // the first (lowest) row wins ties
+        pk.value = stats[3 * r];
+        pk.x = arg[r];
+        pk.y = y;
+      }
+      sum[b] += stats[3 * r + 1];
+      sum2[b] += stats[3 * r + 2];
+    }
+    peak_xy[2 * b] = pk.x;
+    peak_xy[2 * b + 1] = pk.y;
+  }
+
+  const int radius = in.sidelobe_radius, side = 2 * radius + 1;
+  std::vector<float> window;
+  stages->GatherPeaks(in, peak_xy, radius, &window);
+  std::vector<double> cx(n), cy(n);
+  for (int b = 0; b < n; ++b) {
+    SpectralPeak& pk = out->peaks[b];
+    const float* win = window.data() + static_cast<size_t>(b) * side * side;
+    double ws = 0.0, ws2 = 0.0;
+    for (int i = 0; i < side * side; ++i) {
+      ws += win[i];
+      ws2 += static_cast<double>(win[i]) * win[i];
+    }
+    const double count = static_cast<double>(w) * h - side * side;
+    const double mean = (sum[b] - ws) / count;
+    const double var = (sum2[b] - ws2) / count - mean * mean;
+    pk.psr = var > 0.0 ? (pk.value - mean) / std::sqrt(var) : 0.0;
+    float z[9];
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i) z[3 * j + i] = win[(radius - 1 + j) * side + radius - 1 + i];
+    double ox = 0.0, oy = 0.0, v = pk.value;
+    if (in.subpixel != SubPixel::kNone) ParaboloidPeak(z, &ox, &oy, &v);
+    pk.sub_x = pk.x + ox;
+    pk.sub_y = pk.y + oy;
+    pk.sub_value = v;
+    cx[b] = pk.sub_x;
+    cy[b] = pk.sub_y;
+  }
+  if (in.subpixel != SubPixel::kUpsampledDft) return;
+
+  // Guizar-Sicairos et al. (2008): the DFT-interpolated surface on a grid around the estimate,
+  // twice (0.1 px over +-0.7 px, then 0.01 px around the best sample), then a paraboloid
+  // through the finest samples around their maximum.
+  const int s = kUpsampleSamples, mid = (s - 1) / 2;
+  std::vector<float> samples;
+  for (double spacing : kUpsampleSpacing) {
+    UpsampleTables(in, cx, cy, spacing, &out->upsample_params, &out->upsample_kx,
+                   &out->upsample_ky);
+    stages->Upsample(out->upsample_params, out->upsample_kx, out->upsample_ky, &samples);
+    for (int b = 0; b < n; ++b) {
+      const float* g = samples.data() + static_cast<size_t>(b) * s * s;
+      const int best = static_cast<int>(std::max_element(g, g + s * s) - g);
+      const int bi = best % s, bj = best / s;
+      double ox = 0.0, oy = 0.0, v = g[best];
+      if (spacing == kUpsampleSpacing[1] && bi > 0 && bj > 0 && bi < s - 1 && bj < s - 1) {
+        float z[9];
+        for (int j = 0; j < 3; ++j)
+          for (int i = 0; i < 3; ++i) z[3 * j + i] = g[(bj - 1 + j) * s + bi - 1 + i];
+        ParaboloidPeak(z, &ox, &oy, &v);
+      }
+      cx[b] += (bi - mid + ox) * spacing;
+      cy[b] += (bj - mid + oy) * spacing;
+      out->peaks[b].sub_value = v;
+    }
+  }
+  for (int b = 0; b < n; ++b) {
+    out->peaks[b].sub_x = cx[b];
+    out->peaks[b].sub_y = cy[b];
+  }
+  out->upsampled = samples;
+}
+
+PhaseCorrelation ToPhaseCorrelation(const SpectralPeak& peak, int width, int height) {
+  auto wrap = [](double v, int n) {
+    double r = std::fmod(v, n);
+    if (r < 0) r += n;
+    return r >= 0.5 * n ? r - n : r;
+  };
+  PhaseCorrelation c;
+  c.dx = wrap(peak.sub_x, width);
+  c.dy = wrap(peak.sub_y, height);
+  c.peak_x = peak.x;
+  c.peak_y = peak.y;
+  c.peak = peak.sub_value;
+  c.psr = peak.psr;
+  return c;
+}
+
+}  // namespace gridloc::internal

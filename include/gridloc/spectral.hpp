@@ -1,0 +1,128 @@
+// Spectral registration of float images (Rohde §III-B): phase correlation with the SPOMF or POMF
+// cross-power spectrum (Rohde eqs. 2-3) and a sub-pixel peak, and Fourier-Mellin registration
+// (rotation from the phase correlation of polar magnitude spectra, Reddy & Chatterji 1996, then
+// translation). Grids become images with ImageFromGrid or ImageFromCloud.
+#pragma once
+
+#include <vector>
+
+#include "gridloc/dataset.hpp"
+#include "gridloc/grid.hpp"
+#include "gridloc/types.hpp"
+
+namespace gridloc {
+
+class Engine;
+
+// A float image, row-major (x fastest). Pixel (x, y) is the cell (x, y) of the grid it came from
+// (row 0 at the grid's origin, y up). Pixel centres are at integer coordinates.
+struct Image {
+  int width = 0;
+  int height = 0;
+  std::vector<float> data;  // width * height values
+
+  Image() = default;
+  Image(int w, int h, float fill = 0.0f);
+  float& at(int x, int y) { return data[static_cast<size_t>(y) * width + x]; }
+  float at(int x, int y) const { return data[static_cast<size_t>(y) * width + x]; }
+};
+
+// The cell values M of a grid as an image of the grid's size.
+Image ImageFromGrid(const Grid& grid);
+// The weights of a cloud (sensor frame) placed at `pose` (sensor in the frame of `geometry`,
+// metres and radians, z ignored), splatted bilinearly onto the cell centres of `geometry`
+// (pixel (x, y) = cell (x, y)). Throws Error for an empty geometry or non-finite points or pose.
+Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry);
+
+// How the cross-power spectrum is normalized.
+enum class CrossPower {
+  kSpomf,  // symmetric phase-only: Q = D C* / (|D| |C|) (Rohde eq. 2)
+  kPomf,   // phase-only on the reference side: Q = D C* / (|C| rms|D|) (Chen et al. 1994);
+           // its peak is a correlation coefficient (<= 1) without the low-pass only
+};
+// How the peak of the correlation surface is located between pixels.
+enum class SubPixel {
+  kNone,          // the integer peak
+  kParaboloid,    // least-squares paraboloid through the 3 x 3 pixels around the peak
+  kUpsampledDft,  // the DFT-interpolated surface sampled at 0.1 px, then 0.01 px, around the
+                  // paraboloid's estimate, and a paraboloid through the finest samples
+                  // (Guizar-Sicairos et al. 2008, matrix-multiply DFT)
+};
+
+struct PhaseCorrelationOptions {
+  CrossPower cross_power = CrossPower::kSpomf;
+  SubPixel subpixel = SubPixel::kUpsampledDft;
+  bool apodize = true;  // Hann window along both axes (else the borders dominate)
+  // A second pass with the moving image's window centred where the first pass found the
+  // reference's window centre: a window that stays put while the content moves pulls the peak
+  // towards zero shift (by about 0.05 px at a 20 px shift on 128 px), one that follows it does
+  // not. Doubles the work.
+  bool recentre_window = true;
+  double epsilon = 1e-4;  // |X| is guarded as max(|X|, epsilon rms|X|), rms over the spectrum
+  // Gaussian weight exp(-(xi^2 + eta^2) / (2 sigma^2)) of the cross-power spectrum (xi, eta in
+  // cycles per pixel), scaled to mean 1; 0: none (plain SPOMF / POMF). The cells of a grid
+  // quantize the points' positions, which scrambles the phase of the high frequencies: on KITTI
+  // grids 0.05 cuts the worst sub-pixel error from 0.18 to 0.05 cell (tests/integration).
+  double lowpass_sigma = 0.05;
+  int sidelobe_radius = 5;  // the sidelobe of the PSR is the surface outside (2r + 1)^2 pixels
+};
+
+// The shift that best aligns `moving` to `reference`: moving(x, y) ~ reference(x - dx, y - dy),
+// i.e. the moving image's content lies (dx, dy) pixels further along x and y. The shift is
+// circular and reported in [-width/2, width/2) x [-height/2, height/2).
+struct PhaseCorrelation {
+  double dx = 0.0;  // pixels
+  double dy = 0.0;
+  int peak_x = 0;  // the integer peak of the surface, in [0, width) x [0, height)
+  int peak_y = 0;
+  double peak = 0.0;  // the surface's height at the (sub-pixel) peak: Rohde's correlation
+                      // coefficient (1 for identical images under SPOMF)
+  double psr = 0.0;   // peak-to-sidelobe ratio: (integer peak - mean) / std of the sidelobe
+};
+
+// Phase correlation of two images of the same power-of-two size (8 to 2048 pixels per side).
+// Throws Error(kInvalidArgument) for other sizes, different sizes, non-finite pixels, an image
+// that is zero everywhere (after the window) or bad options.
+PhaseCorrelation PhaseCorrelate(const Engine& engine, const Image& reference, const Image& moving,
+                                const PhaseCorrelationOptions& options = {});
+// Every moving image against the same reference, in one launch per stage.
+std::vector<PhaseCorrelation> PhaseCorrelate(const Engine& engine, const Image& reference,
+                                             const std::vector<Image>& moving,
+                                             const PhaseCorrelationOptions& options = {});
+
+struct FmtOptions {
+  PhaseCorrelationOptions correlation;  // for the polar and the translation correlations
+  int angles = 0;                       // polar samples over [0, pi) (a power of two); 0: max(w, h)
+  int radii = 0;             // polar samples along the radius (a power of two); 0: min(w, h) / 2
+  double min_radius = 0.02;  // cycles per pixel: the radii cover [min_radius, 0.5)
+  // Rotation refinement: the translation correlation is run for 2 refine_steps + 1 rotations
+  // around the polar estimate, refine_step apart, in one batch; a parabola through the peak
+  // heights around the best gives the rotation. 0 steps: the polar estimate as it is.
+  int refine_steps = 2;
+  double refine_step = 0.0;  // radians; 0: a quarter of the polar angle step (pi / angles / 4)
+};
+
+// moving(R(rotation) (p - c) + c + (dx, dy)) ~ reference(p) for pixel positions p, with
+// c = (width / 2, height / 2): the moving image is the reference rotated by `rotation`
+// (counter-clockwise with x right, y up) about c, then shifted by (dx, dy) pixels.
+struct Registration {
+  double rotation = 0.0;  // radians, in [-pi, pi)
+  double dx = 0.0;        // pixels
+  double dy = 0.0;
+  double peak = 0.0;           // of the translation correlation at the result
+  double psr = 0.0;            // of the translation correlation at the result
+  double rotation_peak = 0.0;  // of the polar (rotation) correlation
+  double rotation_psr = 0.0;
+  bool flipped = false;  // the polar estimate plus pi won (the magnitude spectrum only
+                         // knows the rotation modulo pi)
+};
+
+// Fourier-Mellin registration (Rohde §III-B): the rotation from the phase correlation of the
+// polar resampled, high-pass emphasized magnitude spectra (modulo pi), resolved by correlating
+// the moving image unrotated by theta and by theta + pi and keeping the higher peak, refined
+// (FmtOptions::refine_steps), then the translation of the unrotated moving image. Both images
+// must have the same power-of-two size; throws Error like PhaseCorrelate.
+Registration FmtRegister(const Engine& engine, const Image& reference, const Image& moving,
+                         const FmtOptions& options = {});
+
+}  // namespace gridloc

@@ -1,0 +1,316 @@
+/* Phase correlation and Fourier-Mellin spectra (Rohde §III-B eqs. 2-3; Reddy & Chatterji 1996;
+ * Guizar-Sicairos et al. 2008), shared by kernels/spectral.cl and fallback-cpu/spectral.cpp: the
+ * parameter blocks and the per-item math of every spectral kernel except the FFT itself (the
+ * device runs its own Stockham FFT, the CPU twin cv::dft).
+ *
+ * Two real images a (reference) and b (moving) of one pair travel as one complex image
+ * z = w a + i w b (w: apodization window); after the FFT their spectra are recovered per
+ * frequency k from Z(k) and Z(-k): A = (Z(k) + conj Z(-k)) / 2, B = (Z(k) - conj Z(-k)) / 2i.
+ * Complex arrays are interleaved (re, im) floats; images are row-major, x fastest. Every table
+ * the math needs (windows, twiddles, rotations, high-pass factors, DFT kernels) is computed on
+ * the host in double precision, so both sides start from identical floats. */
+#ifndef GRIDLOC_KERNELS_COMMON_SPECTRAL_H_
+#define GRIDLOC_KERNELS_COMMON_SPECTRAL_H_
+
+#include "common/cl_compat.h"
+
+/* Cross-power spectrum normalizations. */
+#define GL_SPOMF 0 /* Q = D C* / (|D| |C|) (Rohde eq. 2), both sides phase only */
+#define GL_POMF 1  /* Q = D C* / (|C| s_D), the reference side phase only */
+
+/* One batch of image pairs of width x height pixels (powers of two). Pair b correlates reference
+ * image pairs[4b] with moving image pairs[4b + 1]; pairs[4b + 2] = 1 samples the moving image
+ * rotated (bilinear, about pixel (width/2, height/2)) by the angle whose cosine and sine are
+ * pair_f[4b], pair_f[4b + 1]; pair_f[4b + 2] and pair_f[4b + 3] are the spectral RMS magnitudes
+ * s_C, s_D of the reference and the moving image (the scale of the epsilon guard and of POMF). */
+typedef struct {
+  gl_int width;
+  gl_int height;
+  gl_int num_pairs;
+  gl_int mode;   /* GL_SPOMF | GL_POMF */
+  float epsilon; /* |X| is guarded as max(|X|, epsilon s_X) */
+  float scale;   /* 1 / (width height): the inverse DFT's normalization */
+  gl_int pad0;
+  gl_int pad1;
+} GlSpectralParams;
+
+/* One pass of the row FFT: `rows` rows of n complex values per image, `images` images; sign -1
+ * forward, +1 inverse; transpose = 1 writes row y of an image as its column y (n rows of `rows`
+ * values), which makes two passes a 2D FFT in the input's orientation; results times `scale`. */
+typedef struct {
+  gl_int n;
+  gl_int log2n;
+  gl_int rows;
+  gl_int images;
+  gl_int sign;
+  gl_int transpose;
+  float scale;
+  gl_int pad0;
+} GlFftParams;
+
+/* The matrix-multiply DFT of Guizar-Sicairos et al. (2008): the correlation surface
+ * q(x, y) = Re sum_k Q(k) e^{2 pi i (fx x / width + fy y / height)} / (width height) on a grid
+ * of samples x samples points per pair. kx holds per pair, per sample s and frequency column k
+ * the factor e^{2 pi i fx(k) x_s / width} (complex), ky the same per row frequency. */
+typedef struct {
+  gl_int width;
+  gl_int height;
+  gl_int num_pairs;
+  gl_int samples;
+  float scale; /* 1 / (width height) */
+  gl_int pad0;
+  gl_int pad1;
+  gl_int pad2;
+} GlUpsampleParams;
+
+/* Polar resampling of magnitude spectra (Rohde §III-B): sample (angle j, radius i) of image m
+ * reads magnitude image m at the frequency (rho_i cos phi_j, rho_i sin phi_j) cycles per pixel,
+ * rho_i = rho0 + i drho, phi_j = j pi / angles; `trig` holds cos phi_j, sin phi_j. */
+typedef struct {
+  gl_int width; /* of the magnitude images */
+  gl_int height;
+  gl_int images; /* magnitude images (2 per pair: reference, moving) */
+  gl_int angles;
+  gl_int radii;
+  float rho0;
+  float drho;
+  gl_int pad0;
+} GlPolarParams;
+
+/* The signed frequency of DFT bin k of n: k for k < n/2, k - n from n/2 on. */
+GL_INLINE gl_int gl_signed_frequency(gl_int k, gl_int n) { return k < n / 2 ? k : k - n; }
+
+/* Bilinear sample of a width x height image at (x, y) pixels; 0 outside the pixel centres. */
+GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int height, float x,
+                            float y) {
+  const float fx0 = GL_FLOORF(x);
+  const float fy0 = GL_FLOORF(y);
+  if (!(fx0 >= 0.0f && fy0 >= 0.0f && fx0 <= (float)(width - 1) && fy0 <= (float)(height - 1)))
+    return 0.0f;
+  const gl_int x0 = (gl_int)fx0;
+  const gl_int y0 = (gl_int)fy0;
+  const gl_int x1 = x0 + 1 < width ? x0 + 1 : x0;
+  const gl_int y1 = y0 + 1 < height ? y0 + 1 : y0;
+  const float tx = x - fx0;
+  const float ty = y - fy0;
+  const float v00 = img[(gl_long)y0 * width + x0];
+  const float v10 = img[(gl_long)y0 * width + x1];
+  const float v01 = img[(gl_long)y1 * width + x0];
+  const float v11 = img[(gl_long)y1 * width + x1];
+  const float top = v00 + tx * (v10 - v00);
+  const float bottom = v01 + tx * (v11 - v01);
+  return top + ty * (bottom - top);
+}
+
+/* Work-item g of gl_spectral_pack (pair b, pixel (x, y)): z = wx[x] wy[y] a + i wmx[b][x]
+ * wmy[b][y] b, with the moving image rotated when the pair asks for it (R(theta)(p - c) + c,
+ * c = (w/2, h/2)). The moving side's window is per pair: it may be centred where the content
+ * of the reference's window centre lies in the moving image. */
+GL_INLINE void gl_pack_pixel(const GlSpectralParams* p, GL_GLOBAL const float* refs,
+                             GL_GLOBAL const float* movs, GL_GLOBAL const float* wx,
+                             GL_GLOBAL const float* wy, GL_GLOBAL const float* wmx,
+                             GL_GLOBAL const float* wmy, GL_GLOBAL const gl_int* pairs,
+                             GL_GLOBAL const float* pair_f, gl_long g, GL_GLOBAL float* z) {
+  const gl_long plane = (gl_long)p->width * p->height;
+  const gl_int b = (gl_int)(g / plane);
+  const gl_long i = g - (gl_long)b * plane;
+  const gl_int y = (gl_int)(i / p->width);
+  const gl_int x = (gl_int)(i - (gl_long)y * p->width);
+  const float w = wx[x] * wy[y];
+  const float wm = wmx[(gl_long)b * p->width + x] * wmy[(gl_long)b * p->height + y];
+  const float a = refs[(gl_long)pairs[4 * b] * plane + i];
+  GL_GLOBAL const float* mov = movs + (gl_long)pairs[4 * b + 1] * plane;
+  float m;
+  if (pairs[4 * b + 2]) {
+    const float c = pair_f[4 * b];
+    const float s = pair_f[4 * b + 1];
+    const float dx = (float)(x - p->width / 2);
+    const float dy = (float)(y - p->height / 2);
+    m = gl_bilinear(mov, p->width, p->height, c * dx - s * dy + (float)(p->width / 2),
+                    s * dx + c * dy + (float)(p->height / 2));
+  } else {
+    m = mov[i];
+  }
+  z[2 * g] = w * a;
+  z[2 * g + 1] = wm * m;
+}
+
+/* The spectra C (reference) and D (moving) of pair b at frequency (kx, ky) from the packed Z. */
+GL_INLINE void gl_unpack_pair(const GlSpectralParams* p, GL_GLOBAL const float* z, gl_int b,
+                              gl_int kx, gl_int ky, float* c, float* d) {
+  const gl_long plane = (gl_long)p->width * p->height;
+  const gl_int mx = kx == 0 ? 0 : p->width - kx;
+  const gl_int my = ky == 0 ? 0 : p->height - ky;
+  GL_GLOBAL const float* zk = z + 2 * ((gl_long)b * plane + (gl_long)ky * p->width + kx);
+  GL_GLOBAL const float* zm = z + 2 * ((gl_long)b * plane + (gl_long)my * p->width + mx);
+  c[0] = 0.5f * (zk[0] + zm[0]);
+  c[1] = 0.5f * (zk[1] - zm[1]);
+  d[0] = 0.5f * (zk[1] + zm[1]);
+  d[1] = -0.5f * (zk[0] - zm[0]);
+}
+
+GL_INLINE float gl_magnitude(const float* v) { return GL_SQRTF(v[0] * v[0] + v[1] * v[1]); }
+
+/* The epsilon guard of a magnitude: max(m, floor). */
+GL_INLINE float gl_guarded(float m, float floor) { return m > floor ? m : floor; }
+
+/* Work-item g of gl_cross_power (pair b, frequency (kx, ky)): Rohde eqs. (2)-(3), SPOMF
+ * Q = D C* / (|D| |C|), or POMF Q = D C* / (|C| s_D), with |X| guarded as max(|X|, eps s_X),
+ * times the separable frequency weight lx[kx] ly[ky] (ones, or a low-pass of mean 1). */
+GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
+                                 GL_GLOBAL const float* pair_f, GL_GLOBAL const float* lx,
+                                 GL_GLOBAL const float* ly, gl_long g, GL_GLOBAL float* q) {
+  const gl_long plane = (gl_long)p->width * p->height;
+  const gl_int b = (gl_int)(g / plane);
+  const gl_long i = g - (gl_long)b * plane;
+  const gl_int ky = (gl_int)(i / p->width);
+  const gl_int kx = (gl_int)(i - (gl_long)ky * p->width);
+  float c[2], d[2];
+  gl_unpack_pair(p, z, b, kx, ky, c, d);
+  const float s_c = pair_f[4 * b + 2];
+  const float s_d = pair_f[4 * b + 3];
+  const float mc = gl_guarded(gl_magnitude(c), p->epsilon * s_c);
+  const float nd = p->mode == GL_SPOMF ? gl_guarded(gl_magnitude(d), p->epsilon * s_d) : s_d;
+  const float cr = c[0] / mc;
+  const float ci = c[1] / mc;
+  const float dr = d[0] / nd;
+  const float di = d[1] / nd;
+  const float wl = lx[kx] * ly[ky];
+  q[2 * g] = (dr * cr + di * ci) * wl;
+  q[2 * g + 1] = (di * cr - dr * ci) * wl;
+}
+
+/* Work-item (b, y) of gl_peak_rows: over row y of pair b's correlation surface (the real parts
+ * of the complex inverse FFT), the maximum and its column (the lowest on ties), the sum and the
+ * sum of squares (for the peak-to-sidelobe ratio). */
+GL_INLINE void gl_peak_row(const GlSpectralParams* p, GL_GLOBAL const float* corr, gl_int r,
+                           GL_GLOBAL float* row_stats, GL_GLOBAL gl_int* row_arg) {
+  GL_GLOBAL const float* row = corr + 2 * (gl_long)r * p->width;
+  float best = row[0];
+  gl_int arg = 0;
+  float sum = 0.0f;
+  float sum2 = 0.0f;
+  for (gl_int x = 0; x < p->width; ++x) {
+    const float v = row[2 * x];
+    if (v > best) {
+      best = v;
+      arg = x;
+    }
+    sum += v;
+    sum2 += v * v;
+  }
+  row_stats[3 * (gl_long)r] = best;
+  row_stats[3 * (gl_long)r + 1] = sum;
+  row_stats[3 * (gl_long)r + 2] = sum2;
+  row_arg[r] = arg;
+}
+
+/* Work-item g of gl_gather_peak: element (i, j) of the (2 radius + 1)^2 window of pair b around
+ * its peak (peaks[2b], peaks[2b + 1]), wrapped around the borders (circular correlation). */
+GL_INLINE void gl_gather_at(const GlSpectralParams* p, GL_GLOBAL const float* corr,
+                            GL_GLOBAL const gl_int* peaks, gl_int radius, gl_int g,
+                            GL_GLOBAL float* window) {
+  const gl_int side = 2 * radius + 1;
+  const gl_int b = g / (side * side);
+  const gl_int r = g - b * side * side;
+  const gl_int j = r / side;
+  const gl_int i = r - j * side;
+  gl_int x = (peaks[2 * b] + i - radius) % p->width;
+  gl_int y = (peaks[2 * b + 1] + j - radius) % p->height;
+  x = x < 0 ? x + p->width : x;
+  y = y < 0 ? y + p->height : y;
+  window[g] = corr[2 * ((gl_long)b * p->width * p->height + (gl_long)y * p->width + x)];
+}
+
+/* Work-item (b, row l, sample s) of gl_dft_upsample_rows: T = sum_k Q(l, k) kx(b, s, k). */
+GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const float* q,
+                                  GL_GLOBAL const float* kx, gl_int g, GL_GLOBAL float* t) {
+  const gl_int per_pair = p->height * p->samples;
+  const gl_int b = g / per_pair;
+  const gl_int r = g - b * per_pair;
+  const gl_int l = r / p->samples;
+  const gl_int s = r - l * p->samples;
+  GL_GLOBAL const float* row = q + 2 * ((gl_long)b * p->width * p->height + (gl_long)l * p->width);
+  GL_GLOBAL const float* e = kx + 2 * ((gl_long)b * p->samples + s) * p->width;
+  float re = 0.0f;
+  float im = 0.0f;
+  for (gl_int k = 0; k < p->width; ++k) {
+    re += row[2 * k] * e[2 * k] - row[2 * k + 1] * e[2 * k + 1];
+    im += row[2 * k] * e[2 * k + 1] + row[2 * k + 1] * e[2 * k];
+  }
+  t[2 * (gl_long)g] = re;
+  t[2 * (gl_long)g + 1] = im;
+}
+
+/* Work-item (b, sample row u, sample column s) of gl_dft_upsample_cols:
+ * q = Re sum_l ky(b, u, l) T(b, l, s) / (width height). */
+GL_INLINE void gl_upsample_col_at(const GlUpsampleParams* p, GL_GLOBAL const float* t,
+                                  GL_GLOBAL const float* ky, gl_int g, GL_GLOBAL float* out) {
+  const gl_int per_pair = p->samples * p->samples;
+  const gl_int b = g / per_pair;
+  const gl_int r = g - b * per_pair;
+  const gl_int u = r / p->samples;
+  const gl_int s = r - u * p->samples;
+  GL_GLOBAL const float* e = ky + 2 * ((gl_long)b * p->samples + u) * p->height;
+  GL_GLOBAL const float* col = t + 2 * ((gl_long)b * p->height * p->samples + s);
+  float re = 0.0f;
+  for (gl_int l = 0; l < p->height; ++l) {
+    GL_GLOBAL const float* v = col + 2 * (gl_long)l * p->samples;
+    re += e[2 * l] * v[0] - e[2 * l + 1] * v[1];
+  }
+  out[g] = re * p->scale;
+}
+
+/* Work-item g of gl_magnitude_spectra (pair b, frequency (kx, ky)): |C| H and |D| H with the
+ * high-pass emphasis H = (1 - X)(2 - X), X = cos(pi xi) cos(pi eta) (Reddy & Chatterji 1996);
+ * hx[kx] = cos(pi xi), hy[ky] = cos(pi eta). Writes magnitude images 2b (reference), 2b + 1. */
+GL_INLINE void gl_magnitude_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
+                               GL_GLOBAL const float* hx, GL_GLOBAL const float* hy, gl_long g,
+                               GL_GLOBAL float* mag) {
+  const gl_long plane = (gl_long)p->width * p->height;
+  const gl_int b = (gl_int)(g / plane);
+  const gl_long i = g - (gl_long)b * plane;
+  const gl_int ky = (gl_int)(i / p->width);
+  const gl_int kx = (gl_int)(i - (gl_long)ky * p->width);
+  float c[2], d[2];
+  gl_unpack_pair(p, z, b, kx, ky, c, d);
+  const float x = hx[kx] * hy[ky];
+  const float h = (1.0f - x) * (2.0f - x);
+  mag[2 * (gl_long)b * plane + i] = gl_magnitude(c) * h;
+  mag[(2 * (gl_long)b + 1) * plane + i] = gl_magnitude(d) * h;
+}
+
+/* Work-item g of gl_polar_resample (image m, angle j, radius i): bilinear sample of magnitude
+ * image m at frequency bin (rho cos phi width, rho sin phi height), wrapped (the spectrum is
+ * periodic). */
+GL_INLINE void gl_polar_at(const GlPolarParams* p, GL_GLOBAL const float* mag,
+                           GL_GLOBAL const float* trig, gl_long g, GL_GLOBAL float* polar) {
+  const gl_long per_image = (gl_long)p->angles * p->radii;
+  const gl_int m = (gl_int)(g / per_image);
+  const gl_int r = (gl_int)(g - (gl_long)m * per_image);
+  const gl_int j = r / p->radii;
+  const gl_int i = r - j * p->radii;
+  const float rho = p->rho0 + (float)i * p->drho;
+  const float fx = rho * trig[2 * j] * (float)p->width;
+  const float fy = rho * trig[2 * j + 1] * (float)p->height;
+  const float x0f = GL_FLOORF(fx);
+  const float y0f = GL_FLOORF(fy);
+  const float tx = fx - x0f;
+  const float ty = fy - y0f;
+  gl_int x0 = (gl_int)x0f % p->width;
+  gl_int y0 = (gl_int)y0f % p->height;
+  x0 = x0 < 0 ? x0 + p->width : x0;
+  y0 = y0 < 0 ? y0 + p->height : y0;
+  const gl_int x1 = x0 + 1 == p->width ? 0 : x0 + 1;
+  const gl_int y1 = y0 + 1 == p->height ? 0 : y0 + 1;
+  GL_GLOBAL const float* img = mag + (gl_long)m * p->width * p->height;
+  const float v00 = img[(gl_long)y0 * p->width + x0];
+  const float v10 = img[(gl_long)y0 * p->width + x1];
+  const float v01 = img[(gl_long)y1 * p->width + x0];
+  const float v11 = img[(gl_long)y1 * p->width + x1];
+  const float top = v00 + tx * (v10 - v00);
+  const float bottom = v01 + tx * (v11 - v01);
+  polar[g] = top + ty * (bottom - top);
+}
+
+#endif /* GRIDLOC_KERNELS_COMMON_SPECTRAL_H_ */

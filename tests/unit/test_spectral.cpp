@@ -1,0 +1,422 @@
+// Phase correlation and Fourier-Mellin registration on every backend (Rohde §III-B): the FFT
+// against a double-precision DFT, recovery of imposed integer and sub-pixel shifts (also across
+// the wrap-around of the circular correlation) and of rotations (also near 180°, where only the
+// theta / theta + pi test tells them apart), SPOMF against POMF, batching, and bad input.
+// The images are seeded random scenes of blobs and wall-like segments rendered analytically at
+// the imposed pose, so a sub-pixel shift is a real one, not an interpolation.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <complex>
+#include <cstdio>
+#include <random>
+
+#include "host/spectral_prep.hpp"
+#include "tests/support/inputs.hpp"
+
+namespace gridloc {
+namespace {
+
+using Cd = std::complex<double>;
+
+struct Blob {
+  double x, y, amp, sigma;
+};
+struct Segment {
+  double x0, y0, x1, y1, amp, sigma;
+};
+struct SyntheticScene {
+  std::vector<Blob> blobs;
+  std::vector<Segment> segments;
+};
+
+// 40 blobs and 14 segments of Gaussian profile (sigma in [min_sigma, max_sigma] pixels: below
+// about 1 px the image aliases).
+SyntheticScene RandomScene(uint32_t seed, int width, int height, double min_sigma = 0.7,
+                           double max_sigma = 1.6) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> ux(0.0, width), uy(0.0, height), amp(0.3, 1.0),
+      sig(min_sigma, max_sigma), len(0.1, 0.4), ang(0.0, 2.0 * M_PI);
+  SyntheticScene s;
+  for (int i = 0; i < 40; ++i) s.blobs.push_back({ux(rng), uy(rng), amp(rng), sig(rng)});
+  for (int i = 0; i < 14; ++i) {
+    const double x = ux(rng), y = uy(rng), l = len(rng) * width, a = ang(rng);
+    s.segments.push_back({x, y, x + l * std::cos(a), y + l * std::sin(a), amp(rng), sig(rng)});
+  }
+  return s;
+}
+
+double SceneValue(const SyntheticScene& s, double x, double y) {
+  double v = 0.0;
+  for (const Blob& b : s.blobs) {
+    const double d2 = (x - b.x) * (x - b.x) + (y - b.y) * (y - b.y);
+    if (d2 < 36.0 * b.sigma * b.sigma) v += b.amp * std::exp(-0.5 * d2 / (b.sigma * b.sigma));
+  }
+  for (const Segment& g : s.segments) {
+    const double ex = g.x1 - g.x0, ey = g.y1 - g.y0;
+    const double t =
+        std::clamp(((x - g.x0) * ex + (y - g.y0) * ey) / (ex * ex + ey * ey), 0.0, 1.0);
+    const double dx = x - g.x0 - t * ex, dy = y - g.y0 - t * ey;
+    const double d2 = dx * dx + dy * dy;
+    if (d2 < 36.0 * g.sigma * g.sigma) v += g.amp * std::exp(-0.5 * d2 / (g.sigma * g.sigma));
+  }
+  return v;
+}
+
+// The scene seen so that image(R(theta)(p - c) + c + (tx, ty)) = scene(p), c = (w/2, h/2).
+Image Render(const SyntheticScene& s, int width, int height, double theta = 0.0, double tx = 0.0,
+             double ty = 0.0) {
+  Image img(width, height);
+  const double c = std::cos(theta), sn = std::sin(theta), cx = width / 2, cy = height / 2;
+  for (int y = 0; y < height; ++y) {
+    for (int x = 0; x < width; ++x) {
+      const double qx = x - cx - tx, qy = y - cy - ty;
+      img.at(x, y) =
+          static_cast<float>(SceneValue(s, c * qx + sn * qy + cx, -sn * qx + c * qy + cy));
+    }
+  }
+  return img;
+}
+
+// The image shifted circularly by whole pixels: out(x, y) = in(x - dx, y - dy).
+Image Roll(const Image& in, int dx, int dy) {
+  Image out(in.width, in.height);
+  for (int y = 0; y < in.height; ++y)
+    for (int x = 0; x < in.width; ++x)
+      out.at(((x + dx) % in.width + in.width) % in.width,
+             ((y + dy) % in.height + in.height) % in.height) = in.at(x, y);
+  return out;
+}
+
+// Separable 2D DFT in double of `images` complex width x height images (2 floats per value).
+std::vector<Cd> ReferenceDft(const std::vector<float>& in, int width, int height, int images,
+                             int sign) {
+  std::vector<Cd> out(static_cast<size_t>(images) * width * height), tmp(out.size());
+  for (int m = 0; m < images; ++m) {
+    const size_t base = static_cast<size_t>(m) * width * height;
+    for (int y = 0; y < height; ++y)
+      for (int k = 0; k < width; ++k) {
+        Cd acc = 0.0;
+        for (int x = 0; x < width; ++x) {
+          const size_t i = base + static_cast<size_t>(y) * width + x;
+          acc +=
+              Cd(in[2 * i], in[2 * i + 1]) *
+              std::polar(1.0, sign * 2.0 * M_PI * ((static_cast<int64_t>(k) * x) % width) / width);
+        }
+        tmp[base + static_cast<size_t>(y) * width + k] = acc;
+      }
+    for (int x = 0; x < width; ++x)
+      for (int l = 0; l < height; ++l) {
+        Cd acc = 0.0;
+        for (int y = 0; y < height; ++y)
+          acc += tmp[base + static_cast<size_t>(y) * width + x] *
+                 std::polar(1.0,
+                            sign * 2.0 * M_PI * ((static_cast<int64_t>(l) * y) % height) / height);
+        out[base + static_cast<size_t>(l) * width + x] = acc;
+      }
+  }
+  return out;
+}
+
+// Largest |got - want| over the RMS of want.
+double RelativeMaxError(const std::vector<float>& got, const std::vector<Cd>& want,
+                        double scale = 1.0) {
+  double rms = 0.0, err = 0.0;
+  for (size_t i = 0; i < want.size(); ++i) {
+    const Cd w = want[i] * scale;
+    rms += std::norm(w);
+    err = std::max(err, std::abs(Cd(got[2 * i], got[2 * i + 1]) - w));
+  }
+  return err / std::sqrt(rms / want.size());
+}
+
+class Spectral : public ::testing::TestWithParam<std::string> {
+ protected:
+  Engine engine_ = testing::MakeEngine(GetParam());
+};
+
+TEST_P(Spectral, FftMatchesADoublePrecisionDft) {
+  for (auto [w, h] : {std::pair{16, 32}, std::pair{128, 64}}) {
+    SCOPED_TRACE(std::to_string(w) + " x " + std::to_string(h));
+    std::mt19937 rng(w + h);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+    Image a(w, h), b(w, h);
+    for (float& v : a.data) v = u(rng);
+    for (float& v : b.data) v = u(rng);
+    const internal::SpectralInput in = internal::PrepareSpectral(
+        w, h, a.data.data(), 1, b.data.data(), 1, {internal::PairSpec{}}, {}, true, true);
+    internal::SpectralOutput out;
+    out.keep_stages = true;
+    engine_.backend().PhaseCorrelate(in, &out);
+    const double fwd = RelativeMaxError(out.spectrum, ReferenceDft(out.packed, w, h, 1, -1));
+    const double inv = RelativeMaxError(out.correlation, ReferenceDft(out.cross_power, w, h, 1, +1),
+                                        1.0 / (w * h));
+    std::printf("%s FFT %d x %d: max error / rms forward %.2e, inverse %.2e\n", GetParam().c_str(),
+                w, h, fwd, inv);
+    EXPECT_LT(fwd, 2e-6);
+    EXPECT_LT(inv, 2e-6);
+  }
+}
+
+TEST_P(Spectral, RecoversIntegerShiftsIncludingTheWrapAround) {
+  const int w = 128, h = 64;
+  const SyntheticScene scene = RandomScene(3, w, h);
+  const Image ref = Render(scene, w, h);
+  // Circular shifts without a window (which would not roll with the content): every one
+  // recovered exactly, up to the edges of the representable range.
+  PhaseCorrelationOptions circular;
+  circular.apodize = false;
+  for (auto [dx, dy] : {std::pair{0, 0}, std::pair{5, -3}, std::pair{-1, 1}, std::pair{63, -32},
+                        std::pair{-64, 31}, std::pair{17, 20}}) {
+    const PhaseCorrelation r = PhaseCorrelate(engine_, ref, Roll(ref, dx, dy), circular);
+    SCOPED_TRACE("roll " + std::to_string(dx) + " " + std::to_string(dy));
+    EXPECT_EQ(r.peak_x, (dx + w) % w);
+    EXPECT_EQ(r.peak_y, (dy + h) % h);
+    // A shift of half the size is as much -n/2 as n/2.
+    EXPECT_NEAR(std::remainder(r.dx - dx, w), 0.0, 1e-3);
+    EXPECT_NEAR(std::remainder(r.dy - dy, h), 0.0, 1e-3);
+    EXPECT_GE(r.dx, -w / 2);
+    EXPECT_LT(r.dx, w / 2);
+    EXPECT_GT(r.peak, 0.99) << "identical content: SPOMF peak 1";
+  }
+  // Shifts of the scene itself: content leaves and enters the window (up to a quarter of the
+  // width and a sixth of the height here), which limits the sub-pixel accuracy.
+  for (auto [dx, dy] : {std::pair{7, 2}, std::pair{-12, -9}, std::pair{30, 11}}) {
+    const PhaseCorrelation r = PhaseCorrelate(engine_, ref, Render(scene, w, h, 0.0, dx, dy));
+    SCOPED_TRACE("scene " + std::to_string(dx) + " " + std::to_string(dy));
+    EXPECT_EQ(r.peak_x, (dx + w) % w);
+    EXPECT_EQ(r.peak_y, (dy + h) % h);
+    EXPECT_NEAR(r.dx, dx, 0.2);
+    EXPECT_NEAR(r.dy, dy, 0.2);
+    EXPECT_GT(r.psr, 10.0);
+  }
+}
+
+TEST_P(Spectral, RecoversSubPixelShiftsEvenAcrossTheWrapAround) {
+  const int n = 128;
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> far(-8.0, 8.0), near(-0.6, 0.6);
+  // Default (low-pass 0.05) with each peak locator, and plain SPOMF.
+  PhaseCorrelationOptions up, para, none, plain;
+  para.subpixel = SubPixel::kParaboloid;
+  none.subpixel = SubPixel::kNone;
+  plain.lowpass_sigma = 0.0;
+  double err_up = 0.0, err_para = 0.0, err_none = 0.0, err_plain = 0.0;
+  auto err = [](const PhaseCorrelation& r, double dx, double dy) {
+    return std::max(std::fabs(r.dx - dx), std::fabs(r.dy - dy));
+  };
+  for (int t = 0; t < 8; ++t) {
+    const SyntheticScene scene = RandomScene(100 + t, n, n, 1.2, 2.0);
+    // Half the shifts are within a pixel of zero: the peak sits at index 0 or n - 1.
+    const double dx = t % 2 ? near(rng) : far(rng), dy = t % 2 ? near(rng) : far(rng);
+    const Image ref = Render(scene, n, n), mov = Render(scene, n, n, 0.0, dx, dy);
+    err_up = std::max(err_up, err(PhaseCorrelate(engine_, ref, mov, up), dx, dy));
+    err_para = std::max(err_para, err(PhaseCorrelate(engine_, ref, mov, para), dx, dy));
+    const PhaseCorrelation q = PhaseCorrelate(engine_, ref, mov, none);
+    err_none = std::max(err_none, err(q, dx, dy));
+    EXPECT_EQ(q.dx, std::round(q.dx));
+    err_plain = std::max(err_plain, err(PhaseCorrelate(engine_, ref, mov, plain), dx, dy));
+  }
+  std::printf(
+      "%s sub-pixel shifts, worst error: upsampled DFT %.4f px, paraboloid %.4f px, "
+      "integer %.4f px; plain SPOMF (no low-pass) upsampled %.4f px\n",
+      GetParam().c_str(), err_up, err_para, err_none, err_plain);
+  EXPECT_LT(err_up, 0.01);
+  EXPECT_LT(err_para, 0.03);
+  EXPECT_LE(err_none, 0.6);
+}
+
+TEST_P(Spectral, SpomfAndPomfBothFindTheShiftSpomfIsSharperOnCleanImages) {
+  const int n = 128;
+  const SyntheticScene scene = RandomScene(21, n, n);
+  const Image ref = Render(scene, n, n), clean = Render(scene, n, n, 0.0, 9.25, -4.5);
+  Image noisy = clean;
+  std::mt19937 rng(5);
+  std::normal_distribution<float> noise(0.0f, 0.15f);
+  for (float& v : noisy.data) v += noise(rng);
+  // Without the low-pass, as Rohde compares them: both peaks are correlation coefficients.
+  PhaseCorrelationOptions spomf, pomf;
+  spomf.lowpass_sigma = 0.0;
+  pomf.lowpass_sigma = 0.0;
+  pomf.cross_power = CrossPower::kPomf;
+  for (const Image* mov : std::vector<const Image*>{&clean, &noisy}) {
+    const char* what = mov == &clean ? "clean" : "noisy";
+    SCOPED_TRACE(what);
+    const PhaseCorrelation s = PhaseCorrelate(engine_, ref, *mov, spomf);
+    const PhaseCorrelation p = PhaseCorrelate(engine_, ref, *mov, pomf);
+    std::printf(
+        "%s %s pair (no low-pass): SPOMF peak %.3f psr %.1f error %.3f px; POMF peak "
+        "%.3f psr %.1f error %.3f px\n",
+        GetParam().c_str(), what, s.peak, s.psr, std::hypot(s.dx - 9.25, s.dy + 4.5), p.peak, p.psr,
+        std::hypot(p.dx - 9.25, p.dy + 4.5));
+    EXPECT_NEAR(s.dx, 9.25, 0.15);
+    EXPECT_NEAR(s.dy, -4.5, 0.15);
+    EXPECT_NEAR(p.dx, 9.25, 0.15);
+    EXPECT_NEAR(p.dy, -4.5, 0.15);
+    EXPECT_GT(p.peak, 0.0);
+    EXPECT_LE(p.peak, 1.0) << "POMF is scaled by rms|D|: a correlation coefficient";
+    EXPECT_LE(s.peak, 1.0);
+    if (mov == &clean) {
+      EXPECT_GT(s.psr, p.psr) << "SPOMF has the sharper peak (Rohde §III-B)";
+    }
+    // With the default low-pass both are accurate.
+    PhaseCorrelationOptions pomf_lp;
+    pomf_lp.cross_power = CrossPower::kPomf;
+    for (const PhaseCorrelation& r :
+         {PhaseCorrelate(engine_, ref, *mov), PhaseCorrelate(engine_, ref, *mov, pomf_lp)}) {
+      EXPECT_NEAR(r.dx, 9.25, 0.06);
+      EXPECT_NEAR(r.dy, -4.5, 0.06);
+    }
+  }
+}
+
+TEST_P(Spectral, ABatchGivesWhatSeparateCallsGive) {
+  const int n = 64;
+  const SyntheticScene scene = RandomScene(8, n, n);
+  const Image ref = Render(scene, n, n);
+  std::vector<Image> movs;
+  for (int k = 0; k < 4; ++k) movs.push_back(Render(scene, n, n, 0.0, 3.3 * k - 4.0, 1.7 - k));
+  const std::vector<PhaseCorrelation> batch = PhaseCorrelate(engine_, ref, movs);
+  ASSERT_EQ(batch.size(), movs.size());
+  for (size_t k = 0; k < movs.size(); ++k) {
+    const PhaseCorrelation one = PhaseCorrelate(engine_, ref, movs[k]);
+    EXPECT_EQ(batch[k].peak_x, one.peak_x);
+    EXPECT_EQ(batch[k].peak_y, one.peak_y);
+    EXPECT_NEAR(batch[k].dx, one.dx, 1e-6);
+    EXPECT_NEAR(batch[k].dy, one.dy, 1e-6);
+    EXPECT_NEAR(batch[k].psr, one.psr, 1e-6 * one.psr);
+    EXPECT_NEAR(batch[k].dx, 3.3 * k - 4.0, 0.05);
+  }
+}
+
+TEST_P(Spectral, FourierMellinRecoversRotationsIncludingNear180Degrees) {
+  const int n = 256;
+  const SyntheticScene scene = RandomScene(31, n, n);
+  const Image ref = Render(scene, n, n);
+  double worst_rot = 0.0, worst_t = 0.0;
+  for (auto [deg, tx, ty] :
+       {std::tuple{0.0, 0.0, 0.0}, std::tuple{12.3, 4.4, -2.7}, std::tuple{-37.0, -10.5, 6.25},
+        std::tuple{90.0, 1.0, 1.0}, std::tuple{179.6, -3.3, 2.2}, std::tuple{-178.8, 5.5, 0.0},
+        std::tuple{135.0, 0.0, -7.75}}) {
+    const double th = deg * M_PI / 180.0;
+    const Registration r = FmtRegister(engine_, ref, Render(scene, n, n, th, tx, ty));
+    const double rot_err = std::fabs(std::remainder(r.rotation - th, 2.0 * M_PI)) * 180.0 / M_PI;
+    const double t_err = std::hypot(r.dx - tx, r.dy - ty);
+    SCOPED_TRACE("rotation " + std::to_string(deg));
+    EXPECT_LT(rot_err, 0.1);
+    EXPECT_LT(t_err, 0.15);
+    EXPECT_GT(r.psr, 10.0);
+    if (std::fabs(std::fabs(deg) - 90.0) > 1.0) {
+      EXPECT_EQ(r.flipped, std::fabs(deg) > 90.0)
+          << "the theta + pi candidate decides beyond 90 degrees";
+    }
+    worst_rot = std::max(worst_rot, rot_err);
+    worst_t = std::max(worst_t, t_err);
+  }
+  std::printf(
+      "%s FMT on synthetic %dx%d scenes: worst rotation error %.4f deg, translation "
+      "%.4f px\n",
+      GetParam().c_str(), n, n, worst_rot, worst_t);
+}
+
+TEST_P(Spectral, RefusesBadInputWithAClearMessage) {
+  const Image ok = Render(RandomScene(1, 64, 64), 64, 64);
+  auto message = [&](const Image& a, const Image& b, const PhaseCorrelationOptions& o = {}) {
+    try {
+      PhaseCorrelate(engine_, a, b, o);
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument) << e.what();
+      return std::string(e.what());
+    }
+    ADD_FAILURE() << "no error";
+    return std::string();
+  };
+  const Image odd(96, 64, 1.0f), tiny(4, 4, 1.0f), huge(4096, 8, 1.0f);
+  EXPECT_NE(message(odd, odd).find("96 is not a power of two"), std::string::npos);
+  EXPECT_NE(message(tiny, tiny).find("not a power of two in [8, 2048]"), std::string::npos);
+  EXPECT_NE(message(huge, huge).find("4096"), std::string::npos);
+  EXPECT_NE(message(ok, Image(32, 64, 1.0f)).find("differ in size"), std::string::npos);
+  EXPECT_NE(message(Image(), ok).find("empty"), std::string::npos);
+  Image nan = ok;
+  nan.at(5, 7) = std::nanf("");
+  EXPECT_NE(message(ok, nan).find("non-finite pixel at (5, 7)"), std::string::npos);
+  Image inf = ok;
+  inf.at(0, 0) = INFINITY;
+  EXPECT_NE(message(inf, ok).find("non-finite"), std::string::npos);
+  EXPECT_NE(message(ok, Image(64, 64, 0.0f)).find("zero everywhere"), std::string::npos);
+  Image short_data = ok;
+  short_data.data.pop_back();
+  EXPECT_NE(message(ok, short_data).find("values for"), std::string::npos);
+  PhaseCorrelationOptions bad;
+  bad.epsilon = -1.0;
+  EXPECT_NE(message(ok, ok, bad).find("epsilon"), std::string::npos);
+  bad = {};
+  bad.sidelobe_radius = 0;
+  EXPECT_NE(message(ok, ok, bad).find("sidelobe_radius"), std::string::npos);
+  FmtOptions fo;
+  fo.angles = 100;
+  EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ok, ok, fo); }),
+            ErrorCode::kInvalidArgument);
+  fo = {};
+  fo.min_radius = 0.5;
+  EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ok, ok, fo); }),
+            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ok, nan); }),
+            ErrorCode::kInvalidArgument);
+}
+
+TEST(SpectralImages, CloudSplatKeepsTheWeightAndItsCentroid) {
+  WeightedCloud cloud;
+  cloud.points = {
+      {1.03f, 0.51f, 0.0f, 2.0f}, {-0.77f, 0.12f, 1.0f, 1.0f}, {0.0f, 0.0f, 0.0f, 0.0f}};
+  const GridGeometry g = GridGeometry::Centered(0.0, 0.0, 3.2, 0.1);
+  const Pose2 pose{0.2, -0.1, 0.3};
+  const Image img = ImageFromCloud(cloud, pose, g);
+  double total = 0.0, mx = 0.0, my = 0.0;
+  for (int y = 0; y < img.height; ++y)
+    for (int x = 0; x < img.width; ++x) {
+      total += img.at(x, y);
+      mx += img.at(x, y) * (g.origin_x + (x + 0.5) * g.resolution);
+      my += img.at(x, y) * (g.origin_y + (y + 0.5) * g.resolution);
+    }
+  double ex = 0.0, ey = 0.0;
+  for (const WeightedPoint& q : cloud.points) {
+    ex += q.w * (pose.x + std::cos(pose.yaw) * q.x - std::sin(pose.yaw) * q.y);
+    ey += q.w * (pose.y + std::sin(pose.yaw) * q.x + std::cos(pose.yaw) * q.y);
+  }
+  EXPECT_NEAR(total, 3.0, 1e-5);
+  EXPECT_NEAR(mx / total, ex / 3.0, 1e-5) << "bilinear splatting keeps the weighted centroid";
+  EXPECT_NEAR(my / total, ey / 3.0, 1e-5);
+  WeightedCloud nan = cloud;
+  nan.points[0].y = std::nanf("");
+  EXPECT_THROW(ImageFromCloud(nan, pose, g), Error);
+  EXPECT_THROW(ImageFromCloud(cloud, {std::nan(""), 0.0, 0.0}, g), Error);
+  EXPECT_THROW(ImageFromCloud(cloud, pose, GridGeometry{}), Error);
+  Grid grid(GridGeometry::Centered(0.0, 0.0, 1.6, 0.1));
+  grid.value()[grid.CellIndex(0.35, -0.25)] = 77;
+  const Image from_grid = ImageFromGrid(grid);
+  EXPECT_EQ(from_grid.width, 32);
+  EXPECT_EQ(from_grid.at(19, 13), 77.0f);
+  EXPECT_THROW(ImageFromGrid(Grid{}), Error);
+}
+
+TEST(SpectralHost, ParaboloidFindsTheVertexOfAQuadratic) {
+  for (auto [x0, y0, e] : {std::tuple{0.3, -0.2, 0.0}, std::tuple{-0.45, 0.1, 0.6}}) {
+    float z[9];
+    for (int j = -1; j <= 1; ++j)
+      for (int i = -1; i <= 1; ++i)
+        z[(j + 1) * 3 + i + 1] = static_cast<float>(2.0 - 1.5 * (i - x0) * (i - x0) -
+                                                    e * (i - x0) * (j - y0) - (j - y0) * (j - y0));
+    double ox, oy, v;
+    internal::ParaboloidPeak(z, &ox, &oy, &v);
+    EXPECT_NEAR(ox, x0, 1e-5);
+    EXPECT_NEAR(oy, y0, 1e-5);
+    EXPECT_NEAR(v, 2.0, 1e-5);
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, Spectral, ::testing::ValuesIn(testing::BackendKinds()),
+                         [](const auto& info) { return info.param; });
+
+}  // namespace
+}  // namespace gridloc
