@@ -36,9 +36,10 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
                       const float* wx, const float* wy, const float* wmx, const float* wmy,
                       const int32_t* pairs, const float* pair_f, float* z);
 // The twin of two gl_fft_rows passes (rows, then columns): the 2D DFT of `images` complex
-// width x height images with cv::dft (sign -1 forward, +1 inverse), times `scale`.
+// width x height images with cv::dft (sign -1 forward, +1 inverse), times `scale`; scratch holds
+// 4 width height floats.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
-               float* out);
+               float* out, float* scratch);
 void gl_cross_power(const GlSpectralParams& p, const float* z, const float* pair_f, const float* lx,
                     const float* ly, float* q);
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats, int32_t* row_arg);

@@ -1,6 +1,10 @@
 // CPU twin of kernels/spectral.cl (Rohde §III-B phase correlation, Guizar-Sicairos upsampled
 // DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
-// OpenMP, and OpenCV's cv::dft in place of the device's Stockham FFT passes.
+// OpenMP, and OpenCV's cv::dft (on blocks of rows, one per OpenMP thread) in place of the
+// device's Stockham FFT passes.
+#include <omp.h>
+
+#include <algorithm>
 #include <opencv2/core.hpp>
 
 #include "fallback-cpu/cpu_kernels.hpp"
@@ -16,15 +20,57 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
     gl_pack_pixel(&p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, g, z);
 }
 
+namespace {
+
+// The DFT of each of `rows` rows of n complex values, times scale: each OpenMP thread runs
+// cv::dft over its own block of rows (so OpenCV's thread pool does not compete with OpenMP's).
+void DftRows(int n, int rows, int flags, float scale, const float* in, float* out) {
+#pragma omp parallel
+  {
+    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int r0 = static_cast<int>(static_cast<int64_t>(rows) * t / nt);
+    const int r1 = static_cast<int>(static_cast<int64_t>(rows) * (t + 1) / nt);
+    if (r1 > r0) {
+      const size_t offset = 2 * static_cast<size_t>(r0) * n;
+      const cv::Mat src(r1 - r0, n, CV_32FC2, const_cast<float*>(in + offset));
+      cv::Mat dst(r1 - r0, n, CV_32FC2, out + offset);
+      cv::dft(src, dst, flags | cv::DFT_ROWS);
+      if (scale != 1.0f) dst *= scale;
+    }
+  }
+}
+
+// out (width x height complex values) = the transpose of in (height x width): each OpenMP thread
+// transposes a band of in's rows into the same band of out's columns.
+void Transpose(int width, int height, const float* in, float* out) {
+  const cv::Mat src(height, width, CV_32FC2, const_cast<float*>(in));
+  cv::Mat dst(width, height, CV_32FC2, out);
+#pragma omp parallel
+  {
+    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
+    const int r0 = static_cast<int>(static_cast<int64_t>(height) * t / nt);
+    const int r1 = static_cast<int>(static_cast<int64_t>(height) * (t + 1) / nt);
+    if (r1 > r0) {
+      cv::Mat band = dst.colRange(r0, r1);
+      cv::transpose(src.rowRange(r0, r1), band);
+    }
+  }
+}
+
+}  // namespace
+
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
-               float* out) {
+               float* out, float* scratch) {
   const size_t plane = static_cast<size_t>(width) * height;
   const int flags = sign > 0 ? cv::DFT_INVERSE : 0;
+  float* a = scratch;
+  float* b = scratch + 2 * plane;
   for (int m = 0; m < images; ++m) {
-    const cv::Mat src(height, width, CV_32FC2, const_cast<float*>(in + 2 * plane * m));
-    cv::Mat dst(height, width, CV_32FC2, out + 2 * plane * m);
-    cv::dft(src, dst, flags);
-    if (scale != 1.0f) dst *= scale;
+    // Like the device's two gl_fft_rows passes: rows, transpose, rows (the columns), transpose.
+    DftRows(width, height, flags, 1.0f, in + 2 * plane * m, a);
+    Transpose(width, height, a, b);
+    DftRows(height, width, flags, scale, b, a);
+    Transpose(height, width, a, out + 2 * plane * m);
   }
 }
 
@@ -49,7 +95,7 @@ void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t*
 }
 
 void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float* kx, float* t) {
-  const int total = p.num_pairs * p.height * p.samples;
+  const int total = p.num_pairs * p.count_y * p.samples;
 #pragma omp parallel for schedule(static)
   for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
 }

@@ -75,6 +75,8 @@ struct SpectralInput {
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
   int sidelobe_radius = 5;  // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
+  int band_x = 0, band_y = 0;  // the upsampled DFT's band (GlUpsampleParams): where the low-pass
+                               // weight is above 1e-5 of its maximum, else every bin
 };
 
 // The correlation peak of one pair.
@@ -93,6 +95,10 @@ struct SpectralOutput {
   // Per pair, width x height complex values (re, im): gl_spectral_pack's z, its forward FFT,
   // gl_cross_power's Q and the inverse FFT of Q (whose real part is the correlation surface).
   std::vector<float> packed, spectrum, cross_power, correlation;
+  // gl_peak_rows' statistics (3 floats) and argmax per (pair, row), and gl_gather_peak's
+  // windows ((2 sidelobe_radius + 1)^2 per pair).
+  std::vector<float> row_stats, window;
+  std::vector<int32_t> row_arg;
   // The last upsampled-DFT level: its tables (GlUpsampleParams) and samples (samples^2 per pair).
   GlUpsampleParams upsample_params{};
   std::vector<float> upsample_kx, upsample_ky, upsampled;

@@ -19,7 +19,8 @@ class CpuSpectral final : public SpectralStages {
     corr_.resize(n);
     cpu::gl_cross_power(p, spectrum_.data(), in.pair_f.data(), in.lowpass_x.data(),
                         in.lowpass_y.data(), cross_.data());
-    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(), corr_.data());
+    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(), corr_.data(),
+                   scratch_.data());
     if (out->keep_stages) {
       out->packed = packed_;
       out->spectrum = spectrum_;
@@ -44,7 +45,7 @@ class CpuSpectral final : public SpectralStages {
 
   void Upsample(const GlUpsampleParams& p, const std::vector<float>& kx,
                 const std::vector<float>& ky, std::vector<float>* samples) override {
-    t_.resize(2 * static_cast<size_t>(p.num_pairs) * p.height * p.samples);
+    t_.resize(2 * static_cast<size_t>(p.num_pairs) * p.count_y * p.samples);
     samples->resize(static_cast<size_t>(p.num_pairs) * p.samples * p.samples);
     cpu::gl_dft_upsample_rows(p, cross_.data(), kx.data(), t_.data());
     cpu::gl_dft_upsample_cols(p, t_.data(), ky.data(), samples->data());
@@ -67,13 +68,15 @@ class CpuSpectral final : public SpectralStages {
     const GlSpectralParams& p = in.params;
     packed_.resize(n);
     spectrum_.resize(n);
+    scratch_.resize(4 * static_cast<size_t>(p.width) * p.height);
     cpu::gl_spectral_pack(p, in.references, in.moving, in.window_x.data(), in.window_y.data(),
                           in.window_mx.data(), in.window_my.data(), in.pairs.data(),
                           in.pair_f.data(), packed_.data());
-    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(), spectrum_.data());
+    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(), spectrum_.data(),
+                   scratch_.data());
   }
 
-  std::vector<float> packed_, spectrum_, cross_, corr_, t_, mag_;
+  std::vector<float> packed_, spectrum_, cross_, corr_, t_, mag_, scratch_;
 };
 
 class CpuBackend final : public Backend {

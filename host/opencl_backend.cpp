@@ -395,7 +395,7 @@ class OpenClSpectral final : public internal::SpectralStages {
                 const std::vector<float>& ky, std::vector<float>* samples) override {
     try {
       const auto& c = ctx_->context();
-      const size_t rows = static_cast<size_t>(p.num_pairs) * p.height * p.samples;
+      const size_t rows = static_cast<size_t>(p.num_pairs) * p.count_y * p.samples;
       const size_t total = static_cast<size_t>(p.num_pairs) * p.samples * p.samples;
       cl::Buffer& bx = up_kx_.Get(c, kx.size() * sizeof(float));
       cl::Buffer& by = up_ky_.Get(c, ky.size() * sizeof(float));

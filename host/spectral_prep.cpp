@@ -119,6 +119,14 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
     throw Invalid("lowpass_sigma must be finite and >= 0");
   in.lowpass_x = Lowpass(width, options.lowpass_sigma);
   in.lowpass_y = Lowpass(height, options.lowpass_sigma);
+  // exp(-f^2 / (2 sigma^2)) < 1e-5 beyond f = 4.8 sigma.
+  auto band = [&options](int n) {
+    return options.lowpass_sigma > 0.0
+               ? std::min(n / 2, static_cast<int>(std::ceil(4.8 * options.lowpass_sigma * n)))
+               : n / 2;
+  };
+  in.band_x = band(width);
+  in.band_y = band(height);
   in.twiddle_x = Twiddles(width);
   in.twiddle_y = Twiddles(height);
   in.subpixel = options.subpixel;
@@ -188,6 +196,10 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   p->num_pairs = n;
   p->samples = s;
   p->scale = in.params.scale;
+  p->band_x = in.band_x;
+  p->band_y = in.band_y;
+  p->count_x = std::min(2 * in.band_x + 1, w);
+  p->count_y = std::min(2 * in.band_y + 1, hh);
   kx->resize(2 * static_cast<size_t>(n) * s * w);
   ky->resize(2 * static_cast<size_t>(n) * s * hh);
   // e^{2 pi i f pos / len}, the phase reduced exactly before the trigonometry.
@@ -277,6 +289,11 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
   const int radius = in.sidelobe_radius, side = 2 * radius + 1;
   std::vector<float> window;
   stages->GatherPeaks(in, peak_xy, radius, &window);
+  if (out->keep_stages) {
+    out->row_stats = stats;
+    out->row_arg = arg;
+    out->window = window;
+  }
   std::vector<double> cx(n), cy(n);
   for (int b = 0; b < n; ++b) {
     SpectralPeak& pk = out->peaks[b];

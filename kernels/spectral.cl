@@ -125,12 +125,12 @@ __kernel void gl_gather_peak(const GlSpectralParams p, __global const float* cor
   gl_gather_at(&p, corr, peaks, radius, g, window);
 }
 
-/* One work-item per (pair, spectrum row, sample column): the first matrix product of the
- * upsampled DFT. */
+/* One work-item per (pair, band row of the spectrum, sample column): the first matrix product
+ * of the upsampled DFT. */
 __kernel void gl_dft_upsample_rows(const GlUpsampleParams p, __global const float* q,
                                    __global const float* kx, __global float* t) {
   const int g = get_global_id(0);
-  if (g >= p.num_pairs * p.height * p.samples) return;
+  if (g >= p.num_pairs * p.count_y * p.samples) return;
   gl_upsample_row_at(&p, q, kx, g, t);
 }
 

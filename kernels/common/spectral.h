@@ -51,13 +51,19 @@ typedef struct {
 /* The matrix-multiply DFT of Guizar-Sicairos et al. (2008): the correlation surface
  * q(x, y) = Re sum_k Q(k) e^{2 pi i (fx x / width + fy y / height)} / (width height) on a grid
  * of samples x samples points per pair. kx holds per pair, per sample s and frequency column k
- * the factor e^{2 pi i fx(k) x_s / width} (complex), ky the same per row frequency. */
+ * the factor e^{2 pi i fx(k) x_s / width} (complex), ky the same per row frequency. The sums
+ * run over the band |fx| <= band_x, |fy| <= band_y only (the support of the low-pass weight;
+ * band >= n/2 is every bin): count_x = min(2 band_x + 1, width) columns, likewise rows. */
 typedef struct {
   gl_int width;
   gl_int height;
   gl_int num_pairs;
   gl_int samples;
   float scale; /* 1 / (width height) */
+  gl_int band_x;
+  gl_int band_y;
+  gl_int count_x;
+  gl_int count_y;
   gl_int pad0;
   gl_int pad1;
   gl_int pad2;
@@ -222,19 +228,27 @@ GL_INLINE void gl_gather_at(const GlSpectralParams* p, GL_GLOBAL const float* co
   window[g] = corr[2 * ((gl_long)b * p->width * p->height + (gl_long)y * p->width + x)];
 }
 
-/* Work-item (b, row l, sample s) of gl_dft_upsample_rows: T = sum_k Q(l, k) kx(b, s, k). */
+/* The bin of band entry r (of count) of n bins: 0 .. band, then n - band .. n - 1. */
+GL_INLINE gl_int gl_band_bin(gl_int r, gl_int band, gl_int count, gl_int n) {
+  return r <= band ? r : n - (count - r);
+}
+
+/* Work-item (b, band row r, sample s) of gl_dft_upsample_rows: T = sum_k Q(l, k) kx(b, s, k)
+ * over the band's columns k, l the band's row r. */
 GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const float* q,
                                   GL_GLOBAL const float* kx, gl_int g, GL_GLOBAL float* t) {
-  const gl_int per_pair = p->height * p->samples;
+  const gl_int per_pair = p->count_y * p->samples;
   const gl_int b = g / per_pair;
   const gl_int r = g - b * per_pair;
-  const gl_int l = r / p->samples;
-  const gl_int s = r - l * p->samples;
+  const gl_int lr = r / p->samples;
+  const gl_int s = r - lr * p->samples;
+  const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
   GL_GLOBAL const float* row = q + 2 * ((gl_long)b * p->width * p->height + (gl_long)l * p->width);
   GL_GLOBAL const float* e = kx + 2 * ((gl_long)b * p->samples + s) * p->width;
   float re = 0.0f;
   float im = 0.0f;
-  for (gl_int k = 0; k < p->width; ++k) {
+  for (gl_int kr = 0; kr < p->count_x; ++kr) {
+    const gl_int k = gl_band_bin(kr, p->band_x, p->count_x, p->width);
     re += row[2 * k] * e[2 * k] - row[2 * k + 1] * e[2 * k + 1];
     im += row[2 * k] * e[2 * k + 1] + row[2 * k + 1] * e[2 * k];
   }
@@ -243,7 +257,7 @@ GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const flo
 }
 
 /* Work-item (b, sample row u, sample column s) of gl_dft_upsample_cols:
- * q = Re sum_l ky(b, u, l) T(b, l, s) / (width height). */
+ * q = Re sum_l ky(b, u, l) T(b, l, s) / (width height) over the band's rows. */
 GL_INLINE void gl_upsample_col_at(const GlUpsampleParams* p, GL_GLOBAL const float* t,
                                   GL_GLOBAL const float* ky, gl_int g, GL_GLOBAL float* out) {
   const gl_int per_pair = p->samples * p->samples;
@@ -252,10 +266,11 @@ GL_INLINE void gl_upsample_col_at(const GlUpsampleParams* p, GL_GLOBAL const flo
   const gl_int u = r / p->samples;
   const gl_int s = r - u * p->samples;
   GL_GLOBAL const float* e = ky + 2 * ((gl_long)b * p->samples + u) * p->height;
-  GL_GLOBAL const float* col = t + 2 * ((gl_long)b * p->height * p->samples + s);
+  GL_GLOBAL const float* col = t + 2 * ((gl_long)b * p->count_y * p->samples + s);
   float re = 0.0f;
-  for (gl_int l = 0; l < p->height; ++l) {
-    GL_GLOBAL const float* v = col + 2 * (gl_long)l * p->samples;
+  for (gl_int lr = 0; lr < p->count_y; ++lr) {
+    const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
+    GL_GLOBAL const float* v = col + 2 * (gl_long)lr * p->samples;
     re += e[2 * l] * v[0] - e[2 * l + 1] * v[1];
   }
   out[g] = re * p->scale;
