@@ -4,11 +4,14 @@
 // sqrt correctly and contract no multiply-adds, so they are expected to be bit-identical).
 #include <gtest/gtest.h>
 
+#include <cstdio>
 #include <cstdlib>
 #include <random>
 
+#include "fallback-cpu/cpu_kernels.hpp"
 #include "host/scan_match.hpp"
 #include "host/scan_prep.hpp"
+#include "host/spectral_prep.hpp"
 #include "tests/support/inputs.hpp"
 
 namespace gridloc {
@@ -380,6 +383,144 @@ TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
   internal::CandidateScores window;
   cpu_->ScoreCandidates(in, field, &window);
   EXPECT_EQ(listed, window.scores);
+}
+
+// The spectral kernels (kernels/spectral.cl) against their twins (fallback-cpu/spectral.cpp), on
+// two pairs of real KITTI scan images and a rotated, re-windowed pair, under SPOMF with the
+// low-pass and the upsampled DFT and under plain POMF with the paraboloid. Each kernel is fed
+// the device's own input of that stage, so errors do not compound. Tolerances: the per-item
+// kernels (pack, cross power, peak rows, peak window, upsampled DFT, magnitude, polar) share
+// their helpers and round identically: equal. The FFT (Stockham radix-2/4 on the device, cv::dft
+// on the CPU): max |difference| <= 2e-6 of the largest magnitude (float rounding over log2 n
+// stages; the DC bin of an image dominates).
+// End to end (compounded): the same integer peaks, sub-pixel peaks within 1e-3 px, peak values
+// within 1e-4, PSRs within 1e-3 relative, polar images within 1e-4 of their RMS.
+float MaxAbsDiff(const std::vector<float>& a, const std::vector<float>& b) {
+  EXPECT_EQ(a.size(), b.size());
+  float d = 0.0f;
+  for (size_t i = 0; i < std::min(a.size(), b.size()); ++i) d = std::max(d, std::fabs(a[i] - b[i]));
+  return d;
+}
+
+float MaxAbs(const std::vector<float>& a) {
+  float m = 0.0f;
+  for (float v : a) m = std::max(m, std::fabs(v));
+  return m;
+}
+
+double Rms(const std::vector<float>& a) {
+  double s = 0.0;
+  for (float v : a) s += static_cast<double>(v) * v;
+  return std::sqrt(s / std::max<size_t>(a.size(), 1));
+}
+
+TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
+  const auto seqs = testing::KittiSequences();
+  if (seqs.empty()) GTEST_SKIP() << "no KITTI data";
+  const KittiSequence seq = KittiSequence::Open(testing::KittiDir(seqs.front()));
+  const int w = 512, h = 256;
+  GridGeometry g;
+  g.resolution = 0.1;
+  g.width = w;
+  g.height = h;
+  g.origin_x = -(w / 2 + 0.5) * g.resolution;
+  g.origin_y = -(h / 2 + 0.5) * g.resolution;
+  // Scans 0 and 2 in the frame of scan 0, as the reference images; scan 2 shifted as moving.
+  std::vector<float> refs, movs;
+  for (int k : {0, 2}) {
+    const internal::PreparedScan in = internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
+    internal::DenseWeights dense;
+    cpu_->WeightPoints(in, &dense);
+    const Eigen::Isometry3d T = seq.T_w_velo(k);
+    const Pose2 pose{T.translation().x(), T.translation().y(),
+                     std::atan2(T.linear()(1, 0), T.linear()(0, 0))};
+    const Image img = ImageFromCloud(internal::CompactWeights(in, dense), pose, g);
+    refs.insert(refs.end(), img.data.begin(), img.data.end());
+    const Image moved =
+        ImageFromCloud(internal::CompactWeights(in, dense), {pose.x + 0.37, pose.y - 0.81, pose.yaw}, g);
+    movs.insert(movs.end(), moved.data.begin(), moved.data.end());
+  }
+  const std::vector<internal::PairSpec> pairs = {
+      {0, 0, false, 0.0, 0.0, 0.0}, {1, 1, false, 0.0, 3.7, -8.1}, {0, 1, true, 0.3, 2.5, -1.25}};
+  PhaseCorrelationOptions pomf;
+  pomf.cross_power = CrossPower::kPomf;
+  pomf.subpixel = SubPixel::kParaboloid;
+  pomf.lowpass_sigma = 0.0;
+  for (const PhaseCorrelationOptions& o : {PhaseCorrelationOptions{}, pomf}) {
+    SCOPED_TRACE(o.cross_power == CrossPower::kPomf ? "POMF, paraboloid" : "SPOMF, upsampled");
+    const internal::SpectralInput in = internal::PrepareSpectral(
+        w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
+    const GlSpectralParams& p = in.params;
+    internal::SpectralOutput a, b;
+    a.keep_stages = b.keep_stages = true;
+    cpu_->PhaseCorrelate(in, &a);
+    ocl_->PhaseCorrelate(in, &b);
+    std::vector<float> scratch(4 * static_cast<size_t>(w) * h), twin(b.spectrum.size());
+
+    EXPECT_EQ(a.packed, b.packed) << "gl_spectral_pack differs";
+    cpu::gl_fft_2d(w, h, p.num_pairs, -1, 1.0f, b.packed.data(), twin.data(), scratch.data());
+    const double fwd = MaxAbsDiff(twin, b.spectrum) / MaxAbs(twin);
+    EXPECT_LE(fwd, 2e-6) << "forward FFT";
+    cpu::gl_cross_power(p, b.spectrum.data(), in.pair_f.data(), in.lowpass_x.data(),
+                        in.lowpass_y.data(), twin.data());
+    EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
+    cpu::gl_fft_2d(w, h, p.num_pairs, +1, p.scale, b.cross_power.data(), twin.data(),
+                   scratch.data());
+    const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
+    EXPECT_LE(inv, 2e-6) << "inverse FFT";
+    std::printf("FFT device vs cv::dft on the same input, max |difference| / max |value|: "
+                "forward %.2e, inverse %.2e\n", fwd, inv);
+    std::vector<float> stats(b.row_stats.size()), window(b.window.size());
+    std::vector<int32_t> arg(b.row_arg.size()), peaks;
+    cpu::gl_peak_rows(p, b.correlation.data(), stats.data(), arg.data());
+    EXPECT_EQ(stats, b.row_stats) << "gl_peak_rows statistics differ";
+    EXPECT_EQ(arg, b.row_arg) << "gl_peak_rows argmax differs";
+    for (const internal::SpectralPeak& pk : b.peaks) peaks.insert(peaks.end(), {pk.x, pk.y});
+    cpu::gl_gather_peak(p, b.correlation.data(), peaks.data(), in.sidelobe_radius, window.data());
+    EXPECT_EQ(window, b.window) << "gl_gather_peak differs";
+    if (o.subpixel == SubPixel::kUpsampledDft) {
+      const GlUpsampleParams& up = b.upsample_params;
+      std::vector<float> t(2 * static_cast<size_t>(up.num_pairs) * up.count_y * up.samples),
+          samples(b.upsampled.size());
+      cpu::gl_dft_upsample_rows(up, b.cross_power.data(), b.upsample_kx.data(), t.data());
+      cpu::gl_dft_upsample_cols(up, t.data(), b.upsample_ky.data(), samples.data());
+      EXPECT_EQ(samples, b.upsampled) << "gl_dft_upsample_rows/cols differ";
+    }
+
+    ASSERT_EQ(a.peaks.size(), b.peaks.size());
+    double sub_diff = 0.0;
+    for (size_t i = 0; i < a.peaks.size(); ++i) {
+      SCOPED_TRACE("pair " + std::to_string(i));
+      sub_diff = std::max({sub_diff, std::fabs(a.peaks[i].sub_x - b.peaks[i].sub_x),
+                           std::fabs(a.peaks[i].sub_y - b.peaks[i].sub_y)});
+      EXPECT_EQ(a.peaks[i].x, b.peaks[i].x);
+      EXPECT_EQ(a.peaks[i].y, b.peaks[i].y);
+      EXPECT_NEAR(a.peaks[i].sub_x, b.peaks[i].sub_x, 1e-3);
+      EXPECT_NEAR(a.peaks[i].sub_y, b.peaks[i].sub_y, 1e-3);
+      EXPECT_NEAR(a.peaks[i].sub_value, b.peaks[i].sub_value, 1e-4);
+      EXPECT_NEAR(a.peaks[i].psr, b.peaks[i].psr, 1e-3 * a.peaks[i].psr);
+      EXPECT_GT(a.peaks[i].psr, 10.0) << "a real match";
+    }
+    std::printf("end to end, cpu vs opencl: largest sub-pixel peak difference %.2e px\n",
+                sub_diff);
+    // The imposed shift of the first two pairs (same scan moved 0.37, -0.81 m = 3.7, -8.1 px;
+    // one pass, no re-centred window: a sanity check, tests/integration measures accuracy).
+    EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[0], w, h).dx, 3.7, 0.2);
+    EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[1], w, h).dy, -8.1, 0.2);
+
+    // Polar magnitude spectra of the same batch.
+    const internal::PolarRequest r = internal::PreparePolar(in, 256, 128, 0.02);
+    internal::PolarOutput pa, pb;
+    pa.keep_stages = pb.keep_stages = true;
+    cpu_->PolarSpectra(in, r, &pa);
+    ocl_->PolarSpectra(in, r, &pb);
+    std::vector<float> mag(pb.magnitude.size()), polar(pb.polar.size());
+    cpu::gl_magnitude_spectra(p, b.spectrum.data(), r.hx.data(), r.hy.data(), mag.data());
+    EXPECT_EQ(mag, pb.magnitude) << "gl_magnitude_spectra differs";
+    cpu::gl_polar_resample(r.params, pb.magnitude.data(), r.trig.data(), polar.data());
+    EXPECT_EQ(polar, pb.polar) << "gl_polar_resample differs";
+    EXPECT_LE(MaxAbsDiff(pa.polar, pb.polar), 1e-4 * Rms(pa.polar)) << "polar end to end";
+  }
 }
 
 }  // namespace
