@@ -428,7 +428,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
   // Scans 0 and 2 in the frame of scan 0, as the reference images; scan 2 shifted as moving.
   std::vector<float> refs, movs;
   for (int k : {0, 2}) {
-    const internal::PreparedScan in = internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
+    const internal::PreparedScan in =
+        internal::PrepareScan(seq.ReadScan(k), testing::KittiOptions());
     internal::DenseWeights dense;
     cpu_->WeightPoints(in, &dense);
     const Eigen::Isometry3d T = seq.T_w_velo(k);
@@ -436,8 +437,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
                      std::atan2(T.linear()(1, 0), T.linear()(0, 0))};
     const Image img = ImageFromCloud(internal::CompactWeights(in, dense), pose, g);
     refs.insert(refs.end(), img.data.begin(), img.data.end());
-    const Image moved =
-        ImageFromCloud(internal::CompactWeights(in, dense), {pose.x + 0.37, pose.y - 0.81, pose.yaw}, g);
+    const Image moved = ImageFromCloud(internal::CompactWeights(in, dense),
+                                       {pose.x + 0.37, pose.y - 0.81, pose.yaw}, g);
     movs.insert(movs.end(), moved.data.begin(), moved.data.end());
   }
   const std::vector<internal::PairSpec> pairs = {
@@ -448,8 +449,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
   pomf.lowpass_sigma = 0.0;
   for (const PhaseCorrelationOptions& o : {PhaseCorrelationOptions{}, pomf}) {
     SCOPED_TRACE(o.cross_power == CrossPower::kPomf ? "POMF, paraboloid" : "SPOMF, upsampled");
-    const internal::SpectralInput in = internal::PrepareSpectral(
-        w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
+    const internal::SpectralInput in =
+        internal::PrepareSpectral(w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
     const GlSpectralParams& p = in.params;
     internal::SpectralOutput a, b;
     a.keep_stages = b.keep_stages = true;
@@ -468,8 +469,10 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
                    scratch.data());
     const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
     EXPECT_LE(inv, 2e-6) << "inverse FFT";
-    std::printf("FFT device vs cv::dft on the same input, max |difference| / max |value|: "
-                "forward %.2e, inverse %.2e\n", fwd, inv);
+    std::printf(
+        "FFT device vs cv::dft on the same input, max |difference| / max |value|: "
+        "forward %.2e, inverse %.2e\n",
+        fwd, inv);
     std::vector<float> stats(b.row_stats.size()), window(b.window.size());
     std::vector<int32_t> arg(b.row_arg.size()), peaks;
     cpu::gl_peak_rows(p, b.correlation.data(), stats.data(), arg.data());
@@ -501,8 +504,7 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       EXPECT_NEAR(a.peaks[i].psr, b.peaks[i].psr, 1e-3 * a.peaks[i].psr);
       EXPECT_GT(a.peaks[i].psr, 10.0) << "a real match";
     }
-    std::printf("end to end, cpu vs opencl: largest sub-pixel peak difference %.2e px\n",
-                sub_diff);
+    std::printf("end to end, cpu vs opencl: largest sub-pixel peak difference %.2e px\n", sub_diff);
     // The imposed shift of the first two pairs (same scan moved 0.37, -0.81 m = 3.7, -8.1 px;
     // one pass, no re-centred window: a sanity check, tests/integration measures accuracy).
     EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[0], w, h).dx, 3.7, 0.2);
