@@ -86,12 +86,19 @@ Image::Image(int w, int h, float fill) : width(w), height(h) {
   data.assign(static_cast<size_t>(w) * h, fill);
 }
 
-Image ImageFromGrid(const Grid& grid) {
+Image ImageFromGrid(const Grid& grid, GridChannel channel) {
   const GridGeometry& g = grid.geometry();
   if (g.cells() == 0 || static_cast<int64_t>(grid.value().size()) != g.cells())
     throw Error(ErrorCode::kInvalidArgument, "image from grid: empty grid");
   Image img(g.width, g.height);
-  std::copy(grid.value().begin(), grid.value().end(), img.data.begin());
+  if (channel == GridChannel::kValue) {
+    std::copy(grid.value().begin(), grid.value().end(), img.data.begin());
+    return img;
+  }
+  if (grid.values_only())
+    throw Error(ErrorCode::kInvalidArgument,
+                "image from grid: the grid was read from a values-only map and has no weights");
+  for (int64_t c = 0; c < g.cells(); ++c) img.data[c] = static_cast<float>(grid.WeightSum(c));
   return img;
 }
 
@@ -190,7 +197,8 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   PhaseCorrelation t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
 
   // Refinement: 2 K + 1 rotations around theta in one batch, the moving window centred on the
-  // translation found; a parabola through the peak heights around the highest.
+  // translation found; the vertex of the least-squares parabola through all their peak heights
+  // (the heights of a grid's peak are noisy: three points follow the noise), else the highest.
   const int k_steps = options.refine_steps;
   if (k_steps > 0) {
     const double step = options.refine_step > 0.0 ? options.refine_step : angle_step / 4.0;
@@ -199,16 +207,24 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
       pairs.push_back({0, 0, true, theta + k * step, t.dx, t.dy});
     const std::vector<internal::SpectralPeak> tried =
         Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true);
+    // v(k) = a + b k + c k^2 over k = -K..K: sum k = sum k^3 = 0 decouples b.
+    double s0 = 0, s2 = 0, s4 = 0, sv = 0, skv = 0, sk2v = 0;
     size_t best = 0;
-    for (size_t i = 1; i < tried.size(); ++i)
-      if (tried[i].sub_value > tried[best].sub_value) best = i;
-    theta = pairs[best].rotation;
-    if (best > 0 && best + 1 < tried.size()) {
-      const double vm = tried[best - 1].sub_value, v0 = tried[best].sub_value,
-                   vp = tried[best + 1].sub_value;
-      const double den = vm - 2.0 * v0 + vp;
-      if (den < 0.0) theta += std::clamp(0.5 * (vm - vp) / den, -0.5, 0.5) * step;
+    for (int k = -k_steps; k <= k_steps; ++k) {
+      const double v = tried[k + k_steps].sub_value;
+      s0 += 1;
+      s2 += k * k;
+      s4 += static_cast<double>(k) * k * k * k;
+      sv += v;
+      skv += k * v;
+      sk2v += k * k * v;
+      if (v > tried[best].sub_value) best = k + k_steps;
     }
+    const double b = skv / s2;
+    const double c = (s0 * sk2v - s2 * sv) / (s0 * s4 - s2 * s2);
+    theta += (c < 0.0 ? std::clamp(-0.5 * b / c, -1.0 * k_steps, 1.0 * k_steps)
+                      : static_cast<double>(best) - k_steps) *
+             step;
   }
   // The translation of the moving image unrotated by theta (window centred on the estimate).
   t = CorrelateRecentred(engine, w, h, ref, mov, 1, {{0, 0, true, theta, t.dx, t.dy}}, co, true,

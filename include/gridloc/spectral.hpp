@@ -27,8 +27,14 @@ struct Image {
   float at(int x, int y) const { return data[static_cast<size_t>(y) * width + x]; }
 };
 
-// The cell values M of a grid as an image of the grid's size.
-Image ImageFromGrid(const Grid& grid);
+// What ImageFromGrid reads from each cell.
+enum class GridChannel {
+  kValue,   // the cell value M (Guo Algorithm 1; 0 below min_points points)
+  kWeight,  // the sum of the points' weights (Grid::WeightSum): every point counts, linearly
+};
+// A grid as an image of its size, one pixel per cell. Throws Error for an empty grid, and for
+// kWeight on a values-only grid (it has no weights).
+Image ImageFromGrid(const Grid& grid, GridChannel channel = GridChannel::kValue);
 // The weights of a cloud (sensor frame) placed at `pose` (sensor in the frame of `geometry`,
 // metres and radians, z ignored), splatted bilinearly onto the cell centres of `geometry`
 // (pixel (x, y) = cell (x, y)). Throws Error for an empty geometry or non-finite points or pose.

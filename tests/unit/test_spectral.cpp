@@ -398,6 +398,12 @@ TEST(SpectralImages, CloudSplatKeepsTheWeightAndItsCentroid) {
   EXPECT_EQ(from_grid.width, 32);
   EXPECT_EQ(from_grid.at(19, 13), 77.0f);
   EXPECT_THROW(ImageFromGrid(Grid{}), Error);
+  grid.weight_q()[grid.CellIndex(-0.05, 0.45)] = static_cast<int64_t>(2.5 * Grid::kWeightScale);
+  const Image weights = ImageFromGrid(grid, GridChannel::kWeight);
+  EXPECT_EQ(weights.at(15, 20), 2.5f);
+  EXPECT_EQ(weights.at(19, 13), 0.0f);
+  grid.set_content(GridContent::kValues);
+  EXPECT_THROW(ImageFromGrid(grid, GridChannel::kWeight), Error);
 }
 
 TEST(SpectralHost, ParaboloidFindsTheVertexOfAQuadratic) {
