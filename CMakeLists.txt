@@ -69,6 +69,18 @@ if(GRIDLOC_HAVE_OPENCL)
   target_include_directories(gridloc PRIVATE ${OpenCL_INCLUDE_DIRS} ${GRIDLOC_CLHPP_DIR})
   target_link_libraries(gridloc PRIVATE OpenCL::OpenCL)
 endif()
+# VkFFT (header-only, Debian libvkfft-dev) does the device's 2D FFTs when present; without it (or
+# with GRIDLOC_FFT=stockham at run time) the spectral stages use gridloc's own Stockham kernels.
+if(GRIDLOC_HAVE_OPENCL)
+  find_path(GRIDLOC_VKFFT_DIR vkFFT.h)
+  if(GRIDLOC_VKFFT_DIR)
+    message(STATUS "gridloc: VkFFT found (${GRIDLOC_VKFFT_DIR}/vkFFT.h): the device FFT")
+    target_compile_definitions(gridloc PRIVATE GRIDLOC_HAVE_VKFFT=1)
+    target_include_directories(gridloc SYSTEM PRIVATE ${GRIDLOC_VKFFT_DIR})
+  else()
+    message(STATUS "gridloc: VkFFT not found (libvkfft-dev): the device FFT is gridloc's own")
+  endif()
+endif()
 
 # The CLI: apps/gridloc_main.cpp dispatches to the sub-commands of apps/*.cpp.
 file(GLOB GRIDLOC_APP_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/apps/*.cpp)

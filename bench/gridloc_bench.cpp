@@ -1,7 +1,8 @@
 // gridloc_bench: Google Benchmark timings of each kernel stage on the OpenCL backend and the CPU
 // fallback, named BM_<Stage>/<impl>/<size> with items_per_second (DESIGN.md "Command-line
-// contract"), plus the public Engine path end to end. Inputs are the shared test descriptors
-// (tests/support): KITTI sequence 00 scan 0 and a generated VLP-16 street sweep.
+// contract"), plus the public Engine path end to end, and phase correlation next to
+// cv::phaseCorrelate. Inputs are the shared test descriptors (tests/support): KITTI sequence 00
+// scan 0 and a generated VLP-16 street sweep.
 //
 //   POCL_CACHE_DIR=/tmp/pocl-cache gridloc_bench --benchmark_repetitions=3
 //       --benchmark_report_aggregates_only=true [--benchmark_format=json]
@@ -20,6 +21,7 @@
 #include <exception>
 #include <iostream>
 #include <memory>
+#include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <string>
 #include <utility>
@@ -213,6 +215,47 @@ void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
     return;
   }
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(drive->scans.size()));
+}
+
+// Phase correlation (Rohde §III-B): two n x n images of a scan's weighted points at 0.1 m
+// (ImageFromCloud), the second with the scan moved (1.37, -2.61) cells. items = registrations
+// (one PhaseCorrelate with the default options: SPOMF with the low-pass, two passes with the
+// re-centred window, upsampled-DFT peak; or one cv::phaseCorrelate with a Hann window).
+struct SpectralPair {
+  gridloc::Image reference, moving;
+};
+
+void BM_PhaseCorrelate(benchmark::State& state, std::shared_ptr<Engine> engine,
+                       std::shared_ptr<const SpectralPair> in) {
+  try {
+    gridloc::PhaseCorrelate(*engine, in->reference, in->moving);  // warm-up
+    for (auto _ : state) {
+      const gridloc::PhaseCorrelation r =
+          gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
+      benchmark::DoNotOptimize(r.dx);
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
+// cv::phaseCorrelate windows its inputs in place: each call gets fresh copies (a memcpy into
+// preallocated matrices, inside the timing).
+void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const SpectralPair> in) {
+  const int n = in->reference.width;
+  const cv::Mat a(n, n, CV_32F, const_cast<float*>(in->reference.data.data()));
+  const cv::Mat b(n, n, CV_32F, const_cast<float*>(in->moving.data.data()));
+  cv::Mat window, ac = a.clone(), bc = b.clone();
+  cv::createHanningWindow(window, a.size(), CV_32F);
+  for (auto _ : state) {
+    a.copyTo(ac);
+    b.copyTo(bc);
+    const cv::Point2d shift = cv::phaseCorrelate(ac, bc, window);
+    benchmark::DoNotOptimize(shift.x);
+  }
+  state.SetItemsProcessed(state.iterations());
 }
 
 benchmark::internal::Benchmark* Configure(benchmark::internal::Benchmark* b) {
@@ -448,6 +491,31 @@ int main(int argc, char** argv) {
     for (const auto& [impl, engine] : engines)
       Configure(benchmark::RegisterBenchmark(Name("MapBuild", impl, "vlp16_street").c_str(),
                                              BM_MapBuild, engine, drive));
+
+    {
+      // The KITTI scan when present, else the generated VLP-16 sweep.
+      const std::shared_ptr<ScanInput>& scan = kitti ? kitti : vlp16;
+      gridloc::WeightedCloud cloud;
+      for (size_t i = 0; i + 3 < scan->weighted4.size(); i += 4)
+        cloud.points.push_back({scan->weighted4[i], scan->weighted4[i + 1], scan->weighted4[i + 2],
+                                scan->weighted4[i + 3]});
+      benchmark::AddCustomContext("gridloc_phase_correlate_scan", scan->size);
+      for (int n : {128, 256, 512, 1024}) {
+        GridGeometry g;
+        g.resolution = 0.1;
+        g.width = g.height = n;
+        g.origin_x = g.origin_y = -(n / 2 + 0.5) * g.resolution;
+        auto pair = std::make_shared<SpectralPair>();
+        pair->reference = gridloc::ImageFromCloud(cloud, {0.0, 0.0, 0.0}, g);
+        pair->moving = gridloc::ImageFromCloud(cloud, {0.137, -0.261, 0.0}, g);
+        const std::string size = std::to_string(n);
+        for (const auto& [impl, engine] : engines)
+          Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", impl, size).c_str(),
+                                                 BM_PhaseCorrelate, engine, pair));
+        Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "opencv", size).c_str(),
+                                               BM_PhaseCorrelateOpenCv, pair));
+      }
+    }
 
     const bool color = flags.color == "auto" ? StdoutIsColorTerminal() : Truthy(flags.color);
     const auto display = MakeReporter(flags.format, color, flags.tabular);

@@ -16,6 +16,10 @@
 
 #ifdef GRIDLOC_HAVE_OPENCL
 #include <CL/opencl.hpp>
+#ifdef GRIDLOC_HAVE_VKFFT
+#define VKFFT_BACKEND 3  // OpenCL
+#include <vkFFT.h>
+#endif
 #endif
 
 namespace gridloc {
@@ -299,6 +303,84 @@ bool EnvFlag(const char* name) {
   return v != nullptr && std::string(v) == "1";
 }
 
+#ifdef GRIDLOC_HAVE_VKFFT
+// 2D complex FFTs through VkFFT's OpenCL backend (it generates and builds its kernels when a
+// plan is made): in place on a buffer of `batch` width x height images, the inverse normalized
+// by 1 / (width height). One plan per (width, height, batch), the last kMaxPlans kept.
+class VkFftPlans {
+ public:
+  VkFftPlans(const cl::Context& context, const cl::Device& device)
+      : context_(context()), device_(device()) {}
+  ~VkFftPlans() {
+    for (Plan& p : plans_) deleteVkFFT(p.app.get());
+  }
+  VkFftPlans(const VkFftPlans&) = delete;
+  VkFftPlans& operator=(const VkFftPlans&) = delete;
+
+  void Run(cl::CommandQueue& queue, const cl::Buffer& buffer, int width, int height, int batch,
+           int sign) {
+    Plan& plan = Find(width, height, batch);
+    cl_command_queue q = queue();
+    cl_mem b = buffer();
+    VkFFTLaunchParams launch = {};
+    launch.commandQueue = &q;
+    launch.buffer = &b;
+    const VkFFTResult r = VkFFTAppend(plan.app.get(), sign, &launch);
+    if (r != VKFFT_SUCCESS)
+      throw Error(ErrorCode::kOpenCl, "VkFFT: launching a " + std::to_string(width) + " x " +
+                                          std::to_string(height) + " FFT failed with code " +
+                                          std::to_string(static_cast<int>(r)));
+  }
+
+ private:
+  static constexpr size_t kMaxPlans = 8;
+  struct Plan {
+    int width, height, batch;
+    uint64_t bytes;
+    std::unique_ptr<VkFFTApplication> app;
+  };
+
+  Plan& Find(int width, int height, int batch) {
+    for (size_t i = 0; i < plans_.size(); ++i) {
+      if (plans_[i].width == width && plans_[i].height == height && plans_[i].batch == batch) {
+        std::rotate(plans_.begin(), plans_.begin() + i, plans_.begin() + i + 1);
+        return plans_.front();
+      }
+    }
+    if (plans_.size() == kMaxPlans) {
+      deleteVkFFT(plans_.back().app.get());
+      plans_.pop_back();
+    }
+    Plan p{width, height, batch, 8ull * width * height * batch,
+           std::make_unique<VkFFTApplication>()};
+    *p.app = {};
+    VkFFTConfiguration c = {};
+    c.FFTdim = 2;
+    c.size[0] = static_cast<uint64_t>(width);
+    c.size[1] = static_cast<uint64_t>(height);
+    c.numberBatches = static_cast<uint64_t>(batch);
+    c.normalize = 1;
+    c.useLUT = 1;  // twiddles from a table computed in double, not sincos in float
+    c.device = &device_;
+    c.context = &context_;
+    c.bufferSize = &p.bytes;
+    const VkFFTResult r = initializeVkFFT(p.app.get(), c);
+    if (r != VKFFT_SUCCESS)
+      throw Error(ErrorCode::kOpenCl,
+                  "VkFFT: making the plan of a " + std::to_string(width) + " x " +
+                      std::to_string(height) + " x " + std::to_string(batch) +
+                      " FFT failed with code " + std::to_string(static_cast<int>(r)) +
+                      " (GRIDLOC_FFT=stockham runs gridloc's own FFT kernels instead)");
+    plans_.insert(plans_.begin(), std::move(p));
+    return plans_.front();
+  }
+
+  cl_context context_;  // VkFFT keeps pointers to these two
+  cl_device_id device_;
+  std::vector<Plan> plans_;  // most recently used first
+};
+#endif  // GRIDLOC_HAVE_VKFFT
+
 // The spectral stages (kernels/spectral.cl) on one queue: the batch's images and tables are
 // uploaded once per call, the spectra and correlation surfaces stay on the device between the
 // stages, and only the per-row peak statistics, the windows around the peaks and the upsampled
@@ -323,6 +405,11 @@ class OpenClSpectral final : public internal::SpectralStages {
                          fft_.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(d));
     fft_group_ = 1;
     while (fft_group_ * 2 <= std::min<size_t>(wg, 256)) fft_group_ *= 2;
+#ifdef GRIDLOC_HAVE_VKFFT
+    const char* fft = std::getenv("GRIDLOC_FFT");
+    if (fft == nullptr || std::string(fft) != "stockham")
+      vkfft_ = std::make_unique<VkFftPlans>(ctx_->context(), ctx_->device());
+#endif
   }
 
   void Correlate(const internal::SpectralInput& in, internal::SpectralOutput* out) override {
@@ -336,7 +423,7 @@ class OpenClSpectral final : public internal::SpectralStages {
               lx_.Get(ctx_->context(), 0), ly_.Get(ctx_->context(), 0), q);
       queue_.enqueueNDRangeKernel(cross_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
                                   cl::NullRange);
-      Fft2d(q, corr, p.width, p.height, p.num_pairs, +1, p.scale);
+      Fft2d(q, corr, p.width, p.height, p.num_pairs, +1);
       if (out->keep_stages) {
         const size_t bytes = 2 * total * sizeof(float);
         for (auto [buffer, host] :
@@ -480,15 +567,24 @@ class OpenClSpectral final : public internal::SpectralStages {
     SetArgs(pack_, p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, z);
     queue_.enqueueNDRangeKernel(pack_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
                                 cl::NullRange);
-    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height, p.num_pairs, -1, 1.0f);
+    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height, p.num_pairs, -1);
   }
 
-  // Two gl_fft_rows passes (rows, then the columns of the transposed result), src -> dst
-  // through fft_tmp_; the twiddle tables of tw_x_ and tw_y_ must be current.
+  // The 2D FFT of `images` width x height images from src to dst, sign -1 forward, +1 inverse
+  // (normalized by 1 / (width height)): VkFFT in place on dst after a copy, or (GRIDLOC_FFT=
+  // stockham, or built without VkFFT) two gl_fft_rows passes (rows, then the columns of the
+  // transposed result) through fft_tmp_; the twiddle tables of tw_x_ and tw_y_ must be current.
   void Fft2d(const cl::Buffer& src, const cl::Buffer& dst, int width, int height, int images,
-             int sign, float scale) {
+             int sign) {
     const auto& c = ctx_->context();
     const size_t total = static_cast<size_t>(width) * height * images;
+#ifdef GRIDLOC_HAVE_VKFFT
+    if (vkfft_) {
+      queue_.enqueueCopyBuffer(src, dst, 0, 0, 2 * total * sizeof(float));
+      vkfft_->Run(queue_, dst, width, height, images, sign);
+      return;
+    }
+#endif
     cl::Buffer& tmp = fft_tmp_.Get(c, 2 * total * sizeof(float));
     struct Pass {
       int n, rows;
@@ -497,6 +593,8 @@ class OpenClSpectral final : public internal::SpectralStages {
       PooledBuffer* twiddle;
       float scale;
     };
+    const float scale =
+        sign > 0 ? static_cast<float>(1.0 / (static_cast<double>(width) * height)) : 1.0f;
     const Pass passes[2] = {{width, height, &src, &tmp, &tw_x_, 1.0f},
                             {height, width, &tmp, &dst, &tw_y_, scale}};
     for (const Pass& pass : passes) {
@@ -526,6 +624,9 @@ class OpenClSpectral final : public internal::SpectralStages {
   cl::Kernel pack_, fft_, cross_, peak_rows_, gather_, up_rows_, up_cols_, magnitude_, polar_;
   size_t local_bytes_ = 0;
   size_t fft_group_ = 1;  // work-items per FFT row (a power of two, at most 256)
+#ifdef GRIDLOC_HAVE_VKFFT
+  std::unique_ptr<VkFftPlans> vkfft_;  // null: gl_fft_rows
+#endif
   PooledBuffer refs_, movs_, wx_, wy_, wmx_, wmy_, pairs_, pair_f_, tw_x_, tw_y_, z_, spectrum_,
       fft_tmp_;
   PooledBuffer q_, corr_, row_stats_, row_arg_, peaks_, window_, up_kx_, up_ky_, up_t_, up_out_;

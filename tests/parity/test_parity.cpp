@@ -388,7 +388,9 @@ TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
 // The spectral kernels (kernels/spectral.cl) against their twins (fallback-cpu/spectral.cpp), on
 // two pairs of real KITTI scan images and a rotated, re-windowed pair, under SPOMF with the
 // low-pass and the upsampled DFT and under plain POMF with the paraboloid. Each kernel is fed
-// the device's own input of that stage, so errors do not compound. Tolerances: the per-item
+// the device's own input of that stage, so errors do not compound; the device runs its default
+// FFT (VkFFT when built with it) and gridloc's Stockham kernels (GRIDLOC_FFT=stockham). The
+// tolerances: the per-item
 // kernels (pack, cross power, peak rows, peak window, upsampled DFT, magnitude, polar) share
 // their helpers and round identically: equal. The FFT (Stockham radix-2/4 on the device, cv::dft
 // on the CPU): max |difference| <= 2e-6 of the largest magnitude (float rounding over log2 n
@@ -443,6 +445,9 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
   }
   const std::vector<internal::PairSpec> pairs = {
       {0, 0, false, 0.0, 0.0, 0.0}, {1, 1, false, 0.0, 3.7, -8.1}, {0, 1, true, 0.3, 2.5, -1.25}};
+  setenv("GRIDLOC_FFT", "stockham", 1);
+  const std::unique_ptr<internal::Backend> stockham = testing::MakeBackend("opencl");
+  unsetenv("GRIDLOC_FFT");
   PhaseCorrelationOptions pomf;
   pomf.cross_power = CrossPower::kPomf;
   pomf.subpixel = SubPixel::kParaboloid;
@@ -452,76 +457,83 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
     const internal::SpectralInput in =
         internal::PrepareSpectral(w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
     const GlSpectralParams& p = in.params;
-    internal::SpectralOutput a, b;
-    a.keep_stages = b.keep_stages = true;
+    internal::SpectralOutput a;
+    a.keep_stages = true;
     cpu_->PhaseCorrelate(in, &a);
-    ocl_->PhaseCorrelate(in, &b);
-    std::vector<float> scratch(4 * static_cast<size_t>(w) * h), twin(b.spectrum.size());
+    // The device FFT (VkFFT when built with it) and gridloc's own Stockham kernels.
+    for (internal::Backend* device : {ocl_.get(), stockham.get()}) {
+      SCOPED_TRACE(device == ocl_.get() ? "default device FFT" : "GRIDLOC_FFT=stockham");
+      internal::SpectralOutput b;
+      b.keep_stages = true;
+      device->PhaseCorrelate(in, &b);
+      std::vector<float> scratch(4 * static_cast<size_t>(w) * h), twin(b.spectrum.size());
 
-    EXPECT_EQ(a.packed, b.packed) << "gl_spectral_pack differs";
-    cpu::gl_fft_2d(w, h, p.num_pairs, -1, 1.0f, b.packed.data(), twin.data(), scratch.data());
-    const double fwd = MaxAbsDiff(twin, b.spectrum) / MaxAbs(twin);
-    EXPECT_LE(fwd, 2e-6) << "forward FFT";
-    cpu::gl_cross_power(p, b.spectrum.data(), in.pair_f.data(), in.lowpass_x.data(),
-                        in.lowpass_y.data(), twin.data());
-    EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
-    cpu::gl_fft_2d(w, h, p.num_pairs, +1, p.scale, b.cross_power.data(), twin.data(),
-                   scratch.data());
-    const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
-    EXPECT_LE(inv, 2e-6) << "inverse FFT";
-    std::printf(
-        "FFT device vs cv::dft on the same input, max |difference| / max |value|: "
-        "forward %.2e, inverse %.2e\n",
-        fwd, inv);
-    std::vector<float> stats(b.row_stats.size()), window(b.window.size());
-    std::vector<int32_t> arg(b.row_arg.size()), peaks;
-    cpu::gl_peak_rows(p, b.correlation.data(), stats.data(), arg.data());
-    EXPECT_EQ(stats, b.row_stats) << "gl_peak_rows statistics differ";
-    EXPECT_EQ(arg, b.row_arg) << "gl_peak_rows argmax differs";
-    for (const internal::SpectralPeak& pk : b.peaks) peaks.insert(peaks.end(), {pk.x, pk.y});
-    cpu::gl_gather_peak(p, b.correlation.data(), peaks.data(), in.sidelobe_radius, window.data());
-    EXPECT_EQ(window, b.window) << "gl_gather_peak differs";
-    if (o.subpixel == SubPixel::kUpsampledDft) {
-      const GlUpsampleParams& up = b.upsample_params;
-      std::vector<float> t(2 * static_cast<size_t>(up.num_pairs) * up.count_y * up.samples),
-          samples(b.upsampled.size());
-      cpu::gl_dft_upsample_rows(up, b.cross_power.data(), b.upsample_kx.data(), t.data());
-      cpu::gl_dft_upsample_cols(up, t.data(), b.upsample_ky.data(), samples.data());
-      EXPECT_EQ(samples, b.upsampled) << "gl_dft_upsample_rows/cols differ";
+      EXPECT_EQ(a.packed, b.packed) << "gl_spectral_pack differs";
+      cpu::gl_fft_2d(w, h, p.num_pairs, -1, 1.0f, b.packed.data(), twin.data(), scratch.data());
+      const double fwd = MaxAbsDiff(twin, b.spectrum) / MaxAbs(twin);
+      EXPECT_LE(fwd, 2e-6) << "forward FFT";
+      cpu::gl_cross_power(p, b.spectrum.data(), in.pair_f.data(), in.lowpass_x.data(),
+                          in.lowpass_y.data(), twin.data());
+      EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
+      cpu::gl_fft_2d(w, h, p.num_pairs, +1, p.scale, b.cross_power.data(), twin.data(),
+                     scratch.data());
+      const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
+      EXPECT_LE(inv, 2e-6) << "inverse FFT";
+      std::printf(
+          "%s vs cv::dft on the same input, max |difference| / max |value|: forward "
+          "%.2e, inverse %.2e\n",
+          device == ocl_.get() ? "device FFT" : "Stockham FFT", fwd, inv);
+      std::vector<float> stats(b.row_stats.size()), window(b.window.size());
+      std::vector<int32_t> arg(b.row_arg.size()), peaks;
+      cpu::gl_peak_rows(p, b.correlation.data(), stats.data(), arg.data());
+      EXPECT_EQ(stats, b.row_stats) << "gl_peak_rows statistics differ";
+      EXPECT_EQ(arg, b.row_arg) << "gl_peak_rows argmax differs";
+      for (const internal::SpectralPeak& pk : b.peaks) peaks.insert(peaks.end(), {pk.x, pk.y});
+      cpu::gl_gather_peak(p, b.correlation.data(), peaks.data(), in.sidelobe_radius, window.data());
+      EXPECT_EQ(window, b.window) << "gl_gather_peak differs";
+      if (o.subpixel == SubPixel::kUpsampledDft) {
+        const GlUpsampleParams& up = b.upsample_params;
+        std::vector<float> t(2 * static_cast<size_t>(up.num_pairs) * up.count_y * up.samples),
+            samples(b.upsampled.size());
+        cpu::gl_dft_upsample_rows(up, b.cross_power.data(), b.upsample_kx.data(), t.data());
+        cpu::gl_dft_upsample_cols(up, t.data(), b.upsample_ky.data(), samples.data());
+        EXPECT_EQ(samples, b.upsampled) << "gl_dft_upsample_rows/cols differ";
+      }
+
+      ASSERT_EQ(a.peaks.size(), b.peaks.size());
+      double sub_diff = 0.0;
+      for (size_t i = 0; i < a.peaks.size(); ++i) {
+        SCOPED_TRACE("pair " + std::to_string(i));
+        sub_diff = std::max({sub_diff, std::fabs(a.peaks[i].sub_x - b.peaks[i].sub_x),
+                             std::fabs(a.peaks[i].sub_y - b.peaks[i].sub_y)});
+        EXPECT_EQ(a.peaks[i].x, b.peaks[i].x);
+        EXPECT_EQ(a.peaks[i].y, b.peaks[i].y);
+        EXPECT_NEAR(a.peaks[i].sub_x, b.peaks[i].sub_x, 1e-3);
+        EXPECT_NEAR(a.peaks[i].sub_y, b.peaks[i].sub_y, 1e-3);
+        EXPECT_NEAR(a.peaks[i].sub_value, b.peaks[i].sub_value, 1e-4);
+        EXPECT_NEAR(a.peaks[i].psr, b.peaks[i].psr, 1e-3 * a.peaks[i].psr);
+        EXPECT_GT(a.peaks[i].psr, 10.0) << "a real match";
+      }
+      std::printf("end to end, cpu vs opencl: largest sub-pixel peak difference %.2e px\n",
+                  sub_diff);
+      // The imposed shift of the first two pairs (same scan moved 0.37, -0.81 m = 3.7, -8.1 px;
+      // one pass, no re-centred window: a sanity check, tests/integration measures accuracy).
+      EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[0], w, h).dx, 3.7, 0.2);
+      EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[1], w, h).dy, -8.1, 0.2);
+
+      // Polar magnitude spectra of the same batch.
+      const internal::PolarRequest r = internal::PreparePolar(in, 256, 128, 0.02);
+      internal::PolarOutput pa, pb;
+      pa.keep_stages = pb.keep_stages = true;
+      cpu_->PolarSpectra(in, r, &pa);
+      device->PolarSpectra(in, r, &pb);
+      std::vector<float> mag(pb.magnitude.size()), polar(pb.polar.size());
+      cpu::gl_magnitude_spectra(p, b.spectrum.data(), r.hx.data(), r.hy.data(), mag.data());
+      EXPECT_EQ(mag, pb.magnitude) << "gl_magnitude_spectra differs";
+      cpu::gl_polar_resample(r.params, pb.magnitude.data(), r.trig.data(), polar.data());
+      EXPECT_EQ(polar, pb.polar) << "gl_polar_resample differs";
+      EXPECT_LE(MaxAbsDiff(pa.polar, pb.polar), 1e-4 * Rms(pa.polar)) << "polar end to end";
     }
-
-    ASSERT_EQ(a.peaks.size(), b.peaks.size());
-    double sub_diff = 0.0;
-    for (size_t i = 0; i < a.peaks.size(); ++i) {
-      SCOPED_TRACE("pair " + std::to_string(i));
-      sub_diff = std::max({sub_diff, std::fabs(a.peaks[i].sub_x - b.peaks[i].sub_x),
-                           std::fabs(a.peaks[i].sub_y - b.peaks[i].sub_y)});
-      EXPECT_EQ(a.peaks[i].x, b.peaks[i].x);
-      EXPECT_EQ(a.peaks[i].y, b.peaks[i].y);
-      EXPECT_NEAR(a.peaks[i].sub_x, b.peaks[i].sub_x, 1e-3);
-      EXPECT_NEAR(a.peaks[i].sub_y, b.peaks[i].sub_y, 1e-3);
-      EXPECT_NEAR(a.peaks[i].sub_value, b.peaks[i].sub_value, 1e-4);
-      EXPECT_NEAR(a.peaks[i].psr, b.peaks[i].psr, 1e-3 * a.peaks[i].psr);
-      EXPECT_GT(a.peaks[i].psr, 10.0) << "a real match";
-    }
-    std::printf("end to end, cpu vs opencl: largest sub-pixel peak difference %.2e px\n", sub_diff);
-    // The imposed shift of the first two pairs (same scan moved 0.37, -0.81 m = 3.7, -8.1 px;
-    // one pass, no re-centred window: a sanity check, tests/integration measures accuracy).
-    EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[0], w, h).dx, 3.7, 0.2);
-    EXPECT_NEAR(internal::ToPhaseCorrelation(b.peaks[1], w, h).dy, -8.1, 0.2);
-
-    // Polar magnitude spectra of the same batch.
-    const internal::PolarRequest r = internal::PreparePolar(in, 256, 128, 0.02);
-    internal::PolarOutput pa, pb;
-    pa.keep_stages = pb.keep_stages = true;
-    cpu_->PolarSpectra(in, r, &pa);
-    ocl_->PolarSpectra(in, r, &pb);
-    std::vector<float> mag(pb.magnitude.size()), polar(pb.polar.size());
-    cpu::gl_magnitude_spectra(p, b.spectrum.data(), r.hx.data(), r.hy.data(), mag.data());
-    EXPECT_EQ(mag, pb.magnitude) << "gl_magnitude_spectra differs";
-    cpu::gl_polar_resample(r.params, pb.magnitude.data(), r.trig.data(), polar.data());
-    EXPECT_EQ(polar, pb.polar) << "gl_polar_resample differs";
-    EXPECT_LE(MaxAbsDiff(pa.polar, pb.polar), 1e-4 * Rms(pa.polar)) << "polar end to end";
   }
 }
 

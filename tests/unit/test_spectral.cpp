@@ -9,6 +9,7 @@
 #include <cmath>
 #include <complex>
 #include <cstdio>
+#include <cstdlib>
 #include <random>
 
 #include "host/spectral_prep.hpp"
@@ -145,16 +146,28 @@ TEST_P(Spectral, FftMatchesADoublePrecisionDft) {
     for (float& v : b.data) v = u(rng);
     const internal::SpectralInput in = internal::PrepareSpectral(
         w, h, a.data.data(), 1, b.data.data(), 1, {internal::PairSpec{}}, {}, true, true);
-    internal::SpectralOutput out;
-    out.keep_stages = true;
-    engine_.backend().PhaseCorrelate(in, &out);
-    const double fwd = RelativeMaxError(out.spectrum, ReferenceDft(out.packed, w, h, 1, -1));
-    const double inv = RelativeMaxError(out.correlation, ReferenceDft(out.cross_power, w, h, 1, +1),
-                                        1.0 / (w * h));
-    std::printf("%s FFT %d x %d: max error / rms forward %.2e, inverse %.2e\n", GetParam().c_str(),
-                w, h, fwd, inv);
-    EXPECT_LT(fwd, 2e-6);
-    EXPECT_LT(inv, 2e-6);
+    // On OpenCL both device FFTs: the default (VkFFT when built with it) and gridloc's own.
+    std::vector<std::pair<std::string, internal::Backend*>> runs = {
+        {GetParam(), &engine_.backend()}};
+    std::unique_ptr<internal::Backend> stockham;
+    if (GetParam() == "opencl") {
+      setenv("GRIDLOC_FFT", "stockham", 1);
+      stockham = testing::MakeBackend("opencl");
+      unsetenv("GRIDLOC_FFT");
+      runs.emplace_back("opencl stockham", stockham.get());
+    }
+    for (const auto& [name, backend] : runs) {
+      internal::SpectralOutput out;
+      out.keep_stages = true;
+      backend->PhaseCorrelate(in, &out);
+      const double fwd = RelativeMaxError(out.spectrum, ReferenceDft(out.packed, w, h, 1, -1));
+      const double inv = RelativeMaxError(
+          out.correlation, ReferenceDft(out.cross_power, w, h, 1, +1), 1.0 / (w * h));
+      std::printf("%s FFT %d x %d: max error / rms forward %.2e, inverse %.2e\n", name.c_str(), w,
+                  h, fwd, inv);
+      EXPECT_LT(fwd, 2e-6) << name;
+      EXPECT_LT(inv, 2e-6) << name;
+    }
   }
 }
 
