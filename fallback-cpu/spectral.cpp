@@ -10,12 +10,20 @@
 #include "fallback-cpu/cpu_kernels.hpp"
 
 namespace gridloc::cpu {
+namespace {
+
+// Below this much work (items, or multiply-adds for the upsampled DFT) a loop runs on the
+// calling thread: a parallel region's barrier costs more than the work, and a lot more on a
+// loaded machine.
+constexpr int64_t kParallelMin = int64_t{1} << 15;
+
+}  // namespace
 
 void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
                       const float* wx, const float* wy, const float* wmx, const float* wmy,
                       const int32_t* pairs, const float* pair_f, float* z) {
   const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (total >= kParallelMin)
   for (int64_t g = 0; g < total; ++g)
     gl_pack_pixel(&p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, g, z);
 }
@@ -25,7 +33,7 @@ namespace {
 // The DFT of each of `rows` rows of n complex values, times scale: each OpenMP thread runs
 // cv::dft over its own block of rows (so OpenCV's thread pool does not compete with OpenMP's).
 void DftRows(int n, int rows, int flags, float scale, const float* in, float* out) {
-#pragma omp parallel
+#pragma omp parallel if (int64_t{rows} * n >= kParallelMin)
   {
     const int t = omp_get_thread_num(), nt = omp_get_num_threads();
     const int r0 = static_cast<int>(static_cast<int64_t>(rows) * t / nt);
@@ -45,7 +53,7 @@ void DftRows(int n, int rows, int flags, float scale, const float* in, float* ou
 void Transpose(int width, int height, const float* in, float* out) {
   const cv::Mat src(height, width, CV_32FC2, const_cast<float*>(in));
   cv::Mat dst(width, height, CV_32FC2, out);
-#pragma omp parallel
+#pragma omp parallel if (int64_t{width} * height >= kParallelMin)
   {
     const int t = omp_get_thread_num(), nt = omp_get_num_threads();
     const int r0 = static_cast<int>(static_cast<int64_t>(height) * t / nt);
@@ -77,14 +85,14 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
 void gl_cross_power(const GlSpectralParams& p, const float* z, const float* pair_f, const float* lx,
                     const float* ly, float* q) {
   const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (total >= kParallelMin)
   for (int64_t g = 0; g < total; ++g) gl_cross_power_at(&p, z, pair_f, lx, ly, g, q);
 }
 
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats,
                   int32_t* row_arg) {
   const int rows = p.num_pairs * p.height;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (int64_t{rows} * p.width >= kParallelMin)
   for (int r = 0; r < rows; ++r) gl_peak_row(&p, corr, r, row_stats, row_arg);
 }
 
@@ -96,26 +104,26 @@ void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t*
 
 void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float* kx, float* t) {
   const int total = p.num_pairs * p.count_y * p.samples;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (int64_t{total} * p.count_x >= kParallelMin)
   for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
 }
 
 void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float* ky, float* out) {
   const int total = p.num_pairs * p.samples * p.samples;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (int64_t{total} * p.count_y >= kParallelMin)
   for (int g = 0; g < total; ++g) gl_upsample_col_at(&p, t, ky, g, out);
 }
 
 void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const float* hx,
                           const float* hy, float* mag) {
   const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (total >= kParallelMin)
   for (int64_t g = 0; g < total; ++g) gl_magnitude_at(&p, z, hx, hy, g, mag);
 }
 
 void gl_polar_resample(const GlPolarParams& p, const float* mag, const float* trig, float* polar) {
   const int64_t total = static_cast<int64_t>(p.images) * p.angles * p.radii;
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(static) if (total >= kParallelMin)
   for (int64_t g = 0; g < total; ++g) gl_polar_at(&p, mag, trig, g, polar);
 }
 

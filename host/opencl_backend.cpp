@@ -608,7 +608,6 @@ class OpenClSpectral final : public internal::SpectralStages {
       fp.n = pass.n;
       while ((1 << fp.log2n) < pass.n) ++fp.log2n;
       fp.rows = pass.rows;
-      fp.images = images;
       fp.sign = sign;
       fp.transpose = 1;
       fp.scale = pass.scale;

@@ -22,7 +22,8 @@
  * image pairs[4b] with moving image pairs[4b + 1]; pairs[4b + 2] = 1 samples the moving image
  * rotated (bilinear, about pixel (width/2, height/2)) by the angle whose cosine and sine are
  * pair_f[4b], pair_f[4b + 1]; pair_f[4b + 2] and pair_f[4b + 3] are the spectral RMS magnitudes
- * s_C, s_D of the reference and the moving image (the scale of the epsilon guard and of POMF). */
+ * s_C, s_D of the reference and the moving image, both unrotated under the reference's window
+ * (the scale of the epsilon guard and of POMF: exact for unrotated, unshifted pairs). */
 typedef struct {
   gl_int width;
   gl_int height;
@@ -34,18 +35,19 @@ typedef struct {
   gl_int pad1;
 } GlSpectralParams;
 
-/* One pass of the row FFT: `rows` rows of n complex values per image, `images` images; sign -1
- * forward, +1 inverse; transpose = 1 writes row y of an image as its column y (n rows of `rows`
- * values), which makes two passes a 2D FFT in the input's orientation; results times `scale`. */
+/* One pass of the row FFT over consecutive rows of n complex values, `rows` rows per image (one
+ * work-group per row of every image); sign -1 forward, +1 inverse; transpose = 1 writes row y of
+ * an image as its column y (n rows of `rows` values), which makes two passes a 2D FFT in the
+ * input's orientation; results times `scale`. */
 typedef struct {
   gl_int n;
   gl_int log2n;
   gl_int rows;
-  gl_int images;
   gl_int sign;
   gl_int transpose;
   float scale;
   gl_int pad0;
+  gl_int pad1;
 } GlFftParams;
 
 /* The matrix-multiply DFT of Guizar-Sicairos et al. (2008): the correlation surface
