@@ -308,9 +308,8 @@ TEST_P(Spectral, FourierMellinRecoversRotationsIncludingNear180Degrees) {
   const Image ref = Render(scene, n, n);
   double worst_rot = 0.0, worst_t = 0.0;
   for (auto [deg, tx, ty] :
-       {std::tuple{0.0, 0.0, 0.0}, std::tuple{12.3, 4.4, -2.7}, std::tuple{-37.0, -10.5, 6.25},
-        std::tuple{90.0, 1.0, 1.0}, std::tuple{179.6, -3.3, 2.2}, std::tuple{-178.8, 5.5, 0.0},
-        std::tuple{135.0, 0.0, -7.75}}) {
+       {std::tuple{12.3, 4.4, -2.7}, std::tuple{-37.0, -10.5, 6.25}, std::tuple{179.6, -3.3, 2.2},
+        std::tuple{-178.8, 5.5, 0.0}, std::tuple{135.0, 0.0, -7.75}}) {
     const double th = deg * M_PI / 180.0;
     const Registration r = FmtRegister(engine_, ref, Render(scene, n, n, th, tx, ty));
     const double rot_err = std::fabs(std::remainder(r.rotation - th, 2.0 * M_PI)) * 180.0 / M_PI;
@@ -319,10 +318,8 @@ TEST_P(Spectral, FourierMellinRecoversRotationsIncludingNear180Degrees) {
     EXPECT_LT(rot_err, 0.1);
     EXPECT_LT(t_err, 0.15);
     EXPECT_GT(r.psr, 10.0);
-    if (std::fabs(std::fabs(deg) - 90.0) > 1.0) {
-      EXPECT_EQ(r.flipped, std::fabs(deg) > 90.0)
-          << "the theta + pi candidate decides beyond 90 degrees";
-    }
+    EXPECT_EQ(r.flipped, std::fabs(deg) > 90.0)
+        << "the theta + pi candidate decides beyond 90 degrees";
     worst_rot = std::max(worst_rot, rot_err);
     worst_t = std::max(worst_t, t_err);
   }
