@@ -35,11 +35,10 @@ void gl_score_candidate_list(const GlScoreParams& p, const int32_t* cells, const
 void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
                       const float* wx, const float* wy, const float* wmx, const float* wmy,
                       const int32_t* pairs, const float* pair_f, float* z);
-// The twin of two gl_fft_rows passes (rows, then columns): the 2D DFT of `images` complex
-// width x height images with cv::dft (sign -1 forward, +1 inverse), times `scale`; scratch holds
-// 4 width height floats.
+// The twin of the device's 2D FFT (two gl_fft_rows passes, or VkFFT): the 2D DFT of `images`
+// complex width x height images with cv::dft (sign -1 forward, +1 inverse), times `scale`.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
-               float* out, float* scratch);
+               float* out);
 void gl_cross_power(const GlSpectralParams& p, const float* z, const float* pair_f, const float* lx,
                     const float* ly, float* q);
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats, int32_t* row_arg);

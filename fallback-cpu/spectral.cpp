@@ -1,11 +1,12 @@
 // CPU twin of kernels/spectral.cl (Rohde §III-B phase correlation, Guizar-Sicairos upsampled
 // DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
-// OpenMP, and OpenCV's cv::dft (on blocks of rows, one per OpenMP thread) in place of the
-// device's Stockham FFT passes.
+// OpenMP, and OpenCV's cv::dft (on blocks of rows and of columns, in OpenMP threads) in place of
+// the device's FFT passes.
 #include <omp.h>
 
 #include <algorithm>
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "fallback-cpu/cpu_kernels.hpp"
 
@@ -48,19 +49,34 @@ void DftRows(int n, int rows, int flags, float scale, const float* in, float* ou
   }
 }
 
-// out (width x height complex values) = the transpose of in (height x width): each OpenMP thread
-// transposes a band of in's rows into the same band of out's columns.
-void Transpose(int width, int height, const float* in, float* out) {
-  const cv::Mat src(height, width, CV_32FC2, const_cast<float*>(in));
-  cv::Mat dst(width, height, CV_32FC2, out);
+// The DFT of every column of a width x height complex image, in place, times scale: each
+// OpenMP thread gathers blocks of adjacent columns into rows of its own buffer, runs cv::dft over
+// them and scatters the result back.
+void DftColumns(int width, int height, int flags, float scale, float* data) {
+  constexpr int kBlock = 16;
 #pragma omp parallel if (int64_t{width} * height >= kParallelMin)
   {
-    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
-    const int r0 = static_cast<int>(static_cast<int64_t>(height) * t / nt);
-    const int r1 = static_cast<int>(static_cast<int64_t>(height) * (t + 1) / nt);
-    if (r1 > r0) {
-      cv::Mat band = dst.colRange(r0, r1);
-      cv::transpose(src.rowRange(r0, r1), band);
+    std::vector<float> buffer(2 * static_cast<size_t>(kBlock) * height);
+#pragma omp for schedule(static)
+    for (int x0 = 0; x0 < width; x0 += kBlock) {
+      const int nb = std::min(kBlock, width - x0);
+      for (int y = 0; y < height; ++y)
+        for (int c = 0; c < nb; ++c) {
+          const size_t from = 2 * (static_cast<size_t>(y) * width + x0 + c);
+          const size_t to = 2 * (static_cast<size_t>(c) * height + y);
+          buffer[to] = data[from];
+          buffer[to + 1] = data[from + 1];
+        }
+      cv::Mat block(nb, height, CV_32FC2, buffer.data());
+      cv::dft(block, block, flags | cv::DFT_ROWS);
+      if (scale != 1.0f) block *= scale;
+      for (int y = 0; y < height; ++y)
+        for (int c = 0; c < nb; ++c) {
+          const size_t to = 2 * (static_cast<size_t>(y) * width + x0 + c);
+          const size_t from = 2 * (static_cast<size_t>(c) * height + y);
+          data[to] = buffer[from];
+          data[to + 1] = buffer[from + 1];
+        }
     }
   }
 }
@@ -68,17 +84,13 @@ void Transpose(int width, int height, const float* in, float* out) {
 }  // namespace
 
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
-               float* out, float* scratch) {
+               float* out) {
   const size_t plane = static_cast<size_t>(width) * height;
   const int flags = sign > 0 ? cv::DFT_INVERSE : 0;
-  float* a = scratch;
-  float* b = scratch + 2 * plane;
   for (int m = 0; m < images; ++m) {
-    // Like the device's two gl_fft_rows passes: rows, transpose, rows (the columns), transpose.
-    DftRows(width, height, flags, 1.0f, in + 2 * plane * m, a);
-    Transpose(width, height, a, b);
-    DftRows(height, width, flags, scale, b, a);
-    Transpose(height, width, a, out + 2 * plane * m);
+    // Like the device's two gl_fft_rows passes: the rows, then the columns.
+    DftRows(width, height, flags, 1.0f, in + 2 * plane * m, out + 2 * plane * m);
+    DftColumns(width, height, flags, scale, out + 2 * plane * m);
   }
 }
 

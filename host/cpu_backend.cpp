@@ -19,8 +19,7 @@ class CpuSpectral final : public SpectralStages {
     corr_.resize(n);
     cpu::gl_cross_power(p, spectrum_.data(), in.pair_f.data(), in.lowpass_x.data(),
                         in.lowpass_y.data(), cross_.data());
-    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(), corr_.data(),
-                   scratch_.data());
+    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(), corr_.data());
     if (out->keep_stages) {
       out->packed = packed_;
       out->spectrum = spectrum_;
@@ -68,15 +67,13 @@ class CpuSpectral final : public SpectralStages {
     const GlSpectralParams& p = in.params;
     packed_.resize(n);
     spectrum_.resize(n);
-    scratch_.resize(4 * static_cast<size_t>(p.width) * p.height);
     cpu::gl_spectral_pack(p, in.references, in.moving, in.window_x.data(), in.window_y.data(),
                           in.window_mx.data(), in.window_my.data(), in.pairs.data(),
                           in.pair_f.data(), packed_.data());
-    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(), spectrum_.data(),
-                   scratch_.data());
+    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(), spectrum_.data());
   }
 
-  std::vector<float> packed_, spectrum_, cross_, corr_, t_, mag_, scratch_;
+  std::vector<float> packed_, spectrum_, cross_, corr_, t_, mag_;
 };
 
 class CpuBackend final : public Backend {

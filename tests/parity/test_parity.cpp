@@ -466,17 +466,16 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       internal::SpectralOutput b;
       b.keep_stages = true;
       device->PhaseCorrelate(in, &b);
-      std::vector<float> scratch(4 * static_cast<size_t>(w) * h), twin(b.spectrum.size());
+      std::vector<float> twin(b.spectrum.size());
 
       EXPECT_EQ(a.packed, b.packed) << "gl_spectral_pack differs";
-      cpu::gl_fft_2d(w, h, p.num_pairs, -1, 1.0f, b.packed.data(), twin.data(), scratch.data());
+      cpu::gl_fft_2d(w, h, p.num_pairs, -1, 1.0f, b.packed.data(), twin.data());
       const double fwd = MaxAbsDiff(twin, b.spectrum) / MaxAbs(twin);
       EXPECT_LE(fwd, 2e-6) << "forward FFT";
       cpu::gl_cross_power(p, b.spectrum.data(), in.pair_f.data(), in.lowpass_x.data(),
                           in.lowpass_y.data(), twin.data());
       EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
-      cpu::gl_fft_2d(w, h, p.num_pairs, +1, p.scale, b.cross_power.data(), twin.data(),
-                     scratch.data());
+      cpu::gl_fft_2d(w, h, p.num_pairs, +1, p.scale, b.cross_power.data(), twin.data());
       const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
       EXPECT_LE(inv, 2e-6) << "inverse FFT";
       std::printf(
