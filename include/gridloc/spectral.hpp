@@ -102,8 +102,9 @@ struct FmtOptions {
   int radii = 0;             // polar samples along the radius (a power of two); 0: min(w, h) / 2
   double min_radius = 0.02;  // cycles per pixel: the radii cover [min_radius, 0.5)
   // Rotation refinement: the translation correlation is run for 2 refine_steps + 1 rotations
-  // around the polar estimate, refine_step apart, in one batch; a parabola through the peak
-  // heights around the best gives the rotation. 0 steps: the polar estimate as it is.
+  // around the polar estimate, refine_step apart, in one batch (the moving window centred on the
+  // translation found); the vertex of the least-squares parabola through their peak heights
+  // gives the rotation. 0 steps: the polar estimate as it is.
   int refine_steps = 2;
   double refine_step = 0.0;  // radians; 0: a quarter of the polar angle step (pi / angles / 4)
 };
