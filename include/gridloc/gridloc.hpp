@@ -21,6 +21,7 @@
 #include "gridloc/scan_match.hpp"
 #include "gridloc/scene.hpp"
 #include "gridloc/simulator.hpp"
+#include "gridloc/spectral.hpp"
 #include "gridloc/synthetic_odometry.hpp"
 #include "gridloc/tiled_map.hpp"
 #include "gridloc/trajectory.hpp"
