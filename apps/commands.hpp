@@ -7,3 +7,6 @@ int RunEval(int argc, char** argv);
 
 // `gridloc localize`: tracks a log on a tiled map (apps/localize_command.cpp).
 int RunLocalize(int argc, char** argv);
+
+// `gridloc odometry`: LiDAR odometry without a map (apps/odometry_command.cpp).
+int RunOdometry(int argc, char** argv);

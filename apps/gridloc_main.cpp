@@ -30,6 +30,7 @@ const char* kUsage =
     "  map render   render a region of a tiled map as a PNG, with trajectories\n"
     "  eval         errors of an estimated trajectory against ground truth: report and plots\n"
     "  localize     track a log on a tiled map (maximum-likelihood matching, Guo)\n"
+    "  odometry     LiDAR odometry without a map (Fourier-Mellin scan to scan, Rohde)\n"
     "\n"
     "`gridloc <command> --help` describes a command.\n";
 
@@ -520,6 +521,7 @@ int main(int argc, char** argv) {
     if (cmd == "simulate") return RunSimulate(argc, argv);
     if (cmd == "eval") return RunEval(argc, argv);
     if (cmd == "localize") return RunLocalize(argc, argv);
+    if (cmd == "odometry") return RunOdometry(argc, argv);
   } catch (const Error& e) {
     std::string msg = e.what();
     if (!e.build_log().empty()) std::fprintf(stderr, "%s\n", e.build_log().c_str());

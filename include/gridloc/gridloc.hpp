@@ -9,6 +9,7 @@
 #include "gridloc/evaluation.hpp"
 #include "gridloc/grid.hpp"
 #include "gridloc/kitti.hpp"
+#include "gridloc/lidar_odometry.hpp"
 #include "gridloc/likelihood.hpp"
 #include "gridloc/localizer_presets.hpp"
 #include "gridloc/map_builder.hpp"

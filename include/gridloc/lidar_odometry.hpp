@@ -1,0 +1,94 @@
+// LiDAR odometry by Fourier-Mellin registration of consecutive scans (Rohde §IV-B): each scan's
+// weighted points within a radius become a coarse image around the sensor (ImageFromCloud), which
+// is registered against the previous scan's image (FmtRegister: rotation, then translation, no
+// motion model); the increments compose into a trajectory. A registration whose correlation
+// peak is too low, or whose increment is implausibly large, is rejected and the caller's
+// fallback increment (wheel odometry, or zero) is used instead.
+#pragma once
+
+#include <string>
+
+#include "gridloc/dataset.hpp"
+#include "gridloc/spectral.hpp"
+#include "gridloc/types.hpp"
+#include "gridloc/weighting.hpp"
+
+namespace gridloc {
+
+class Engine;
+
+struct LidarOdometryOptions {
+  double resolution = 0.3;  // metres per pixel (Rohde: 0.3 m)
+  int image_size = 256;     // pixels per side, a power of two (256 at 0.3 m: +-38.4 m)
+  double max_range = 30.0;  // points farther from the sensor (in the plane) are left out
+  // Rejection: a registration is degraded when the translation correlation's peak is below
+  // min_peak, or the increment exceeds max_step_m / max_step_yaw (the FMT cannot tell theta from
+  // theta + pi by the spectrum alone; a flipped or wild match shows up as a huge step).
+  double min_peak = 0.05;
+  double max_step_m = 5.0;     // per scan (180 km/h at 10 Hz)
+  double max_step_yaw = 0.5;   // radians per scan
+  // The registration. Its low-pass is 0.15 cycles per pixel: 0.5 cycles per metre at 0.3 m, the
+  // cut-off that PhaseCorrelationOptions' default 0.05 gives on 0.1 m grids (on generated street
+  // pairs it cuts the worst error from 0.12 m / 0.29 deg at 0.05 to 0.015 m / 0.15 deg).
+  FmtOptions fmt = [] {
+    FmtOptions f;
+    f.correlation.lowpass_sigma = 0.15;
+    return f;
+  }();
+};
+
+// The planar motion from the previous scan to this one, in the previous sensor frame (x forward,
+// y left, yaw counter-clockwise): the current sensor pose is prev * (dx, dy, dyaw).
+struct OdometryStep {
+  double stamp = 0.0;
+  bool first = false;     // the first scan: no previous image, no increment
+  bool degraded = false;  // the registration was rejected; `increment` is the fallback
+  std::string reason;     // why degraded
+  Pose2 increment;        // used for the trajectory
+  Pose2 registered;       // what the registration gave (also when rejected)
+  Registration registration;
+  int points = 0;   // weighted points within max_range
+  Pose2 pose;       // the composed sensor pose after this scan
+  double ms = 0.0;  // weighting, image and registration
+};
+
+// `pose` followed by `increment` (expressed in the frame of `pose`).
+Pose2 ComposePlanar(const Pose2& pose, const Pose2& increment);
+// The increment from `from` to `to`, in the frame of `from` (the inverse of ComposePlanar).
+Pose2 RelativePlanar(const Pose2& from, const Pose2& to);
+
+class LidarOdometry {
+ public:
+  // Throws Error(kInvalidArgument) for a non-power-of-two or out-of-range image size, a
+  // non-positive resolution, range or step bound, or a negative min_peak.
+  LidarOdometry(const Engine& engine, const WeightingOptions& weighting,
+                const LidarOdometryOptions& options = {}, const Pose2& start = {});
+
+  // Weights the scan, images it and registers it against the previous one. `fallback` is the
+  // increment used when the registration is rejected (e.g. wheel odometry over the interval).
+  // Throws Error (from the weighting) for invalid scans, and Error(kInvalidInput) for a scan
+  // without a weighted point within max_range, or a non-finite fallback.
+  OdometryStep Process(const Scan& scan, const Pose2& fallback = {});
+
+  // The image of a weighted cloud (sensor frame) as Process makes it: points within max_range,
+  // the sensor at pixel (image_size / 2, image_size / 2), x right, y up.
+  Image MakeImage(const WeightedCloud& cloud, int* points = nullptr) const;
+  // The increment (previous sensor frame) that a registration of the current image (moving)
+  // against the previous one (reference) means.
+  Pose2 IncrementFrom(const Registration& registration) const;
+
+  const Pose2& pose() const { return pose_; }
+  int scans() const { return scans_; }
+  const LidarOdometryOptions& options() const { return options_; }
+
+ private:
+  const Engine& engine_;
+  WeightingOptions weighting_;
+  LidarOdometryOptions options_;
+  GridGeometry geometry_;
+  Image previous_;
+  Pose2 pose_;
+  int scans_ = 0;
+};
+
+}  // namespace gridloc
