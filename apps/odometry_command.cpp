@@ -23,7 +23,7 @@ const char* kOdometryUsage =
     "\n"
     "LiDAR odometry without a map (Rohde IV-B): each scan's weighted points within 30 m become a\n"
     "0.3 m image around the sensor, registered against the previous scan's image by Fourier-\n"
-    "Mellin (rotation, then translation). A registration with a correlation peak below 0.05, a\n"
+    "Mellin (rotation, then translation). A registration with a correlation peak below 0.4, a\n"
     "step over 5 m or a turn over 0.5 rad is rejected; the wheel odometry and IMU increment is\n"
     "used instead (no motion where the dataset has neither). The trajectory starts at the first\n"
     "trusted pose (or the origin). With trusted poses the report has the error keys.\n"

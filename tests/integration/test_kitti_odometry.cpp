@@ -52,14 +52,31 @@ TEST(KittiOdometry, ConsecutivePairsOfEverySequence) {
         "median %.3f deg max %.3f deg, lowest peak %.3f\n",
         s.c_str(), et.size(), Median(et), *std::max_element(et.begin(), et.end()), Median(er),
         *std::max_element(er.begin(), er.end()), min_peak);
+    // Measured (PoCL and CPU): medians 0.009 to 0.018 m and 0.024 to 0.26 deg (00 has a steady
+    // 0.26 deg: its pairs pitch and roll more, which the planar projection of the truth ignores).
+    EXPECT_LT(Median(et), 0.03) << s;
+    EXPECT_LT(Median(er), 0.4) << s;
+    EXPECT_GT(min_peak, odo.options().min_peak) << s;
     all_t.insert(all_t.end(), et.begin(), et.end());
     all_r.insert(all_r.end(), er.begin(), er.end());
+  }
+  // Scans of different sequences: no overlap, the registration must be rejected.
+  for (size_t i = 1; i < seqs.size(); ++i) {
+    LidarOdometry odo(engine, testing::KittiOptions());
+    odo.Process(testing::KittiScan(seqs[i - 1], 0));
+    const OdometryStep step = odo.Process(testing::KittiScan(seqs[i], 0));
+    std::printf("unrelated scans %s / %s: peak %.3f, %s\n", seqs[i - 1].c_str(), seqs[i].c_str(),
+                step.registration.peak, step.degraded ? step.reason.c_str() : "accepted");
+    EXPECT_TRUE(step.degraded);
+    EXPECT_LT(step.registration.peak, odo.options().min_peak);
   }
   std::printf("all %zu pairs: translation error median %.3f m, rotation error median %.3f deg, "
               "%d degraded\n",
               all_t.size(), Median(all_t), Median(all_r), degraded);
-  EXPECT_LT(Median(all_t), 1.0);
-  EXPECT_LT(Median(all_r), 1.0);
+  // Measured: 0.014 m and 0.067 deg over the 45 pairs, none rejected.
+  EXPECT_LT(Median(all_t), 0.025);
+  EXPECT_LT(Median(all_r), 0.12);
+  EXPECT_EQ(degraded, 0);
 }
 
 }  // namespace

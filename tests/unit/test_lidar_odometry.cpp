@@ -55,14 +55,15 @@ TEST_P(Odometry, RecoversKnownMotionsBetweenTwoStreetScans) {
         s1.increment.yaw * 180 / M_PI, et, er, s1.registration.peak, s1.registration.psr);
     EXPECT_FALSE(s1.first);
     EXPECT_FALSE(s1.degraded) << s1.reason;
-    EXPECT_LT(et, 0.05);
-    EXPECT_LT(er, 0.2);
+    // Measured: at most 0.022 m and 0.08 deg.
+    EXPECT_LT(et, 0.04);
+    EXPECT_LT(er, 0.15);
     // The composed pose is the start followed by the increment.
     const Pose2 p = ComposePlanar(c.from, s1.increment);
     EXPECT_NEAR(odo.pose().x, p.x, 1e-9);
     EXPECT_NEAR(odo.pose().y, p.y, 1e-9);
     EXPECT_NEAR(odo.pose().yaw, p.yaw, 1e-9);
-    EXPECT_NEAR(std::hypot(odo.pose().x - c.to.x, odo.pose().y - c.to.y), 0.0, 0.06);
+    EXPECT_NEAR(std::hypot(odo.pose().x - c.to.x, odo.pose().y - c.to.y), 0.0, 0.05);
     worst_t = std::max(worst_t, et);
     worst_r = std::max(worst_r, er);
   }
