@@ -56,8 +56,7 @@ gridloc::StampedPose Stamped(double stamp, const gridloc::Pose2& p) {
 }  // namespace
 
 int RunOdometry(int argc, char** argv) {
-  auto args =
-      ParseArgs(argc, argv, 2, {"dataset", "out", "report", "frames", "backend", "device"});
+  auto args = ParseArgs(argc, argv, 2, {"dataset", "out", "report", "frames", "backend", "device"});
   if (args.count("help")) {
     std::fputs(kOdometryUsage, stdout);
     return 0;

@@ -26,9 +26,8 @@ LidarOdometry::LidarOdometry(const Engine& engine, const WeightingOptions& weigh
     : engine_(engine), weighting_(weighting), options_(options), pose_(start) {
   const int n = options.image_size;
   if (n < 8 || n > 2048 || (n & (n - 1)) != 0)
-    throw Error(ErrorCode::kInvalidArgument,
-                "lidar odometry: image_size " + std::to_string(n) +
-                    " is not a power of two in [8, 2048]");
+    throw Error(ErrorCode::kInvalidArgument, "lidar odometry: image_size " + std::to_string(n) +
+                                                 " is not a power of two in [8, 2048]");
   if (!(options.resolution > 0.0) || !std::isfinite(options.resolution))
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: resolution must be positive");
   if (!(options.max_range > 0.0) || !std::isfinite(options.max_range))
@@ -77,10 +76,9 @@ OdometryStep LidarOdometry::Process(const Scan& scan, const Pose2& fallback) {
   const WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
   Image image = MakeImage(cloud, &step.points);
   if (step.points == 0)
-    throw Error(ErrorCode::kInvalidInput,
-                "lidar odometry: scan at " + std::to_string(scan.stamp) +
-                    " s has no weighted point within " + std::to_string(options_.max_range) +
-                    " m");
+    throw Error(ErrorCode::kInvalidInput, "lidar odometry: scan at " + std::to_string(scan.stamp) +
+                                              " s has no weighted point within " +
+                                              std::to_string(options_.max_range) + " m");
   if (scans_ == 0) {
     step.first = true;
   } else {
@@ -105,8 +103,8 @@ OdometryStep LidarOdometry::Process(const Scan& scan, const Pose2& fallback) {
   previous_ = std::move(image);
   ++scans_;
   step.pose = pose_;
-  step.ms = std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start)
-                .count();
+  step.ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
   return step;
 }
 

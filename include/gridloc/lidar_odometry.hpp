@@ -22,22 +22,22 @@ struct LidarOdometryOptions {
   int image_size = 256;     // pixels per side, a power of two (256 at 0.3 m: +-38.4 m)
   double max_range = 30.0;  // points farther from the sensor (in the plane) are left out
   // Rejection: a registration is degraded when the translation correlation's peak is below
-  // min_peak, or the increment exceeds max_step_m / max_step_yaw (the FMT cannot tell theta from
-  // theta + pi by the spectrum alone; a flipped or wild match shows up as a huge step). Peaks
+  // min_peak, or the increment exceeds max_step_m / max_step_yaw (the FMT tells theta from
+  // theta + pi by a correlation test that can fail; a flipped or wild match is a huge step). Peaks
   // measured: 0.62 to 0.90 for consecutive KITTI scans, 0.13 to 0.32 for scans of different
   // KITTI sequences (tests/integration/test_kitti_odometry.cpp).
   double min_peak = 0.4;
-  double max_step_m = 5.0;     // per scan (180 km/h at 10 Hz)
-  double max_step_yaw = 0.5;   // radians per scan
+  double max_step_m = 5.0;    // per scan (180 km/h at 10 Hz)
+  double max_step_yaw = 0.5;  // radians per scan
   // The registration. Its low-pass is 0.15 cycles per pixel: 0.5 cycles per metre at 0.3 m, the
   // cut-off that PhaseCorrelationOptions' default 0.05 gives on 0.1 m grids (on generated street
-  // pairs it cuts the worst error from 0.12 m / 0.29 deg at 0.05 to 0.015 m / 0.15 deg). No Hann
-  // window: the points within max_range already fill a disc inside the image, and the window's
-  // axis-aligned spectrum does not rotate with the content, pulling the polar peak towards zero
-  // rotation. The rotation is the polar correlation's sub-pixel peak over 1024 angles, unrefined:
-  // the translation-peak refinement biased straight stretches by +0.2 deg per scan. On the small
-  // simulated run (435 m) the heading error at the end is 21 deg with the FmtOptions defaults
-  // (and this low-pass), 1.2 deg with these.
+  // pairs, with FmtOptions' other defaults, it cut the worst error from 0.12 m / 0.29 deg at 0.05
+  // to 0.015 m / 0.15 deg). No Hann window: the points within max_range already fill a disc
+  // inside the image, and the window's axis-aligned spectrum does not rotate with the content,
+  // pulling the polar peak towards zero rotation. The rotation is the polar correlation's sub-pixel
+  // peak over 1024 angles, unrefined: the translation-peak refinement biased straight stretches by
+  // +0.2 deg per scan. On the small simulated run (435 m) the heading error at the end is 21 deg
+  // with the FmtOptions defaults (and this low-pass), 1.2 deg with these.
   FmtOptions fmt = [] {
     FmtOptions f;
     f.correlation.lowpass_sigma = 0.15;

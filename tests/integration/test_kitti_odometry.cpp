@@ -70,9 +70,10 @@ TEST(KittiOdometry, ConsecutivePairsOfEverySequence) {
     EXPECT_TRUE(step.degraded);
     EXPECT_LT(step.registration.peak, odo.options().min_peak);
   }
-  std::printf("all %zu pairs: translation error median %.3f m, rotation error median %.3f deg, "
-              "%d degraded\n",
-              all_t.size(), Median(all_t), Median(all_r), degraded);
+  std::printf(
+      "all %zu pairs: translation error median %.3f m, rotation error median %.3f deg, "
+      "%d degraded\n",
+      all_t.size(), Median(all_t), Median(all_r), degraded);
   // Measured: 0.014 m and 0.067 deg over the 45 pairs, none rejected.
   EXPECT_LT(Median(all_t), 0.025);
   EXPECT_LT(Median(all_r), 0.12);

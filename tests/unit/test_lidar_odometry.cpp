@@ -113,13 +113,16 @@ TEST_P(Odometry, RefusesBadInput) {
   o.max_range = -1.0;
   EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, o); }),
             ErrorCode::kInvalidArgument);
-  EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, {}, {std::nan(""), 0, 0}); }),
+  EXPECT_EQ(testing::ErrorCodeOf([&] {
+              LidarOdometry(engine_, w, {}, {std::nan(""), 0, 0});
+            }),
             ErrorCode::kInvalidArgument);
   LidarOdometry odo(engine_, w);
   EXPECT_EQ(testing::ErrorCodeOf([&] { odo.Process(Scan{}); }), ErrorCode::kInvalidInput)
       << "empty scan";
-  EXPECT_EQ(testing::ErrorCodeOf(
-                [&] { odo.Process(testing::Vlp16StreetScan(3), {0.0, INFINITY, 0.0}); }),
+  EXPECT_EQ(testing::ErrorCodeOf([&] {
+              odo.Process(testing::Vlp16StreetScan(3), {0.0, INFINITY, 0.0});
+            }),
             ErrorCode::kInvalidInput);
   // Every weighted point beyond max_range.
   o = {};
