@@ -88,6 +88,17 @@ typedef struct {
 /* The signed frequency of DFT bin k of n: k for k < n/2, k - n from n/2 on. */
 GL_INLINE gl_int gl_signed_frequency(gl_int k, gl_int n) { return k < n / 2 ? k : k - n; }
 
+/* Work-item g over pairs of width x height planes: pair *b, index *i in its plane, and the
+ * pixel (or frequency) column *x and row *y. */
+GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i,
+                             gl_int* x, gl_int* y) {
+  const gl_long plane = (gl_long)p->width * p->height;
+  *b = (gl_int)(g / plane);
+  *i = g - (gl_long)*b * plane;
+  *y = (gl_int)(*i / p->width);
+  *x = (gl_int)(*i - (gl_long)*y * p->width);
+}
+
 /* Bilinear sample of a width x height image at (x, y) pixels; 0 outside the pixel centres. */
 GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int height, float x,
                             float y) {
@@ -120,10 +131,9 @@ GL_INLINE void gl_pack_pixel(const GlSpectralParams* p, GL_GLOBAL const float* r
                              GL_GLOBAL const float* wmy, GL_GLOBAL const gl_int* pairs,
                              GL_GLOBAL const float* pair_f, gl_long g, GL_GLOBAL float* z) {
   const gl_long plane = (gl_long)p->width * p->height;
-  const gl_int b = (gl_int)(g / plane);
-  const gl_long i = g - (gl_long)b * plane;
-  const gl_int y = (gl_int)(i / p->width);
-  const gl_int x = (gl_int)(i - (gl_long)y * p->width);
+  gl_int b, x, y;
+  gl_long i;
+  gl_plane_item(p, g, &b, &i, &x, &y);
   const float w = wx[x] * wy[y];
   const float wm = wmx[(gl_long)b * p->width + x] * wmy[(gl_long)b * p->height + y];
   const float a = refs[(gl_long)pairs[4 * b] * plane + i];
@@ -168,11 +178,9 @@ GL_INLINE float gl_guarded(float m, float floor) { return m > floor ? m : floor;
 GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
                                  GL_GLOBAL const float* pair_f, GL_GLOBAL const float* lx,
                                  GL_GLOBAL const float* ly, gl_long g, GL_GLOBAL float* q) {
-  const gl_long plane = (gl_long)p->width * p->height;
-  const gl_int b = (gl_int)(g / plane);
-  const gl_long i = g - (gl_long)b * plane;
-  const gl_int ky = (gl_int)(i / p->width);
-  const gl_int kx = (gl_int)(i - (gl_long)ky * p->width);
+  gl_int b, kx, ky;
+  gl_long i;
+  gl_plane_item(p, g, &b, &i, &kx, &ky);
   float c[2], d[2];
   gl_unpack_pair(p, z, b, kx, ky, c, d);
   const float s_c = pair_f[4 * b + 2];
@@ -285,10 +293,9 @@ GL_INLINE void gl_magnitude_at(const GlSpectralParams* p, GL_GLOBAL const float*
                                GL_GLOBAL const float* hx, GL_GLOBAL const float* hy, gl_long g,
                                GL_GLOBAL float* mag) {
   const gl_long plane = (gl_long)p->width * p->height;
-  const gl_int b = (gl_int)(g / plane);
-  const gl_long i = g - (gl_long)b * plane;
-  const gl_int ky = (gl_int)(i / p->width);
-  const gl_int kx = (gl_int)(i - (gl_long)ky * p->width);
+  gl_int b, kx, ky;
+  gl_long i;
+  gl_plane_item(p, g, &b, &i, &kx, &ky);
   float c[2], d[2];
   gl_unpack_pair(p, z, b, kx, ky, c, d);
   const float x = hx[kx] * hy[ky];

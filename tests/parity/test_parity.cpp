@@ -389,8 +389,8 @@ TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
 // two pairs of real KITTI scan images and a rotated, re-windowed pair, under SPOMF with the
 // low-pass and the upsampled DFT and under plain POMF with the paraboloid. Each kernel is fed
 // the device's own input of that stage, so errors do not compound; the device runs its default
-// FFT (VkFFT when built with it) and gridloc's Stockham kernels (GRIDLOC_FFT=stockham). The
-// tolerances: the per-item
+// FFT (VkFFT when built with it) and gridloc's Stockham kernel gl_fft_rows (GRIDLOC_FFT=stockham),
+// both against the cv::dft twin gl_fft_2d. The tolerances: the per-item
 // kernels (pack, cross power, peak rows, peak window, upsampled DFT, magnitude, polar) share
 // their helpers and round identically: equal. The FFT (Stockham radix-2/4 on the device, cv::dft
 // on the CPU): max |difference| <= 2e-6 of the largest magnitude (float rounding over log2 n
