@@ -1,5 +1,6 @@
-// `gridloc localize`: runs a whole log against a tiled map with the maximum-likelihood tracker
-// (Guo §IV-B), writes the trajectory (TUM, optionally KITTI) and the report of the contract.
+// `gridloc localize`: runs a whole log against a tiled map with the chosen localizer (Guo's ML
+// tracker, Rohde's FMT pipeline or both fused), writes the trajectory (TUM, optionally KITTI)
+// and the report of the contract.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -17,17 +18,23 @@ using gridloc::cli::Fail;
 using gridloc::cli::ParseArgs;
 
 const char* kLocalizeUsage =
-    "usage: gridloc localize --dataset D --map MAP --method ml --out TRAJ --report R.json "
+    "usage: gridloc localize --dataset D --map MAP --method ml|fmt|fused --out TRAJ --report R.json "
     "[options]\n"
     "\n"
     "Tracks the vehicle through every scan of D on the tiled map MAP: motion model from wheel\n"
-    "odometry and IMU yaw rate (Guo eqs. 6-8), maximum-likelihood candidate matching against the\n"
-    "submap's likelihood field (eqs. 9-10). Writes the trajectory (TUM) and a JSON report; with\n"
-    "ground truth in D the report has the accuracy keys.\n"
+    "odometry and IMU yaw rate (Guo eqs. 6-8), then per scan the method's map match. Writes the\n"
+    "trajectory (TUM) and a JSON report; with ground truth in D the report has the accuracy keys.\n"
     "\n"
     "  --dataset D          simulated run, KITTI sequence or CARMEN log\n"
     "  --map MAP            tiled map (gridloc map build)\n"
-    "  --method M           ml (fmt and fused come with the spectral localizer)\n"
+    "  --method M           ml: maximum-likelihood candidate matching against the submap's\n"
+    "                       likelihood field (Guo eqs. 9-10; the default)\n"
+    "                       fmt: Fourier-Mellin map matching, CUSUM integrity checks against\n"
+    "                       the odometry, Kalman fusion with the prediction and GPS (Rohde IV)\n"
+    "                       fused: fmt's match refined by ML scoring, checked and fused as fmt\n"
+    "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
+    "  --inject-faults \"RATE MIN_M MAX_M [SEED]\"  fmt, fused: replace this share of the map\n"
+    "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
     "  --kitti-out FILE     the same as KITTI poses\n"
     "  --report R.json      report\n"
@@ -76,7 +83,8 @@ gridloc::MotionModel SyntheticMotion(const gridloc::Dataset& ds, const std::stri
 int RunLocalize(int argc, char** argv) {
   auto args = ParseArgs(argc, argv, 2,
                         {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init",
-                         "init-sigma", "backend", "device", "synthetic-odometry"});
+                         "init-sigma", "backend", "device", "synthetic-odometry", "integrity",
+                         "inject-faults"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
     return 0;
@@ -84,9 +92,21 @@ int RunLocalize(int argc, char** argv) {
   for (const char* k : {"dataset", "map", "out", "report"})
     if (!args.count(k)) Fail(std::string("localize: --") + k + " is required (see --help)");
   const std::string method = args.count("method") ? args["method"] : "ml";
-  if (method == "fmt" || method == "fused")
-    Fail("localize: --method " + method + " is not implemented yet (the spectral localizer)");
-  if (method != "ml") Fail("localize: unknown method '" + method + "' (ml|fmt|fused)");
+  if (method != "ml" && method != "fmt" && method != "fused")
+    Fail("localize: unknown method '" + method + "' (ml|fmt|fused)");
+  gridloc::MatchFaults faults;
+  if (args.count("inject-faults")) {
+    unsigned long long seed = faults.seed;
+    char tail = 0;
+    const int n = std::sscanf(args["inject-faults"].c_str(), "%lf %lf %lf %llu %c", &faults.rate,
+                              &faults.min_m, &faults.max_m, &seed, &tail);
+    if ((n != 3 && n != 4) || !(faults.rate >= 0 && faults.rate <= 1) || !(faults.min_m >= 0) ||
+        !(faults.max_m >= faults.min_m) || !std::isfinite(faults.max_m))
+      Fail("--inject-faults must be \"RATE MIN_M MAX_M [SEED]\" with 0 <= RATE <= 1, "
+           "0 <= MIN_M <= MAX_M");
+    faults.seed = seed;
+    if (method == "ml") Fail("--inject-faults applies to --method fmt and fused");
+  }
   gridloc::Pose2 init;
   if (args.count("init") &&
       (std::sscanf(args["init"].c_str(), "%lf %lf %lf", &init.x, &init.y, &init.yaw) != 3 ||
@@ -107,8 +127,13 @@ int RunLocalize(int argc, char** argv) {
   gridloc::MapManager maps(gridloc::MapStore::Open(args["map"]));
   gridloc::MotionModel motion(ds->odometry(), ds->imu());
   if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
-  gridloc::MlLocalizer loc(engine, maps, ds->DefaultWeighting(), motion,
-                           gridloc::MlLocalizerOptionsFor(*ds));
+  gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*ds);
+  options.method = gridloc::ParseLocalizerMethod(method);
+  if (args.count("integrity") && args["integrity"] != "on" && args["integrity"] != "off")
+    Fail("--integrity must be on or off");
+  options.check_integrity = !args.count("integrity") || args["integrity"] == "on";
+  options.faults = faults;
+  gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
   if (args.count("init")) {
     loc.Reset(init, ds->stamp(first), sxy, syaw);
     loc.UseGps(ds->gps());  // for relocalization when lost
@@ -117,13 +142,17 @@ int RunLocalize(int argc, char** argv) {
       Fail("localize: the dataset has no GPS; give the initial pose with --init \"x y yaw\"");
     loc.StartFromGps(ds->gps());
   }
-  std::printf("backend: %s\ndataset: %s (%s, scans %d:%d), map %s, method ml\n",
+  std::printf("backend: %s\ndataset: %s (%s, scans %d:%d), map %s, method %s%s\n",
               engine.backend_name().c_str(), ds->path().c_str(), ds->kind().c_str(), first, last,
-              args["map"].c_str());
+              args["map"].c_str(), method.c_str(),
+              options.check_integrity ? "" : " (no integrity check)");
 
   gridloc::Trajectory estimate;
-  std::vector<double> ms;
+  std::vector<double> ms, weight_ms, submap_ms, score_ms, fmt_ms;
   int lost = 0, degraded = 0, initializing = 0, attempts = 0;
+  // Map matches (fmt, fused): refused ones, and of the injected faults how many were refused.
+  int rejected = 0, injected = 0, injected_rejected = 0, good = 0, good_rejected = 0;
+  int gps_fused = 0;
   double init_ms = 0.0;
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start;
@@ -134,11 +163,23 @@ int RunLocalize(int argc, char** argv) {
     lost += r.status == gridloc::TrackStatus::kLost;
     degraded += r.status == gridloc::TrackStatus::kDegraded;
     attempts += r.init_attempted;
+    gps_fused += r.gps_fused;
+    if (method == "ml") {
+      rejected += r.status == gridloc::TrackStatus::kDegraded;
+    } else if (r.fmt.points > 0) {  // a map match was made
+      rejected += r.match_rejected;
+      (r.fault_injected ? injected : good) += 1;
+      (r.fault_injected ? injected_rejected : good_rejected) += r.match_rejected;
+    }
     if (r.init_attempted) init_ms += r.total_ms;
     if (r.status == gridloc::TrackStatus::kInitializing) {
       ++initializing;  // no pose yet: not in the trajectory
     } else {
       ms.push_back(r.total_ms);
+      weight_ms.push_back(r.weight_ms);
+      submap_ms.push_back(r.submap_ms);
+      score_ms.push_back(r.score_ms);
+      fmt_ms.push_back(r.fmt_ms);
     }
     const auto now = std::chrono::steady_clock::now();
     if (now - last_print > std::chrono::milliseconds(500) || k + 1 == last) {
@@ -187,11 +228,25 @@ int RunLocalize(int argc, char** argv) {
   report.Set("init_ms_total", init_ms);
   report.Set("lost_frames", lost);
   report.Set("degraded_frames", degraded);
-  report.Set("rejected_matches", degraded);
+  report.Set("rejected_matches", rejected);
+  if (method != "ml") {
+    report.Set("gps_fixes_fused", gps_fused);
+    report.Set("matches_good", good);
+    report.Set("matches_good_rejected", good_rejected);
+    if (args.count("inject-faults")) {
+      report.Set("faults_injected", injected);
+      report.Set("faults_rejected", injected_rejected);
+    }
+  }
   report.Set("ms_per_frame_median", Percentile(ms, 0.5));
   report.Set("ms_per_frame_p99", Percentile(ms, 0.99));
+  // Per-stage medians over the frames with a pose (wall time, ms).
+  report.Set("weight_ms_median", Percentile(weight_ms, 0.5));
+  report.Set("submap_ms_median", Percentile(submap_ms, 0.5));
+  report.Set("score_ms_median", Percentile(score_ms, 0.5));
+  report.Set("fmt_ms_median", Percentile(fmt_ms, 0.5));
   report.Set("backend", engine.backend_kind());
-  report.Set("method", "ml");
+  report.Set("method", method);
   report.Write(args["report"]);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   std::printf(

@@ -86,6 +86,8 @@ struct SpectralPeak {
   double sub_x = 0, sub_y = 0;  // sub-pixel peak in pixels, within about one pixel of (x, y)
   double sub_value = 0;         // the (interpolated) surface at the sub-pixel peak
   double psr = 0;               // (value - sidelobe mean) / sidelobe standard deviation
+  // Second differences of the surface at the integer peak (per px^2): the peak's shape.
+  double hxx = 0, hxy = 0, hyy = 0;
 };
 
 // Outputs of PhaseCorrelate. With keep_stages, every stage's result is read back as well.

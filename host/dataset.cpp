@@ -14,6 +14,19 @@
 #include "gridloc/kitti.hpp"
 
 namespace gridloc {
+
+Pose2 ComposePlanar(const Pose2& pose, const Pose2& increment) {
+  const double c = std::cos(pose.yaw), s = std::sin(pose.yaw);
+  return {pose.x + c * increment.x - s * increment.y, pose.y + s * increment.x + c * increment.y,
+          std::remainder(pose.yaw + increment.yaw, 2.0 * M_PI)};
+}
+
+Pose2 RelativePlanar(const Pose2& from, const Pose2& to) {
+  const double c = std::cos(from.yaw), s = std::sin(from.yaw);
+  const double dx = to.x - from.x, dy = to.y - from.y;
+  return {c * dx + s * dy, -s * dx + c * dy, std::remainder(to.yaw - from.yaw, 2.0 * M_PI)};
+}
+
 namespace {
 
 bool IsFile(const std::string& p) {

@@ -1,10 +1,10 @@
-// MlLocalizerOptions per dataset kind (see gridloc/localizer_presets.hpp for the measurements).
+// LocalizerOptions per dataset kind (see gridloc/localizer_presets.hpp for the measurements).
 #include "gridloc/localizer_presets.hpp"
 
 namespace gridloc {
 
-MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset) {
-  MlLocalizerOptions options;
+LocalizerOptions LocalizerOptionsFor(const Dataset& dataset) {
+  LocalizerOptions options;
   if (dataset.kind() == "carmen") {
     options.min_measurement = kPlanarLaserMinMeasurement;
     options.init.min_points = kPlanarLaserMinInitPoints;

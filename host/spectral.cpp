@@ -167,39 +167,72 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   const int radii = options.radii > 0 ? options.radii : std::min(w, h) / 2;
   if (options.refine_steps < 0 || !(options.refine_step >= 0.0))
     throw Error(ErrorCode::kInvalidArgument, "fmt: refine_steps and refine_step must be >= 0");
+  if (!(options.max_rotation >= 0.0 && options.max_rotation <= M_PI) ||
+      !(options.rotation_step >= 0.0))
+    throw Error(ErrorCode::kInvalidArgument,
+                "fmt: max_rotation must be in [0, pi], rotation_step >= 0");
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
   const float* mov = moving.data.data();
 
-  // Rotation modulo pi: the polar magnitude spectra, correlated along the angle (rows, periodic:
-  // no window) and the radius (columns, apodized).
-  const internal::SpectralInput spectra =
-      internal::PrepareSpectral(w, h, ref, 1, mov, 1, {internal::PairSpec{}}, co, true, true);
-  const internal::PolarRequest request =
-      internal::PreparePolar(spectra, angles, radii, options.min_radius);
-  internal::PolarOutput polar;
-  engine.backend().PolarSpectra(spectra, request, &polar);
-  const size_t polar_plane = static_cast<size_t>(angles) * radii;
-  const PhaseCorrelation rot = internal::ToPhaseCorrelation(
-      Correlate(engine, radii, angles, polar.polar.data(), polar.polar.data() + polar_plane, 1,
-                {internal::PairSpec{}}, co, true, false)[0],
-      radii, angles);
-  const double angle_step = M_PI / angles;
-  const double theta0 = rot.dy * angle_step;
+  double theta = 0.0;
+  bool flipped = false;
+  PhaseCorrelation t;
+  Registration r;
+  double angle_step = M_PI / angles;
+  if (options.max_rotation > 0.0) {
+    // The rotation is known within +-max_rotation: a batch of rotations across it, the best
+    // translation peak wins.
+    const double step =
+        options.rotation_step > 0.0 ? options.rotation_step : options.max_rotation / 3.0;
+    const int k_max = static_cast<int>(std::ceil(options.max_rotation / step - 1e-9));
+    std::vector<internal::PairSpec> pairs;
+    for (int k = -k_max; k <= k_max; ++k) pairs.push_back({0, 0, true, k * step});
+    PhaseCorrelationOptions coarse = co;  // only the best of the batch matters here
+    if (coarse.subpixel == SubPixel::kUpsampledDft) coarse.subpixel = SubPixel::kParaboloid;
+    const std::vector<internal::SpectralPeak> tried =
+        Correlate(engine, w, h, ref, mov, 1, pairs, coarse, true, true);
+    size_t best = 0;
+    for (size_t i = 1; i < tried.size(); ++i)
+      if (tried[i].sub_value > tried[best].sub_value) best = i;
+    theta = pairs[best].rotation;
+    t = internal::ToPhaseCorrelation(tried[best], w, h);
+    angle_step = step;
+  } else {
+    // Rotation modulo pi: the polar magnitude spectra, correlated along the angle (rows,
+    // periodic: no window) and the radius (columns, apodized).
+    const internal::SpectralInput spectra =
+        internal::PrepareSpectral(w, h, ref, 1, mov, 1, {internal::PairSpec{}}, co, true, true);
+    const internal::PolarRequest request =
+        internal::PreparePolar(spectra, angles, radii, options.min_radius);
+    internal::PolarOutput polar;
+    engine.backend().PolarSpectra(spectra, request, &polar);
+    const size_t polar_plane = static_cast<size_t>(angles) * radii;
+    PhaseCorrelationOptions polar_co = co;  // any rotation; max_shift bounds the translation
+    polar_co.max_shift = 0;
+    const PhaseCorrelation rot = internal::ToPhaseCorrelation(
+        Correlate(engine, radii, angles, polar.polar.data(), polar.polar.data() + polar_plane, 1,
+                  {internal::PairSpec{}}, polar_co, true, false)[0],
+        radii, angles);
+    r.rotation_peak = rot.peak;
+    r.rotation_psr = rot.psr;
+    const double theta0 = rot.dy * angle_step;
 
-  // theta0 or theta0 + pi: the moving image sampled unrotated by each, against the reference;
-  // the higher peak wins.
-  const std::vector<internal::SpectralPeak> branches =
-      Correlate(engine, w, h, ref, mov, 1, {{0, 0, true, theta0}, {0, 0, true, theta0 + M_PI}}, co,
-                true, true);
-  const bool flipped = branches[1].sub_value > branches[0].sub_value;
-  double theta = theta0 + (flipped ? M_PI : 0.0);
-  PhaseCorrelation t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
+    // theta0 or theta0 + pi: the moving image sampled unrotated by each, against the reference;
+    // the higher peak wins.
+    const std::vector<internal::SpectralPeak> branches =
+        Correlate(engine, w, h, ref, mov, 1, {{0, 0, true, theta0}, {0, 0, true, theta0 + M_PI}},
+                  co, true, true);
+    flipped = branches[1].sub_value > branches[0].sub_value;
+    theta = theta0 + (flipped ? M_PI : 0.0);
+    t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
+  }
 
   // Refinement: 2 K + 1 rotations around theta in one batch, the moving window centred on the
   // translation found; the vertex of the least-squares parabola through all their peak heights
   // (the heights of a grid's peak are noisy: three points follow the noise), else the highest.
   const int k_steps = options.refine_steps;
+  double rotation_curvature = 0.0;
   if (k_steps > 0) {
     const double step = options.refine_step > 0.0 ? options.refine_step : angle_step / 4.0;
     std::vector<internal::PairSpec> pairs;
@@ -222,6 +255,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     }
     const double b = skv / s2;
     const double c = (s0 * sk2v - s2 * sv) / (s0 * s4 - s2 * s2);
+    rotation_curvature = 2.0 * c / (step * step);
     theta += (c < 0.0 ? std::clamp(-0.5 * b / c, -1.0 * k_steps, 1.0 * k_steps)
                       : static_cast<double>(best) - k_steps) *
              step;
@@ -230,16 +264,17 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   t = CorrelateRecentred(engine, w, h, ref, mov, 1, {{0, 0, true, theta, t.dx, t.dy}}, co, true,
                          true)[0];
 
-  Registration r;
   r.rotation = WrapAngle(theta);
   const double c = std::cos(theta), s = std::sin(theta);
   r.dx = c * t.dx - s * t.dy;
   r.dy = s * t.dx + c * t.dy;
   r.peak = t.peak;
   r.psr = t.psr;
-  r.rotation_peak = rot.peak;
-  r.rotation_psr = rot.psr;
   r.flipped = flipped;
+  r.hxx = t.hxx;
+  r.hxy = t.hxy;
+  r.hyy = t.hyy;
+  r.rotation_curvature = rotation_curvature;
   return r;
 }
 

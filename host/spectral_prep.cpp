@@ -95,6 +95,7 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   if (pairs.empty()) throw Invalid("no image pairs given");
   if (!(options.epsilon >= 0.0) || !std::isfinite(options.epsilon))
     throw Invalid("epsilon must be finite and >= 0");
+  if (options.max_shift < 0) throw Invalid("max_shift must be >= 0");
   const int side = 2 * options.sidelobe_radius + 1;
   if (options.sidelobe_radius < 1 || static_cast<int64_t>(side) * side >= int64_t{width} * height)
     throw Invalid("sidelobe_radius " + std::to_string(options.sidelobe_radius) +
@@ -108,6 +109,7 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   p.num_pairs = static_cast<int32_t>(pairs.size());
   p.mode = options.cross_power == CrossPower::kPomf ? GL_POMF : GL_SPOMF;
   p.epsilon = static_cast<float>(options.epsilon);
+  p.max_shift = options.max_shift;
   p.scale = static_cast<float>(1.0 / (static_cast<double>(width) * height));
   in.references = references;
   in.num_references = num_references;
@@ -274,7 +276,8 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
     pk.value = -std::numeric_limits<float>::infinity();
     for (int y = 0; y < h; ++y) {
       const size_t r = static_cast<size_t>(b) * h + y;
-      if (stats[3 * r] > pk.value) {  // the first (lowest) row wins ties
+      const bool in_window = p.max_shift <= 0 || std::min(y, h - y) <= p.max_shift;
+      if (in_window && stats[3 * r] > pk.value) {  // the first (lowest) row wins ties
         pk.value = stats[3 * r];
         pk.x = arg[r];
         pk.y = y;
@@ -310,6 +313,9 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
     float z[9];
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 3; ++i) z[3 * j + i] = win[(radius - 1 + j) * side + radius - 1 + i];
+    pk.hxx = static_cast<double>(z[3]) - 2.0 * z[4] + z[5];
+    pk.hyy = static_cast<double>(z[1]) - 2.0 * z[4] + z[7];
+    pk.hxy = 0.25 * (static_cast<double>(z[8]) - z[6] - z[2] + z[0]);
     double ox = 0.0, oy = 0.0, v = pk.value;
     if (in.subpixel != SubPixel::kNone) ParaboloidPeak(z, &ox, &oy, &v);
     pk.sub_x = pk.x + ox;
@@ -365,6 +371,9 @@ PhaseCorrelation ToPhaseCorrelation(const SpectralPeak& peak, int width, int hei
   c.peak_y = peak.y;
   c.peak = peak.sub_value;
   c.psr = peak.psr;
+  c.hxx = peak.hxx;
+  c.hxy = peak.hxy;
+  c.hyy = peak.hyy;
   return c;
 }
 

@@ -38,6 +38,11 @@ struct Pose2 {
   double x = 0.0, y = 0.0, yaw = 0.0;
 };
 
+// `pose` followed by `increment` (expressed in the frame of `pose`).
+Pose2 ComposePlanar(const Pose2& pose, const Pose2& increment);
+// The increment from `from` to `to`, in the frame of `from` (the inverse of ComposePlanar).
+Pose2 RelativePlanar(const Pose2& from, const Pose2& to);
+
 class Dataset {
  public:
   virtual ~Dataset() = default;

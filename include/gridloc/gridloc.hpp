@@ -15,7 +15,7 @@
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
-#include "gridloc/ml_localizer.hpp"
+#include "gridloc/localizer.hpp"
 #include "gridloc/motion_model.hpp"
 #include "gridloc/pose_init.hpp"
 #include "gridloc/render.hpp"

@@ -63,11 +63,6 @@ struct OdometryStep {
   double ms = 0.0;  // weighting, image and registration
 };
 
-// `pose` followed by `increment` (expressed in the frame of `pose`).
-Pose2 ComposePlanar(const Pose2& pose, const Pose2& increment);
-// The increment from `from` to `to`, in the frame of `from` (the inverse of ComposePlanar).
-Pose2 RelativePlanar(const Pose2& from, const Pose2& to);
-
 class LidarOdometry {
  public:
   // Throws Error(kInvalidArgument) for a non-power-of-two or out-of-range image size, a

@@ -1,9 +1,9 @@
-// MlLocalizerOptions that suit a dataset's sensor: the defaults (tuned on simulated VLP-16 runs)
+// LocalizerOptions that suit a dataset's sensor: the defaults (tuned on simulated VLP-16 runs)
 // for 3D LiDAR logs, a lower acceptance threshold for the 2D laser scans of CARMEN logs.
 #pragma once
 
 #include "gridloc/dataset.hpp"
-#include "gridloc/ml_localizer.hpp"
+#include "gridloc/localizer.hpp"
 
 namespace gridloc {
 
@@ -29,10 +29,10 @@ constexpr int kPlanarLaserMinInitPoints = 60;
 constexpr double kPlanarLaserMaxPeakRatio = 0.7;
 constexpr int kPlanarLaserConfirmations = 3;
 
-// MlLocalizerOptions{} for every dataset kind except "carmen", which gets
+// LocalizerOptions{} for every dataset kind except "carmen", which gets
 // min_measurement = kPlanarLaserMinMeasurement, init.min_points = kPlanarLaserMinInitPoints,
 // init.max_peak_ratio = kPlanarLaserMaxPeakRatio and kPlanarLaserConfirmations confirmations. The sensor range stays 50 m: on the Freiburg
 // log 80 m (the SICK's reach) changes the measurement at the true pose by under 0.01.
-MlLocalizerOptions MlLocalizerOptionsFor(const Dataset& dataset);
+LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
 
 }  // namespace gridloc

@@ -71,6 +71,9 @@ struct PhaseCorrelationOptions {
   // grids 0.05 cuts the worst sub-pixel error from 0.18 to 0.05 cell (tests/integration).
   double lowpass_sigma = 0.05;
   int sidelobe_radius = 5;  // the sidelobe of the PSR is the surface outside (2r + 1)^2 pixels
+  // > 0: the peak is sought only among shifts within +-max_shift pixels along each axis (a
+  // motion prior bounds the shift; elsewhere a repeated facade can correlate better); 0: anywhere.
+  int max_shift = 0;
 };
 
 // The shift that best aligns `moving` to `reference`: moving(x, y) ~ reference(x - dx, y - dy),
@@ -84,6 +87,9 @@ struct PhaseCorrelation {
   double peak = 0.0;  // the surface's height at the (sub-pixel) peak: Rohde's correlation
                       // coefficient (1 for identical images under SPOMF)
   double psr = 0.0;   // peak-to-sidelobe ratio: (integer peak - mean) / std of the sidelobe
+  // The peak's shape: second differences of the surface at the integer peak (per px^2), a
+  // negative definite matrix for a peak; small along a direction the images do not constrain.
+  double hxx = 0.0, hxy = 0.0, hyy = 0.0;
 };
 
 // Phase correlation of two images of the same power-of-two size (8 to 2048 pixels per side).
@@ -106,7 +112,13 @@ struct FmtOptions {
   // translation found); the vertex of the least-squares parabola through their peak heights
   // gives the rotation. 0 steps: the polar estimate as it is.
   int refine_steps = 2;
-  double refine_step = 0.0;  // radians; 0: a quarter of the polar angle step (pi / angles / 4)
+  double refine_step = 0.0;  // radians; 0: a quarter of the polar (or bounded) angle step
+  // A rotation known to lie within +-max_rotation radians (a motion prior, as in map matching)
+  // skips the polar step, which can lock onto the 90 degree symmetry of a city grid: a batch of
+  // rotations rotation_step apart (0: max_rotation / 3) across the window, the highest
+  // translation peak wins, and the refinement starts there. 0: the polar estimate, any rotation.
+  double max_rotation = 0.0;
+  double rotation_step = 0.0;
 };
 
 // moving(R(rotation) (p - c) + c + (dx, dy)) ~ reference(p) for pixel positions p, with
@@ -118,10 +130,15 @@ struct Registration {
   double dy = 0.0;
   double peak = 0.0;           // of the translation correlation at the result
   double psr = 0.0;            // of the translation correlation at the result
-  double rotation_peak = 0.0;  // of the polar (rotation) correlation
+  double rotation_peak = 0.0;  // of the polar (rotation) correlation (0 with max_rotation)
   double rotation_psr = 0.0;
   bool flipped = false;  // the polar estimate plus pi won (the magnitude spectrum only
                          // knows the rotation modulo pi)
+  // The translation peak's shape (PhaseCorrelation::hxx...), in the reference's pixel axes.
+  double hxx = 0.0, hxy = 0.0, hyy = 0.0;
+  // With refinement: the second derivative of the translation peak height over the rotation
+  // (per rad^2, negative at a maximum) from the refinement's parabola; 0 without.
+  double rotation_curvature = 0.0;
 };
 
 // Fourier-Mellin registration (Rohde §III-B): the rotation from the phase correlation of the

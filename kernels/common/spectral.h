@@ -31,7 +31,7 @@ typedef struct {
   gl_int mode;   /* GL_SPOMF | GL_POMF */
   float epsilon; /* |X| is guarded as max(|X|, epsilon s_X) */
   float scale;   /* 1 / (width height): the inverse DFT's normalization */
-  gl_int pad0;
+  gl_int max_shift; /* > 0: the peak is sought among circular shifts within +-max_shift px */
   gl_int pad1;
 } GlSpectralParams;
 
@@ -208,7 +208,8 @@ GL_INLINE void gl_peak_row(const GlSpectralParams* p, GL_GLOBAL const float* cor
   float sum2 = 0.0f;
   for (gl_int x = 0; x < p->width; ++x) {
     const float v = row[2 * x];
-    if (v > best) {
+    const gl_int shift = x <= p->width / 2 ? x : p->width - x;
+    if (v > best && (p->max_shift <= 0 || shift <= p->max_shift)) {
       best = v;
       arg = x;
     }

@@ -19,7 +19,7 @@
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
-#include "gridloc/ml_localizer.hpp"
+#include "gridloc/localizer.hpp"
 #include "gridloc/motion_model.hpp"
 #include "gridloc/synthetic_odometry.hpp"
 #include "tests/support/inputs.hpp"
@@ -105,7 +105,7 @@ StretchResult Localize(const Freiburg& f, int first, int last, double dx = 0.3, 
   const Engine engine(EngineOptions{"cpu", ""});
   MapManager maps(MapStore::Open(f.map_dir));
   const MotionModel motion(f.odometry.odometry, f.odometry.imu);
-  MlLocalizer loc(engine, maps, ds.DefaultWeighting(), motion, MlLocalizerOptionsFor(ds));
+  Localizer loc(engine, maps, ds.DefaultWeighting(), motion, LocalizerOptionsFor(ds));
   const Pose2& t0 = f.truth[first];
   const Pose2 start{t0.x + dx, t0.y + dy, t0.yaw + 1.0 * kDeg};
   loc.Reset(start, ds.stamp(first), 0.5, 0.05);

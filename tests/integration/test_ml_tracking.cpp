@@ -14,7 +14,7 @@
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
-#include "gridloc/ml_localizer.hpp"
+#include "gridloc/localizer.hpp"
 #include "gridloc/motion_model.hpp"
 #include "gridloc/simulator.hpp"
 #include "tests/support/sim_run.hpp"
@@ -98,14 +98,14 @@ double Mean(const std::vector<double>& v) {
 
 // Tracks the whole localization run, from `start` (Reset) or, with from_gps, from the run's GPS.
 TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, double sigma_yaw,
-                   const char* label, const MlLocalizerOptions& options = {},
+                   const char* label, const LocalizerOptions& options = {},
                    bool from_gps = false) {
   const Dataset& ds = *run.localization;
   // The CPU backend: on the two-core test machines it scores faster than PoCL, and the parity
   // tests already hold the two backends to the same best index.
   const Engine engine(EngineOptions{"cpu", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
-  MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), options);
+  Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), options);
   if (from_gps)
     loc.StartFromGps(ds.gps());
   else
@@ -183,7 +183,7 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
 TEST(MlTracking, TracksTheTinyRunFromAPerturbedTruePose) {
   const SimRun& run = TinyRun(true);
   const Pose2& t0 = run.truth[0];
-  MlLocalizerOptions o;
+  LocalizerOptions o;
   const TrackSummary s = Track(run, Pose2{t0.x + 0.5, t0.y - 0.3, t0.yaw + 1.0 * kDeg}, 1.0,
                                2.0 * kDeg, "perturbed", o);
   const double mean = std::accumulate(s.err_m.begin(), s.err_m.end(), 0.0) / s.err_m.size();
@@ -254,7 +254,7 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
       const Pose2& at = run.truth[std::min(k0 + 10 * j, ds.size() - 1)];
       gps.push_back({ds.stamp(k0) + j, at.x + 10.0 * std::cos(a), at.y + 10.0 * std::sin(a), 10.0});
     }
-    MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
+    Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
     loc.StartFromGps(gps);
     int attempts = 0;
     bool done = false;
@@ -298,7 +298,7 @@ TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   const Dataset& ds = *run.localization;
   const Engine engine(EngineOptions{"cpu", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
-  MlLocalizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
+  Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
   Scan scan = ds.ReadScan(1);
   scan.stamp = ds.stamp(1);
   EXPECT_THROW(loc.Process(scan), Error);
@@ -307,9 +307,9 @@ TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   EXPECT_EQ(loc.Process(scan).status, TrackStatus::kTracking);
   scan.stamp = ds.stamp(0);
   EXPECT_THROW(loc.Process(scan), Error) << "time going backwards";
-  MlLocalizerOptions bad;
+  LocalizerOptions bad;
   bad.lost_after = 0;
-  EXPECT_THROW(MlLocalizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
+  EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
 }
 
 }  // namespace

@@ -1,4 +1,4 @@
-// MlLocalizerOptions per dataset kind: CARMEN 2D laser logs get the lower acceptance threshold,
+// LocalizerOptions per dataset kind: CARMEN 2D laser logs get the lower acceptance threshold,
 // every other kind the defaults unchanged.
 #include <gtest/gtest.h>
 
@@ -30,15 +30,15 @@ class KindDataset : public Dataset {
 };
 
 TEST(LocalizerPresets, OnlyCarmenLogsDiffer) {
-  const MlLocalizerOptions defaults;
+  const LocalizerOptions defaults;
   for (const char* kind : {"sim", "kitti"}) {
-    const MlLocalizerOptions o = MlLocalizerOptionsFor(KindDataset(kind));
+    const LocalizerOptions o = LocalizerOptionsFor(KindDataset(kind));
     EXPECT_EQ(o.min_measurement, defaults.min_measurement) << kind;
     EXPECT_EQ(o.sensor_range_m, defaults.sensor_range_m) << kind;
     EXPECT_EQ(o.lost_after, defaults.lost_after) << kind;
     EXPECT_EQ(o.max_peak_ratio, defaults.max_peak_ratio) << kind;
   }
-  const MlLocalizerOptions carmen = MlLocalizerOptionsFor(KindDataset("carmen"));
+  const LocalizerOptions carmen = LocalizerOptionsFor(KindDataset("carmen"));
   EXPECT_EQ(carmen.min_measurement, kPlanarLaserMinMeasurement);
   EXPECT_LT(carmen.min_measurement, defaults.min_measurement);
   EXPECT_EQ(carmen.sensor_range_m, defaults.sensor_range_m);

@@ -1,15 +1,21 @@
-// gridloc::MlLocalizer: Guo §IV-B tracking — per frame predict with the motion model, cut the
-// submap around the prediction, score candidate poses (ML with the motion prior), report status.
+// gridloc::Localizer: per frame predict with the motion model, cut the submap around the
+// prediction, match the scan, report status. Three matchers (LocalizerMethod): Guo §IV-B's
+// candidate scoring (ML with the motion prior), Rohde §IV's FMT map matching with CUSUM
+// integrity checks and Kalman fusion, and both in turn (FMT's wide basin refined by ML scoring).
 #pragma once
 
 #include <Eigen/Core>
 #include <cmath>
+#include <cstdint>
 #include <memory>
+#include <random>
 #include <string>
 #include <vector>
 
 #include "gridloc/dataset.hpp"
 #include "gridloc/engine.hpp"
+#include "gridloc/fmt_matcher.hpp"
+#include "gridloc/integrity.hpp"
 #include "gridloc/likelihood.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/motion_model.hpp"
@@ -30,7 +36,27 @@ namespace gridloc {
 enum class TrackStatus { kInitializing, kTracking, kDegraded, kLost };
 const char* TrackStatusName(TrackStatus status);
 
-struct MlLocalizerOptions {
+// kMl (Guo): the best candidate pose of the likelihood-field search is the pose. kFmt (Rohde):
+// the FMT match (fmt_matcher.hpp) passes the integrity monitor and is fused by a Kalman update
+// with the prediction (and GPS fixes). kFused: the FMT match is refined by ML candidate scoring
+// over a small window around it, then checked and fused as kFmt's.
+enum class LocalizerMethod { kMl, kFmt, kFused };
+const char* LocalizerMethodName(LocalizerMethod method);
+// "ml" | "fmt" | "fused"; throws Error(kInvalidArgument) for anything else.
+LocalizerMethod ParseLocalizerMethod(const std::string& name);
+
+// Fault injection for validating the integrity monitor: this share of the map matches (kFmt,
+// kFused) is replaced, before the integrity check, by the match moved min_m..max_m in a random
+// direction (uniform distance). FrameResult::fault_injected marks them.
+struct MatchFaults {
+  double rate = 0.0;  // 0: none
+  double min_m = 0.5;
+  double max_m = 5.0;
+  uint64_t seed = 1;
+};
+
+struct LocalizerOptions {
+  LocalizerMethod method = LocalizerMethod::kMl;
   MotionModelOptions motion;
   LikelihoodOptions likelihood;
   // Weighted points farther than this from the sensor (horizontally, m) are not matched. The
@@ -100,6 +126,44 @@ struct MlLocalizerOptions {
   bool relocalize_when_lost = true;
   double min_relocalize_window_m = 10.0;
   double min_relocalize_window_rad = 5.0 * M_PI / 180.0;
+  // kFmt / kFused map matching (Rohde §IV-A). The FMT search window is 3 sigma of the
+  // predicted covariance, clamped to [min, max] (fmt.max_shift_m and fmt.fmt.max_rotation are
+  // set per frame from it). With a values-only map the cell value M replaces the weight channel.
+  FmtMatchOptions fmt = [] {
+    FmtMatchOptions f;
+    // Measured on the small simulated run (tests/integration/test_fmt_matching.cpp), 30 frames
+    // from predictions up to 0.5 m and 1 deg off: SPOMF on cell values M, low-pass 0.05:
+    // median 0.057 m / 0.112 deg; on weight sums 0.018 m / 0.051 deg; POMF on weight sums,
+    // low-pass 0.1: 0.009 m / 0.026 deg (p90 0.018 m / 0.10 deg).
+    f.map_channel = GridChannel::kWeight;
+    f.fmt.correlation.cross_power = CrossPower::kPomf;
+    f.fmt.correlation.lowpass_sigma = 0.1;
+    return f;
+  }();
+  double min_fmt_shift_m = 0.5, max_fmt_shift_m = 1.5;
+  double min_fmt_rotation_rad = 0.5 * M_PI / 180.0, max_fmt_rotation_rad = 2.0 * M_PI / 180.0;
+  // The rotation batch has 2 fmt_rotation_steps + 1 rotations across the window, which the
+  // refinement (fmt.fmt.refine_steps) then refines. Small run, first 250 frames: 3 steps gave a
+  // mean heading error of 0.043 deg at 192 ms per frame, 1 step 0.022 deg at 168 ms.
+  int fmt_rotation_steps = 1;
+  // kFused: the ML refinement window around the FMT match (half-extents).
+  double fused_window_m = 0.3;
+  double fused_window_rad = 0.5 * M_PI / 180.0;
+  // Integrity monitoring of kFmt / kFused matches (Rohde §IV-C); false: every match is fused
+  // (Rohde Table I's "without outlier rejection").
+  bool check_integrity = true;
+  IntegrityOptions integrity;
+  // GPS fixes are fused into kFmt / kFused estimates (position updates with the fix's sigma),
+  // each once, when the innovation's squared Mahalanobis distance is below gps_gate (chi-square,
+  // 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left out.
+  bool fuse_gps = true;
+  double gps_gate = 13.8;
+  // kFmt / kFused: the gyro's yaw-rate bias is estimated from the heading innovations of fused
+  // matches, b <- b - gain * innovation / dt, and taken out of each prediction. Without it a
+  // constant bias makes the Kalman estimate lag behind the matches: on the small simulated run
+  // the heading error had a mean of -0.18 deg. 0: off.
+  double gyro_bias_gain = 0.05;
+  MatchFaults faults;
 };
 
 struct FrameResult {
@@ -120,20 +184,30 @@ struct FrameResult {
   // Initialization: whether this frame ran the search, and its result.
   bool init_attempted = false;
   PoseInitResult init;
+  // kFmt / kFused: the FMT match (its registration's peak is the correlation coefficient), the
+  // integrity check of the final match, whether the match was refused (by the check or as
+  // unusable; FrameResult::reason says why), whether it was a fault injected for testing, and
+  // whether a GPS fix was fused this frame.
+  FmtMatch fmt;
+  IntegrityCheck integrity;
+  bool match_rejected = false;
+  bool fault_injected = false;
+  bool gps_fused = false;
   // Stage timings, milliseconds of wall time: weighting, submap + likelihood field (0 when the
-  // cached field was used), candidate scoring; total of the frame.
-  double weight_ms = 0.0, submap_ms = 0.0, score_ms = 0.0, total_ms = 0.0;
+  // cached field was used), candidate scoring (ML; for kFused its refinement), FMT matching;
+  // total of the frame.
+  double weight_ms = 0.0, submap_ms = 0.0, score_ms = 0.0, fmt_ms = 0.0, total_ms = 0.0;
 };
 
-class MlLocalizer {
+class Localizer {
  public:
   // The engine and the manager must outlive the localizer. Throws Error(kInvalidArgument) for
   // inconsistent options (non-positive steps or ranges, min > max windows, lost_after < 1).
-  MlLocalizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
-              MotionModel motion, const MlLocalizerOptions& options = {});
-  ~MlLocalizer();
-  MlLocalizer(const MlLocalizer&) = delete;
-  MlLocalizer& operator=(const MlLocalizer&) = delete;
+  Localizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
+              MotionModel motion, const LocalizerOptions& options = {});
+  ~Localizer();
+  Localizer(const Localizer&) = delete;
+  Localizer& operator=(const Localizer&) = delete;
 
   // Starts tracking from `pose` (map frame) at time `stamp` (s) with this uncertainty: sigma of
   // the position in metres and of the heading in radians (both > 0). Clears the lost state.
@@ -150,8 +224,10 @@ class MlLocalizer {
   // scan. A scan without weighted points or a poor match is a degraded frame, not an error.
   FrameResult Process(const Scan& scan);
 
-  const MlLocalizerOptions& options() const { return options_; }
+  const LocalizerOptions& options() const { return options_; }
   const MotionModel& motion_model() const { return motion_; }
+  // kFmt / kFused: the estimated yaw-rate bias of the gyro (rad/s).
+  double yaw_rate_bias() const { return yaw_rate_bias_; }
   TrackStatus status() const { return status_; }
   const Pose2& pose() const { return pose_; }
   const Eigen::Matrix3d& covariance() const { return covariance_; }
@@ -174,12 +250,18 @@ class MlLocalizer {
   WeightedCloud MatchedPoints(const WeightedCloud& cloud) const;
   // The latest fix at or before t, or nullptr.
   const GpsFix* FixAt(double t) const;
+  // kFmt / kFused: matches the cloud at the prediction, checks and fuses the match; true when it
+  // was fused (pose_ and covariance_ updated), else r->reason says why.
+  bool MatchSpectral(const WeightedCloud& cloud, const Pose2& prediction,
+                     const Eigen::Matrix3d& predicted_cov, double stamp, FrameResult* r);
+  // kFmt / kFused: a Kalman update with the newest GPS fix not fused yet (gated).
+  void FuseGps(double stamp, FrameResult* r);
 
   const Engine& engine_;
   MapManager& maps_;
   WeightingOptions weighting_;
   MotionModel motion_;
-  MlLocalizerOptions options_;
+  LocalizerOptions options_;
   std::unique_ptr<FieldCache> field_;
 
   bool initialized_ = false;
@@ -200,6 +282,10 @@ class MlLocalizer {
   int consecutive_degraded_ = 0;
   TrackStatus status_ = TrackStatus::kTracking;
   int fields_built_ = 0;
+  IntegrityMonitor integrity_;
+  double last_gps_fused_ = -INFINITY;
+  double yaw_rate_bias_ = 0.0;  // rad/s, kFmt / kFused
+  std::mt19937_64 fault_rng_;
 };
 
 }  // namespace gridloc

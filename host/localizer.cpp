@@ -1,6 +1,7 @@
-// The ML tracking loop (Guo §IV-B): motion-model prediction, cached submap likelihood field,
-// candidate scoring with the motion prior, and the tracking / degraded / lost decision.
-#include "gridloc/ml_localizer.hpp"
+// The tracking loop: motion-model prediction, cached submap (and likelihood field), the match
+// (Guo §IV-B candidate scoring, Rohde §IV FMT matching with integrity checks and Kalman fusion,
+// or both), and the tracking / degraded / lost decision.
+#include "gridloc/localizer.hpp"
 
 #include <algorithm>
 #include <chrono>
@@ -8,6 +9,7 @@
 #include <sstream>
 
 #include "gridloc/error.hpp"
+#include "gridloc/pose_filter.hpp"
 #include "host/scan_match.hpp"
 #include "host/stopwatch.hpp"
 
@@ -18,7 +20,7 @@ using internal::Clock;
 using internal::MsSince;
 
 void Require(bool ok, const std::string& message) {
-  if (!ok) throw Error(ErrorCode::kInvalidArgument, "MlLocalizer: " + message);
+  if (!ok) throw Error(ErrorCode::kInvalidArgument, "Localizer: " + message);
 }
 
 // Square root of the largest eigenvalue of the position block (m).
@@ -28,6 +30,25 @@ double PositionSigma(const Eigen::Matrix3d& cov) {
 }
 
 }  // namespace
+
+const char* LocalizerMethodName(LocalizerMethod method) {
+  switch (method) {
+    case LocalizerMethod::kMl:
+      return "ml";
+    case LocalizerMethod::kFmt:
+      return "fmt";
+    case LocalizerMethod::kFused:
+      return "fused";
+  }
+  return "?";
+}
+
+LocalizerMethod ParseLocalizerMethod(const std::string& name) {
+  for (LocalizerMethod m : {LocalizerMethod::kMl, LocalizerMethod::kFmt, LocalizerMethod::kFused})
+    if (name == LocalizerMethodName(m)) return m;
+  throw Error(ErrorCode::kInvalidArgument, "unknown localization method '" + name +
+                                               "' (ml | fmt | fused)");
+}
 
 const char* TrackStatusName(TrackStatus status) {
   switch (status) {
@@ -43,22 +64,25 @@ const char* TrackStatusName(TrackStatus status) {
   return "?";
 }
 
-struct MlLocalizer::FieldCache {
+struct Localizer::FieldCache {
   bool valid = false;
   double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
   double degraded_share = 0.0;
-  LikelihoodField field;
+  Grid grid;              // the submap (kFmt, kFused)
+  LikelihoodField field;  // its likelihood field (kMl, kFused)
 };
 
-MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
-                         MotionModel motion, const MlLocalizerOptions& options)
+Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
+                         MotionModel motion, const LocalizerOptions& options)
     : engine_(engine),
       maps_(maps),
       weighting_(weighting),
       motion_(std::move(motion)),
       options_(options),
-      field_(std::make_unique<FieldCache>()) {
-  const MlLocalizerOptions& o = options_;
+      field_(std::make_unique<FieldCache>()),
+      integrity_(options.integrity),
+      fault_rng_(options.faults.seed) {
+  const LocalizerOptions& o = options_;
   Require(o.sensor_range_m > 0.0 && std::isfinite(o.sensor_range_m), "sensor_range_m must be > 0");
   Require(o.match_cell_m >= 0.0 && std::isfinite(o.match_cell_m), "match_cell_m must be >= 0");
   Require(o.recenter_distance_m >= 0.0 && std::isfinite(o.recenter_distance_m),
@@ -79,14 +103,25 @@ MlLocalizer::MlLocalizer(const Engine& engine, MapManager& maps, const Weighting
           "initialization: gps_sigmas, refine windows must be > 0, intervals >= 0");
   Require(o.min_relocalize_window_m >= 0.0 && o.min_relocalize_window_rad >= 0.0,
           "relocalization windows must be >= 0");
+  Require(o.min_fmt_shift_m > 0.0 && o.min_fmt_shift_m <= o.max_fmt_shift_m &&
+              std::isfinite(o.max_fmt_shift_m) && o.min_fmt_rotation_rad > 0.0 &&
+              o.min_fmt_rotation_rad <= o.max_fmt_rotation_rad && o.max_fmt_rotation_rad < M_PI,
+          "FMT windows: need 0 < min <= max");
+  Require(o.fmt_rotation_steps >= 1, "fmt_rotation_steps must be >= 1");
+  Require(o.fused_window_m > 0.0 && o.fused_window_rad > 0.0, "fused windows must be > 0");
+  Require(o.gps_gate > 0.0, "gps_gate must be > 0");
+  Require(o.gyro_bias_gain >= 0.0 && o.gyro_bias_gain < 1.0, "gyro_bias_gain must be in [0, 1)");
+  Require(o.faults.rate >= 0.0 && o.faults.rate <= 1.0 && o.faults.min_m >= 0.0 &&
+              o.faults.min_m <= o.faults.max_m && std::isfinite(o.faults.max_m),
+          "faults: need rate in [0, 1] and 0 <= min_m <= max_m");
   Require(o.init_confirmations >= 1 && o.confirm_tolerance_m >= 0.0 &&
               o.confirm_tolerance_rad >= 0.0,
           "init_confirmations must be >= 1, confirmation tolerances >= 0");
 }
 
-MlLocalizer::~MlLocalizer() = default;
+Localizer::~Localizer() = default;
 
-void MlLocalizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double sigma_yaw) {
+void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double sigma_yaw) {
   Require(std::isfinite(pose.x) && std::isfinite(pose.y) && std::isfinite(pose.yaw) &&
               std::isfinite(stamp),
           "non-finite initial pose or stamp");
@@ -102,9 +137,11 @@ void MlLocalizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double
   candidate_count_ = 0;
   status_ = TrackStatus::kTracking;
   initialized_ = true;
+  integrity_.Reset();
+  field_->valid = false;
 }
 
-void MlLocalizer::UseGps(std::vector<GpsFix> gps) {
+void Localizer::UseGps(std::vector<GpsFix> gps) {
   for (size_t i = 0; i < gps.size(); ++i) {
     const GpsFix& f = gps[i];
     Require(std::isfinite(f.stamp) && std::isfinite(f.x) && std::isfinite(f.y) &&
@@ -116,7 +153,7 @@ void MlLocalizer::UseGps(std::vector<GpsFix> gps) {
   gps_ = std::move(gps);
 }
 
-void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
+void Localizer::StartFromGps(std::vector<GpsFix> gps) {
   UseGps(std::move(gps));
   stamp_ = -INFINITY;
   frame_ = 0;
@@ -126,14 +163,15 @@ void MlLocalizer::StartFromGps(std::vector<GpsFix> gps) {
   candidate_count_ = 0;
   initialized_ = true;
   field_->valid = false;
+  integrity_.Reset();
 }
 
-WeightedCloud MlLocalizer::MatchedPoints(const WeightedCloud& cloud) const {
+WeightedCloud Localizer::MatchedPoints(const WeightedCloud& cloud) const {
   return internal::MergePoints(cloud, options_.match_cell_m, options_.sensor_range_m,
-                               "MlLocalizer");
+                               "Localizer");
 }
 
-void MlLocalizer::Accept(const ScanMatchResult& m, double stamp) {
+void Localizer::Accept(const ScanMatchResult& m, double stamp) {
   pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
   covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
   covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
@@ -145,13 +183,13 @@ void MlLocalizer::Accept(const ScanMatchResult& m, double stamp) {
   status_ = TrackStatus::kTracking;
 }
 
-void MlLocalizer::SetAnchor() {
+void Localizer::SetAnchor() {
   anchor_pose_ = pose_;
   anchor_covariance_ = covariance_;
   anchor_stamp_ = stamp_;
 }
 
-const GpsFix* MlLocalizer::FixAt(double t) const {
+const GpsFix* Localizer::FixAt(double t) const {
   auto it = std::upper_bound(gps_.begin(), gps_.end(), t,
                              [](double v, const GpsFix& f) { return v < f.stamp; });
   if (it == gps_.begin()) return nullptr;
@@ -160,7 +198,7 @@ const GpsFix* MlLocalizer::FixAt(double t) const {
 
 // Guo §IV-A: branch and bound over the prior's window; on success the refined pose starts the
 // track at this scan (true), otherwise r->reason says why (false).
-bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r) {
+bool Localizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r) {
   last_attempt_ = scan.stamp;
   const int candidates = candidate_count_;
   candidate_count_ = 0;  // restored below when this attempt accepts a pose
@@ -252,6 +290,7 @@ bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameRe
   candidate_count_ = 0;
   Accept(m, scan.stamp);
   field_->valid = false;
+  integrity_.Reset();
   r->status = status_;
   r->pose = pose_;
   r->covariance = covariance_;
@@ -260,7 +299,7 @@ bool MlLocalizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameRe
 }
 
 // From the latest GPS fix: all headings, the window widened by the distance driven since the fix.
-FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
+FrameResult Localizer::Initialize(const Scan& scan, FrameResult r) {
   const Clock::time_point t_frame = Clock::now();
   r.status = TrackStatus::kInitializing;
   const GpsFix* fix = FixAt(scan.stamp);
@@ -287,7 +326,137 @@ FrameResult MlLocalizer::Initialize(const Scan& scan, FrameResult r) {
   return finish(r.reason);
 }
 
-FrameResult MlLocalizer::Process(const Scan& scan) {
+bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& prediction,
+                              const Eigen::Matrix3d& predicted_cov, double stamp,
+                              FrameResult* r) {
+  const FieldCache& fc = *field_;
+  // Rohde §IV-A: FMT of the scan against the submap within 3 sigma of the prediction.
+  FmtMatchOptions fo = options_.fmt;
+  fo.max_shift_m =
+      std::clamp(3.0 * PositionSigma(predicted_cov), options_.min_fmt_shift_m,
+                 options_.max_fmt_shift_m);
+  fo.fmt.max_rotation = std::clamp(3.0 * std::sqrt(std::max(predicted_cov(2, 2), 0.0)),
+                                   options_.min_fmt_rotation_rad, options_.max_fmt_rotation_rad);
+  fo.fmt.rotation_step = fo.fmt.max_rotation / options_.fmt_rotation_steps;
+  if (fc.grid.values_only()) fo.map_channel = GridChannel::kValue;
+  Clock::time_point t = Clock::now();
+  try {
+    r->fmt = MatchFmt(engine_, cloud, fc.grid, prediction, fo);
+  } catch (const Error& e) {
+    if (e.code() != ErrorCode::kInvalidInput) throw;
+    r->fmt_ms = MsSince(t);
+    r->reason = std::string("FMT: ") + e.what();
+    return false;
+  }
+  r->fmt_ms = MsSince(t);
+  const double quality = r->fmt.registration.peak;
+  Pose2 z = r->fmt.pose;
+  Eigen::Matrix3d R = r->fmt.covariance;
+
+  if (options_.method == LocalizerMethod::kFused) {
+    // ML candidate scoring around the FMT match (Guo eqs. 9-10): the sub-cell pose and the
+    // Laplace covariance of the likelihood field's score surface.
+    const double res = fc.field.geometry.resolution;
+    SearchParameters search;
+    search.linear_step_cells = 1;
+    search.linear_window_cells =
+        std::max(1, static_cast<int>(std::ceil(options_.fused_window_m / res - 1e-9)));
+    search.angular_step_rad = options_.angular_step_rad;
+    search.angular_window_rad =
+        std::ceil(options_.fused_window_rad / options_.angular_step_rad - 1e-9) *
+        options_.angular_step_rad;
+    t = Clock::now();
+    const ScanMatchResult m = engine_.ScoreCandidates(cloud, fc.field, z, search);
+    r->score_ms = MsSince(t);
+    r->candidates = m.candidates;
+    r->score = m.best_score;
+    r->measurement = m.best_measurement;
+    r->peak_ratio = m.peak_ratio;
+    if (m.best_index < 0 || m.best_measurement < options_.min_measurement) {
+      std::ostringstream why;
+      why.precision(3);
+      why << "low score after FMT: measurement " << m.best_measurement << " < "
+          << options_.min_measurement;
+      r->reason = why.str();
+      return false;
+    }
+    z = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
+    R = 0.5 * (m.covariance + m.covariance.transpose());
+    R(0, 0) = std::max(R(0, 0), options_.min_position_var);
+    R(1, 1) = std::max(R(1, 1), options_.min_position_var);
+    R(2, 2) = std::max(R(2, 2), options_.min_yaw_var);
+  }
+
+  if (options_.faults.rate > 0.0 &&
+      std::uniform_real_distribution<double>(0.0, 1.0)(fault_rng_) < options_.faults.rate) {
+    const double d = std::uniform_real_distribution<double>(options_.faults.min_m,
+                                                            options_.faults.max_m)(fault_rng_);
+    const double a = std::uniform_real_distribution<double>(-M_PI, M_PI)(fault_rng_);
+    z.x += d * std::cos(a);
+    z.y += d * std::sin(a);
+    r->fault_injected = true;
+  }
+
+  // Rohde §IV-C: the match increment against the odometry since the last accepted match.
+  if (options_.check_integrity) {
+    Pose2 u;
+    double su = 0.0, sr = 0.0;
+    if (integrity_.has_reference()) {
+      const MotionIncrement since = motion_.Increment(integrity_.reference_stamp(), stamp);
+      u = Pose2{since.dx, since.dy, since.dyaw};
+      su = std::sqrt(std::max(since.covariance(0, 0) + since.covariance(1, 1), 0.0));
+      sr = std::sqrt(std::max(since.covariance(2, 2), 0.0));
+    }
+    r->integrity = integrity_.Check(z, stamp, quality, u, su, sr);
+    if (!r->integrity.accepted()) {
+      r->reason = "integrity: " + r->integrity.reason;
+      return false;
+    }
+  }
+
+  // Kalman update of the prediction with the match; the heading innovation tracks the gyro bias.
+  PoseEstimate e{prediction, predicted_cov};
+  KalmanUpdatePose(&e, z, R);
+  const double since_match = stamp - anchor_stamp_;  // the prediction's span
+  if (options_.gyro_bias_gain > 0.0 && since_match > 0.0 && since_match <= 1.0)
+    yaw_rate_bias_ -= options_.gyro_bias_gain * WrapAngle(z.yaw - prediction.yaw) / since_match;
+  pose_ = e.pose;
+  covariance_ = e.covariance;
+  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
+  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
+  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  stamp_ = stamp;
+  SetAnchor();
+  consecutive_degraded_ = 0;
+  status_ = TrackStatus::kTracking;
+  return true;
+}
+
+void Localizer::FuseGps(double stamp, FrameResult* r) {
+  if (options_.method == LocalizerMethod::kMl || !options_.fuse_gps) return;
+  const GpsFix* fix = FixAt(stamp);
+  if (fix == nullptr || !(fix->stamp > last_gps_fused_) ||
+      stamp - fix->stamp > options_.max_gps_age_s)
+    return;
+  last_gps_fused_ = fix->stamp;
+  // The fix, carried from its stamp to this one by the odometry increment (turned into the map
+  // frame at the heading of the fix's time), with that increment's uncertainty added.
+  const MotionIncrement inc = motion_.Increment(fix->stamp, stamp);
+  const double yaw = pose_.yaw - inc.dyaw, c = std::cos(yaw), s = std::sin(yaw);
+  Eigen::Matrix2d rot;
+  rot << c, -s, s, c;
+  const double x = fix->x + c * inc.dx - s * inc.dy, y = fix->y + s * inc.dx + c * inc.dy;
+  const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * (fix->sigma_m * fix->sigma_m) +
+                            rot * inc.covariance.topLeftCorner<2, 2>() * rot.transpose();
+  PoseEstimate e{pose_, covariance_};
+  if (PositionInnovation(e, x, y, R) > options_.gps_gate) return;
+  KalmanUpdatePosition(&e, x, y, R);
+  pose_ = e.pose;
+  covariance_ = e.covariance;
+  r->gps_fused = true;
+}
+
+FrameResult Localizer::Process(const Scan& scan) {
   Require(initialized_, "Process before Reset or StartFromGps");
   const Clock::time_point t_frame = Clock::now();
   FrameResult r;
@@ -301,7 +470,9 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
 
   // Predict (Guo eqs. 6-8). Throws for time going backwards.
   const MotionIncrement inc = motion_.Increment(stamp_, scan.stamp);
-  const Pose2 prediction = ComposePose(pose_, inc);
+  Pose2 prediction = ComposePose(pose_, inc);
+  if (options_.method != LocalizerMethod::kMl)
+    prediction.yaw = WrapAngle(prediction.yaw - yaw_rate_bias_ * (inc.t1 - inc.t0));
   const Eigen::Matrix3d predicted_cov = ComposeCovariance(pose_, covariance_, inc);
   stamp_ = scan.stamp;
   r.prediction = prediction;
@@ -316,6 +487,7 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
     r.status = status_;
     r.reason = why;
     if (inc.status != MotionStatus::kOk) r.reason += "; prediction: " + inc.reason;
+    FuseGps(scan.stamp, &r);
     r.pose = pose_;
     r.covariance = covariance_;
     r.total_ms = MsSince(t_frame);
@@ -396,7 +568,9 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
   if (!fc.valid || moved + needed > fc.radius) {
     const double radius = needed + options_.recenter_distance_m;
     SubmapResult sub = maps_.Submap(prediction.x, prediction.y, radius);
-    fc.field = MakeLikelihoodField(sub.grid, options_.likelihood);
+    if (options_.method != LocalizerMethod::kFmt)
+      fc.field = MakeLikelihoodField(sub.grid, options_.likelihood);
+    if (options_.method != LocalizerMethod::kMl) fc.grid = std::move(sub.grid);
     fc.cx = prediction.x;
     fc.cy = prediction.y;
     fc.radius = radius;
@@ -410,6 +584,24 @@ FrameResult MlLocalizer::Process(const Scan& scan) {
     std::ostringstream m;
     m << "submap: " << 100.0 * fc.degraded_share << " % of the cells in tiles that failed to load";
     return fall_back(m.str());
+  }
+
+  if (options_.method != LocalizerMethod::kMl) {
+    if (!MatchSpectral(cloud, prediction, predicted_cov, scan.stamp, &r)) {
+      r.match_rejected = true;
+      return fall_back(r.reason);
+    }
+    FuseGps(scan.stamp, &r);
+    r.status = status_;
+    if (inc.status != MotionStatus::kOk) r.reason = "prediction: " + inc.reason;
+    r.pose = pose_;
+    r.covariance = covariance_;
+    if (r.field_rebuilt) {
+      const double speed = inc.t1 > inc.t0 ? inc.distance_m / (inc.t1 - inc.t0) : 0.0;
+      maps_.Prefetch(pose_, std::fabs(speed), 5.0, fc.radius);
+    }
+    r.total_ms = MsSince(t_frame);
+    return r;
   }
 
   // Score the candidates (Guo eqs. 9-10).

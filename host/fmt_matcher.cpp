@@ -1,0 +1,136 @@
+// FMT map matching (include/gridloc/fmt_matcher.hpp; Rohde §IV-A).
+#include "gridloc/fmt_matcher.hpp"
+
+#include <Eigen/Eigenvalues>
+#include <algorithm>
+#include <cmath>
+#include <string>
+
+#include "gridloc/engine.hpp"
+#include "gridloc/error.hpp"
+
+namespace gridloc {
+namespace {
+
+void Require(bool ok, const std::string& message) {
+  if (!ok) throw Error(ErrorCode::kInvalidArgument, "fmt matcher: " + message);
+}
+
+}  // namespace
+
+GridGeometry FmtWindow(const GridGeometry& lattice, double x, double y, int image_size) {
+  const double res = lattice.resolution;
+  GridGeometry g;
+  g.resolution = res;
+  g.width = g.height = image_size;
+  g.origin_x = lattice.origin_x + std::round((x - lattice.origin_x) / res - 0.5 * image_size) * res;
+  g.origin_y = lattice.origin_y + std::round((y - lattice.origin_y) / res - 0.5 * image_size) * res;
+  return g;
+}
+
+// FmtRegister: moving(R(rot) (p - c) + c + d) ~ reference(p) in pixels. The moving image is the
+// scan rendered at the prediction P^, the reference the map, so in metres the map A = P^ P^-1
+// (P the true pose) is q -> R(rot) (q - c) + c + res d, with c the centre pixel's position:
+// P = A^-1 P^.
+Pose2 PoseFromRegistration(const Registration& r, const Pose2& prediction,
+                           const GridGeometry& g) {
+  const double res = g.resolution;
+  const double cx = g.origin_x + (g.width / 2 + 0.5) * res;
+  const double cy = g.origin_y + (g.height / 2 + 0.5) * res;
+  const double c = std::cos(r.rotation), s = std::sin(r.rotation);
+  const double tx = cx + res * r.dx - (c * cx - s * cy);
+  const double ty = cy + res * r.dy - (s * cx + c * cy);
+  const double px = prediction.x - tx, py = prediction.y - ty;
+  return {c * px + s * py, -s * px + c * py,
+          std::remainder(prediction.yaw - r.rotation, 2.0 * M_PI)};
+}
+
+FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& submap,
+                  const Pose2& prediction, const FmtMatchOptions& o) {
+  const int n = o.image_size;
+  Require(n >= 8 && n <= 2048 && (n & (n - 1)) == 0,
+          "image_size " + std::to_string(n) + " is not a power of two in [8, 2048]");
+  Require(o.max_range_m > 0.0 && std::isfinite(o.max_range_m), "max_range_m must be > 0");
+  Require(o.max_shift_m >= 0.0 && std::isfinite(o.max_shift_m), "max_shift_m must be >= 0");
+  Require(o.taper_m >= 0.0 && o.taper_m < o.max_range_m, "taper_m must be in [0, max_range_m)");
+  Require(o.position_scale > 0.0 && o.heading_scale > 0.0 && o.min_curvature > 0.0 &&
+              o.min_sigma_m > 0.0 && o.min_sigma_rad > 0.0,
+          "covariance scales, min_curvature and sigma floors must be > 0");
+  Require(std::isfinite(prediction.x) && std::isfinite(prediction.y) &&
+              std::isfinite(prediction.yaw),
+          "non-finite prediction");
+  const GridGeometry& sg = submap.geometry();
+  Require(sg.cells() > 0, "empty submap");
+  const double res = sg.resolution;
+  const GridGeometry win = FmtWindow(sg, prediction.x, prediction.y, n);
+
+  // The scan: points within range, rendered at the prediction.
+  FmtMatch m;
+  WeightedCloud near;
+  near.points.reserve(cloud.points.size());
+  const double r2 = o.max_range_m * o.max_range_m;
+  for (const WeightedPoint& q : cloud.points)
+    if (q.w > 0.0f && static_cast<double>(q.x) * q.x + static_cast<double>(q.y) * q.y <= r2)
+      near.points.push_back(q);
+  m.points = static_cast<int>(near.points.size());
+  if (near.points.empty())
+    throw Error(ErrorCode::kInvalidInput, "fmt matcher: no weighted point within range");
+  const Image moving = ImageFromCloud(near, prediction, win);
+
+  // The map: the window's cells of the submap, masked to the scan's disc.
+  Image reference(n, n);
+  const int ox = static_cast<int>(std::lround((win.origin_x - sg.origin_x) / res));
+  const int oy = static_cast<int>(std::lround((win.origin_y - sg.origin_y) / res));
+  const bool weights = o.map_channel == GridChannel::kWeight;
+  Require(!weights || !submap.values_only(), "weight channel on a values-only map");
+  const double inner = o.max_range_m - o.taper_m;
+  for (int j = 0; j < n; ++j) {
+    const int sy = oy + j;
+    if (sy < 0 || sy >= sg.height) continue;
+    const double wy = win.origin_y + (j + 0.5) * res - prediction.y;
+    for (int i = 0; i < n; ++i) {
+      const int sx = ox + i;
+      if (sx < 0 || sx >= sg.width) continue;
+      const double wx = win.origin_x + (i + 0.5) * res - prediction.x;
+      const double r = std::hypot(wx, wy);
+      if (r >= o.max_range_m) continue;
+      const int64_t cell = static_cast<int64_t>(sy) * sg.width + sx;
+      const double v = weights ? submap.WeightSum(cell) : submap.value()[cell] / 255.0;
+      if (v <= 0.0) continue;
+      const double taper = r <= inner ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (r - inner) / o.taper_m));
+      reference.at(i, j) = static_cast<float>(v * taper);
+      m.map_mass += v * taper;
+    }
+  }
+  if (!(m.map_mass > 0.0))
+    throw Error(ErrorCode::kInvalidInput, "fmt matcher: the map is empty around the prediction");
+
+  FmtOptions fo = o.fmt;
+  fo.correlation.max_shift =
+      o.max_shift_m > 0.0 ? std::max(1, static_cast<int>(std::ceil(o.max_shift_m / res))) : 0;
+  m.registration = FmtRegister(engine, reference, moving, fo);
+  const Registration& reg = m.registration;
+  m.pose = PoseFromRegistration(reg, prediction, win);
+
+  // Covariance from the peak shape (see FmtMatchOptions).
+  const double peak = std::max(reg.peak, 1e-6);
+  const double psr2 = std::max(reg.psr, 1.0) * std::max(reg.psr, 1.0);
+  Eigen::Matrix2d a;
+  a << -reg.hxx / peak, -reg.hxy / peak, -reg.hxy / peak, -reg.hyy / peak;
+  Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(a);
+  const Eigen::Vector2d lam = eig.eigenvalues().cwiseMax(o.min_curvature);
+  Eigen::Matrix2d pos = eig.eigenvectors() * lam.cwiseInverse().asDiagonal() *
+                        eig.eigenvectors().transpose() * (o.position_scale * res * res / psr2);
+  pos += Eigen::Matrix2d::Identity() * (o.min_sigma_m * o.min_sigma_m);
+  const double angle_step = M_PI / (o.fmt.angles > 0 ? o.fmt.angles : n);
+  double var_yaw = reg.rotation_curvature < 0.0
+                       ? o.heading_scale * peak / -reg.rotation_curvature / psr2
+                       : angle_step * angle_step;
+  var_yaw += o.min_sigma_rad * o.min_sigma_rad;
+  m.covariance.setZero();
+  m.covariance.topLeftCorner<2, 2>() = 0.5 * (pos + pos.transpose());
+  m.covariance(2, 2) = var_yaw;
+  return m;
+}
+
+}  // namespace gridloc

@@ -1,0 +1,68 @@
+// Kalman measurement updates of a planar pose (include/gridloc/pose_filter.hpp).
+#include "gridloc/pose_filter.hpp"
+
+#include <Eigen/Cholesky>
+#include <Eigen/LU>
+#include <cmath>
+#include <string>
+
+#include "gridloc/error.hpp"
+
+namespace gridloc {
+namespace {
+
+void Require(bool ok, const std::string& message) {
+  if (!ok) throw Error(ErrorCode::kInvalidArgument, "Kalman update: " + message);
+}
+
+template <int N>
+void RequireCovariance(const Eigen::Matrix<double, N, N>& P, const char* what) {
+  Require(P.allFinite(), std::string(what) + " is not finite");
+  Require((P - P.transpose()).cwiseAbs().maxCoeff() <= 1e-9 * (1.0 + P.cwiseAbs().maxCoeff()),
+          std::string(what) + " is not symmetric");
+  Require(Eigen::LLT<Eigen::Matrix<double, N, N>>(P).info() == Eigen::Success,
+          std::string(what) + " is not positive definite");
+}
+
+// x <- x + K nu with H a selection of the state's first M components (M = 2: position, 3: pose).
+template <int M>
+double Update(PoseEstimate* e, const Eigen::Matrix<double, M, 1>& nu,
+              const Eigen::Matrix<double, M, M>& R) {
+  RequireCovariance<3>(e->covariance, "the estimate's covariance");
+  RequireCovariance<M>(R, "the measurement covariance");
+  const Eigen::Matrix<double, M, 3> H = Eigen::Matrix<double, M, 3>::Identity();
+  const Eigen::Matrix3d& P = e->covariance;
+  const Eigen::Matrix<double, M, M> S = H * P * H.transpose() + R;
+  const Eigen::Matrix<double, 3, M> K = P * H.transpose() * S.inverse();
+  const Eigen::Vector3d dx = K * nu;
+  e->pose = {e->pose.x + dx(0), e->pose.y + dx(1), std::remainder(e->pose.yaw + dx(2), 2 * M_PI)};
+  const Eigen::Matrix3d IK = Eigen::Matrix3d::Identity() - K * H;  // Joseph form
+  const Eigen::Matrix3d Pn = IK * P * IK.transpose() + K * R * K.transpose();
+  e->covariance = 0.5 * (Pn + Pn.transpose());
+  return nu.dot(S.ldlt().solve(nu));
+}
+
+}  // namespace
+
+double KalmanUpdatePose(PoseEstimate* e, const Pose2& z, const Eigen::Matrix3d& R) {
+  Require(std::isfinite(z.x) && std::isfinite(z.y) && std::isfinite(z.yaw),
+          "non-finite pose measurement");
+  const Eigen::Vector3d nu(z.x - e->pose.x, z.y - e->pose.y,
+                           std::remainder(z.yaw - e->pose.yaw, 2.0 * M_PI));
+  return Update<3>(e, nu, R);
+}
+
+double KalmanUpdatePosition(PoseEstimate* e, double x, double y, const Eigen::Matrix2d& R) {
+  Require(std::isfinite(x) && std::isfinite(y), "non-finite position measurement");
+  return Update<2>(e, Eigen::Vector2d(x - e->pose.x, y - e->pose.y), R);
+}
+
+double PositionInnovation(const PoseEstimate& e, double x, double y, const Eigen::Matrix2d& R) {
+  Require(std::isfinite(x) && std::isfinite(y), "non-finite position measurement");
+  RequireCovariance<2>(R, "the measurement covariance");
+  const Eigen::Vector2d nu(x - e.pose.x, y - e.pose.y);
+  const Eigen::Matrix2d S = e.covariance.topLeftCorner<2, 2>() + R;
+  return nu.dot(S.ldlt().solve(nu));
+}
+
+}  // namespace gridloc

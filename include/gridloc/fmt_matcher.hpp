@@ -1,0 +1,81 @@
+// Map matching by Fourier-Mellin registration (Rohde §IV-A): the current scan's weighted points,
+// placed at the predicted pose, become an image on the map's lattice; the submap around the
+// prediction, masked to the disc the scan can see, is the reference; FmtRegister gives the
+// rotation and translation that correct the prediction, and the shape of the correlation peak
+// gives the match's covariance.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+
+#include "gridloc/dataset.hpp"
+#include "gridloc/grid.hpp"
+#include "gridloc/spectral.hpp"
+
+namespace gridloc {
+
+class Engine;
+
+struct FmtMatchOptions {
+  // The images: image_size pixels per side at the map's resolution, centred on the prediction
+  // (512 at 0.1 m: +-25.6 m). Points farther than max_range_m from the sensor are left out.
+  int image_size = 512;
+  double max_range_m = 25.0;
+  // The prediction's error bound: the translation peak is sought within +-max_shift_m, the
+  // rotation within fmt.max_rotation (0 for either: anywhere, by the polar step).
+  double max_shift_m = 1.5;
+  // The map image: the cell value M (kValue) or the weight sum; limited to the disc of
+  // max_range_m around the prediction, with a raised-cosine border taper_m wide, so that the
+  // reference holds what a scan from there can see (an overlap-aware correlation: structure
+  // beyond the scan's reach would correlate with nothing, and its spectrum would blur the
+  // rotation peak).
+  GridChannel map_channel = GridChannel::kValue;
+  double taper_m = 3.0;
+  // The registration (see gridloc/spectral.hpp). No Hann window: both images are discs already
+  // (the window's fixed, axis-aligned spectrum would pull the rotation towards 0).
+  FmtOptions fmt = [] {
+    FmtOptions f;
+    f.correlation.apodize = false;
+    f.angles = 1024;
+    f.max_rotation = 1.0 * M_PI / 180.0;
+    f.rotation_step = 0.25 * M_PI / 180.0;
+    f.refine_steps = 2;
+    return f;
+  }();
+  // Covariance from the peak shape: the position covariance is
+  //   position_scale * res^2 * (-H / peak)^-1 / psr^2
+  // with H the translation peak's second differences (eigenvalues of -H / peak floored at
+  // min_curvature per px^2), and the heading variance
+  //   heading_scale * (-peak / rotation_curvature) / psr^2;
+  // both floored at min_sigma_m / min_sigma_rad. Calibrated in gridloc/localizer.hpp.
+  double position_scale = 1.0;
+  double heading_scale = 1.0;
+  double min_curvature = 1e-3;
+  double min_sigma_m = 0.005;
+  double min_sigma_rad = 0.005 * M_PI / 180.0;
+};
+
+struct FmtMatch {
+  Pose2 pose;  // the matched sensor pose (map frame)
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();  // (x, y, yaw), map frame
+  Registration registration;  // of the scan image (moving) against the map image (reference)
+  int points = 0;             // weighted points within max_range_m
+  double map_mass = 0.0;      // sum of the masked map image
+};
+
+// The corrected pose from a registration of a scan image rendered at `prediction` against the
+// map image of `geometry` (see MatchFmt). Exposed for tests.
+Pose2 PoseFromRegistration(const Registration& registration, const Pose2& prediction,
+                           const GridGeometry& geometry);
+// The image window of MatchFmt: image_size cells on the lattice of `lattice`, centred on (x, y).
+GridGeometry FmtWindow(const GridGeometry& lattice, double x, double y, int image_size);
+
+// Registers the weighted cloud (sensor frame) placed at `prediction` against `submap` (any
+// lattice-aligned grid around the prediction; cells outside it count as empty). Throws
+// Error(kInvalidArgument) for bad options or a non-finite prediction, and Error(kInvalidInput)
+// when the cloud has no point within max_range_m or the masked map image is empty (nothing to
+// match: the caller reports a degraded frame).
+FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& submap,
+                  const Pose2& prediction, const FmtMatchOptions& options = {});
+
+}  // namespace gridloc

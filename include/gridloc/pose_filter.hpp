@@ -1,0 +1,28 @@
+// Kalman measurement updates of a planar pose estimate (x, y, yaw in the map frame; Rohde §IV:
+// fusion of odometry, map matches and GPS). The prediction is the motion model's
+// (ComposePose / ComposeCovariance in gridloc/motion_model.hpp), so the pair forms an EKF.
+#pragma once
+
+#include <Eigen/Core>
+
+#include "gridloc/dataset.hpp"
+
+namespace gridloc {
+
+struct PoseEstimate {
+  Pose2 pose;
+  Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();  // m^2, m rad, rad^2
+};
+
+// A measurement z of the whole pose with covariance R (map frame); the heading innovation is
+// wrapped to (-pi, pi], the covariance updated in Joseph form. Returns the squared Mahalanobis
+// distance of the innovation. Throws Error(kInvalidArgument) for a non-finite z, or an estimate
+// or R covariance that is not finite, symmetric and positive definite.
+double KalmanUpdatePose(PoseEstimate* estimate, const Pose2& z, const Eigen::Matrix3d& R);
+// A measurement of the position alone (a GPS fix) with covariance R, like KalmanUpdatePose.
+double KalmanUpdatePosition(PoseEstimate* estimate, double x, double y, const Eigen::Matrix2d& R);
+// The squared Mahalanobis distance that KalmanUpdatePosition would see, without updating.
+double PositionInnovation(const PoseEstimate& estimate, double x, double y,
+                          const Eigen::Matrix2d& R);
+
+}  // namespace gridloc
