@@ -29,13 +29,21 @@ struct FmtMatchOptions {
   // reference holds what a scan from there can see (an overlap-aware correlation: structure
   // beyond the scan's reach would correlate with nothing, and its spectrum would blur the
   // rotation peak).
-  GridChannel map_channel = GridChannel::kValue;
+  GridChannel map_channel = GridChannel::kWeight;
   double taper_m = 3.0;
   // The registration (see gridloc/spectral.hpp). No Hann window: both images are discs already
-  // (the window's fixed, axis-aligned spectrum would pull the rotation towards 0).
+  // (the window's fixed, axis-aligned spectrum would pull the rotation towards 0). Measured on
+  // the small simulated run (tests/integration/test_fmt_matching.cpp, 30 frames, predictions up
+  // to 0.5 m and 1 deg off): SPOMF on cell values M, low-pass 0.05: median error 0.057 m /
+  // 0.112 deg; SPOMF on weight sums: 0.018 m / 0.051 deg; POMF on weight sums, low-pass 0.1:
+  // 0.009 m / 0.026 deg (p90 0.018 m / 0.10 deg). The polar step (any rotation) locked onto the
+  // 90 deg symmetry of the street grid in 10 of 30 frames, hence the bounded rotation, and
+  // without a bounded shift 3 of 30 matches jumped to repeated facades 11-27 m away.
   FmtOptions fmt = [] {
     FmtOptions f;
     f.correlation.apodize = false;
+    f.correlation.cross_power = CrossPower::kPomf;
+    f.correlation.lowpass_sigma = 0.1;
     f.angles = 1024;
     f.max_rotation = 1.0 * M_PI / 180.0;
     f.rotation_step = 0.25 * M_PI / 180.0;

@@ -129,17 +129,7 @@ struct LocalizerOptions {
   // kFmt / kFused map matching (Rohde §IV-A). The FMT search window is 3 sigma of the
   // predicted covariance, clamped to [min, max] (fmt.max_shift_m and fmt.fmt.max_rotation are
   // set per frame from it). With a values-only map the cell value M replaces the weight channel.
-  FmtMatchOptions fmt = [] {
-    FmtMatchOptions f;
-    // Measured on the small simulated run (tests/integration/test_fmt_matching.cpp), 30 frames
-    // from predictions up to 0.5 m and 1 deg off: SPOMF on cell values M, low-pass 0.05:
-    // median 0.057 m / 0.112 deg; on weight sums 0.018 m / 0.051 deg; POMF on weight sums,
-    // low-pass 0.1: 0.009 m / 0.026 deg (p90 0.018 m / 0.10 deg).
-    f.map_channel = GridChannel::kWeight;
-    f.fmt.correlation.cross_power = CrossPower::kPomf;
-    f.fmt.correlation.lowpass_sigma = 0.1;
-    return f;
-  }();
+  FmtMatchOptions fmt;
   double min_fmt_shift_m = 0.5, max_fmt_shift_m = 1.5;
   double min_fmt_rotation_rad = 0.5 * M_PI / 180.0, max_fmt_rotation_rad = 2.0 * M_PI / 180.0;
   // The rotation batch has 2 fmt_rotation_steps + 1 rotations across the window, which the

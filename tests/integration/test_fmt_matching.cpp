@@ -34,15 +34,6 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
   const int frames = env ? std::max(1, std::atoi(env)) : 30;
   const bool verbose = std::getenv("GRIDLOC_FMT_VERBOSE") != nullptr;
   FmtMatchOptions o;
-  if (const char* e = std::getenv("X_CH")) o.map_channel = std::atoi(e) ? GridChannel::kWeight : GridChannel::kValue;
-  if (const char* e = std::getenv("X_LP")) o.fmt.correlation.lowpass_sigma = std::atof(e);
-  if (const char* e = std::getenv("X_TAPER")) o.taper_m = std::atof(e);
-  if (const char* e = std::getenv("X_RANGE")) o.max_range_m = std::atof(e);
-  if (const char* e = std::getenv("X_APO")) o.fmt.correlation.apodize = std::atoi(e);
-  if (const char* e = std::getenv("X_POMF")) o.fmt.correlation.cross_power = std::atoi(e) ? CrossPower::kPomf : CrossPower::kSpomf;
-  if (const char* e = std::getenv("X_RSTEP")) o.fmt.rotation_step = std::atof(e) * kDeg;
-  if (const char* e = std::getenv("X_REF")) o.fmt.refine_steps = std::atoi(e);
-  if (const char* e = std::getenv("X_REFSTEP")) o.fmt.refine_step = std::atof(e) * kDeg;
   std::mt19937 rng(7);
   std::uniform_real_distribution<double> off(-0.5, 0.5), turn(-1.0 * kDeg, 1.0 * kDeg);
   std::vector<double> err_m, err_deg, nees, peaks;

@@ -452,8 +452,10 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
   pomf.cross_power = CrossPower::kPomf;
   pomf.subpixel = SubPixel::kParaboloid;
   pomf.lowpass_sigma = 0.0;
+  pomf.max_shift = 40;  // gl_peak_rows' bounded search
   for (const PhaseCorrelationOptions& o : {PhaseCorrelationOptions{}, pomf}) {
-    SCOPED_TRACE(o.cross_power == CrossPower::kPomf ? "POMF, paraboloid" : "SPOMF, upsampled");
+    SCOPED_TRACE(o.cross_power == CrossPower::kPomf ? "POMF, paraboloid, max_shift 40"
+                                                    : "SPOMF, upsampled");
     const internal::SpectralInput in =
         internal::PrepareSpectral(w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
     const GlSpectralParams& p = in.params;

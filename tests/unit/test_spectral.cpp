@@ -12,6 +12,8 @@
 #include <cstdlib>
 #include <random>
 
+#include "gridloc/error.hpp"
+#include "gridloc/spectral.hpp"
 #include "host/spectral_prep.hpp"
 #include "tests/support/inputs.hpp"
 
@@ -327,6 +329,44 @@ TEST_P(Spectral, FourierMellinRecoversRotationsIncludingNear180Degrees) {
       "%s FMT on synthetic %dx%d scenes: worst rotation error %.4f deg, translation "
       "%.4f px\n",
       GetParam().c_str(), n, n, worst_rot, worst_t);
+}
+
+// A motion prior bounds the search: with two copies of the scene in the moving image, the
+// stronger one 41 px away wins an unbounded search, the weaker one within max_shift a bounded
+// one; a rotation known within max_rotation skips the polar step and is still recovered.
+TEST_P(Spectral, BoundedSearchesStayInsideTheirWindow) {
+  const int n = 128;
+  const Image ref = Render(RandomScene(41, n, n), n, n);
+  Image mov = Roll(ref, 40, 7);
+  const Image near = Roll(ref, 3, -2);
+  for (size_t i = 0; i < mov.data.size(); ++i) mov.data[i] += 0.5f * near.data[i];
+  PhaseCorrelationOptions o;
+  const PhaseCorrelation wide = PhaseCorrelate(engine_, ref, mov, o);
+  EXPECT_NEAR(wide.dx, 40.0, 0.3);
+  EXPECT_NEAR(wide.dy, 7.0, 0.3);
+  o.max_shift = 8;
+  const PhaseCorrelation bounded = PhaseCorrelate(engine_, ref, mov, o);
+  // Within half a pixel: the stronger copy's peak skirt pulls the weaker one's sub-pixel peak.
+  EXPECT_NEAR(bounded.dx, 3.0, 0.5);
+  EXPECT_NEAR(bounded.dy, -2.0, 0.5);
+  o.max_shift = -1;
+  EXPECT_THROW(PhaseCorrelate(engine_, ref, mov, o), Error);
+
+  const SyntheticScene scene = RandomScene(43, 256, 256);
+  const double th = 0.6 * M_PI / 180.0;
+  FmtOptions f;
+  f.max_rotation = 1.0 * M_PI / 180.0;
+  f.rotation_step = 0.25 * M_PI / 180.0;
+  f.correlation.max_shift = 10;
+  const Registration r =
+      FmtRegister(engine_, Render(scene, 256, 256), Render(scene, 256, 256, th, 2.5, -1.25), f);
+  EXPECT_NEAR(r.rotation, th, 0.03 * M_PI / 180.0);
+  EXPECT_NEAR(r.dx, 2.5, 0.1);
+  EXPECT_NEAR(r.dy, -1.25, 0.1);
+  EXPECT_EQ(r.rotation_peak, 0.0) << "no polar step";
+  EXPECT_LT(r.rotation_curvature, 0.0) << "the refinement's parabola opens downwards";
+  EXPECT_LT(r.hxx, 0.0);
+  EXPECT_LT(r.hyy, 0.0);
 }
 
 TEST_P(Spectral, RefusesBadInputWithAClearMessage) {
