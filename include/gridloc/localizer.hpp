@@ -142,7 +142,18 @@ struct LocalizerOptions {
   // Integrity monitoring of kFmt / kFused matches (Rohde §IV-C); false: every match is fused
   // (Rohde Table I's "without outlier rejection").
   bool check_integrity = true;
-  IntegrityOptions integrity;
+  // The gate: FMT translation peaks (POMF) on the small simulated run
+  // (tests/integration/test_fmt_matching.cpp, 20 frames): right matches 0.16..1.06, median 0.71;
+  // matches searched 4 m from the truth (all wrong) 0.007..0.30, median 0.037. Tracking the whole
+  // run, right matches went down to 0.138 (a stretch of frames 98-105). The two overlap, so the
+  // gate only refuses what is surely wrong (about 70 % of the wrong matches) and the CUSUM test
+  // does the rest. Rohde's gate was 0.015 on their grids. The drift is lowered below 0.6.
+  IntegrityOptions integrity = [] {
+    IntegrityOptions i;
+    i.min_quality = 0.1;
+    i.full_quality = 0.6;
+    return i;
+  }();
   // GPS fixes are fused into kFmt / kFused estimates (position updates with the fix's sigma),
   // each once, when the innovation's squared Mahalanobis distance is below gps_gate (chi-square,
   // 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left out.

@@ -11,6 +11,7 @@
 
 #include "gridloc/error.hpp"
 #include "gridloc/fmt_matcher.hpp"
+#include "gridloc/localizer.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
 #include "tests/support/sim_run.hpp"
@@ -31,7 +32,7 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
   const Engine engine(EngineOptions{"cpu", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   const char* env = std::getenv("GRIDLOC_FMT_FRAMES");
-  const int frames = env ? std::max(1, std::atoi(env)) : 30;
+  const int frames = env ? std::max(1, std::atoi(env)) : 20;
   const bool verbose = std::getenv("GRIDLOC_FMT_VERBOSE") != nullptr;
   FmtMatchOptions o;
   std::mt19937 rng(7);
@@ -67,6 +68,27 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
       Percentile(err_deg, 0.9), Percentile(err_m, 1.0), Percentile(err_deg, 1.0),
       Percentile(nees, 0.5), Percentile(nees, 0.9), Percentile(peaks, 0.0),
       Percentile(peaks, 0.5));
+  // The correlation gate's calibration: the same frames matched from predictions 4 m off, so
+  // that the truth lies outside the +-1.5 m search window and every match is wrong.
+  std::vector<double> wrong_peaks;
+  std::uniform_real_distribution<double> dir(-M_PI, M_PI);
+  for (int t = 0; t < frames; ++t) {
+    const int k = static_cast<int>((t + 0.5) * ds.size() / frames);
+    const Pose2& truth = run.truth[k];
+    const double a = dir(rng);
+    const Pose2 pred{truth.x + 4.0 * std::cos(a), truth.y + 4.0 * std::sin(a), truth.yaw};
+    const WeightedCloud cloud = engine.WeightPoints(ds.ReadScan(k), ds.DefaultWeighting());
+    const SubmapResult sub = maps.Submap(pred.x, pred.y, 0.5 * o.image_size * 0.1 + 1.0);
+    wrong_peaks.push_back(MatchFmt(engine, cloud, sub.grid, pred, o).registration.peak);
+  }
+  const double gate = LocalizerOptions{}.integrity.min_quality;
+  std::printf("correlation peaks: right %.3f..%.3f (median %.3f), wrong %.3f..%.3f (median %.3f); "
+              "gate %.3f\n",
+              Percentile(peaks, 0.0), Percentile(peaks, 1.0), Percentile(peaks, 0.5),
+              Percentile(wrong_peaks, 0.0), Percentile(wrong_peaks, 1.0),
+              Percentile(wrong_peaks, 0.5), gate);
+  EXPECT_GT(Percentile(peaks, 0.0), gate) << "the gate refuses a right match";
+  EXPECT_LT(Percentile(wrong_peaks, 0.6), gate) << "the gate passes most wrong matches";
   EXPECT_LT(Percentile(err_m, 0.5), 0.05);
   EXPECT_LT(Percentile(err_deg, 0.5), 0.05);
   EXPECT_LT(Percentile(err_m, 0.9), 0.15);

@@ -30,7 +30,7 @@ struct SpectralSummary {
   double max_jump_m = 0.0;
 };
 
-SpectralSummary Run(LocalizerMethod method, const MatchFaults& faults, const char* label) {
+SpectralSummary TrackSmallRun(LocalizerMethod method, const MatchFaults& faults, const char* label) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
   const Engine engine(EngineOptions{"cpu", ""});
@@ -83,7 +83,7 @@ SpectralSummary Run(LocalizerMethod method, const MatchFaults& faults, const cha
 // Rohde Table I on a run with map changes: median translation 0.12 m, heading 0.03 deg; the
 // issue's targets 0.08 m and 0.05 deg.
 TEST(FmtTracking, SmallRunFromGpsMeetsTheAccuracyTargets) {
-  const SpectralSummary s = Run(LocalizerMethod::kFmt, {}, "fmt");
+  const SpectralSummary s = TrackSmallRun(LocalizerMethod::kFmt, {}, "fmt");
   EXPECT_LE(s.initializing, 20);
   EXPECT_EQ(s.lost, 0);
   EXPECT_EQ(s.tracking_far, 0);
@@ -98,7 +98,7 @@ TEST(FusedTracking, RefusesInjectedFaultsAndNeverJumps) {
   MatchFaults faults;
   faults.rate = 0.1;
   faults.seed = 5;
-  const SpectralSummary s = Run(LocalizerMethod::kFused, faults, "fused+faults");
+  const SpectralSummary s = TrackSmallRun(LocalizerMethod::kFused, faults, "fused+faults");
   ASSERT_GT(s.injected, 30);
   EXPECT_GE(s.injected_rejected * 100, s.injected * 99);
   EXPECT_LE(s.good_rejected * 100, s.good);
