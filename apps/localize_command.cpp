@@ -18,7 +18,8 @@ using gridloc::cli::Fail;
 using gridloc::cli::ParseArgs;
 
 const char* kLocalizeUsage =
-    "usage: gridloc localize --dataset D --map MAP --method ml|fmt|fused --out TRAJ --report R.json "
+    "usage: gridloc localize --dataset D --map MAP --method ml|fmt|fused --out TRAJ --report "
+    "R.json "
     "[options]\n"
     "\n"
     "Tracks the vehicle through every scan of D on the tiled map MAP: motion model from wheel\n"
@@ -81,10 +82,10 @@ gridloc::MotionModel SyntheticMotion(const gridloc::Dataset& ds, const std::stri
 }  // namespace
 
 int RunLocalize(int argc, char** argv) {
-  auto args = ParseArgs(argc, argv, 2,
-                        {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init",
-                         "init-sigma", "backend", "device", "synthetic-odometry", "integrity",
-                         "inject-faults"});
+  auto args = ParseArgs(
+      argc, argv, 2,
+      {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init", "init-sigma",
+       "backend", "device", "synthetic-odometry", "integrity", "inject-faults"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
     return 0;
@@ -102,8 +103,9 @@ int RunLocalize(int argc, char** argv) {
                               &faults.min_m, &faults.max_m, &seed, &tail);
     if ((n != 3 && n != 4) || !(faults.rate >= 0 && faults.rate <= 1) || !(faults.min_m >= 0) ||
         !(faults.max_m >= faults.min_m) || !std::isfinite(faults.max_m))
-      Fail("--inject-faults must be \"RATE MIN_M MAX_M [SEED]\" with 0 <= RATE <= 1, "
-           "0 <= MIN_M <= MAX_M");
+      Fail(
+          "--inject-faults must be \"RATE MIN_M MAX_M [SEED]\" with 0 <= RATE <= 1, "
+          "0 <= MIN_M <= MAX_M");
     faults.seed = seed;
     if (method == "ml") Fail("--inject-faults applies to --method fmt and fused");
   }
@@ -188,15 +190,15 @@ int RunLocalize(int argc, char** argv) {
                    gridloc::TrackStatusName(r.status));
     }
     if (r.init_attempted)
-      std::fprintf(stderr,
-                   "\rlocalize: frame %d: initialization %s in %.0f ms (submap + pyramid %.0f, "
-                   "search %.0f: %lld nodes, %lld of %lld candidates, %d headings, %lld points)%s%s\n",
-                   k, r.status == gridloc::TrackStatus::kTracking ? "accepted" : "refused",
-                   r.total_ms, r.submap_ms, r.score_ms, static_cast<long long>(r.init.nodes_scored),
-                   static_cast<long long>(r.init.leaves_scored),
-                   static_cast<long long>(r.init.exhaustive), r.init.num_angles,
-                   static_cast<long long>(r.init.points),
-                   r.reason.empty() ? "" : ": ", r.reason.c_str());
+      std::fprintf(
+          stderr,
+          "\rlocalize: frame %d: initialization %s in %.0f ms (submap + pyramid %.0f, "
+          "search %.0f: %lld nodes, %lld of %lld candidates, %d headings, %lld points)%s%s\n",
+          k, r.status == gridloc::TrackStatus::kTracking ? "accepted" : "refused", r.total_ms,
+          r.submap_ms, r.score_ms, static_cast<long long>(r.init.nodes_scored),
+          static_cast<long long>(r.init.leaves_scored), static_cast<long long>(r.init.exhaustive),
+          r.init.num_angles, static_cast<long long>(r.init.points), r.reason.empty() ? "" : ": ",
+          r.reason.c_str());
     if (r.status == gridloc::TrackStatus::kInitializing) continue;
     gridloc::StampedPose p;
     p.stamp = r.stamp;
@@ -253,7 +255,6 @@ int RunLocalize(int argc, char** argv) {
       "frames: %zu with a pose in %.1f s (%.1f frames/s), %d initializing (%d attempts, %.0f "
       "ms), %d degraded, %d lost; ms per frame median %.1f, p99 %.1f\nwrote %s and %s\n",
       estimate.size(), s, estimate.size() / s, initializing, attempts, init_ms, degraded, lost,
-      Percentile(ms, 0.5),
-      Percentile(ms, 0.99), args["out"].c_str(), args["report"].c_str());
+      Percentile(ms, 0.5), Percentile(ms, 0.99), args["out"].c_str(), args["report"].c_str());
   return 0;
 }

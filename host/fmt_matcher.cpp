@@ -32,8 +32,7 @@ GridGeometry FmtWindow(const GridGeometry& lattice, double x, double y, int imag
 // scan rendered at the prediction P^, the reference the map, so in metres the map A = P^ P^-1
 // (P the true pose) is q -> R(rot) (q - c) + c + res d, with c the centre pixel's position:
 // P = A^-1 P^.
-Pose2 PoseFromRegistration(const Registration& r, const Pose2& prediction,
-                           const GridGeometry& g) {
+Pose2 PoseFromRegistration(const Registration& r, const Pose2& prediction, const GridGeometry& g) {
   const double res = g.resolution;
   const double cx = g.origin_x + (g.width / 2 + 0.5) * res;
   const double cy = g.origin_y + (g.height / 2 + 0.5) * res;
@@ -56,9 +55,9 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
   Require(o.position_scale > 0.0 && o.heading_scale > 0.0 && o.min_curvature > 0.0 &&
               o.min_sigma_m > 0.0 && o.min_sigma_rad > 0.0,
           "covariance scales, min_curvature and sigma floors must be > 0");
-  Require(std::isfinite(prediction.x) && std::isfinite(prediction.y) &&
-              std::isfinite(prediction.yaw),
-          "non-finite prediction");
+  Require(
+      std::isfinite(prediction.x) && std::isfinite(prediction.y) && std::isfinite(prediction.yaw),
+      "non-finite prediction");
   const GridGeometry& sg = submap.geometry();
   Require(sg.cells() > 0, "empty submap");
   const double res = sg.resolution;
@@ -97,7 +96,8 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
       const int64_t cell = static_cast<int64_t>(sy) * sg.width + sx;
       const double v = weights ? submap.WeightSum(cell) : submap.value()[cell] / 255.0;
       if (v <= 0.0) continue;
-      const double taper = r <= inner ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (r - inner) / o.taper_m));
+      const double taper =
+          r <= inner ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (r - inner) / o.taper_m));
       reference.at(i, j) = static_cast<float>(v * taper);
       m.map_mass += v * taper;
     }

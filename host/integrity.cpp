@@ -105,10 +105,9 @@ IntegrityCheck IntegrityMonitor::Check(const Pose2& z, double stamp, double qual
   const Pose2 dz = RelativePlanar(reference_, z);
   c.residual_m = std::hypot(dz.x - odometry.x, dz.y - odometry.y);
   c.residual_rad = std::fabs(std::remainder(dz.yaw - odometry.yaw, 2.0 * M_PI));
-  const double f =
-      options_.full_quality > 0.0
-          ? std::clamp(quality / options_.full_quality, options_.min_delta_fraction, 1.0)
-          : 1.0;
+  const double f = options_.full_quality > 0.0 ? std::clamp(quality / options_.full_quality,
+                                                            options_.min_delta_fraction, 1.0)
+                                               : 1.0;
   c.delta_m = f * options_.delta_m + options_.odometry_sigmas * odometry_sigma_m;
   c.delta_rad = f * options_.delta_rad + options_.odometry_sigmas * odometry_sigma_rad;
   c.g_m = position_.Peek(c.residual_m, c.delta_m);

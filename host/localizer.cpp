@@ -46,8 +46,8 @@ const char* LocalizerMethodName(LocalizerMethod method) {
 LocalizerMethod ParseLocalizerMethod(const std::string& name) {
   for (LocalizerMethod m : {LocalizerMethod::kMl, LocalizerMethod::kFmt, LocalizerMethod::kFused})
     if (name == LocalizerMethodName(m)) return m;
-  throw Error(ErrorCode::kInvalidArgument, "unknown localization method '" + name +
-                                               "' (ml | fmt | fused)");
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown localization method '" + name + "' (ml | fmt | fused)");
 }
 
 const char* TrackStatusName(TrackStatus status) {
@@ -73,7 +73,7 @@ struct Localizer::FieldCache {
 };
 
 Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
-                         MotionModel motion, const LocalizerOptions& options)
+                     MotionModel motion, const LocalizerOptions& options)
     : engine_(engine),
       maps_(maps),
       weighting_(weighting),
@@ -114,9 +114,9 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   Require(o.faults.rate >= 0.0 && o.faults.rate <= 1.0 && o.faults.min_m >= 0.0 &&
               o.faults.min_m <= o.faults.max_m && std::isfinite(o.faults.max_m),
           "faults: need rate in [0, 1] and 0 <= min_m <= max_m");
-  Require(o.init_confirmations >= 1 && o.confirm_tolerance_m >= 0.0 &&
-              o.confirm_tolerance_rad >= 0.0,
-          "init_confirmations must be >= 1, confirmation tolerances >= 0");
+  Require(
+      o.init_confirmations >= 1 && o.confirm_tolerance_m >= 0.0 && o.confirm_tolerance_rad >= 0.0,
+      "init_confirmations must be >= 1, confirmation tolerances >= 0");
 }
 
 Localizer::~Localizer() = default;
@@ -144,11 +144,11 @@ void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double s
 void Localizer::UseGps(std::vector<GpsFix> gps) {
   for (size_t i = 0; i < gps.size(); ++i) {
     const GpsFix& f = gps[i];
-    Require(std::isfinite(f.stamp) && std::isfinite(f.x) && std::isfinite(f.y) &&
-                f.sigma_m > 0.0 && std::isfinite(f.sigma_m),
+    Require(std::isfinite(f.stamp) && std::isfinite(f.x) && std::isfinite(f.y) && f.sigma_m > 0.0 &&
+                std::isfinite(f.sigma_m),
             "GPS fix " + std::to_string(i) + " is not finite or has sigma <= 0");
-    Require(i == 0 || f.stamp >= gps[i - 1].stamp, "GPS stamps go backwards at fix " +
-                                                       std::to_string(i));
+    Require(i == 0 || f.stamp >= gps[i - 1].stamp,
+            "GPS stamps go backwards at fix " + std::to_string(i));
   }
   gps_ = std::move(gps);
 }
@@ -167,8 +167,7 @@ void Localizer::StartFromGps(std::vector<GpsFix> gps) {
 }
 
 WeightedCloud Localizer::MatchedPoints(const WeightedCloud& cloud) const {
-  return internal::MergePoints(cloud, options_.match_cell_m, options_.sensor_range_m,
-                               "Localizer");
+  return internal::MergePoints(cloud, options_.match_cell_m, options_.sensor_range_m, "Localizer");
 }
 
 void Localizer::Accept(const ScanMatchResult& m, double stamp) {
@@ -210,8 +209,9 @@ bool Localizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResu
   io.linear_window_m = prior.window_m;
   io.angular_window_rad = prior.yaw_window_rad;
   t = Clock::now();
-  const SubmapResult sub = maps_.Submap(
-      prior.x, prior.y, io.linear_window_m + std::min(io.max_range_m, options_.sensor_range_m) + 2.0);
+  const SubmapResult sub =
+      maps_.Submap(prior.x, prior.y,
+                   io.linear_window_m + std::min(io.max_range_m, options_.sensor_range_m) + 2.0);
   const LikelihoodField field = MakeLikelihoodField(sub.grid, options_.likelihood);
   r->submap_ms = MsSince(t);
   if (sub.degraded_share > options_.max_degraded_share) {
@@ -266,8 +266,9 @@ bool Localizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResu
     const Pose2 expected = ComposePose(candidate_, inc);
     const double dpos = std::hypot(found.x - expected.x, found.y - expected.y);
     const double dyaw = std::fabs(WrapAngle(found.yaw - expected.yaw));
-    const double tol_m = options_.confirm_tolerance_m +
-                         3.0 * std::sqrt(std::max(inc.covariance.topLeftCorner<2, 2>().trace(), 0.0));
+    const double tol_m =
+        options_.confirm_tolerance_m +
+        3.0 * std::sqrt(std::max(inc.covariance.topLeftCorner<2, 2>().trace(), 0.0));
     const double tol_rad =
         options_.confirm_tolerance_rad + 3.0 * std::sqrt(std::max(inc.covariance(2, 2), 0.0));
     agrees = dpos <= tol_m && dyaw <= tol_rad;
@@ -318,23 +319,21 @@ FrameResult Localizer::Initialize(const Scan& scan, FrameResult r) {
     return finish("next attempt " +
                   std::to_string(options_.init_interval_s - (scan.stamp - last_attempt_)) +
                   " s later");
-  const SearchPrior prior{fix->x, fix->y,
-                          std::min(options_.gps_sigmas * fix->sigma_m + driven,
-                                   options_.init.linear_window_m),
-                          0.0, M_PI};
+  const SearchPrior prior{
+      fix->x, fix->y,
+      std::min(options_.gps_sigmas * fix->sigma_m + driven, options_.init.linear_window_m), 0.0,
+      M_PI};
   if (Relocalize(scan, prior, &r)) return finish("");
   return finish(r.reason);
 }
 
 bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& prediction,
-                              const Eigen::Matrix3d& predicted_cov, double stamp,
-                              FrameResult* r) {
+                              const Eigen::Matrix3d& predicted_cov, double stamp, FrameResult* r) {
   const FieldCache& fc = *field_;
   // Rohde §IV-A: FMT of the scan against the submap within 3 sigma of the prediction.
   FmtMatchOptions fo = options_.fmt;
-  fo.max_shift_m =
-      std::clamp(3.0 * PositionSigma(predicted_cov), options_.min_fmt_shift_m,
-                 options_.max_fmt_shift_m);
+  fo.max_shift_m = std::clamp(3.0 * PositionSigma(predicted_cov), options_.min_fmt_shift_m,
+                              options_.max_fmt_shift_m);
   fo.fmt.max_rotation = std::clamp(3.0 * std::sqrt(std::max(predicted_cov(2, 2), 0.0)),
                                    options_.min_fmt_rotation_rad, options_.max_fmt_rotation_rad);
   fo.fmt.rotation_step = fo.fmt.max_rotation / options_.fmt_rotation_steps;
@@ -501,16 +500,16 @@ FrameResult Localizer::Process(const Scan& scan) {
     // increments would add the gyro bias as white noise and understate the heading error of a
     // long outage (the bias is constant, its heading error grows linearly).
     if (options_.relocalize_when_lost && scan.stamp - last_attempt_ >= options_.init_interval_s) {
-      const Eigen::Matrix3d since = ComposeCovariance(
-          anchor_pose_, anchor_covariance_, motion_.Increment(anchor_stamp_, scan.stamp));
+      const Eigen::Matrix3d since = ComposeCovariance(anchor_pose_, anchor_covariance_,
+                                                      motion_.Increment(anchor_stamp_, scan.stamp));
       const double syaw = std::sqrt(std::max({predicted_cov(2, 2), since(2, 2), 0.0}));
       const double sxy = std::max(PositionSigma(predicted_cov), PositionSigma(since));
-      SearchPrior prior{prediction.x, prediction.y,
-                        std::clamp(options_.gps_sigmas * sxy, options_.min_relocalize_window_m,
-                                   options_.init.linear_window_m),
-                        prediction.yaw,
-                        std::clamp(options_.gps_sigmas * syaw, options_.min_relocalize_window_rad,
-                                   M_PI)};
+      SearchPrior prior{
+          prediction.x, prediction.y,
+          std::clamp(options_.gps_sigmas * sxy, options_.min_relocalize_window_m,
+                     options_.init.linear_window_m),
+          prediction.yaw,
+          std::clamp(options_.gps_sigmas * syaw, options_.min_relocalize_window_rad, M_PI)};
       const GpsFix* fix = FixAt(scan.stamp);
       if (fix != nullptr && scan.stamp - fix->stamp <= options_.max_gps_age_s) {
         const double driven =
@@ -586,12 +585,8 @@ FrameResult Localizer::Process(const Scan& scan) {
     return fall_back(m.str());
   }
 
-  if (options_.method != LocalizerMethod::kMl) {
-    if (!MatchSpectral(cloud, prediction, predicted_cov, scan.stamp, &r)) {
-      r.match_rejected = true;
-      return fall_back(r.reason);
-    }
-    FuseGps(scan.stamp, &r);
+  // The frame's result once a match was taken; a rebuilt submap prefetches the tiles ahead.
+  const auto tracked = [&] {
     r.status = status_;
     if (inc.status != MotionStatus::kOk) r.reason = "prediction: " + inc.reason;
     r.pose = pose_;
@@ -602,6 +597,15 @@ FrameResult Localizer::Process(const Scan& scan) {
     }
     r.total_ms = MsSince(t_frame);
     return r;
+  };
+
+  if (options_.method != LocalizerMethod::kMl) {
+    if (!MatchSpectral(cloud, prediction, predicted_cov, scan.stamp, &r)) {
+      r.match_rejected = true;
+      return fall_back(r.reason);
+    }
+    FuseGps(scan.stamp, &r);
+    return tracked();
   }
 
   // Score the candidates (Guo eqs. 9-10).
@@ -640,16 +644,7 @@ FrameResult Localizer::Process(const Scan& scan) {
   if (!why.str().empty()) return fall_back(why.str());
 
   Accept(m, scan.stamp);
-  r.status = status_;
-  if (inc.status != MotionStatus::kOk) r.reason = "prediction: " + inc.reason;
-  r.pose = pose_;
-  r.covariance = covariance_;
-  if (r.field_rebuilt) {
-    const double speed = inc.t1 > inc.t0 ? inc.distance_m / (inc.t1 - inc.t0) : 0.0;
-    maps_.Prefetch(pose_, std::fabs(speed), 5.0, fc.radius);
-  }
-  r.total_ms = MsSince(t_frame);
-  return r;
+  return tracked();
 }
 
 }  // namespace gridloc

@@ -64,7 +64,7 @@ struct FmtMatchOptions {
 };
 
 struct FmtMatch {
-  Pose2 pose;  // the matched sensor pose (map frame)
+  Pose2 pose;                                                // the matched sensor pose (map frame)
   Eigen::Matrix3d covariance = Eigen::Matrix3d::Identity();  // (x, y, yaw), map frame
   Registration registration;  // of the scan image (moving) against the map image (reference)
   int points = 0;             // weighted points within max_range_m

@@ -205,7 +205,7 @@ class Localizer {
   // The engine and the manager must outlive the localizer. Throws Error(kInvalidArgument) for
   // inconsistent options (non-positive steps or ranges, min > max windows, lost_after < 1).
   Localizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
-              MotionModel motion, const LocalizerOptions& options = {});
+            MotionModel motion, const LocalizerOptions& options = {});
   ~Localizer();
   Localizer(const Localizer&) = delete;
   Localizer& operator=(const Localizer&) = delete;
@@ -221,8 +221,9 @@ class Localizer {
   void StartFromGps(std::vector<GpsFix> gps);
 
   // Processes one scan (sensor frame) at scan.stamp. Throws Error(kInvalidArgument) before Reset
-  // or StartFromGps, or for a stamp earlier than the previous frame's, and whatever WeightPoints throws for a bad
-  // scan. A scan without weighted points or a poor match is a degraded frame, not an error.
+  // or StartFromGps, or for a stamp earlier than the previous frame's, and whatever WeightPoints
+  // throws for a bad scan. A scan without weighted points or a poor match is a degraded frame, not
+  // an error.
   FrameResult Process(const Scan& scan);
 
   const LocalizerOptions& options() const { return options_; }

@@ -28,9 +28,9 @@ typedef struct {
   gl_int width;
   gl_int height;
   gl_int num_pairs;
-  gl_int mode;   /* GL_SPOMF | GL_POMF */
-  float epsilon; /* |X| is guarded as max(|X|, epsilon s_X) */
-  float scale;   /* 1 / (width height): the inverse DFT's normalization */
+  gl_int mode;      /* GL_SPOMF | GL_POMF */
+  float epsilon;    /* |X| is guarded as max(|X|, epsilon s_X) */
+  float scale;      /* 1 / (width height): the inverse DFT's normalization */
   gl_int max_shift; /* > 0: the peak is sought among circular shifts within +-max_shift px */
   gl_int pad1;
 } GlSpectralParams;
@@ -90,8 +90,8 @@ GL_INLINE gl_int gl_signed_frequency(gl_int k, gl_int n) { return k < n / 2 ? k 
 
 /* Work-item g over pairs of width x height planes: pair *b, index *i in its plane, and the
  * pixel (or frequency) column *x and row *y. */
-GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i,
-                             gl_int* x, gl_int* y) {
+GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i, gl_int* x,
+                             gl_int* y) {
   const gl_long plane = (gl_long)p->width * p->height;
   *b = (gl_int)(g / plane);
   *i = g - (gl_long)*b * plane;

@@ -66,8 +66,7 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
       "/ %.3f deg; NEES median %.2f p90 %.2f; peak min %.3f median %.3f\n",
       frames, Percentile(err_m, 0.5), Percentile(err_deg, 0.5), Percentile(err_m, 0.9),
       Percentile(err_deg, 0.9), Percentile(err_m, 1.0), Percentile(err_deg, 1.0),
-      Percentile(nees, 0.5), Percentile(nees, 0.9), Percentile(peaks, 0.0),
-      Percentile(peaks, 0.5));
+      Percentile(nees, 0.5), Percentile(nees, 0.9), Percentile(peaks, 0.0), Percentile(peaks, 0.5));
   // The correlation gate's calibration: the same frames matched from predictions 4 m off, so
   // that the truth lies outside the +-1.5 m search window and every match is wrong.
   std::vector<double> wrong_peaks;
@@ -82,11 +81,12 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
     wrong_peaks.push_back(MatchFmt(engine, cloud, sub.grid, pred, o).registration.peak);
   }
   const double gate = LocalizerOptions{}.integrity.min_quality;
-  std::printf("correlation peaks: right %.3f..%.3f (median %.3f), wrong %.3f..%.3f (median %.3f); "
-              "gate %.3f\n",
-              Percentile(peaks, 0.0), Percentile(peaks, 1.0), Percentile(peaks, 0.5),
-              Percentile(wrong_peaks, 0.0), Percentile(wrong_peaks, 1.0),
-              Percentile(wrong_peaks, 0.5), gate);
+  std::printf(
+      "correlation peaks: right %.3f..%.3f (median %.3f), wrong %.3f..%.3f (median %.3f); "
+      "gate %.3f\n",
+      Percentile(peaks, 0.0), Percentile(peaks, 1.0), Percentile(peaks, 0.5),
+      Percentile(wrong_peaks, 0.0), Percentile(wrong_peaks, 1.0), Percentile(wrong_peaks, 0.5),
+      gate);
   EXPECT_GT(Percentile(peaks, 0.0), gate) << "the gate refuses a right match";
   EXPECT_LT(Percentile(wrong_peaks, 0.6), gate) << "the gate passes most wrong matches";
   EXPECT_LT(Percentile(err_m, 0.5), 0.05);

@@ -30,7 +30,8 @@ struct SpectralSummary {
   double max_jump_m = 0.0;
 };
 
-SpectralSummary TrackSmallRun(LocalizerMethod method, const MatchFaults& faults, const char* label) {
+SpectralSummary TrackSmallRun(LocalizerMethod method, const MatchFaults& faults,
+                              const char* label) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
   const Engine engine(EngineOptions{"cpu", ""});
@@ -75,8 +76,8 @@ SpectralSummary TrackSmallRun(LocalizerMethod method, const MatchFaults& faults,
       "%.3f m; heading median %.4f deg; good matches %d (%d refused), injected %d (%d refused); "
       "largest jump %.3f m\n",
       label, s.err_m.size(), s.initializing, s.lost, Median(s.err_m),
-      *std::max_element(s.err_m.begin(), s.err_m.end()), Median(s.err_deg), s.good,
-      s.good_rejected, s.injected, s.injected_rejected, s.max_jump_m);
+      *std::max_element(s.err_m.begin(), s.err_m.end()), Median(s.err_deg), s.good, s.good_rejected,
+      s.injected, s.injected_rejected, s.max_jump_m);
   return s;
 }
 

@@ -1,7 +1,8 @@
 // Parity of every OpenCL kernel with its CPU twin (label `parity`), on seeded random, generated
 // and real KITTI inputs. Integer outputs (range-image keys, cell flags, grid accumulators, cell
-// values, rotated candidate cells, integer candidate scores and the argmax) must be equal exactly; weights within 1e-6 relative (both sides round division and
-// sqrt correctly and contract no multiply-adds, so they are expected to be bit-identical).
+// values, rotated candidate cells, integer candidate scores and the argmax) must be equal exactly;
+// weights within 1e-6 relative (both sides round division and sqrt correctly and contract no
+// multiply-adds, so they are expected to be bit-identical).
 #include <gtest/gtest.h>
 
 #include <cstdio>
@@ -323,11 +324,10 @@ TEST_F(Parity, ScoreCandidatesRealKittiScanAgainstOtherScans) {
   for (int k = 0; k < n; ++k) {
     if (k == probe) continue;
     const WeightedCloud c = weighted(k);
-    cpu_->RasterizePoints(
-        internal::MakeRasterParams(grid.geometry(), seq.T_w_velo(k),
-                                   static_cast<int64_t>(c.points.size())),
-        reinterpret_cast<const float*>(c.points.data()), internal::GridWindow::Full(grid.geometry()),
-        &grid);
+    cpu_->RasterizePoints(internal::MakeRasterParams(grid.geometry(), seq.T_w_velo(k),
+                                                     static_cast<int64_t>(c.points.size())),
+                          reinterpret_cast<const float*>(c.points.data()),
+                          internal::GridWindow::Full(grid.geometry()), &grid);
   }
   cpu_->FinalizeGrid(internal::MakeFinalizeParams(grid), &grid);
   const LikelihoodField field = MakeLikelihoodField(grid);
@@ -377,7 +377,8 @@ TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
   const GlScoreParams& p = in.params;
   for (int aa = 0; aa < p.num_angles; ++aa)
     for (int jy = 0; jy < p.ny; ++jy)
-      for (int jx = 0; jx < p.nx; ++jx) list.insert(list.end(), {aa, jx - p.half_x, jy - p.half_y, 0});
+      for (int jx = 0; jx < p.nx; ++jx)
+        list.insert(list.end(), {aa, jx - p.half_x, jy - p.half_y, 0});
   std::vector<int64_t> listed;
   ocl_->ScoreCandidateList(0, list, &listed);
   internal::CandidateScores window;

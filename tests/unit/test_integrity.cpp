@@ -85,12 +85,13 @@ TEST(IntegrityMonitor, GatesLowCorrelationAndAlarmsOnHeading) {
   const IntegrityCheck turned = m.Check({1, 0, 0.05}, 1.0, 0.5, {1, 0, 0}, 0.0, 0.0);
   EXPECT_EQ(turned.verdict, IntegrityVerdict::kHeadingAlarm) << turned.reason;
   EXPECT_DOUBLE_EQ(m.reference_stamp(), 0.0) << "a refused match leaves the reference";
-  EXPECT_EQ(m.Check({1, 0, 0}, 1.0, 0.5, {1, 0, 0}, 0.0, 0.0).verdict,
-            IntegrityVerdict::kAccepted);
+  EXPECT_EQ(m.Check({1, 0, 0}, 1.0, 0.5, {1, 0, 0}, 0.0, 0.0).verdict, IntegrityVerdict::kAccepted);
   IntegrityOptions bad;
   bad.delta_m = -1.0;
   EXPECT_EQ(ErrorCodeOf([&] { IntegrityMonitor x(bad); }), ErrorCode::kInvalidArgument);
-  EXPECT_EQ(ErrorCodeOf([&] { m.Check({NAN, 0, 0}, 2.0, 0.5, {}, 0, 0); }),
+  EXPECT_EQ(ErrorCodeOf([&] {
+              m.Check({NAN, 0, 0}, 2.0, 0.5, {}, 0, 0);
+            }),
             ErrorCode::kInvalidArgument);
 }
 
@@ -99,7 +100,7 @@ TEST(KalmanUpdate, FusesLikeTheInformationFormAndWrapsTheHeading) {
   const Eigen::Matrix3d R = Eigen::Vector3d(0.04, 0.01, 0.001).asDiagonal();
   const Pose2 z{1.2, 2.0, -M_PI + 0.01};  // 0.02 rad further, across the wrap
   const double d2 = KalmanUpdatePose(&e, z, R);
-  EXPECT_NEAR(e.pose.x, 1.1, 1e-12);       // equal variances: the midpoint
+  EXPECT_NEAR(e.pose.x, 1.1, 1e-12);  // equal variances: the midpoint
   EXPECT_NEAR(e.pose.y, 2.0, 1e-12);
   EXPECT_NEAR(std::remainder(e.pose.yaw - M_PI, 2 * M_PI), 0.0, 1e-12);  // midpoint of the wrap
   EXPECT_NEAR(e.covariance(0, 0), 0.02, 1e-12);
@@ -111,7 +112,9 @@ TEST(KalmanUpdate, FusesLikeTheInformationFormAndWrapsTheHeading) {
   Eigen::Matrix3d not_pd = Eigen::Matrix3d::Identity();
   not_pd(2, 2) = -1.0;
   EXPECT_EQ(ErrorCodeOf([&] { KalmanUpdatePose(&e, z, not_pd); }), ErrorCode::kInvalidArgument);
-  EXPECT_EQ(ErrorCodeOf([&] { KalmanUpdatePose(&e, {NAN, 0, 0}, R); }),
+  EXPECT_EQ(ErrorCodeOf([&] {
+              KalmanUpdatePose(&e, {NAN, 0, 0}, R);
+            }),
             ErrorCode::kInvalidArgument);
 }
 
