@@ -68,7 +68,9 @@ TEST(IntegrityMonitor, RejectsJumpsOfHalfAMetreAndKeepsGoodMatches) {
     }
     (wrong ? bad : good) += 1;
     (wrong ? bad_refused : good_refused) += !c.accepted();
-    if (!c.accepted()) EXPECT_FALSE(c.reason.empty());
+    if (!c.accepted()) {
+      EXPECT_FALSE(c.reason.empty());
+    }
   }
   EXPECT_GE(bad_refused, bad * 99 / 100) << bad_refused << " of " << bad;
   EXPECT_LE(good_refused, good / 100) << good_refused << " of " << good;
