@@ -33,6 +33,8 @@ const char* kLocalizeUsage =
     "                       fmt: Fourier-Mellin map matching, CUSUM integrity checks against\n"
     "                       the odometry, Kalman fusion with the prediction and GPS (Rohde IV)\n"
     "                       fused: fmt's match refined by ML scoring, checked and fused as fmt\n"
+    "  --lidar-odometry on|off  fmt, fused: fuse scan-to-scan FMT odometry (Rohde IV-B) with\n"
+    "                       the wheel odometry and IMU into the prediction; default off\n"
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
     "  --inject-faults \"RATE MIN_M MAX_M [SEED]\"  fmt, fused: replace this share of the map\n"
     "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
@@ -85,7 +87,7 @@ int RunLocalize(int argc, char** argv) {
   auto args = ParseArgs(
       argc, argv, 2,
       {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init", "init-sigma",
-       "backend", "device", "synthetic-odometry", "integrity", "inject-faults"});
+       "backend", "device", "synthetic-odometry", "integrity", "lidar-odometry", "inject-faults"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
     return 0;
@@ -134,6 +136,10 @@ int RunLocalize(int argc, char** argv) {
   if (args.count("integrity") && args["integrity"] != "on" && args["integrity"] != "off")
     Fail("--integrity must be on or off");
   options.check_integrity = !args.count("integrity") || args["integrity"] == "on";
+  if (args.count("lidar-odometry") && args["lidar-odometry"] != "on" &&
+      args["lidar-odometry"] != "off")
+    Fail("--lidar-odometry must be on or off");
+  options.fuse_lidar_odometry = args.count("lidar-odometry") && args["lidar-odometry"] == "on";
   options.faults = faults;
   gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
   if (args.count("init")) {
@@ -154,7 +160,7 @@ int RunLocalize(int argc, char** argv) {
   int lost = 0, degraded = 0, initializing = 0, attempts = 0;
   // Map matches (fmt, fused): refused ones, and of the injected faults how many were refused.
   int rejected = 0, injected = 0, injected_rejected = 0, good = 0, good_rejected = 0;
-  int gps_fused = 0;
+  int gps_fused = 0, lidar_fused = 0;
   double init_ms = 0.0;
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start;
@@ -166,6 +172,7 @@ int RunLocalize(int argc, char** argv) {
     degraded += r.status == gridloc::TrackStatus::kDegraded;
     attempts += r.init_attempted;
     gps_fused += r.gps_fused;
+    lidar_fused += r.lidar_odometry_fused;
     if (method == "ml") {
       rejected += r.status == gridloc::TrackStatus::kDegraded;
     } else if (r.fmt.points > 0) {  // a map match was made
@@ -233,6 +240,7 @@ int RunLocalize(int argc, char** argv) {
   report.Set("rejected_matches", rejected);
   if (method != "ml") {
     report.Set("gps_fixes_fused", gps_fused);
+    if (options.fuse_lidar_odometry) report.Set("lidar_odometry_fused", lidar_fused);
     report.Set("matches_good", good);
     report.Set("matches_good_rejected", good_rejected);
     if (args.count("inject-faults")) {

@@ -56,15 +56,23 @@ Pose2 LidarOdometry::IncrementFrom(const Registration& r) const {
 }
 
 OdometryStep LidarOdometry::Process(const Scan& scan, const Pose2& fallback) {
+  const auto start = std::chrono::steady_clock::now();
+  OdometryStep step = Process(engine_.WeightPoints(scan, weighting_), scan.stamp, fallback);
+  step.ms =
+      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  return step;
+}
+
+OdometryStep LidarOdometry::Process(const WeightedCloud& cloud, double stamp,
+                                    const Pose2& fallback) {
   if (!std::isfinite(fallback.x) || !std::isfinite(fallback.y) || !std::isfinite(fallback.yaw))
     throw Error(ErrorCode::kInvalidInput, "lidar odometry: non-finite fallback increment");
   const auto start = std::chrono::steady_clock::now();
   OdometryStep step;
-  step.stamp = scan.stamp;
-  const WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
+  step.stamp = stamp;
   Image image = MakeImage(cloud, &step.points);
   if (step.points == 0)
-    throw Error(ErrorCode::kInvalidInput, "lidar odometry: scan at " + std::to_string(scan.stamp) +
+    throw Error(ErrorCode::kInvalidInput, "lidar odometry: scan at " + std::to_string(stamp) +
                                               " s has no weighted point within " +
                                               std::to_string(options_.max_range) + " m");
   if (scans_ == 0) {

@@ -110,6 +110,8 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   Require(o.fmt_rotation_steps >= 1, "fmt_rotation_steps must be >= 1");
   Require(o.fused_window_m > 0.0 && o.fused_window_rad > 0.0, "fused windows must be > 0");
   Require(o.gps_gate > 0.0, "gps_gate must be > 0");
+  Require(o.lidar_odometry_sigma_m > 0.0 && o.lidar_odometry_sigma_rad > 0.0,
+          "LiDAR odometry sigmas must be > 0");
   Require(o.gyro_bias_gain >= 0.0 && o.gyro_bias_gain < 1.0, "gyro_bias_gain must be in [0, 1)");
   Require(o.faults.rate >= 0.0 && o.faults.rate <= 1.0 && o.faults.min_m >= 0.0 &&
               o.faults.min_m <= o.faults.max_m && std::isfinite(o.faults.max_m),
@@ -402,7 +404,8 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
     double su = 0.0, sr = 0.0;
     if (integrity_.has_reference()) {
       const MotionIncrement since = motion_.Increment(integrity_.reference_stamp(), stamp);
-      u = Pose2{since.dx, since.dy, since.dyaw};
+      u = Pose2{since.dx, since.dy,
+                since.dyaw - yaw_rate_bias_ * (stamp - integrity_.reference_stamp())};
       su = std::sqrt(std::max(since.covariance(0, 0) + since.covariance(1, 1), 0.0));
       sr = std::sqrt(std::max(since.covariance(2, 2), 0.0));
     }
@@ -428,6 +431,36 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
   SetAnchor();
   consecutive_degraded_ = 0;
   status_ = TrackStatus::kTracking;
+  return true;
+}
+
+bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double stamp,
+                                  MotionIncrement* inc, FrameResult* r) {
+  if (options_.method == LocalizerMethod::kMl || !options_.fuse_lidar_odometry) return false;
+  // A fresh odometry whenever the previous scan it saw is not this frame's predecessor.
+  if (!lidar_odometry_ || lidar_stamp_ != t0)
+    lidar_odometry_ = std::make_unique<LidarOdometry>(engine_, weighting_, options_.lidar_odometry);
+  lidar_stamp_ = stamp;
+  const Pose2 wheel{inc->dx, inc->dy, inc->dyaw};
+  try {
+    r->lidar_odometry = lidar_odometry_->Process(cloud, stamp, wheel);
+  } catch (const Error& e) {
+    if (e.code() != ErrorCode::kInvalidInput) throw;
+    lidar_stamp_ = -INFINITY;  // no image of this scan: start again on the next
+    return false;
+  }
+  if (r->lidar_odometry.first || r->lidar_odometry.degraded) return false;
+  const double sm = options_.lidar_odometry_sigma_m, sr = options_.lidar_odometry_sigma_rad;
+  Eigen::Matrix3d wheel_cov = 0.5 * (inc->covariance + inc->covariance.transpose());
+  wheel_cov += Eigen::Matrix3d::Identity() * 1e-12;  // a standing vehicle's increment is exact
+  Eigen::Matrix3d cov;
+  const Pose2 u = FuseIncrements(wheel, wheel_cov, r->lidar_odometry.increment,
+                                 Eigen::Vector3d(sm * sm, sm * sm, sr * sr).asDiagonal(), &cov);
+  inc->dx = u.x;
+  inc->dy = u.y;
+  inc->dyaw = u.yaw;
+  inc->covariance = cov;
+  r->lidar_odometry_fused = true;
   return true;
 }
 
@@ -468,11 +501,11 @@ FrameResult Localizer::Process(const Scan& scan) {
   }
 
   // Predict (Guo eqs. 6-8). Throws for time going backwards.
-  const MotionIncrement inc = motion_.Increment(stamp_, scan.stamp);
+  MotionIncrement inc = motion_.Increment(stamp_, scan.stamp);
+  if (options_.method != LocalizerMethod::kMl) inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
   Pose2 prediction = ComposePose(pose_, inc);
-  if (options_.method != LocalizerMethod::kMl)
-    prediction.yaw = WrapAngle(prediction.yaw - yaw_rate_bias_ * (inc.t1 - inc.t0));
-  const Eigen::Matrix3d predicted_cov = ComposeCovariance(pose_, covariance_, inc);
+  Eigen::Matrix3d predicted_cov = ComposeCovariance(pose_, covariance_, inc);
+  const double previous_stamp = stamp_;
   stamp_ = scan.stamp;
   r.prediction = prediction;
   r.motion = inc.status;
@@ -538,6 +571,11 @@ FrameResult Localizer::Process(const Scan& scan) {
   r.weight_ms = MsSince(t);
   r.points = static_cast<int64_t>(cloud.points.size());
   if (cloud.points.empty()) return fall_back("no weighted points within the sensor range");
+  if (FuseLidarOdometry(cloud, previous_stamp, scan.stamp, &inc, &r)) {
+    prediction = ComposePose(pose_, inc);
+    predicted_cov = ComposeCovariance(pose_, covariance_, inc);
+    r.prediction = prediction;
+  }
 
   // Candidate window: 3 sigma of the prediction, clamped.
   const double res = maps_.georef().resolution;

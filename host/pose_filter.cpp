@@ -65,4 +65,21 @@ double PositionInnovation(const PoseEstimate& e, double x, double y, const Eigen
   return nu.dot(S.ldlt().solve(nu));
 }
 
+Pose2 FuseIncrements(const Pose2& a, const Eigen::Matrix3d& cov_a, const Pose2& b,
+                     const Eigen::Matrix3d& cov_b, Eigen::Matrix3d* covariance) {
+  Require(std::isfinite(a.x) && std::isfinite(a.y) && std::isfinite(a.yaw) && std::isfinite(b.x) &&
+              std::isfinite(b.y) && std::isfinite(b.yaw),
+          "non-finite increment");
+  RequireCovariance<3>(cov_a, "the first increment's covariance");
+  RequireCovariance<3>(cov_b, "the second increment's covariance");
+  const Eigen::Matrix3d ia = cov_a.inverse(), ib = cov_b.inverse();
+  const Eigen::Matrix3d P = (ia + ib).inverse();
+  // Headings relative to a's, so that the mean does not straddle the wrap.
+  const Eigen::Vector3d m =
+      P * (ia * Eigen::Vector3d(a.x, a.y, 0.0) +
+           ib * Eigen::Vector3d(b.x, b.y, std::remainder(b.yaw - a.yaw, 2 * M_PI)));
+  if (covariance != nullptr) *covariance = 0.5 * (P + P.transpose());
+  return {m(0), m(1), std::remainder(a.yaw + m(2), 2.0 * M_PI)};
+}
+
 }  // namespace gridloc

@@ -75,6 +75,8 @@ class LidarOdometry {
   // Throws Error (from the weighting) for invalid scans, and Error(kInvalidInput) for a scan
   // without a weighted point within max_range, or a non-finite fallback.
   OdometryStep Process(const Scan& scan, const Pose2& fallback = {});
+  // The same for a cloud weighted already (sensor frame) at `stamp`; `ms` leaves the weighting out.
+  OdometryStep Process(const WeightedCloud& cloud, double stamp, const Pose2& fallback = {});
 
   // The image of a weighted cloud (sensor frame) as Process makes it: points within max_range,
   // the sensor at pixel (image_size / 2, image_size / 2), x right, y up.

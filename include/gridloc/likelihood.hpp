@@ -23,8 +23,8 @@ struct LikelihoodOptions {
 
 struct LikelihoodField {
   static constexpr int kLikelihoodMax = 65535;
-  GridGeometry geometry;           // the grid's geometry: same cells
-  GridArray<uint16_t> value;       // L per cell, row-major like Grid::value()
+  GridGeometry geometry;      // the grid's geometry: same cells
+  GridArray<uint16_t> value;  // L per cell, row-major like Grid::value()
   int64_t cells() const { return geometry.cells(); }
 };
 
@@ -38,9 +38,9 @@ LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& o
 // the low side of each axis, so blocks that start outside the field still see the part inside:
 // value at (X, Y) = max of L(x, y) over x in [X - pad, X], y in [Y - pad, Y] (0 outside).
 struct LikelihoodLevel {
-  int pad = 0;                  // 2^h - 1
-  int width = 0, height = 0;    // field width + pad, field height + pad
-  GridArray<uint16_t> value;    // row-major, width x height
+  int pad = 0;                // 2^h - 1
+  int width = 0, height = 0;  // field width + pad, field height + pad
+  GridArray<uint16_t> value;  // row-major, width x height
 };
 
 struct LikelihoodPyramid {

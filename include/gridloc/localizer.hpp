@@ -16,6 +16,7 @@
 #include "gridloc/engine.hpp"
 #include "gridloc/fmt_matcher.hpp"
 #include "gridloc/integrity.hpp"
+#include "gridloc/lidar_odometry.hpp"
 #include "gridloc/likelihood.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/motion_model.hpp"
@@ -164,6 +165,14 @@ struct LocalizerOptions {
   // constant bias makes the Kalman estimate lag behind the matches: on the small simulated run
   // the heading error had a mean of -0.18 deg. 0: off.
   double gyro_bias_gain = 0.05;
+  // kFmt / kFused: LiDAR odometry (Rohde §IV-B, gridloc/lidar_odometry.hpp) fused with the
+  // wheel odometry and IMU increment into u_k by their information, a registration taken with
+  // lidar_odometry_sigma_m per axis and lidar_odometry_sigma_rad (the 45 real KITTI pairs:
+  // median error 0.014 m and 0.067 deg); a rejected registration leaves the wheel increment.
+  bool fuse_lidar_odometry = false;
+  LidarOdometryOptions lidar_odometry;
+  double lidar_odometry_sigma_m = 0.02;
+  double lidar_odometry_sigma_rad = 0.1 * M_PI / 180.0;
   MatchFaults faults;
 };
 
@@ -194,6 +203,9 @@ struct FrameResult {
   bool match_rejected = false;
   bool fault_injected = false;
   bool gps_fused = false;
+  // With fuse_lidar_odometry: the scan-to-scan registration, and whether it was fused.
+  OdometryStep lidar_odometry;
+  bool lidar_odometry_fused = false;
   // Stage timings, milliseconds of wall time: weighting, submap + likelihood field (0 when the
   // cached field was used), candidate scoring (ML; for kFused its refinement), FMT matching;
   // total of the frame.
@@ -256,6 +268,11 @@ class Localizer {
   // was fused (pose_ and covariance_ updated), else r->reason says why.
   bool MatchSpectral(const WeightedCloud& cloud, const Pose2& prediction,
                      const Eigen::Matrix3d& predicted_cov, double stamp, FrameResult* r);
+  // kFmt / kFused with fuse_lidar_odometry: registers the cloud against the previous frame's
+  // and fuses the result into `inc` (the wheel increment from t0 to the cloud's stamp); true
+  // when it did. FrameResult::lidar_odometry holds the step.
+  bool FuseLidarOdometry(const WeightedCloud& cloud, double t0, double stamp, MotionIncrement* inc,
+                         FrameResult* r);
   // kFmt / kFused: a Kalman update with the newest GPS fix not fused yet (gated).
   void FuseGps(double stamp, FrameResult* r);
 
@@ -287,6 +304,8 @@ class Localizer {
   IntegrityMonitor integrity_;
   double last_gps_fused_ = -INFINITY;
   double yaw_rate_bias_ = 0.0;  // rad/s, kFmt / kFused
+  std::unique_ptr<LidarOdometry> lidar_odometry_;
+  double lidar_stamp_ = -INFINITY;  // the stamp of its last scan
   std::mt19937_64 fault_rng_;
 };
 

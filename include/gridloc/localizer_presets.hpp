@@ -31,8 +31,9 @@ constexpr int kPlanarLaserConfirmations = 3;
 
 // LocalizerOptions{} for every dataset kind except "carmen", which gets
 // min_measurement = kPlanarLaserMinMeasurement, init.min_points = kPlanarLaserMinInitPoints,
-// init.max_peak_ratio = kPlanarLaserMaxPeakRatio and kPlanarLaserConfirmations confirmations. The sensor range stays 50 m: on the Freiburg
-// log 80 m (the SICK's reach) changes the measurement at the true pose by under 0.01.
+// init.max_peak_ratio = kPlanarLaserMaxPeakRatio and kPlanarLaserConfirmations confirmations. The
+// sensor range stays 50 m: on the Freiburg log 80 m (the SICK's reach) changes the measurement at
+// the true pose by under 0.01.
 LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
 
 }  // namespace gridloc

@@ -25,4 +25,11 @@ double KalmanUpdatePosition(PoseEstimate* estimate, double x, double y, const Ei
 double PositionInnovation(const PoseEstimate& estimate, double x, double y,
                           const Eigen::Matrix2d& R);
 
+// The information-weighted mean of two estimates of one increment (Rohde §IV-B: LiDAR and wheel
+// odometry fused into u_k) and its covariance; the headings are averaged on the circle. Throws
+// Error(kInvalidArgument) for non-finite increments or covariances that are not positive
+// definite.
+Pose2 FuseIncrements(const Pose2& a, const Eigen::Matrix3d& cov_a, const Pose2& b,
+                     const Eigen::Matrix3d& cov_b, Eigen::Matrix3d* covariance);
+
 }  // namespace gridloc

@@ -63,21 +63,21 @@ struct PoseInitOptions {
 };
 
 struct PoseInitResult {
-  bool found = false;     // a candidate reached min_score
+  bool found = false;            // a candidate reached min_score
   bool budget_exceeded = false;  // max_nodes reached: refused without an answer
-  bool accepted = false;  // found, and the second mode is clearly lower
-  std::string reason;     // why not accepted; empty when accepted
-  Pose2 pose;             // the best candidate (map frame)
-  double score = 0.0;     // its measurement, in [0, 1]
-  bool second_found = false;  // a distinct mode reached max(min_score, max_peak_ratio best)
+  bool accepted = false;         // found, and the second mode is clearly lower
+  std::string reason;            // why not accepted; empty when accepted
+  Pose2 pose;                    // the best candidate (map frame)
+  double score = 0.0;            // its measurement, in [0, 1]
+  bool second_found = false;     // a distinct mode reached max(min_score, max_peak_ratio best)
   Pose2 second_pose;
   double second_score = 0.0;
   double peak_ratio = 0.0;  // second_score / score (0 when no second mode reached the floor)
   int num_angles = 0;
-  int64_t points = 0;          // merged points scored
-  int64_t nodes_scored = 0;    // all levels, both searches
-  int64_t leaves_scored = 0;   // level 0
-  int64_t exhaustive = 0;      // candidates an exhaustive search would score
+  int64_t points = 0;                        // merged points scored
+  int64_t nodes_scored = 0;                  // all levels, both searches
+  int64_t leaves_scored = 0;                 // level 0
+  int64_t exhaustive = 0;                    // candidates an exhaustive search would score
   double pyramid_ms = 0.0, search_ms = 0.0;  // coarse field + pyramid; the searches
 };
 

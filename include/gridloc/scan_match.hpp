@@ -14,10 +14,10 @@ namespace gridloc {
 // offsets k * linear_step_cells cells in x and y for |k * step| <= linear_window_cells, and
 // headings j * angular_step_rad for |j * step| <= angular_window_rad (+ a 1e-9 margin).
 struct SearchParameters {
-  int linear_window_cells = 15;       // half-extent, in field cells
-  int linear_step_cells = 1;          // > 0
-  double angular_window_rad = 0.0524; // half-extent (3 degrees)
-  double angular_step_rad = 0.00436;  // > 0 (0.25 degrees)
+  int linear_window_cells = 15;        // half-extent, in field cells
+  int linear_step_cells = 1;           // > 0
+  double angular_window_rad = 0.0524;  // half-extent (3 degrees)
+  double angular_step_rad = 0.00436;   // > 0 (0.25 degrees)
 };
 
 // Guo eq. (9): the motion model P(x_t | x_t-1, u_t) as a Gaussian of the candidate's offset from
@@ -25,12 +25,12 @@ struct SearchParameters {
 // same integer scores, so the product and its argmax are the same too). A sigma of +inf (the
 // default) disables that axis; sigmas must be > 0.
 struct MotionPrior {
-  double sigma_xy = std::numeric_limits<double>::infinity();     // metres
-  double sigma_yaw = std::numeric_limits<double>::infinity();    // radians
+  double sigma_xy = std::numeric_limits<double>::infinity();   // metres
+  double sigma_yaw = std::numeric_limits<double>::infinity();  // radians
 };
 
 struct ScanMatchResult {
-  int64_t candidates = 0;   // num_angles * ny * nx, candidate c = (a * ny + jy) * nx + jx
+  int64_t candidates = 0;  // num_angles * ny * nx, candidate c = (a * ny + jy) * nx + jx
   int num_angles = 0, nx = 0, ny = 0;
   int64_t best_index = -1;  // argmax of score (ties: lowest index)
   Pose2 best_pose;          // map frame, metres and radians (T_map_sensor in the plane)

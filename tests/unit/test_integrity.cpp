@@ -120,5 +120,22 @@ TEST(KalmanUpdate, FusesLikeTheInformationFormAndWrapsTheHeading) {
             ErrorCode::kInvalidArgument);
 }
 
+TEST(KalmanUpdate, FusedIncrementsWeighByInformation) {
+  const Eigen::Matrix3d ca = Eigen::Vector3d(0.01, 0.04, 0.001).asDiagonal();
+  const Eigen::Matrix3d cb = Eigen::Vector3d(0.03, 0.04, 0.003).asDiagonal();
+  Eigen::Matrix3d cov;
+  // Headings on both sides of the wrap: the mean lies between them, not at 0.
+  const Pose2 u = FuseIncrements({1.0, 0.0, M_PI - 0.02}, ca, {1.4, 0.2, -M_PI + 0.02}, cb, &cov);
+  EXPECT_NEAR(u.x, 1.1, 1e-12);  // weights 3 : 1
+  EXPECT_NEAR(u.y, 0.1, 1e-12);  // 1 : 1
+  EXPECT_NEAR(std::remainder(u.yaw - (M_PI - 0.01), 2 * M_PI), 0.0, 1e-12);
+  EXPECT_NEAR(cov(0, 0), 0.0075, 1e-12);
+  EXPECT_NEAR(cov(1, 1), 0.02, 1e-12);
+  EXPECT_EQ(ErrorCodeOf([&] {
+              FuseIncrements({NAN, 0, 0}, ca, {}, cb, &cov);
+            }),
+            ErrorCode::kInvalidArgument);
+}
+
 }  // namespace
 }  // namespace gridloc
