@@ -269,6 +269,23 @@ void BM_PhaseCorrelate(benchmark::State& state, std::shared_ptr<Engine> engine,
   state.SetItemsProcessed(state.iterations());
 }
 
+// One Fourier-Mellin registration (gridloc/spectral.hpp) with the given options.
+void BM_FmtRegister(benchmark::State& state, std::shared_ptr<Engine> engine,
+                    std::shared_ptr<const SpectralPair> in, gridloc::FmtOptions options) {
+  try {
+    gridloc::FmtRegister(*engine, in->reference, in->moving, options);  // warm-up
+    for (auto _ : state) {
+      const gridloc::Registration r =
+          gridloc::FmtRegister(*engine, in->reference, in->moving, options);
+      benchmark::DoNotOptimize(r.rotation);
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations());
+}
+
 // cv::phaseCorrelate windows its inputs in place: each call gets fresh copies (a memcpy into
 // preallocated matrices, inside the timing).
 void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const SpectralPair> in) {
@@ -541,6 +558,27 @@ int main(int argc, char** argv) {
                                                  BM_PhaseCorrelate, engine, pair));
         Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "opencv", size).c_str(),
                                                BM_PhaseCorrelateOpenCv, pair));
+        // Fourier-Mellin: the moving scan also turned by 2 degrees; the polar step's defaults.
+        auto turned = std::make_shared<SpectralPair>();
+        turned->reference = pair->reference;
+        turned->moving = gridloc::ImageFromCloud(cloud, {0.137, -0.261, 2.0 * M_PI / 180.0}, g);
+        for (const auto& [impl, engine] : engines)
+          Configure(benchmark::RegisterBenchmark(Name("FmtRegister", impl, size).c_str(),
+                                                 BM_FmtRegister, engine, turned,
+                                                 gridloc::FmtOptions{}));
+        if (n != 512) continue;
+        // Map matching's configuration (gridloc/fmt_matcher.hpp, the localizer's windows at their
+        // minimum: +-0.5 deg in 3 rotations, refined by 5, shift within +-0.5 m).
+        gridloc::FmtOptions tracking = gridloc::FmtMatchOptions{}.fmt;
+        tracking.max_rotation = 0.5 * M_PI / 180.0;
+        tracking.rotation_step = tracking.max_rotation;
+        tracking.correlation.max_shift = 5;
+        auto slight = std::make_shared<SpectralPair>();
+        slight->reference = pair->reference;
+        slight->moving = gridloc::ImageFromCloud(cloud, {0.137, -0.261, 0.2 * M_PI / 180.0}, g);
+        for (const auto& [impl, engine] : engines)
+          Configure(benchmark::RegisterBenchmark(Name("FmtRegister", impl, "512_tracking").c_str(),
+                                                 BM_FmtRegister, engine, slight, tracking));
       }
     }
 
