@@ -3,9 +3,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-# OpenMP threads wait passively: ctest runs tests two at a time on two cores, and libgomp's
-# spinning waits made two CPU-backend tracking tests take 391 s side by side instead of 163 s.
-set(GRIDLOC_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache" "OMP_WAIT_POLICY=PASSIVE")
+set(GRIDLOC_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache")
 
 function(gridloc_test name label)
   add_executable(${name} ${ARGN})
