@@ -65,12 +65,7 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
 
   // The scan: points within range, rendered at the prediction.
   FmtMatch m;
-  WeightedCloud near;
-  near.points.reserve(cloud.points.size());
-  const double r2 = o.max_range_m * o.max_range_m;
-  for (const WeightedPoint& q : cloud.points)
-    if (q.w > 0.0f && static_cast<double>(q.x) * q.x + static_cast<double>(q.y) * q.y <= r2)
-      near.points.push_back(q);
+  const WeightedCloud near = PointsWithin(cloud, o.max_range_m);
   m.points = static_cast<int>(near.points.size());
   if (near.points.empty())
     throw Error(ErrorCode::kInvalidInput, "fmt matcher: no weighted point within range");

@@ -33,12 +33,7 @@ LidarOdometry::LidarOdometry(const Engine& engine, const WeightingOptions& weigh
 }
 
 Image LidarOdometry::MakeImage(const WeightedCloud& cloud, int* points) const {
-  WeightedCloud near;
-  near.stamp = cloud.stamp;
-  const double r2 = options_.max_range * options_.max_range;
-  for (const WeightedPoint& p : cloud.points)
-    if (p.w > 0.0f && static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y <= r2)
-      near.points.push_back(p);
+  const WeightedCloud near = PointsWithin(cloud, options_.max_range);
   if (points) *points = static_cast<int>(near.points.size());
   return ImageFromCloud(near, Pose2{}, geometry_);
 }

@@ -132,6 +132,17 @@ Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGe
   return img;
 }
 
+WeightedCloud PointsWithin(const WeightedCloud& cloud, double range_m) {
+  WeightedCloud near;
+  near.stamp = cloud.stamp;
+  near.points.reserve(cloud.points.size());
+  const double r2 = range_m * range_m;
+  for (const WeightedPoint& p : cloud.points)
+    if (p.w > 0.0f && static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y <= r2)
+      near.points.push_back(p);
+  return near;
+}
+
 std::vector<PhaseCorrelation> PhaseCorrelate(const Engine& engine, const Image& reference,
                                              const std::vector<Image>& moving,
                                              const PhaseCorrelationOptions& options) {

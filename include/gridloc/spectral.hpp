@@ -39,6 +39,9 @@ Image ImageFromGrid(const Grid& grid, GridChannel channel = GridChannel::kValue)
 // metres and radians, z ignored), splatted bilinearly onto the cell centres of `geometry`
 // (pixel (x, y) = cell (x, y)). Throws Error for an empty geometry or non-finite points or pose.
 Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry);
+// The points of `cloud` with a positive weight within range_m of the sensor in the plane (what a
+// scan image is made of: LiDAR odometry and FMT map matching); the stamp is kept.
+WeightedCloud PointsWithin(const WeightedCloud& cloud, double range_m);
 
 // How the cross-power spectrum is normalized.
 enum class CrossPower {
