@@ -46,6 +46,15 @@ inline std::map<std::string, std::string> ParseArgs(int argc, char** argv, int f
   return args;
 }
 
+// An on|off option: `fallback` when absent.
+inline bool OnOff(const std::map<std::string, std::string>& args, const std::string& name,
+                  bool fallback) {
+  const auto it = args.find(name);
+  if (it == args.end()) return fallback;
+  if (it->second != "on" && it->second != "off") Fail("--" + name + " must be on or off");
+  return it->second == "on";
+}
+
 inline double ParseNumber(const std::string& s, const std::string& what) {
   char* end = nullptr;
   const double v = std::strtod(s.c_str(), &end);

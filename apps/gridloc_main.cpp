@@ -88,7 +88,7 @@ int RunDevices(int argc, char** argv) {
   }
   if (any) {
     try {
-      gridloc::Engine engine(gridloc::EngineOptions{"opencl", ""});
+      gridloc::Engine engine(gridloc::EngineOptions{"opencl", "", ""});
       std::printf("auto -> %s (kernels built)\n", engine.backend_name().c_str());
     } catch (const Error& e) {
       std::printf("auto -> cpu (the marked device failed: %s)\n", e.what());
@@ -171,8 +171,9 @@ int RunMapBuild(int argc, char** argv) {
 
   const auto ds = gridloc::OpenDataset(args["dataset"]);
   geo.frame = ds->kind() + ":" + BaseName(ds->path());
-  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
-  std::printf("backend: %s\n", engine.backend_name().c_str());
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"], ""});
+  std::printf("backend: %s (%s)\n", engine.backend_name().c_str(),
+              engine.routing_summary().c_str());
   if (!engine.fallback_reason().empty())
     std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
   std::printf("dataset: %s (%s, %d scans, beams %s)\n", ds->path().c_str(), ds->kind().c_str(),
@@ -418,8 +419,9 @@ int RunRasterize(int argc, char** argv) {
     go.min_points = static_cast<int>(ParseNumber(args["min-points"], "--min-points"));
   const std::string out = args.count("out") ? args["out"] : "grid.png";
 
-  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
-  std::printf("backend: %s\n", engine.backend_name().c_str());
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"], ""});
+  std::printf("backend: %s (%s)\n", engine.backend_name().c_str(),
+              engine.routing_summary().c_str());
   if (!engine.fallback_reason().empty())
     std::printf("  (auto fell back to cpu: %s)\n", engine.fallback_reason().c_str());
 

@@ -5,6 +5,8 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <map>
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -15,6 +17,7 @@
 namespace {
 
 using gridloc::cli::Fail;
+using gridloc::cli::OnOff;
 using gridloc::cli::ParseArgs;
 
 const char* kLocalizeUsage =
@@ -36,6 +39,10 @@ const char* kLocalizeUsage =
     "  --lidar-odometry on|off  fmt, fused: fuse scan-to-scan FMT odometry (Rohde IV-B) with\n"
     "                       the wheel odometry and IMU into the prediction; default off\n"
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
+    "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
+    "                       matched; default on when weighting runs on an OpenCL device\n"
+    "  --background-submaps on|off  build the next submap on a worker thread ahead of the\n"
+    "                       vehicle; off builds it in the frame that needs it; default on\n"
     "  --inject-faults \"RATE MIN_M MAX_M [SEED]\"  fmt, fused: replace this share of the map\n"
     "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
@@ -50,7 +57,9 @@ const char* kLocalizeUsage =
     "                       trusted poses instead of D's own streams (for logs without them),\n"
     "                       e.g. \"0.01 0.2 1\": 1 % distance scale error, 0.2 deg/s gyro bias,\n"
     "                       white noise as gridloc/synthetic_odometry.hpp (seed default 1)\n"
-    "  --backend B          auto | opencl | cpu;  --device SPEC\n";
+    "  --backend B          auto | opencl | cpu;  --device SPEC\n"
+    "  --routing R          auto: on an OpenCL device of CPU type the stages run on the C++\n"
+    "                       twins (faster there); device: every stage on the device\n";
 
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
@@ -84,10 +93,11 @@ gridloc::MotionModel SyntheticMotion(const gridloc::Dataset& ds, const std::stri
 }  // namespace
 
 int RunLocalize(int argc, char** argv) {
-  auto args = ParseArgs(
-      argc, argv, 2,
-      {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init", "init-sigma",
-       "backend", "device", "synthetic-odometry", "integrity", "lidar-odometry", "inject-faults"});
+  auto args =
+      ParseArgs(argc, argv, 2,
+                {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init",
+                 "init-sigma", "backend", "device", "synthetic-odometry", "integrity",
+                 "lidar-odometry", "inject-faults", "background-submaps", "routing", "pipeline"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
     return 0;
@@ -127,19 +137,15 @@ int RunLocalize(int argc, char** argv) {
   const auto ds = gridloc::OpenDataset(args["dataset"]);
   if (last < 0 || last > ds->size()) last = ds->size();
   if (first >= last) Fail("--frames: the dataset has " + std::to_string(ds->size()) + " scans");
-  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"], args["routing"]});
   gridloc::MapManager maps(gridloc::MapStore::Open(args["map"]));
   gridloc::MotionModel motion(ds->odometry(), ds->imu());
   if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
   gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*ds);
   options.method = gridloc::ParseLocalizerMethod(method);
-  if (args.count("integrity") && args["integrity"] != "on" && args["integrity"] != "off")
-    Fail("--integrity must be on or off");
-  options.check_integrity = !args.count("integrity") || args["integrity"] == "on";
-  if (args.count("lidar-odometry") && args["lidar-odometry"] != "on" &&
-      args["lidar-odometry"] != "off")
-    Fail("--lidar-odometry must be on or off");
-  options.fuse_lidar_odometry = args.count("lidar-odometry") && args["lidar-odometry"] == "on";
+  options.check_integrity = OnOff(args, "integrity", true);
+  options.fuse_lidar_odometry = OnOff(args, "lidar-odometry", false);
+  options.background_submaps = OnOff(args, "background-submaps", true);
   options.faults = faults;
   gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
   if (args.count("init")) {
@@ -150,9 +156,9 @@ int RunLocalize(int argc, char** argv) {
       Fail("localize: the dataset has no GPS; give the initial pose with --init \"x y yaw\"");
     loc.StartFromGps(ds->gps());
   }
-  std::printf("backend: %s\ndataset: %s (%s, scans %d:%d), map %s, method %s%s\n",
-              engine.backend_name().c_str(), ds->path().c_str(), ds->kind().c_str(), first, last,
-              args["map"].c_str(), method.c_str(),
+  std::printf("backend: %s (%s)\ndataset: %s (%s, scans %d:%d), map %s, method %s%s\n",
+              engine.backend_name().c_str(), engine.routing_summary().c_str(), ds->path().c_str(),
+              ds->kind().c_str(), first, last, args["map"].c_str(), method.c_str(),
               options.check_integrity ? "" : " (no integrity check)");
 
   gridloc::Trajectory estimate;
@@ -161,13 +167,31 @@ int RunLocalize(int argc, char** argv) {
   // Map matches (fmt, fused): refused ones, and of the injected faults how many were refused.
   int rejected = 0, injected = 0, injected_rejected = 0, good = 0, good_rejected = 0;
   int gps_fused = 0, lidar_fused = 0;
+  std::map<std::string, std::vector<double>> kernel_ms;  // per kernel, per frame that ran it
   double init_ms = 0.0;
   const auto start = std::chrono::steady_clock::now();
   auto last_print = start;
+  // The frame pipeline: scan k + 1 read and weighted on a worker (with its own engine, the
+  // weighting stage's backend) while scan k is matched; off: one scan after the other. By
+  // default on when the weighting runs on an OpenCL device: on the CPU twins both stages already
+  // share the same cores through OpenMP, and overlapping them measured no faster on 2 cores.
+  const bool weight_on_device = engine.stage_backend_kind(gridloc::Stage::kWeighting) == "opencl";
+  std::unique_ptr<gridloc::FramePipeline> pipeline;
+  if (OnOff(args, "pipeline", weight_on_device))
+    pipeline = std::make_unique<gridloc::FramePipeline>(
+        *ds, loc,
+        gridloc::EngineOptions{engine.stage_backend_kind(gridloc::Stage::kWeighting),
+                               args["device"], "device"},
+        first, last);
   for (int k = first; k < last; ++k) {
-    gridloc::Scan scan = ds->ReadScan(k);
-    scan.stamp = ds->stamp(k);
-    const gridloc::FrameResult r = loc.Process(scan);
+    gridloc::FrameResult r;
+    if (pipeline) {
+      pipeline->Next(&r);
+    } else {
+      gridloc::Scan scan = ds->ReadScan(k);
+      scan.stamp = ds->stamp(k);
+      r = loc.Process(scan);
+    }
     lost += r.status == gridloc::TrackStatus::kLost;
     degraded += r.status == gridloc::TrackStatus::kDegraded;
     attempts += r.init_attempted;
@@ -189,6 +213,7 @@ int RunLocalize(int argc, char** argv) {
       submap_ms.push_back(r.submap_ms);
       score_ms.push_back(r.score_ms);
       fmt_ms.push_back(r.fmt_ms);
+      for (const gridloc::KernelTime& t : r.kernels) kernel_ms[t.kernel].push_back(t.ms);
     }
     const auto now = std::chrono::steady_clock::now();
     if (now - last_print > std::chrono::milliseconds(500) || k + 1 == last) {
@@ -250,15 +275,29 @@ int RunLocalize(int argc, char** argv) {
   }
   report.Set("ms_per_frame_median", Percentile(ms, 0.5));
   report.Set("ms_per_frame_p99", Percentile(ms, 0.99));
-  // Per-stage medians over the frames with a pose (wall time, ms).
-  report.Set("weight_ms_median", Percentile(weight_ms, 0.5));
-  report.Set("submap_ms_median", Percentile(submap_ms, 0.5));
-  report.Set("score_ms_median", Percentile(score_ms, 0.5));
-  report.Set("fmt_ms_median", Percentile(fmt_ms, 0.5));
+  report.Set("ms_per_frame_max", Percentile(ms, 1.0));
+  // Per-stage median and p99 over the frames with a pose (wall time, ms).
+  for (const auto& [name, v] : {std::pair{"weight", &weight_ms}, std::pair{"submap", &submap_ms},
+                                std::pair{"score", &score_ms}, std::pair{"fmt", &fmt_ms}}) {
+    report.Set(std::string(name) + "_ms_median", Percentile(*v, 0.5));
+    report.Set(std::string(name) + "_ms_p99", Percentile(*v, 0.99));
+  }
+  // Per kernel, the median and p99 of its device time over the frames that ran it.
+  for (const auto& [kernel, v] : kernel_ms) {
+    report.Set("kernel_" + kernel + "_ms_median", Percentile(v, 0.5));
+    report.Set("kernel_" + kernel + "_ms_p99", Percentile(v, 0.99));
+  }
+  report.Set("submaps_built", loc.fields_built());
+  report.Set("submaps_started_in_background", loc.background_builds());
   report.Set("backend", engine.backend_kind());
+  report.Set("scoring_backend", engine.stage_backend_kind(gridloc::Stage::kScoring));
+  report.Set("routing", engine.routing_summary());
+  report.Set("pipeline", pipeline ? "on" : "off");
   report.Set("method", method);
-  report.Write(args["report"]);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  report.Set("wall_s", s);  // reading the scans included
+  report.Set("frames_per_s", estimate.size() / s);
+  report.Write(args["report"]);
   std::printf(
       "frames: %zu with a pose in %.1f s (%.1f frames/s), %d initializing (%d attempts, %.0f "
       "ms), %d degraded, %d lost; ms per frame median %.1f, p99 %.1f\nwrote %s and %s\n",

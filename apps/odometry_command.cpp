@@ -70,7 +70,7 @@ int RunOdometry(int argc, char** argv) {
   if (first + 1 >= last)
     Fail("odometry: needs at least two scans, got " + std::to_string(std::max(0, last - first)) +
          " (the dataset has " + std::to_string(ds->size()) + ")");
-  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"]});
+  gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"], ""});
   const bool truth = ds->has_poses();
   const gridloc::Pose2 start = truth ? PlanarPose(ds->T_map_sensor(first)) : gridloc::Pose2{};
   gridloc::LidarOdometry odo(engine, ds->DefaultWeighting(), {}, start);

@@ -19,8 +19,11 @@
 #include <cstdint>
 #include <cstdlib>
 #include <exception>
+#include <functional>
 #include <iostream>
+#include <map>
 #include <memory>
+#include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 #include <sstream>
 #include <string>
@@ -29,9 +32,18 @@
 
 #include "gridloc/gridloc.hpp"
 #include "host/backend.hpp"
+#ifdef GRIDLOC_HAVE_MRPT
+#include <mrpt/maps/COccupancyGridMap2D.h>
+#include <mrpt/maps/CSimplePointsMap.h>
+#include <mrpt/math/TPose2D.h>
+#include <mrpt/poses/CPose2D.h>
+#include <mrpt/poses/CPosePDF.h>
+#include <mrpt/slam/CICP.h>
+#endif
 #include "host/scan_match.hpp"
 #include "host/scan_prep.hpp"
 #include "tests/support/inputs.hpp"
+#include "tests/support/sim_run.hpp"
 
 namespace {
 
@@ -193,6 +205,160 @@ void BM_ScoreCandidates(benchmark::State& state, std::shared_ptr<Backend> backen
   state.counters["candidates"] = static_cast<double>(in->prepared.params.num_candidates);
 }
 
+#ifdef GRIDLOC_HAVE_MRPT
+// MRPT (the toolkit Guo's implementation used) on the same job as BM_ScoreCandidates: the
+// likelihood of the same weighted points (x, y; every point, LF_decimation 1) at candidate poses
+// against the same map, through COccupancyGridMap2D::computeLikelihoodField_Thrun (its
+// likelihood-field model with the per-cell cache on, warm). Occupied cells are the map's cells
+// with M > 0. The candidates are the 31 x 31 offsets of the window at one heading (MRPT scores
+// one pose per call); items = point-candidate evaluations, as for ours.
+struct MrptLikelihoodInput {
+  mrpt::maps::COccupancyGridMap2D grid;
+  mrpt::maps::CSimplePointsMap points;
+  std::vector<mrpt::poses::CPose2D> candidates;
+};
+
+std::shared_ptr<MrptLikelihoodInput> MakeMrptLikelihood(const Grid& map,
+                                                        const gridloc::WeightedCloud& cloud,
+                                                        const gridloc::Pose2& prediction,
+                                                        int window_cells) {
+  auto in = std::make_shared<MrptLikelihoodInput>();
+  const GridGeometry& g = map.geometry();
+  in->grid.setSize(
+      static_cast<float>(g.origin_x), static_cast<float>(g.origin_x + g.width * g.resolution),
+      static_cast<float>(g.origin_y), static_cast<float>(g.origin_y + g.height * g.resolution),
+      static_cast<float>(g.resolution), 1.0f);
+  for (int y = 0; y < g.height; ++y)
+    for (int x = 0; x < g.width; ++x)
+      if (map.value()[static_cast<size_t>(y) * g.width + x] > 0) in->grid.setCell(x, y, 0.0f);
+  in->grid.likelihoodOptions.likelihoodMethod =
+      mrpt::maps::COccupancyGridMap2D::lmLikelihoodField_Thrun;
+  in->grid.likelihoodOptions.LF_decimation = 1;
+  for (const gridloc::WeightedPoint& q : cloud.points) in->points.insertPoint(q.x, q.y, 0.0f);
+  for (int jy = -window_cells; jy <= window_cells; ++jy)
+    for (int jx = -window_cells; jx <= window_cells; ++jx)
+      in->candidates.emplace_back(prediction.x + jx * g.resolution,
+                                  prediction.y + jy * g.resolution, prediction.yaw);
+  return in;
+}
+
+void BM_ScoreCandidatesMrpt(benchmark::State& state, std::shared_ptr<MrptLikelihoodInput> in) {
+  double best = -1e300;
+  size_t best_k = 0;
+  for (size_t k = 0; k < in->candidates.size(); ++k) {  // warm-up: fills MRPT's cell cache
+    const double l = in->grid.computeLikelihoodField_Thrun(&in->points, &in->candidates[k]);
+    if (l > best) best = l, best_k = k;
+  }
+  for (auto _ : state)
+    for (const mrpt::poses::CPose2D& c : in->candidates)
+      benchmark::DoNotOptimize(in->grid.computeLikelihoodField_Thrun(&in->points, &c));
+  const int64_t evals = static_cast<int64_t>(in->points.size()) * in->candidates.size();
+  state.SetItemsProcessed(state.iterations() * evals);
+  state.counters["points"] = static_cast<double>(in->points.size());
+  state.counters["candidates"] = static_cast<double>(in->candidates.size());
+  state.counters["best_x"] = in->candidates[best_k].x();
+  state.counters["best_y"] = in->candidates[best_k].y();
+}
+#endif
+
+// Scan-to-scan registration of one scan against itself moved by (dx, dy, dyaw): ours images both
+// clouds (0.1 m, 512^2) and runs FmtRegister with no prior; MRPT's CICP (classic point-to-point
+// ICP, its defaults) aligns the two point maps from the identity. items = registrations;
+// counters: the translation and rotation error against the true motion.
+struct ScanPair {
+  gridloc::WeightedCloud reference, moving;  // moving = reference in the moved sensor frame
+  gridloc::Pose2 motion;                     // the moving frame in the reference frame
+};
+
+void BM_ScanRegister(benchmark::State& state, std::shared_ptr<Engine> engine,
+                     std::shared_ptr<const ScanPair> in) {
+  GridGeometry g;
+  g.resolution = 0.1;
+  g.width = g.height = 512;
+  g.origin_x = g.origin_y = -(256 + 0.5) * g.resolution;
+  gridloc::Pose2 got;
+  try {
+    for (auto _ : state) {
+      const gridloc::Image a = gridloc::ImageFromCloud(in->reference, {0.0, 0.0, 0.0}, g);
+      const gridloc::Image b = gridloc::ImageFromCloud(in->moving, {0.0, 0.0, 0.0}, g);
+      const gridloc::Registration r = gridloc::FmtRegister(*engine, a, b);
+      got = gridloc::PoseFromRegistration(r, {0.0, 0.0, 0.0}, g);  // read after the loop
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["error_m"] = std::hypot(got.x - in->motion.x, got.y - in->motion.y);
+  state.counters["error_deg"] =
+      std::fabs(gridloc::WrapAngle(got.yaw - in->motion.yaw)) * 180 / M_PI;
+}
+
+#ifdef GRIDLOC_HAVE_MRPT
+void BM_ScanRegisterMrpt(benchmark::State& state, std::shared_ptr<const ScanPair> in) {
+  mrpt::maps::CSimplePointsMap a, b;
+  for (const gridloc::WeightedPoint& q : in->reference.points) a.insertPoint(q.x, q.y, 0.0f);
+  for (const gridloc::WeightedPoint& q : in->moving.points) b.insertPoint(q.x, q.y, 0.0f);
+  mrpt::slam::CICP icp;
+  double x = 0, y = 0, phi = 0;
+  for (auto _ : state) {
+    const mrpt::poses::CPosePDF::Ptr pdf = icp.Align(&a, &b, mrpt::poses::CPose2D(0, 0, 0));
+    mrpt::poses::CPose2D got;
+    pdf->getMean(got);
+    const mrpt::math::TPose2D t = got.asTPose();
+    x = t.x, y = t.y, phi = t.phi;  // read after the loop (no DoNotOptimize: Google Benchmark
+                                    // 1.7's "+m,r" constraint corrupts a double under GCC)
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["error_m"] = std::hypot(x - in->motion.x, y - in->motion.y);
+  state.counters["error_deg"] = std::fabs(gridloc::WrapAngle(phi - in->motion.yaw)) * 180 / M_PI;
+}
+#endif
+
+// End to end: the whole tiny simulated run (101 VLP-16 scans, 30 % of the parked cars changed
+// since mapping) tracked by a Localizer from its first true pose, scans read into memory
+// beforehand; items = frames; counters: latency median / p99 (ms, FrameResult::total_ms) and the
+// median translation error (m). The large scenario's figures come from `gridloc localize`
+// (bench/RESULTS.md).
+struct TinyRun {
+  std::string map_dir;
+  std::unique_ptr<gridloc::Dataset> dataset;
+  std::vector<Scan> scans;
+  std::vector<gridloc::Pose2> truth;
+};
+
+void BM_Localize(benchmark::State& state, std::shared_ptr<Engine> engine,
+                 std::shared_ptr<const TinyRun> run, gridloc::LocalizerMethod method) {
+  std::vector<double> ms, err;
+  try {
+    gridloc::MapManager maps(gridloc::MapStore::Open(run->map_dir));
+    gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*run->dataset);
+    options.method = method;
+    for (auto _ : state) {
+      gridloc::Localizer loc(*engine, maps, run->dataset->DefaultWeighting(),
+                             gridloc::MotionModel(run->dataset->odometry(), run->dataset->imu()),
+                             options);
+      loc.Reset(run->truth[0], run->scans[0].stamp, 0.1, 0.01);
+      ms.clear();
+      err.clear();
+      for (size_t k = 0; k < run->scans.size(); ++k) {
+        const gridloc::FrameResult r = loc.Process(run->scans[k]);
+        ms.push_back(r.total_ms);
+        err.push_back(std::hypot(r.pose.x - run->truth[k].x, r.pose.y - run->truth[k].y));
+      }
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  std::sort(ms.begin(), ms.end());
+  std::sort(err.begin(), err.end());
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(run->scans.size()));
+  state.counters["latency_median_ms"] = ms[ms.size() / 2];
+  state.counters["latency_p99_ms"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+  state.counters["error_median_m"] = err[err.size() / 2];
+}
+
 // Map building (gridloc map build's inner loop): 40 VLP-16 sweeps 2 m apart along a generated
 // street, each weighted and rasterized into the 100 m tiles of a map. items = scans.
 struct StreetDrive {
@@ -311,15 +477,24 @@ benchmark::internal::Benchmark* Configure(benchmark::internal::Benchmark* b) {
 // works in PoCL's threads, so the calling thread's CPU time says nothing), but Google Benchmark
 // then appends "/real_time" to every name. The contract wants BM_<Stage>/<impl>/<size> exactly,
 // so the reporters get the runs with that suffix dropped.
+// The display reporter also keeps every run for the scaling plot (--gridloc_plot).
+std::vector<benchmark::BenchmarkReporter::Run> g_runs;
+
 template <class Base>
 class ContractNames : public Base {
  public:
-  using Base::Base;
+  template <typename... Args>
+  explicit ContractNames(bool keep, Args&&... args)
+      : Base(std::forward<Args>(args)...), keep_(keep) {}
   void ReportRuns(const std::vector<benchmark::BenchmarkReporter::Run>& runs) override {
     std::vector<benchmark::BenchmarkReporter::Run> renamed = runs;
     for (auto& r : renamed) r.run_name.time_type.clear();
+    if (keep_) g_runs.insert(g_runs.end(), renamed.begin(), renamed.end());
     Base::ReportRuns(renamed);
   }
+
+ private:
+  bool keep_;
 };
 
 // The output flags, read from argv the way Google Benchmark parses them (--flag=value, the last
@@ -331,6 +506,7 @@ struct OutputFlags {
   std::string color = "auto";
   bool tabular = false;
   bool list_tests = false;
+  std::string plot;  // --gridloc_plot=FILE.png (ours, taken out of argv before Initialize)
 };
 
 bool Truthy(const std::string& v) {
@@ -360,24 +536,33 @@ OutputFlags ScanOutputFlags(int argc, char** argv) {
     if (take("benchmark_counters_tabular", &tab)) f.tabular = Truthy(tab);
     if (a == "--benchmark_list_tests") f.list_tests = true;
     if (take("benchmark_list_tests", &tab)) f.list_tests = Truthy(tab);
+    take("gridloc_plot", &f.plot);
   }
   return f;
 }
 
+// Removes --gridloc_plot=... from argv (Google Benchmark refuses flags it does not know).
+void DropOwnFlags(int* argc, char** argv) {
+  int out = 1;
+  for (int i = 1; i < *argc; ++i)
+    if (std::string(argv[i]).rfind("--gridloc_plot=", 0) != 0) argv[out++] = argv[i];
+  *argc = out;
+}
+
 std::unique_ptr<benchmark::BenchmarkReporter> MakeReporter(const std::string& format, bool color,
-                                                           bool tabular) {
-  if (format == "json") return std::make_unique<ContractNames<benchmark::JSONReporter>>();
+                                                           bool tabular, bool keep) {
+  if (format == "json") return std::make_unique<ContractNames<benchmark::JSONReporter>>(keep);
   if (format == "csv") {
 #pragma GCC diagnostic push
 #pragma GCC diagnostic ignored "-Wdeprecated-declarations"
-    return std::make_unique<ContractNames<benchmark::CSVReporter>>();
+    return std::make_unique<ContractNames<benchmark::CSVReporter>>(keep);
 #pragma GCC diagnostic pop
   }
   int opts = benchmark::ConsoleReporter::OO_None;
   if (color) opts |= benchmark::ConsoleReporter::OO_Color;
   if (tabular) opts |= benchmark::ConsoleReporter::OO_Tabular;
   return std::make_unique<ContractNames<benchmark::ConsoleReporter>>(
-      static_cast<benchmark::ConsoleReporter::OutputOptions>(opts));
+      keep, static_cast<benchmark::ConsoleReporter::OutputOptions>(opts));
 }
 
 constexpr const char* kRealTimeSuffix = "/real_time";
@@ -406,11 +591,167 @@ std::string Name(const char* stage, const std::string& impl, const std::string& 
   return std::string("BM_") + stage + "/" + impl + "/" + size;
 }
 
+// One curve of the scaling plot: (x, seconds per call) per size, and its log-log slope.
+struct Series {
+  std::string label;
+  std::vector<std::pair<double, double>> points;
+  double slope = 0.0;
+};
+
+// Least-squares slope of log(t) against log(x): 1 is linear growth.
+double LogLogSlope(const std::vector<std::pair<double, double>>& pts) {
+  double sx = 0, sy = 0, sxx = 0, sxy = 0;
+  for (const auto& [x, t] : pts) {
+    sx += std::log(x);
+    sy += std::log(t);
+    sxx += std::log(x) * std::log(x);
+    sxy += std::log(x) * std::log(t);
+  }
+  const double n = static_cast<double>(pts.size());
+  const double d = n * sxx - sx * sx;
+  return pts.size() >= 2 && d > 0 ? (n * sxy - sx * sy) / d : 0.0;
+}
+
+// A log-log panel of the series, with a dashed slope-1 guide through the first series' middle.
+void DrawLogLog(cv::Mat& img, const cv::Rect& area, const std::string& title,
+                const std::string& xlabel, std::vector<Series> series) {
+  const cv::Scalar black(0, 0, 0), grey(200, 200, 200);
+  const cv::Scalar colours[] = {{200, 80, 0},  {0, 140, 0},   {0, 0, 200},
+                                {160, 0, 160}, {0, 140, 200}, {90, 90, 90}};
+  const int font = cv::FONT_HERSHEY_SIMPLEX;
+  const cv::Rect plot(area.x + 70, area.y + 30, area.width - 90, area.height - 75);
+  double x0 = 1e300, x1 = 0, y0 = 1e300, y1 = 0;
+  for (const Series& s : series)
+    for (const auto& [x, t] : s.points) {
+      x0 = std::min(x0, x), x1 = std::max(x1, x), y0 = std::min(y0, t), y1 = std::max(y1, t);
+    }
+  cv::putText(img, title, {plot.x, area.y + 20}, font, 0.5, black, 1, cv::LINE_AA);
+  cv::rectangle(img, plot, black, 1);
+  if (!(x1 > 0) || !(y1 > 0)) return;
+  const double lx0 = std::floor(std::log10(x0)), lx1 = std::ceil(std::log10(x1));
+  const double ly0 = std::floor(std::log10(y0)), ly1 = std::ceil(std::log10(y1));
+  const auto px = [&](double x) {
+    return plot.x +
+           static_cast<int>((std::log10(x) - lx0) / std::max(lx1 - lx0, 1.0) * (plot.width - 1));
+  };
+  const auto py = [&](double y) {
+    return plot.y + plot.height - 1 -
+           static_cast<int>((std::log10(y) - ly0) / std::max(ly1 - ly0, 1.0) * (plot.height - 1));
+  };
+  char buf[64];
+  for (double e = lx0; e <= lx1; ++e) {
+    const int x = px(std::pow(10.0, e));
+    cv::line(img, {x, plot.y}, {x, plot.y + plot.height}, grey, 1);
+    std::snprintf(buf, sizeof(buf), "1e%d", static_cast<int>(e));
+    cv::putText(img, buf, {x - 12, plot.y + plot.height + 16}, font, 0.4, black, 1, cv::LINE_AA);
+  }
+  for (double e = ly0; e <= ly1; ++e) {
+    const int y = py(std::pow(10.0, e));
+    cv::line(img, {plot.x, y}, {plot.x + plot.width, y}, grey, 1);
+    std::snprintf(buf, sizeof(buf), "1e%d s", static_cast<int>(e));
+    cv::putText(img, buf, {area.x + 8, y + 4}, font, 0.4, black, 1, cv::LINE_AA);
+  }
+  cv::putText(
+      img, xlabel,
+      {plot.x + plot.width - 8 * static_cast<int>(xlabel.size()), plot.y + plot.height + 34}, font,
+      0.4, black, 1, cv::LINE_AA);
+  if (!series.empty() && !series[0].points.empty()) {  // the slope-1 guide
+    const auto& mid = series[0].points[series[0].points.size() / 2];
+    const double a = std::pow(10.0, lx0), b = std::pow(10.0, lx1);
+    const cv::Point p0(px(a), py(mid.second * a / mid.first)),
+        p1(px(b), py(mid.second * b / mid.first));
+    cv::LineIterator it(img, p0, p1);
+    for (int i = 0; i < it.count; ++i, ++it)
+      if (plot.contains(it.pos()) && (i / 6) % 2 == 0)
+        img.at<cv::Vec3b>(it.pos()) = {120, 120, 120};
+  }
+  for (size_t k = 0; k < series.size(); ++k) {
+    Series& s = series[k];
+    std::sort(s.points.begin(), s.points.end());
+    const cv::Scalar c = colours[k % 6];
+    std::vector<cv::Point> pts;
+    for (const auto& [x, t] : s.points) pts.emplace_back(px(x), py(t));
+    cv::polylines(img, pts, false, c, 2, cv::LINE_AA);
+    for (const cv::Point& q : pts) cv::circle(img, q, 3, c, cv::FILLED);
+    std::snprintf(buf, sizeof(buf), "%s (slope %.2f)", s.label.c_str(), s.slope);
+    cv::putText(img, buf, {plot.x + 8, plot.y + 16 + 16 * static_cast<int>(k)}, font, 0.42, c, 1,
+                cv::LINE_AA);
+  }
+}
+
+// The scaling plot (issue: time against points per scan, search-window size and grid size):
+// candidate scoring against points and candidates (expected slope 1) and phase correlation /
+// FMT registration against n^2 log2 n (expected slope 1), from this run's benchmarks; also
+// prints the fitted slopes.
+void WriteScalingPlot(const std::vector<benchmark::BenchmarkReporter::Run>& runs,
+                      const std::string& path) {
+  // Seconds per call by name (the mean over repetitions; aggregates skipped).
+  std::map<std::string, std::pair<double, int>> time;
+  std::map<std::string, std::map<std::string, double>> counters;
+  for (const auto& r : runs) {
+    if (r.run_type != benchmark::BenchmarkReporter::Run::RT_Iteration || r.iterations == 0)
+      continue;
+    const std::string name = r.benchmark_name();
+    time[name].first += r.real_accumulated_time / static_cast<double>(r.iterations);
+    ++time[name].second;
+    for (const auto& [k, c] : r.counters) counters[name][k] = c.value;
+  }
+  // Series of stage/impl over the names matching BM_<stage>/<impl>/<prefix>..., x from `x_of`.
+  const auto collect =
+      [&](const std::string& stage, const std::string& prefix,
+          const std::function<double(const std::string&, const std::string&)>& x_of) {
+        std::map<std::string, Series> by_impl;
+        for (const auto& [name, t] : time) {
+          const std::string head = "BM_" + stage + "/";
+          if (name.rfind(head, 0) != 0) continue;
+          const size_t slash = name.find('/', head.size());
+          const std::string impl = name.substr(head.size(), slash - head.size());
+          const std::string size = name.substr(slash + 1);
+          if (size.rfind(prefix, 0) != 0) continue;
+          const double x = x_of(name, size);
+          if (x > 0) by_impl[impl].points.emplace_back(x, t.first / t.second);
+          by_impl[impl].label = stage + " " + impl;
+        }
+        std::vector<Series> out;
+        for (auto& [impl, s] : by_impl) {
+          s.slope = LogLogSlope(s.points);
+          std::fprintf(stderr,
+                       "gridloc_bench: scaling of %s over %s*: log-log slope %.3f (%zu sizes)\n",
+                       s.label.c_str(), prefix.c_str(), s.slope, s.points.size());
+          out.push_back(std::move(s));
+        }
+        return out;
+      };
+  const auto evals = [&](const std::string& name, const std::string&) {
+    return counters[name]["points"] * counters[name]["candidates"];
+  };
+  const auto fft = [](const std::string&, const std::string& size) {
+    const double n = std::atof(size.c_str());
+    return n == std::floor(n) && n >= 2 && size.find('_') == std::string::npos
+               ? n * n * std::log2(n)
+               : 0.0;
+  };
+  cv::Mat img(1500, 900, CV_8UC3, cv::Scalar(255, 255, 255));
+  DrawLogLog(img, {0, 0, 900, 500}, "Candidate scoring, window fixed (31 x 31 x 25): time per call",
+             "points x candidates", collect("ScoreCandidates", "points_", evals));
+  DrawLogLog(img, {0, 500, 900, 500},
+             "Candidate scoring, 4000 points: time per call against the window",
+             "points x candidates", collect("ScoreCandidates", "window_", evals));
+  std::vector<Series> spectral = collect("PhaseCorrelate", "", fft);
+  for (Series& s : collect("FmtRegister", "", fft)) spectral.push_back(std::move(s));
+  DrawLogLog(img, {0, 1000, 900, 500},
+             "Phase correlation and FMT registration, 128^2 to 1024^2: time per call", "n^2 log2 n",
+             spectral);
+  if (!cv::imwrite(path, img))
+    std::fprintf(stderr, "gridloc_bench: cannot write %s\n", path.c_str());
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   namespace gt = gridloc::testing;
   const OutputFlags flags = ScanOutputFlags(argc, argv);
+  DropOwnFlags(&argc, argv);
   benchmark::Initialize(&argc, argv);
   if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
 
@@ -509,11 +850,38 @@ int main(int argc, char** argv) {
       search.linear_step_cells = 1;
       search.angular_window_rad = 3.0 * M_PI / 180.0;
       search.angular_step_rad = 0.25 * M_PI / 180.0;
-      match->prepared = gridloc::internal::PrepareMatch(cloud, match->field,
-                                                        {0.4, -1.8, M_PI / 180.0}, search);
+      match->prepared =
+          gridloc::internal::PrepareMatch(cloud, match->field, {0.4, -1.8, M_PI / 180.0}, search);
       for (const auto& [impl, backend] : backends)
         Configure(benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16").c_str(),
                                                BM_ScoreCandidates, backend, match));
+      // Scaling: the first N of the sweep's points over the same window, and 4000 points over
+      // windows of +-W cells (25 headings).
+      const auto scaled = [&](size_t points, int window_cells) {
+        gridloc::WeightedCloud part;
+        part.points.assign(cloud.points.begin(),
+                           cloud.points.begin() + std::min(points, cloud.points.size()));
+        gridloc::SearchParameters s = search;
+        s.linear_window_cells = window_cells;
+        auto m = std::make_shared<MatchInput>();
+        m->field = match->field;
+        m->prepared = gridloc::internal::PrepareMatch(part, m->field, {0.4, -1.8, M_PI / 180.0}, s);
+        return m;
+      };
+      for (size_t n : {1000, 2000, 4000, 8000, 16000}) {
+        const auto m = scaled(n, 15);
+        for (const auto& [impl, backend] : backends)
+          Configure(benchmark::RegisterBenchmark(
+              Name("ScoreCandidates", impl, "points_" + std::to_string(n)).c_str(),
+              BM_ScoreCandidates, backend, m));
+      }
+      for (int w : {2, 5, 10, 20, 40}) {
+        const auto m = scaled(4000, w);
+        for (const auto& [impl, backend] : backends)
+          Configure(benchmark::RegisterBenchmark(
+              Name("ScoreCandidates", impl, "window_" + std::to_string(w)).c_str(),
+              BM_ScoreCandidates, backend, m));
+      }
       auto init = std::make_shared<InitInput>();
       init->field = match->field;
       init->cloud = cloud;
@@ -521,6 +889,31 @@ int main(int argc, char** argv) {
       for (const auto& [impl, engine] : engines)
         Configure(benchmark::RegisterBenchmark(Name("PoseInit", impl, "vlp16_30m").c_str(),
                                                BM_PoseInit, engine, init));
+#ifdef GRIDLOC_HAVE_MRPT
+      Configure(benchmark::RegisterBenchmark(
+          Name("ScoreCandidates", "mrpt", "vlp16").c_str(), BM_ScoreCandidatesMrpt,
+          MakeMrptLikelihood(map, cloud, {0.4, -1.8, M_PI / 180.0}, 15)));
+#endif
+    }
+
+    {
+      gt::SimRun& sim = gt::SimulatedRun("tiny", 4, true);
+      auto tiny = std::make_shared<TinyRun>();
+      tiny->map_dir = sim.dir + "/map";
+      tiny->truth = sim.truth;
+      for (int k = 0; k < sim.localization->size(); ++k) {
+        tiny->scans.push_back(sim.localization->ReadScan(k));
+        tiny->scans.back().stamp = sim.localization->stamp(k);
+      }
+      tiny->dataset = std::move(sim.localization);
+      for (gridloc::LocalizerMethod m :
+           {gridloc::LocalizerMethod::kMl, gridloc::LocalizerMethod::kFmt,
+            gridloc::LocalizerMethod::kFused})
+        for (const auto& [impl, engine] : engines)
+          Configure(benchmark::RegisterBenchmark(
+              Name("Localize", impl, std::string("tiny_") + gridloc::LocalizerMethodName(m))
+                  .c_str(),
+              BM_Localize, engine, tiny, m));
     }
 
     auto drive = std::make_shared<StreetDrive>();
@@ -544,6 +937,25 @@ int main(int argc, char** argv) {
         cloud.points.push_back({scan->weighted4[i], scan->weighted4[i + 1], scan->weighted4[i + 2],
                                 scan->weighted4[i + 3]});
       benchmark::AddCustomContext("gridloc_phase_correlate_scan", scan->size);
+      {
+        // The scan against itself moved 0.137 m, -0.261 m and turned 2 degrees.
+        auto pair = std::make_shared<ScanPair>();
+        pair->reference = cloud;
+        pair->motion = {0.137, -0.261, 2.0 * M_PI / 180.0};
+        const double c = std::cos(pair->motion.yaw), sn = std::sin(pair->motion.yaw);
+        for (const gridloc::WeightedPoint& q : cloud.points) {
+          const double dx = q.x - pair->motion.x, dy = q.y - pair->motion.y;
+          pair->moving.points.push_back({static_cast<float>(c * dx + sn * dy),
+                                         static_cast<float>(-sn * dx + c * dy), q.z, q.w});
+        }
+        for (const auto& [impl, engine] : engines)
+          Configure(benchmark::RegisterBenchmark(Name("ScanRegister", impl, scan->size).c_str(),
+                                                 BM_ScanRegister, engine, pair));
+#ifdef GRIDLOC_HAVE_MRPT
+        Configure(benchmark::RegisterBenchmark(Name("ScanRegister", "mrpt_icp", scan->size).c_str(),
+                                               BM_ScanRegisterMrpt, pair));
+#endif
+      }
       for (int n : {128, 256, 512, 1024}) {
         GridGeometry g;
         g.resolution = 0.1;
@@ -583,9 +995,9 @@ int main(int argc, char** argv) {
     }
 
     const bool color = flags.color == "auto" ? StdoutIsColorTerminal() : Truthy(flags.color);
-    const auto display = MakeReporter(flags.format, color, flags.tabular);
+    const auto display = MakeReporter(flags.format, color, flags.tabular, true);
     const auto file =
-        flags.out.empty() ? nullptr : MakeReporter(flags.out_format, false, flags.tabular);
+        flags.out.empty() ? nullptr : MakeReporter(flags.out_format, false, flags.tabular, false);
     const std::string spec = ContractFilter(benchmark::GetBenchmarkFilter());
     if (flags.list_tests) {
       // --benchmark_list_tests prints instance names, "/real_time" included: print them without.
@@ -595,6 +1007,7 @@ int main(int argc, char** argv) {
       std::cout << WithoutRealTime(names.str()) << std::flush;
     } else {
       benchmark::RunSpecifiedBenchmarks(display.get(), file.get(), spec);
+      if (!flags.plot.empty()) WriteScalingPlot(g_runs, flags.plot);
     }
   } catch (const std::exception& e) {
     std::cerr << "gridloc_bench: " << e.what() << "\n";

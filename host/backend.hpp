@@ -44,18 +44,18 @@ struct DenseWeights {
 // Inputs of the scoring kernels, prepared on the host (host/scan_match.cpp).
 struct PreparedMatch {
   GlScoreParams params{};
-  std::vector<float> points4;  // the weighted points with w > 0: x y z w, sensor frame
-  std::vector<int32_t> wq;     // their quantized weights
-  std::vector<float> trig;     // cos, sin per heading
-  int64_t weight_sum_q = 0;    // sum of wq
-  double effective_points = 0; // Kish's effective number of independent points (scan_match.cpp)
+  std::vector<float> points4;   // the weighted points with w > 0: x y z w, sensor frame
+  std::vector<int32_t> wq;      // their quantized weights
+  std::vector<float> trig;      // cos, sin per heading
+  int64_t weight_sum_q = 0;     // sum of wq
+  double effective_points = 0;  // Kish's effective number of independent points (scan_match.cpp)
 };
 
 // Outputs of the scoring kernels.
 struct CandidateScores {
-  bool keep_cells = false;     // read back the rotated cells (parity tests)
-  std::vector<int32_t> cells;  // gl_rotate_points: 2 per (heading, point), heading-major
-  std::vector<int64_t> scores; // gl_score_candidates: one per candidate
+  bool keep_cells = false;      // read back the rotated cells (parity tests)
+  std::vector<int32_t> cells;   // gl_rotate_points: 2 per (heading, point), heading-major
+  std::vector<int64_t> scores;  // gl_score_candidates: one per candidate
 };
 
 // A batch of phase correlations (Rohde §III-B), prepared on the host (host/spectral_prep.cpp):
@@ -74,7 +74,7 @@ struct SpectralInput {
   std::vector<float> twiddle_x, twiddle_y;  // e^{-2 pi i j / n}, j < n = width / height (re, im)
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
-  int sidelobe_radius = 5;  // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
+  int sidelobe_radius = 5;     // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
   int band_x = 0, band_y = 0;  // the upsampled DFT's band (GlUpsampleParams): where the low-pass
                                // weight is above 1e-5 of its maximum, else every bin
 };
@@ -125,6 +125,12 @@ class Backend {
   virtual ~Backend() = default;
   virtual std::string kind() const = 0;  // "opencl" | "cpu"
   virtual std::string name() const = 0;
+  // The OpenCL device's type ("GPU", "CPU", "accelerator"); "host" for the CPU fallback.
+  virtual std::string device_type() const = 0;
+  // Per kernel, the launches and their time since the last call: device time from the OpenCL
+  // queue's profiling events (VkFFT's transforms as "vkfft", between two markers), the CPU
+  // twin's wall time on the fallback. Waits for the queued work.
+  virtual std::vector<KernelTime> TakeKernelTimes() = 0;
 
   // gl_range_image_scatter + gl_weight_points.
   virtual void WeightPoints(const PreparedScan& in, DenseWeights* out) = 0;
@@ -168,5 +174,15 @@ std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec);
 void BuildOpenClSource(const std::string& device_spec, const std::string& source);
 // OpenCL programs built (cache misses) in this process so far.
 int64_t OpenClProgramBuilds();
+
+// Device buffers of the OpenCL backends in this process so far: pool growths (clCreateBuffer of
+// device memory) and their bytes, and buffers made over host arrays (CL_MEM_USE_HOST_PTR on
+// unified memory: no device memory, the kernels work on the host arrays in place).
+struct OpenClBufferCounters {
+  int64_t pool_allocations = 0;
+  int64_t pool_bytes = 0;
+  int64_t host_wrappers = 0;
+};
+OpenClBufferCounters OpenClBuffers();
 
 }  // namespace gridloc::internal

@@ -4,22 +4,57 @@
 #include "fallback-cpu/cpu_kernels.hpp"
 #include "host/backend.hpp"
 #include "host/spectral_prep.hpp"
+#include "host/stopwatch.hpp"
 
 namespace gridloc::internal {
 namespace {
 
+// The wall time of each CPU twin, summed per kernel name until Take (Backend::TakeKernelTimes).
+class TwinTimes {
+ public:
+  template <typename F>
+  void Run(const char* name, F&& twin) {
+    const Clock::time_point t0 = Clock::now();
+    twin();
+    const double ms = MsSince(t0);
+    for (KernelTime& k : totals_) {
+      if (k.kernel == name) {
+        ++k.launches;
+        k.ms += ms;
+        return;
+      }
+    }
+    totals_.push_back(KernelTime{name, 1, ms});
+  }
+
+  std::vector<KernelTime> Take() {
+    std::vector<KernelTime> out;
+    out.swap(totals_);
+    return out;
+  }
+
+ private:
+  std::vector<KernelTime> totals_;
+};
+
+// Runs `call` (a cpu:: twin call) timed under the twin's name.
+#define GL_TWIN(times, fn, ...) (times).Run(#fn, [&] { cpu::fn(__VA_ARGS__); })
+
 // The spectral stages on host arrays: the CPU twins of kernels/spectral.cl, cv::dft for the FFT.
 class CpuSpectral final : public SpectralStages {
  public:
+  explicit CpuSpectral(TwinTimes* times) : times_(times) {}
+
   void Correlate(const SpectralInput& in, SpectralOutput* out) override {
     const GlSpectralParams& p = in.params;
     const size_t n = 2 * static_cast<size_t>(p.num_pairs) * p.width * p.height;
     Forward(in, n);
     cross_.resize(n);
     corr_.resize(n);
-    cpu::gl_cross_power(p, spectrum_.data(), in.pair_f.data(), in.lowpass_x.data(),
-                        in.lowpass_y.data(), cross_.data());
-    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(), corr_.data());
+    GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pair_f.data(), in.lowpass_x.data(),
+            in.lowpass_y.data(), cross_.data());
+    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(),
+            corr_.data());
     if (out->keep_stages) {
       out->packed = packed_;
       out->spectrum = spectrum_;
@@ -33,21 +68,21 @@ class CpuSpectral final : public SpectralStages {
     const size_t rows = static_cast<size_t>(in.params.num_pairs) * in.params.height;
     stats->resize(3 * rows);
     arg->resize(rows);
-    cpu::gl_peak_rows(in.params, corr_.data(), stats->data(), arg->data());
+    GL_TWIN(*times_, gl_peak_rows, in.params, corr_.data(), stats->data(), arg->data());
   }
 
   void GatherPeaks(const SpectralInput& in, const std::vector<int32_t>& peaks, int radius,
                    std::vector<float>* window) override {
     window->resize(static_cast<size_t>(in.params.num_pairs) * (2 * radius + 1) * (2 * radius + 1));
-    cpu::gl_gather_peak(in.params, corr_.data(), peaks.data(), radius, window->data());
+    GL_TWIN(*times_, gl_gather_peak, in.params, corr_.data(), peaks.data(), radius, window->data());
   }
 
   void Upsample(const GlUpsampleParams& p, const std::vector<float>& kx,
                 const std::vector<float>& ky, std::vector<float>* samples) override {
     t_.resize(2 * static_cast<size_t>(p.num_pairs) * p.count_y * p.samples);
     samples->resize(static_cast<size_t>(p.num_pairs) * p.samples * p.samples);
-    cpu::gl_dft_upsample_rows(p, cross_.data(), kx.data(), t_.data());
-    cpu::gl_dft_upsample_cols(p, t_.data(), ky.data(), samples->data());
+    GL_TWIN(*times_, gl_dft_upsample_rows, p, cross_.data(), kx.data(), t_.data());
+    GL_TWIN(*times_, gl_dft_upsample_cols, p, t_.data(), ky.data(), samples->data());
   }
 
   void Polar(const SpectralInput& in, const PolarRequest& r, PolarOutput* out) {
@@ -55,9 +90,10 @@ class CpuSpectral final : public SpectralStages {
     const size_t plane = static_cast<size_t>(p.width) * p.height;
     Forward(in, 2 * p.num_pairs * plane);
     mag_.resize(2 * p.num_pairs * plane);
-    cpu::gl_magnitude_spectra(p, spectrum_.data(), r.hx.data(), r.hy.data(), mag_.data());
+    GL_TWIN(*times_, gl_magnitude_spectra, p, spectrum_.data(), r.hx.data(), r.hy.data(),
+            mag_.data());
     out->polar.resize(static_cast<size_t>(r.params.images) * r.params.angles * r.params.radii);
-    cpu::gl_polar_resample(r.params, mag_.data(), r.trig.data(), out->polar.data());
+    GL_TWIN(*times_, gl_polar_resample, r.params, mag_.data(), r.trig.data(), out->polar.data());
     if (out->keep_stages) out->magnitude = mag_;
   }
 
@@ -67,18 +103,22 @@ class CpuSpectral final : public SpectralStages {
     const GlSpectralParams& p = in.params;
     packed_.resize(n);
     spectrum_.resize(n);
-    cpu::gl_spectral_pack(p, in.references, in.moving, in.window_x.data(), in.window_y.data(),
-                          in.window_mx.data(), in.window_my.data(), in.pairs.data(),
-                          in.pair_f.data(), packed_.data());
-    cpu::gl_fft_2d(p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(), spectrum_.data());
+    GL_TWIN(*times_, gl_spectral_pack, p, in.references, in.moving, in.window_x.data(),
+            in.window_y.data(), in.window_mx.data(), in.window_my.data(), in.pairs.data(),
+            in.pair_f.data(), packed_.data());
+    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(),
+            spectrum_.data());
   }
 
+  TwinTimes* times_;
   std::vector<float> packed_, spectrum_, cross_, corr_, t_, mag_;
 };
 
 class CpuBackend final : public Backend {
  public:
   std::string kind() const override { return "cpu"; }
+  std::string device_type() const override { return "host"; }
+  std::vector<KernelTime> TakeKernelTimes() override { return times_.Take(); }
   std::string name() const override {
     return "cpu: C++ fallback, " + std::to_string(omp_get_max_threads()) + " OpenMP threads";
   }
@@ -88,23 +128,23 @@ class CpuBackend final : public Backend {
     out->image.assign(cells, GL_EMPTY_KEY);
     out->xyzw.resize(4 * cells);
     out->flags.resize(cells);
-    cpu::gl_range_image_scatter(in.params, in.points.data(), in.rows.data(), in.border_xy.data(),
-                                out->image.data());
-    cpu::gl_weight_points(in.params, in.points.data(), out->image.data(), in.row_params.data(),
-                          out->xyzw.data(), out->flags.data());
+    GL_TWIN(times_, gl_range_image_scatter, in.params, in.points.data(), in.rows.data(),
+            in.border_xy.data(), out->image.data());
+    GL_TWIN(times_, gl_weight_points, in.params, in.points.data(), out->image.data(),
+            in.row_params.data(), out->xyzw.data(), out->flags.data());
   }
 
   int64_t RasterizePoints(const GlRasterParams& params, const float* points4, const GridWindow&,
                           Grid* grid) override {
     int32_t dropped = 0;
-    cpu::gl_rasterize_points(params, points4, grid->count().data(), grid->weight_q().data(),
-                             grid->zmax_q().data(), grid->zmin_q().data(), &dropped);
+    GL_TWIN(times_, gl_rasterize_points, params, points4, grid->count().data(),
+            grid->weight_q().data(), grid->zmax_q().data(), grid->zmin_q().data(), &dropped);
     return dropped;
   }
 
   void FinalizeGrid(const GlFinalizeParams& params, Grid* grid) override {
-    cpu::gl_finalize_grid(params, grid->count().data(), grid->weight_q().data(),
-                          grid->zmax_q().data(), grid->zmin_q().data(), grid->value().data());
+    GL_TWIN(times_, gl_finalize_grid, params, grid->count().data(), grid->weight_q().data(),
+            grid->zmax_q().data(), grid->zmin_q().data(), grid->value().data());
   }
 
   void ScoreCandidates(const PreparedMatch& in, const LikelihoodField& field,
@@ -112,16 +152,17 @@ class CpuBackend final : public Backend {
     const GlScoreParams& p = in.params;
     out->cells.resize(2 * static_cast<size_t>(p.num_angles) * p.num_points);
     out->scores.resize(static_cast<size_t>(p.num_candidates));
-    cpu::gl_rotate_points(p, in.points4.data(), in.trig.data(), out->cells.data());
-    cpu::gl_score_candidates(p, out->cells.data(), in.wq.data(), field.value.data(),
-                             out->scores.data());
+    GL_TWIN(times_, gl_rotate_points, p, in.points4.data(), in.trig.data(), out->cells.data());
+    GL_TWIN(times_, gl_score_candidates, p, out->cells.data(), in.wq.data(), field.value.data(),
+            out->scores.data());
   }
 
   void BeginCandidateSearch(const PreparedMatch& in, const LikelihoodPyramid& pyramid) override {
     search_params_ = in.params;
     search_wq_ = in.wq;
     search_cells_.resize(2 * static_cast<size_t>(in.params.num_angles) * in.params.num_points);
-    cpu::gl_rotate_points(in.params, in.points4.data(), in.trig.data(), search_cells_.data());
+    GL_TWIN(times_, gl_rotate_points, in.params, in.points4.data(), in.trig.data(),
+            search_cells_.data());
     pyramid_ = &pyramid;
   }
 
@@ -133,8 +174,8 @@ class CpuBackend final : public Backend {
     p.height = lv.height;
     p.num_candidates = static_cast<int32_t>(list.size() / 4);
     scores->resize(static_cast<size_t>(p.num_candidates));
-    cpu::gl_score_candidate_list(p, search_cells_.data(), search_wq_.data(), lv.value.data(),
-                                 list.data(), scores->data());
+    GL_TWIN(times_, gl_score_candidate_list, p, search_cells_.data(), search_wq_.data(),
+            lv.value.data(), list.data(), scores->data());
   }
 
   void PhaseCorrelate(const SpectralInput& in, SpectralOutput* out) override {
@@ -150,7 +191,8 @@ class CpuBackend final : public Backend {
   GlScoreParams search_params_{};
   std::vector<int32_t> search_wq_, search_cells_;
   const LikelihoodPyramid* pyramid_ = nullptr;
-  CpuSpectral spectral_;
+  TwinTimes times_;
+  CpuSpectral spectral_{&times_};
 };
 
 }  // namespace

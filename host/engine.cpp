@@ -21,23 +21,68 @@ std::string FromEnv(const std::string& given, const char* var) {
 
 }  // namespace
 
+const char* StageName(Stage stage) {
+  switch (stage) {
+    case Stage::kWeighting:
+      return "weighting";
+    case Stage::kRasterization:
+      return "rasterization";
+    case Stage::kScoring:
+      return "scoring";
+    case Stage::kCandidateSearch:
+      return "candidate search";
+    case Stage::kSpectral:
+      return "spectral";
+  }
+  return "?";
+}
+
+Routing ParseRouting(const std::string& name) {
+  if (name.empty() || name == "auto") return Routing::kAuto;
+  if (name == "device") return Routing::kDevice;
+  throw Error(ErrorCode::kInvalidArgument, "unknown routing '" + name + "' (auto | device)");
+}
+
 Engine::Engine(const EngineOptions& options) {
   const BackendChoice choice = ParseBackendChoice(FromEnv(options.backend, "GRIDLOC_BACKEND"));
   const std::string device = FromEnv(options.device, "GRIDLOC_DEVICE");
+  const Routing routing = ParseRouting(FromEnv(options.routing, "GRIDLOC_ROUTING"));
   if (choice == BackendChoice::kCpu) {
     backend_ = internal::MakeCpuBackend();
-    return;
-  }
-  if (choice == BackendChoice::kOpenCl) {
+  } else if (choice == BackendChoice::kOpenCl) {
     backend_ = internal::MakeOpenClBackend(device);
-    return;
+  } else {
+    try {
+      backend_ = internal::MakeOpenClBackend(device);
+    } catch (const Error& e) {
+      fallback_reason_ = e.what();
+      backend_ = internal::MakeCpuBackend();
+    }
   }
-  try {
-    backend_ = internal::MakeOpenClBackend(device);
-  } catch (const Error& e) {
-    fallback_reason_ = e.what();
-    backend_ = internal::MakeCpuBackend();
+  routing_summary_ = "every stage on " + backend_->kind();
+  if (routing == Routing::kAuto && backend_->kind() == "opencl" &&
+      backend_->device_type() == "CPU") {
+    fallback_ = internal::MakeCpuBackend();
+    for (bool& r : routed_) r = true;
+    routing_summary_ =
+        "every stage on the CPU fallback: the OpenCL device is a CPU, where the C++ twins on "
+        "the same cores are faster (routing auto; --routing device runs them on it)";
   }
+}
+
+internal::Backend& Engine::backend(Stage stage) const {
+  return routed_[static_cast<int>(stage)] ? *fallback_ : *backend_;
+}
+
+std::string Engine::stage_backend_kind(Stage stage) const { return backend(stage).kind(); }
+
+std::vector<KernelTime> Engine::TakeKernelTimes() const {
+  std::vector<KernelTime> out = backend_->TakeKernelTimes();
+  if (fallback_) {
+    std::vector<KernelTime> more = fallback_->TakeKernelTimes();
+    out.insert(out.end(), more.begin(), more.end());
+  }
+  return out;
 }
 
 Engine::~Engine() = default;
@@ -51,7 +96,7 @@ WeightedCloud Engine::WeightPoints(const Scan& scan, const WeightingOptions& opt
   const internal::PreparedScan in = internal::PrepareScan(scan, options);
   internal::DenseWeights dense;
   dense.keep_image = false;
-  backend_->WeightPoints(in, &dense);
+  backend(Stage::kWeighting).WeightPoints(in, &dense);
   return internal::CompactWeights(in, dense);
 }
 
@@ -92,7 +137,9 @@ RasterStats Engine::Rasterize(const WeightedCloud& cloud, const Eigen::Isometry3
                                                   T_map_sensor, stats.points)
               : internal::MakeRasterParams(grid->geometry(), T_map_sensor, stats.points);
   const internal::GridWindow window = internal::PointsWindow(p, points4, stats.points);
-  stats.outside = window.empty() ? positive : backend_->RasterizePoints(p, points4, window, grid);
+  stats.outside = window.empty()
+                      ? positive
+                      : backend(Stage::kRasterization).RasterizePoints(p, points4, window, grid);
   stats.rasterized = positive - stats.outside;
   return stats;
 }
@@ -104,7 +151,7 @@ void Engine::Finalize(Grid* grid) const {
     throw Error(ErrorCode::kInvalidArgument,
                 "finalize: the grid was read from a values-only map; its values cannot be "
                 "recomputed (its accumulators are stand-ins)");
-  backend_->FinalizeGrid(internal::MakeFinalizeParams(*grid), grid);
+  backend(Stage::kRasterization).FinalizeGrid(internal::MakeFinalizeParams(*grid), grid);
 }
 
 ScanMatchResult Engine::ScoreCandidates(const WeightedCloud& cloud, const LikelihoodField& field,
@@ -114,7 +161,7 @@ ScanMatchResult Engine::ScoreCandidates(const WeightedCloud& cloud, const Likeli
     throw Error(ErrorCode::kInvalidArgument, "score candidates: prior sigmas must be > 0");
   const internal::PreparedMatch in = internal::PrepareMatch(cloud, field, prediction, search);
   internal::CandidateScores out;
-  backend_->ScoreCandidates(in, field, &out);
+  backend(Stage::kScoring).ScoreCandidates(in, field, &out);
   return internal::SummarizeMatch(in, out.scores, field, prediction, search, prior);
 }
 

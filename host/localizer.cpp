@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <future>
 #include <sstream>
 
 #include "gridloc/error.hpp"
@@ -64,12 +65,41 @@ const char* TrackStatusName(TrackStatus status) {
   return "?";
 }
 
-struct Localizer::FieldCache {
-  bool valid = false;
+namespace {
+
+// One submap and what the method matches against.
+struct SubmapField {
   double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
   double degraded_share = 0.0;
   Grid grid;              // the submap (kFmt, kFused)
   LikelihoodField field;  // its likelihood field (kMl, kFused)
+};
+
+SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
+                             const LikelihoodOptions& likelihood, double cx, double cy,
+                             double radius) {
+  SubmapField f;
+  SubmapResult sub = maps.Submap(cx, cy, radius);
+  if (method != LocalizerMethod::kFmt) f.field = MakeLikelihoodField(sub.grid, likelihood);
+  if (method != LocalizerMethod::kMl) f.grid = std::move(sub.grid);
+  f.cx = cx;
+  f.cy = cy;
+  f.radius = radius;
+  f.degraded_share = sub.degraded_share;
+  return f;
+}
+
+}  // namespace
+
+// The submap in use and, with background_submaps, the next one being built on a worker thread
+// ahead of the vehicle (the map-prefetch stage of the frame pipeline, DESIGN.md "Scheduler").
+struct Localizer::FieldCache {
+  bool valid = false;
+  SubmapField current;
+  std::future<SubmapField> next;  // valid() while a build is pending or unclaimed
+  ~FieldCache() {
+    if (next.valid()) next.wait();  // the worker reads the MapManager: finish before it goes
+  }
 };
 
 Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOptions& weighting,
@@ -199,18 +229,16 @@ const GpsFix* Localizer::FixAt(double t) const {
 
 // Guo §IV-A: branch and bound over the prior's window; on success the refined pose starts the
 // track at this scan (true), otherwise r->reason says why (false).
-bool Localizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r) {
+bool Localizer::Relocalize(const WeightedScan& scan, const SearchPrior& prior, FrameResult* r) {
   last_attempt_ = scan.stamp;
   const int candidates = candidate_count_;
   candidate_count_ = 0;  // restored below when this attempt accepts a pose
   r->init_attempted = true;
-  Clock::time_point t = Clock::now();
-  const WeightedCloud cloud = engine_.WeightPoints(scan, weighting_);
-  r->weight_ms = MsSince(t);
+  const WeightedCloud& cloud = scan.cloud;
   PoseInitOptions io = options_.init;
   io.linear_window_m = prior.window_m;
   io.angular_window_rad = prior.yaw_window_rad;
-  t = Clock::now();
+  Clock::time_point t = Clock::now();
   const SubmapResult sub =
       maps_.Submap(prior.x, prior.y,
                    io.linear_window_m + std::min(io.max_range_m, options_.sensor_range_m) + 2.0);
@@ -302,7 +330,7 @@ bool Localizer::Relocalize(const Scan& scan, const SearchPrior& prior, FrameResu
 }
 
 // From the latest GPS fix: all headings, the window widened by the distance driven since the fix.
-FrameResult Localizer::Initialize(const Scan& scan, FrameResult r) {
+FrameResult Localizer::Initialize(const WeightedScan& scan, FrameResult r) {
   const Clock::time_point t_frame = Clock::now();
   r.status = TrackStatus::kInitializing;
   const GpsFix* fix = FixAt(scan.stamp);
@@ -331,7 +359,7 @@ FrameResult Localizer::Initialize(const Scan& scan, FrameResult r) {
 
 bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& prediction,
                               const Eigen::Matrix3d& predicted_cov, double stamp, FrameResult* r) {
-  const FieldCache& fc = *field_;
+  const SubmapField& fc = field_->current;
   // Rohde §IV-A: FMT of the scan against the submap within 3 sigma of the prediction.
   FmtMatchOptions fo = options_.fmt;
   fo.max_shift_m = std::clamp(3.0 * PositionSigma(predicted_cov), options_.min_fmt_shift_m,
@@ -488,12 +516,40 @@ void Localizer::FuseGps(double stamp, FrameResult* r) {
   r->gps_fused = true;
 }
 
+WeightedScan WeighScan(const Engine& engine, const Scan& scan, const WeightingOptions& options) {
+  engine.TakeKernelTimes();  // what ran before is not this scan's
+  WeightedScan w;
+  w.stamp = scan.stamp;
+  const Clock::time_point t = Clock::now();
+  w.cloud = engine.WeightPoints(scan, options);
+  w.weight_ms = MsSince(t);
+  w.kernels = engine.TakeKernelTimes();
+  return w;
+}
+
 FrameResult Localizer::Process(const Scan& scan) {
+  Require(initialized_, "Process before Reset or StartFromGps");
+  const WeightedScan weighted = WeighScan(engine_, scan, weighting_);
+  FrameResult r = Process(weighted);
+  r.total_ms += weighted.weight_ms;  // the frame's latency includes its weighting
+  return r;
+}
+
+FrameResult Localizer::Process(const WeightedScan& scan) {
+  engine_.TakeKernelTimes();  // what ran before this frame is not the frame's
+  FrameResult r = ProcessFrame(scan);
+  r.kernels = scan.kernels;
+  for (KernelTime& k : engine_.TakeKernelTimes()) r.kernels.push_back(std::move(k));
+  return r;
+}
+
+FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   Require(initialized_, "Process before Reset or StartFromGps");
   const Clock::time_point t_frame = Clock::now();
   FrameResult r;
   r.frame = frame_++;
   r.stamp = scan.stamp;
+  r.weight_ms = scan.weight_ms;
   if (status_ == TrackStatus::kInitializing) {
     Require(!(scan.stamp < stamp_), "time goes backwards");
     stamp_ = scan.stamp;
@@ -565,10 +621,9 @@ FrameResult Localizer::Process(const Scan& scan) {
                                                    : "lost: re-initialization needed");
   }
 
-  // Weight the scan and keep the points within the sensor range.
+  // The weighted points within the sensor range.
   Clock::time_point t = Clock::now();
-  const WeightedCloud cloud = MatchedPoints(engine_.WeightPoints(scan, weighting_));
-  r.weight_ms = MsSince(t);
+  const WeightedCloud cloud = MatchedPoints(scan.cloud);
   r.points = static_cast<int64_t>(cloud.points.size());
   if (cloud.points.empty()) return fall_back("no weighted points within the sensor range");
   if (FuseLidarOdometry(cloud, previous_stamp, scan.stamp, &inc, &r)) {
@@ -596,25 +651,44 @@ FrameResult Localizer::Process(const Scan& scan) {
   search.angular_window_rad =
       std::ceil(ang_win / options_.angular_step_rad - 1e-9) * options_.angular_step_rad;
 
-  // The submap and its likelihood field, rebuilt only when the prediction left the cached one.
+  // The submap and its likelihood field, replaced only when the prediction left the cached one:
+  // by the one built ahead in the background when it covers the prediction (waiting for it if
+  // it is not done), else built now. Either way the choice does not depend on timing.
   t = Clock::now();
   const double needed =
       SubmapRadius(options_.sensor_range_m, search.linear_window_cells * res / 3.0);
-  FieldCache& fc = *field_;
-  const double moved = std::hypot(prediction.x - fc.cx, prediction.y - fc.cy);
-  if (!fc.valid || moved + needed > fc.radius) {
-    const double radius = needed + options_.recenter_distance_m;
-    SubmapResult sub = maps_.Submap(prediction.x, prediction.y, radius);
-    if (options_.method != LocalizerMethod::kFmt)
-      fc.field = MakeLikelihoodField(sub.grid, options_.likelihood);
-    if (options_.method != LocalizerMethod::kMl) fc.grid = std::move(sub.grid);
-    fc.cx = prediction.x;
-    fc.cy = prediction.y;
-    fc.radius = radius;
-    fc.degraded_share = sub.degraded_share;
-    fc.valid = true;
+  FieldCache& cache = *field_;
+  const auto covers = [&](const SubmapField& f) {
+    return std::hypot(prediction.x - f.cx, prediction.y - f.cy) + needed <= f.radius;
+  };
+  if (!cache.valid || !covers(cache.current)) {
+    bool swapped = false;
+    if (cache.next.valid()) {
+      SubmapField next = cache.next.get();
+      if (covers(next)) {
+        cache.current = std::move(next);
+        swapped = true;
+      }
+    }
+    if (!swapped)
+      cache.current = BuildSubmapField(maps_, options_.method, options_.likelihood, prediction.x,
+                                       prediction.y, needed + options_.recenter_distance_m);
+    cache.valid = true;
     ++fields_built_;
     r.field_rebuilt = true;
+  }
+  const SubmapField& fc = cache.current;
+  // Half way through the current submap's margin, start the next one recenter_distance_m / 2
+  // ahead along the direction travelled since its centre.
+  const double moved = std::hypot(prediction.x - fc.cx, prediction.y - fc.cy);
+  if (options_.background_submaps && !cache.next.valid() &&
+      moved > 0.5 * options_.recenter_distance_m && moved > 0.0) {
+    const double ahead = 0.5 * options_.recenter_distance_m / moved;
+    const double nx = prediction.x + ahead * (prediction.x - fc.cx);
+    const double ny = prediction.y + ahead * (prediction.y - fc.cy);
+    cache.next = std::async(std::launch::async, BuildSubmapField, std::ref(maps_), options_.method,
+                            options_.likelihood, nx, ny, needed + options_.recenter_distance_m);
+    ++background_builds_;
   }
   r.submap_ms = MsSince(t);
   if (fc.degraded_share > options_.max_degraded_share) {

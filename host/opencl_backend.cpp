@@ -40,6 +40,7 @@ void BuildOpenClSource(const std::string&, const std::string&) {
   throw Error(ErrorCode::kUnavailable, "gridloc was built without OpenCL");
 }
 int64_t OpenClProgramBuilds() { return 0; }
+OpenClBufferCounters OpenClBuffers() { return {}; }
 }  // namespace internal
 
 #else  // GRIDLOC_HAVE_OPENCL
@@ -271,14 +272,20 @@ class DeviceContext {
   std::map<std::string, cl::Program> programs_;
 };
 
-// A device buffer that grows on demand and is reused across calls (no steady-state allocation).
+std::atomic<int64_t> g_pool_allocations{0}, g_pool_bytes{0}, g_host_wrappers{0};
+
+// A device buffer that grows on demand, to the next power of two, and is reused across calls:
+// after the first frames no call allocates (OpenClBufferCounters, tested).
 class PooledBuffer {
  public:
   cl::Buffer& Get(const cl::Context& ctx, size_t bytes) {
-    bytes = std::max<size_t>(bytes, 16);
-    if (bytes > capacity_) {
-      buffer_ = cl::Buffer(ctx, CL_MEM_READ_WRITE, bytes);
-      capacity_ = bytes;
+    if (bytes > capacity_ || capacity_ == 0) {  // never a null buffer, even for 0 bytes
+      size_t grown = 256;
+      while (grown < bytes) grown *= 2;
+      buffer_ = cl::Buffer(ctx, CL_MEM_READ_WRITE, grown);
+      g_pool_bytes += static_cast<int64_t>(grown - capacity_);
+      capacity_ = grown;
+      ++g_pool_allocations;
     }
     return buffer_;
   }
@@ -289,6 +296,59 @@ class PooledBuffer {
 };
 
 size_t RoundUp(size_t n, size_t m) { return (n + m - 1) / m * m; }
+
+// The device time of every kernel launch (and of every VkFFT transform, between two markers),
+// from the queue's profiling events, summed per kernel until Take.
+class KernelProfiler {
+ public:
+  // The event of a command just enqueued (or, with `begin`, the span from begin's end).
+  void Record(const char* name, const cl::Event& end, const cl::Event& begin = cl::Event()) {
+    pending_.push_back({name, begin, end});
+    if (pending_.size() >= kMaxPending) Fold();  // long runs without Take: bounded memory
+  }
+
+  std::vector<KernelTime> Take() {
+    Fold();
+    std::vector<KernelTime> out;
+    out.swap(totals_);
+    return out;
+  }
+
+ private:
+  static constexpr size_t kMaxPending = 1024;
+  struct Pending {
+    const char* name;
+    cl::Event begin, end;
+  };
+
+  void Fold() {
+    for (Pending& p : pending_) {
+      p.end.wait();
+      const cl_ulong t1 = p.end.getProfilingInfo<CL_PROFILING_COMMAND_END>();
+      const cl_ulong t0 = p.begin() != nullptr
+                              ? p.begin.getProfilingInfo<CL_PROFILING_COMMAND_END>()
+                              : p.end.getProfilingInfo<CL_PROFILING_COMMAND_START>();
+      auto it = std::find_if(totals_.begin(), totals_.end(),
+                             [&](const KernelTime& k) { return k.kernel == p.name; });
+      if (it == totals_.end()) it = totals_.insert(totals_.end(), KernelTime{p.name, 0, 0.0});
+      ++it->launches;
+      it->ms += t1 > t0 ? 1e-6 * static_cast<double>(t1 - t0) : 0.0;
+    }
+    pending_.clear();
+  }
+
+  std::vector<Pending> pending_;
+  std::vector<KernelTime> totals_;
+};
+
+// Enqueues a kernel and records its event.
+void Launch(cl::CommandQueue& queue, KernelProfiler& profiler, const char* name,
+            const cl::Kernel& kernel, const cl::NDRange& global,
+            const cl::NDRange& local = cl::NullRange) {
+  cl::Event event;
+  queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, &event);
+  profiler.Record(name, event);
+}
 
 // Sets a kernel's arguments in order.
 template <typename... Args>
@@ -317,9 +377,11 @@ class VkFftPlans {
   VkFftPlans(const VkFftPlans&) = delete;
   VkFftPlans& operator=(const VkFftPlans&) = delete;
 
-  void Run(cl::CommandQueue& queue, const cl::Buffer& buffer, int width, int height, int batch,
-           int sign) {
+  void Run(cl::CommandQueue& queue, KernelProfiler& profiler, const cl::Buffer& buffer, int width,
+           int height, int batch, int sign) {
     Plan& plan = Find(width, height, batch);
+    cl::Event begin, end;
+    queue.enqueueMarkerWithWaitList(nullptr, &begin);
     cl_command_queue q = queue();
     cl_mem b = buffer();
     VkFFTLaunchParams launch = {};
@@ -330,6 +392,8 @@ class VkFftPlans {
       throw Error(ErrorCode::kOpenCl, "VkFFT: launching a " + std::to_string(width) + " x " +
                                           std::to_string(height) + " FFT failed with code " +
                                           std::to_string(static_cast<int>(r)));
+    queue.enqueueMarkerWithWaitList(nullptr, &end);
+    profiler.Record("vkfft", end, begin);
   }
 
  private:
@@ -387,8 +451,9 @@ class VkFftPlans {
 // samples come back.
 class OpenClSpectral final : public internal::SpectralStages {
  public:
-  OpenClSpectral(std::shared_ptr<DeviceContext> ctx, const cl::CommandQueue& queue)
-      : ctx_(std::move(ctx)), queue_(queue) {
+  OpenClSpectral(std::shared_ptr<DeviceContext> ctx, const cl::CommandQueue& queue,
+                 std::shared_ptr<KernelProfiler> profiler)
+      : ctx_(std::move(ctx)), queue_(queue), profiler_(std::move(profiler)) {
     cl::Program program = ctx_->Program("spectral");
     pack_ = cl::Kernel(program, "gl_spectral_pack");
     fft_ = cl::Kernel(program, "gl_fft_rows");
@@ -421,8 +486,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       cl::Buffer& corr = corr_.Get(ctx_->context(), 2 * total * sizeof(float));
       SetArgs(cross_, p, spectrum_.Get(ctx_->context(), 0), pair_f_.Get(ctx_->context(), 0),
               lx_.Get(ctx_->context(), 0), ly_.Get(ctx_->context(), 0), q);
-      queue_.enqueueNDRangeKernel(cross_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_cross_power", cross_, cl::NDRange(RoundUp(total, 64)));
       Fft2d(q, corr, p.width, p.height, p.num_pairs, +1);
       if (out->keep_stages) {
         const size_t bytes = 2 * total * sizeof(float);
@@ -448,8 +512,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       cl::Buffer& s = row_stats_.Get(c, 3 * rows * sizeof(float));
       cl::Buffer& a = row_arg_.Get(c, rows * sizeof(int32_t));
       SetArgs(peak_rows_, in.params, corr_.Get(c, 0), s, a);
-      queue_.enqueueNDRangeKernel(peak_rows_, cl::NullRange, cl::NDRange(RoundUp(rows, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_peak_rows", peak_rows_, cl::NDRange(RoundUp(rows, 64)));
       stats->resize(3 * rows);
       arg->resize(rows);
       queue_.enqueueReadBuffer(s, CL_FALSE, 0, 3 * rows * sizeof(float), stats->data());
@@ -469,8 +532,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       cl::Buffer& win = window_.Get(c, total * sizeof(float));
       queue_.enqueueWriteBuffer(pk, CL_FALSE, 0, peaks.size() * sizeof(int32_t), peaks.data());
       SetArgs(gather_, in.params, corr_.Get(c, 0), pk, cl_int{radius}, win);
-      queue_.enqueueNDRangeKernel(gather_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_gather_peak", gather_, cl::NDRange(RoundUp(total, 64)));
       window->resize(total);
       queue_.enqueueReadBuffer(win, CL_TRUE, 0, total * sizeof(float), window->data());
     } catch (const cl::Error& e) {
@@ -491,11 +553,9 @@ class OpenClSpectral final : public internal::SpectralStages {
       queue_.enqueueWriteBuffer(bx, CL_FALSE, 0, kx.size() * sizeof(float), kx.data());
       queue_.enqueueWriteBuffer(by, CL_FALSE, 0, ky.size() * sizeof(float), ky.data());
       SetArgs(up_rows_, p, q_.Get(c, 0), bx, t);
-      queue_.enqueueNDRangeKernel(up_rows_, cl::NullRange, cl::NDRange(RoundUp(rows, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_dft_upsample_rows", up_rows_, cl::NDRange(RoundUp(rows, 64)));
       SetArgs(up_cols_, p, t, by, o);
-      queue_.enqueueNDRangeKernel(up_cols_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_dft_upsample_cols", up_cols_, cl::NDRange(RoundUp(total, 64)));
       samples->resize(total);
       queue_.enqueueReadBuffer(o, CL_TRUE, 0, total * sizeof(float), samples->data());
     } catch (const cl::Error& e) {
@@ -521,11 +581,10 @@ class OpenClSpectral final : public internal::SpectralStages {
       queue_.enqueueWriteBuffer(hy, CL_FALSE, 0, r.hy.size() * sizeof(float), r.hy.data());
       queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, r.trig.size() * sizeof(float), r.trig.data());
       SetArgs(magnitude_, p, spectrum_.Get(c, 0), hx, hy, mag);
-      queue_.enqueueNDRangeKernel(magnitude_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_magnitude_spectra", magnitude_,
+             cl::NDRange(RoundUp(total, 64)));
       SetArgs(polar_, r.params, mag, trig, polar);
-      queue_.enqueueNDRangeKernel(polar_, cl::NullRange, cl::NDRange(RoundUp(polar_n, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_polar_resample", polar_, cl::NDRange(RoundUp(polar_n, 64)));
       out->polar.resize(polar_n);
       if (out->keep_stages) {
         out->magnitude.resize(2 * total);
@@ -565,8 +624,7 @@ class OpenClSpectral final : public internal::SpectralStages {
     upload(tw_y_, in.twiddle_y.data(), in.twiddle_y.size() * sizeof(float));
     cl::Buffer& z = z_.Get(c, 2 * total * sizeof(float));
     SetArgs(pack_, p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, z);
-    queue_.enqueueNDRangeKernel(pack_, cl::NullRange, cl::NDRange(RoundUp(total, 64)),
-                                cl::NullRange);
+    Launch(queue_, *profiler_, "gl_spectral_pack", pack_, cl::NDRange(RoundUp(total, 64)));
     Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height, p.num_pairs, -1);
   }
 
@@ -581,7 +639,7 @@ class OpenClSpectral final : public internal::SpectralStages {
 #ifdef GRIDLOC_HAVE_VKFFT
     if (vkfft_) {
       queue_.enqueueCopyBuffer(src, dst, 0, 0, 2 * total * sizeof(float));
-      vkfft_->Run(queue_, dst, width, height, images, sign);
+      vkfft_->Run(queue_, *profiler_, dst, width, height, images, sign);
       return;
     }
 #endif
@@ -613,16 +671,17 @@ class OpenClSpectral final : public internal::SpectralStages {
       fp.scale = pass.scale;
       const size_t group = std::min<size_t>(fft_group_, pass.n / 4);
       SetArgs(fft_, fp, *pass.in, *pass.out, pass.twiddle->Get(c, 0), cl::Local(local));
-      queue_.enqueueNDRangeKernel(fft_, cl::NullRange, cl::NDRange(group * pass.rows * images),
-                                  cl::NDRange(group));
+      Launch(queue_, *profiler_, "gl_fft_rows", fft_, cl::NDRange(group * pass.rows * images),
+             cl::NDRange(group));
     }
   }
 
   std::shared_ptr<DeviceContext> ctx_;
   cl::CommandQueue queue_;
+  std::shared_ptr<KernelProfiler> profiler_;
   cl::Kernel pack_, fft_, cross_, peak_rows_, gather_, up_rows_, up_cols_, magnitude_, polar_;
   size_t local_bytes_ = 0;
-  size_t fft_group_ = 1;  // work-items per FFT row (a power of two, at most 256)
+  size_t fft_group_ = 1;               // work-items per FFT row (a power of two, at most 256)
 #ifdef GRIDLOC_HAVE_VKFFT
   std::unique_ptr<VkFftPlans> vkfft_;  // null: gl_fft_rows
 #endif
@@ -636,7 +695,8 @@ class OpenClBackend final : public internal::Backend {
  public:
   explicit OpenClBackend(const FoundDevice& found)
       : info_(found.info), ctx_(DeviceContext::For(found.device)) {
-    queue_ = cl::CommandQueue(ctx_->context(), ctx_->device());
+    // Profiling events give every frame its per-kernel device times (KernelProfiler).
+    queue_ = cl::CommandQueue(ctx_->context(), ctx_->device(), CL_QUEUE_PROFILING_ENABLE);
     unified_ =
         !EnvFlag("GRIDLOC_OPENCL_COPY") && ctx_->device().getInfo<CL_DEVICE_HOST_UNIFIED_MEMORY>();
     cl::Program weight = ctx_->Program("weight_points");  // kernels/weight_points.cl
@@ -649,10 +709,12 @@ class OpenClBackend final : public internal::Backend {
     rotate_ = cl::Kernel(score, "gl_rotate_points");
     score_ = cl::Kernel(score, "gl_score_candidates");
     score_list_ = cl::Kernel(score, "gl_score_candidate_list");
-    spectral_ = std::make_unique<OpenClSpectral>(ctx_, queue_);
+    spectral_ = std::make_unique<OpenClSpectral>(ctx_, queue_, profiler_);
   }
 
   std::string kind() const override { return "opencl"; }
+  std::string device_type() const override { return info_.type; }
+  std::vector<KernelTime> TakeKernelTimes() override { return profiler_->Take(); }
   std::string name() const override { return "opencl: " + info_.platform + " / " + info_.name; }
 
   void WeightPoints(const internal::PreparedScan& in, internal::DenseWeights* out) override {
@@ -679,12 +741,10 @@ class OpenClBackend final : public internal::Backend {
                                cells * sizeof(uint64_t));
 
       SetArgs(scatter_, in.params, points, rows, border, image);
-      queue_.enqueueNDRangeKernel(scatter_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_range_image_scatter", scatter_, cl::NDRange(RoundUp(n, 64)));
 
       SetArgs(weight_, in.params, points, image, row_params, xyzw, flags);
-      queue_.enqueueNDRangeKernel(weight_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_weight_points", weight_, cl::NDRange(RoundUp(cells, 64)));
 
       out->xyzw.resize(4 * cells);
       out->flags.resize(cells);
@@ -710,8 +770,7 @@ class OpenClBackend final : public internal::Backend {
       queue_.enqueueWriteBuffer(points, CL_FALSE, 0, n * 4 * sizeof(float), points4);
       queue_.enqueueFillBuffer(dropped, cl_int{0}, 0, sizeof(int32_t));
       SetArgs(rasterize_, params, points, g.count, g.weight_q, g.zmax, g.zmin, dropped);
-      queue_.enqueueNDRangeKernel(rasterize_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_rasterize_points", rasterize_, cl::NDRange(RoundUp(n, 64)));
       ReturnAccumulators(g, grid, window);
       int32_t n_dropped = 0;
       queue_.enqueueReadBuffer(dropped, CL_TRUE, 0, sizeof(int32_t), &n_dropped);
@@ -729,8 +788,7 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer value = unified_ ? HostBuffer(grid->value().data(), cells, CL_MEM_WRITE_ONLY)
                                   : value_.Get(ctx_->context(), cells);
       SetArgs(finalize_, params, g.count, g.weight_q, g.zmax, g.zmin, value);
-      queue_.enqueueNDRangeKernel(finalize_, cl::NullRange, cl::NDRange(RoundUp(cells, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_finalize_grid", finalize_, cl::NDRange(RoundUp(cells, 64)));
       if (unified_)
         Sync(value, cells);
       else
@@ -756,25 +814,23 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer& scores = scores_.Get(c, candidates * sizeof(int64_t));
       queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points4.size() * sizeof(float),
                                 in.points4.data());
-      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float),
-                                in.trig.data());
+      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float), in.trig.data());
       queue_.enqueueWriteBuffer(wq, CL_FALSE, 0, in.wq.size() * sizeof(int32_t), in.wq.data());
       // The field in place on unified memory (it is page-aligned), else copied each call.
       cl::Buffer field_buffer;
       if (unified_) {
-        field_buffer = HostBuffer(const_cast<uint16_t*>(field.value.data()), field_bytes,
-                                  CL_MEM_READ_ONLY);
+        field_buffer =
+            HostBuffer(const_cast<uint16_t*>(field.value.data()), field_bytes, CL_MEM_READ_ONLY);
       } else {
         field_buffer = field_.Get(c, field_bytes);
         queue_.enqueueWriteBuffer(field_buffer, CL_FALSE, 0, field_bytes, field.value.data());
       }
 
       SetArgs(rotate_, p, points, trig, cells);
-      queue_.enqueueNDRangeKernel(rotate_, cl::NullRange, cl::NDRange(RoundUp(rotated, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_rotate_points", rotate_, cl::NDRange(RoundUp(rotated, 64)));
       SetArgs(score_, p, cells, wq, field_buffer, scores);
-      queue_.enqueueNDRangeKernel(score_, cl::NullRange, cl::NDRange(RoundUp(candidates, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_score_candidates", score_,
+             cl::NDRange(RoundUp(candidates, 64)));
       out->scores.resize(candidates);
       if (out->keep_cells) {
         out->cells.resize(2 * rotated);
@@ -800,12 +856,10 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer& cells = cells_.Get(c, 2 * rotated * sizeof(int32_t));
       queue_.enqueueWriteBuffer(points, CL_FALSE, 0, in.points4.size() * sizeof(float),
                                 in.points4.data());
-      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float),
-                                in.trig.data());
+      queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float), in.trig.data());
       queue_.enqueueWriteBuffer(wq, CL_FALSE, 0, in.wq.size() * sizeof(int32_t), in.wq.data());
       SetArgs(rotate_, in.params, points, trig, cells);
-      queue_.enqueueNDRangeKernel(rotate_, cl::NullRange, cl::NDRange(RoundUp(rotated, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_rotate_points", rotate_, cl::NDRange(RoundUp(rotated, 64)));
       // Each level once: in place on unified memory (page-aligned arrays), else copied.
       levels_.clear();
       level_size_.clear();
@@ -842,8 +896,8 @@ class OpenClBackend final : public internal::Backend {
       queue_.enqueueWriteBuffer(buf, CL_FALSE, 0, list.size() * sizeof(int32_t), list.data());
       // cells_ and wq_ hold what BeginCandidateSearch put there (Get never shrinks a buffer).
       SetArgs(score_list_, p, cells_.Get(c, 0), wq_.Get(c, 0), levels_.at(level), buf, out);
-      queue_.enqueueNDRangeKernel(score_list_, cl::NullRange, cl::NDRange(RoundUp(n, 64)),
-                                  cl::NullRange);
+      Launch(queue_, *profiler_, "gl_score_candidate_list", score_list_,
+             cl::NDRange(RoundUp(n, 64)));
       queue_.enqueueReadBuffer(out, CL_TRUE, 0, n * sizeof(int64_t), scores->data());
     } catch (const cl::Error& e) {
       throw ToError(e, "score_candidate_list");
@@ -867,6 +921,7 @@ class OpenClBackend final : public internal::Backend {
   // A buffer over host memory: on a device that shares memory with the host (PoCL, integrated
   // GPUs) the kernels then work on the grid in place and nothing is copied.
   cl::Buffer HostBuffer(void* data, size_t bytes, cl_mem_flags access) {
+    ++g_host_wrappers;
     return cl::Buffer(ctx_->context(), access | CL_MEM_USE_HOST_PTR, bytes, data);
   }
 
@@ -932,6 +987,7 @@ class OpenClBackend final : public internal::Backend {
   std::shared_ptr<DeviceContext> ctx_;
   bool unified_ = false;  // device memory is host memory: work on the host arrays in place
   cl::CommandQueue queue_;
+  std::shared_ptr<KernelProfiler> profiler_ = std::make_shared<KernelProfiler>();
   cl::Kernel scatter_, weight_, rasterize_, finalize_, rotate_, score_, score_list_;
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
@@ -939,7 +995,7 @@ class OpenClBackend final : public internal::Backend {
   // The current candidate search: its parameters and the pyramid's levels on the device.
   GlScoreParams search_params_{};
   std::vector<cl::Buffer> levels_;
-  std::vector<std::pair<int, int>> level_size_;  // width, height per level
+  std::vector<std::pair<int, int> > level_size_;  // width, height per level
   std::unique_ptr<OpenClSpectral> spectral_;
 };
 
@@ -993,6 +1049,10 @@ void BuildOpenClSource(const std::string& device_spec, const std::string& source
 }
 
 int64_t OpenClProgramBuilds() { return g_program_builds.load(); }
+
+OpenClBufferCounters OpenClBuffers() {
+  return {g_pool_allocations.load(), g_pool_bytes.load(), g_host_wrappers.load()};
+}
 
 std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec) {
   const FoundDevice d = SelectDevice(device_spec);

@@ -223,8 +223,8 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
   Require(field.geometry.cells() > 0 &&
               static_cast<int64_t>(field.value.size()) == field.geometry.cells(),
           "empty likelihood field");
-  const WeightedCloud merged =
-      internal::MergePoints(cloud, options.point_cell_m, options.max_range_m, "pose initialization");
+  const WeightedCloud merged = internal::MergePoints(cloud, options.point_cell_m,
+                                                     options.max_range_m, "pose initialization");
   if (merged.points.empty())
     throw Error(ErrorCode::kInvalidInput,
                 "pose initialization: no weighted point within max_range_m of the sensor");
@@ -244,11 +244,11 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
 
   // Heading table.
   double range = g.resolution;
-  for (const WeightedPoint& p : merged.points) range = std::max(range, std::hypot(double{p.x}, double{p.y}));
-  const double step =
-      options.angular_step_rad > 0.0
-          ? options.angular_step_rad
-          : std::acos(1.0 - g.resolution * g.resolution / (2.0 * range * range));
+  for (const WeightedPoint& p : merged.points)
+    range = std::max(range, std::hypot(double{p.x}, double{p.y}));
+  const double step = options.angular_step_rad > 0.0
+                          ? options.angular_step_rad
+                          : std::acos(1.0 - g.resolution * g.resolution / (2.0 * range * range));
   std::vector<double> headings;
   if (options.angular_window_rad >= M_PI) {
     const int n = static_cast<int>(std::ceil(2.0 * M_PI / step - 1e-9));
@@ -263,7 +263,7 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
       static_cast<double>(in.weight_sum_q) * static_cast<double>(LikelihoodField::kLikelihoodMax);
   const int wc = static_cast<int>(std::ceil(options.linear_window_m / g.resolution - 1e-9));
 
-  internal::Backend& backend = engine.backend();
+  internal::Backend& backend = engine.backend(Stage::kCandidateSearch);
   backend.BeginCandidateSearch(in, pyramid);
   Search search(backend, pyramid, wc, headings, options.angular_window_rad >= M_PI, options.depth,
                 options.max_nodes);
@@ -307,10 +307,9 @@ PoseInitResult InitializePose(const Engine& engine, const WeightedCloud& cloud,
     if (search.exceeded())
       why << "search budget of " << options.max_nodes << " nodes exceeded (second mode)";
     else if (r.peak_ratio > options.max_peak_ratio)
-      why << "ambiguous: a distinct mode " << std::hypot(r.second_pose.x - r.pose.x,
-                                                           r.second_pose.y - r.pose.y)
-          << " m away scores " << r.peak_ratio << " of the best (> " << options.max_peak_ratio
-          << ")";
+      why << "ambiguous: a distinct mode "
+          << std::hypot(r.second_pose.x - r.pose.x, r.second_pose.y - r.pose.y) << " m away scores "
+          << r.peak_ratio << " of the best (> " << options.max_peak_ratio << ")";
   }
   r.reason = why.str();
   r.budget_exceeded = search.exceeded();

@@ -47,7 +47,7 @@ std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, i
   const internal::SpectralInput in = internal::PrepareSpectral(
       width, height, reference, 1, moving, num_moving, pairs, options, apodize_x, apodize_y);
   internal::SpectralOutput out;
-  engine.backend().PhaseCorrelate(in, &out);
+  engine.backend(Stage::kSpectral).PhaseCorrelate(in, &out);
   return out.peaks;
 }
 
@@ -217,7 +217,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     const internal::PolarRequest request =
         internal::PreparePolar(spectra, angles, radii, options.min_radius);
     internal::PolarOutput polar;
-    engine.backend().PolarSpectra(spectra, request, &polar);
+    engine.backend(Stage::kSpectral).PolarSpectra(spectra, request, &polar);
     const size_t polar_plane = static_cast<size_t>(angles) * radii;
     PhaseCorrelationOptions polar_co = co;  // any rotation; max_shift bounds the translation
     polar_co.max_shift = 0;

@@ -20,11 +20,29 @@ enum class BackendChoice { kAuto, kOpenCl, kCpu };
 BackendChoice ParseBackendChoice(const std::string& name);
 const char* BackendChoiceName(BackendChoice choice);
 
+// Where the engine runs each stage (the scheduler's routing; DESIGN.md "Scheduler").
+enum class Stage { kWeighting, kRasterization, kScoring, kCandidateSearch, kSpectral };
+constexpr int kNumStages = 5;
+const char* StageName(Stage stage);  // "weighting", "rasterization", ...
+
+enum class Routing {
+  // Every stage on the chosen backend's device.
+  kDevice,
+  // Every stage on the OpenCL device, except on a device of CPU type (PoCL): there the C++
+  // twins on the same cores measured faster at every stage of the frame (bench/RESULTS.md:
+  // no launch and queue overhead, OpenMP over the same cores), so every stage runs on them.
+  kAuto,
+};
+// "auto" | "device"; throws Error(kInvalidArgument) otherwise.
+Routing ParseRouting(const std::string& name);
+
 struct EngineOptions {
-  // Empty strings defer to the environment: GRIDLOC_BACKEND (auto|opencl|cpu, default auto) and
-  // GRIDLOC_DEVICE (an index "P:D" or a case-insensitive substring of the platform/device name).
+  // Empty strings defer to the environment: GRIDLOC_BACKEND (auto|opencl|cpu, default auto),
+  // GRIDLOC_DEVICE (an index "P:D" or a case-insensitive substring of the platform/device name)
+  // and GRIDLOC_ROUTING (auto|device, default auto).
   std::string backend;
   std::string device;
+  std::string routing;
 };
 
 // One OpenCL device as `gridloc devices` lists it.
@@ -57,7 +75,7 @@ class Engine {
   Engine(Engine&&) noexcept;
   Engine& operator=(Engine&&) noexcept;
 
-  // "opencl" or "cpu".
+  // "opencl" or "cpu": the chosen backend (Engine::backend()).
   std::string backend_kind() const;
   // Human-readable backend, e.g. "opencl: Portable Computing Language / pthread-...".
   std::string backend_name() const;
@@ -88,11 +106,21 @@ class Engine {
                                   const Pose2& prediction, const SearchParameters& search,
                                   const MotionPrior& prior = {}) const;
 
+  // The chosen backend, and the one that runs `stage` (the chosen one or the CPU fallback).
   internal::Backend& backend() const { return *backend_; }
+  internal::Backend& backend(Stage stage) const;
+  // "opencl" or "cpu" for the stage; and one line saying where each stage runs and why.
+  std::string stage_backend_kind(Stage stage) const;
+  const std::string& routing_summary() const { return routing_summary_; }
+  // Per kernel, what ran on either backend since the last call (waits for queued work).
+  std::vector<KernelTime> TakeKernelTimes() const;
 
  private:
   std::unique_ptr<internal::Backend> backend_;
+  std::unique_ptr<internal::Backend> fallback_;  // the CPU twins for routed stages, or null
+  bool routed_[kNumStages] = {};
   std::string fallback_reason_;
+  std::string routing_summary_;
 };
 
 }  // namespace gridloc

@@ -19,6 +19,7 @@
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
 #include "gridloc/motion_model.hpp"
+#include "gridloc/pipeline.hpp"
 #include "gridloc/pose_filter.hpp"
 #include "gridloc/pose_init.hpp"
 #include "gridloc/render.hpp"

@@ -66,6 +66,10 @@ struct LocalizerOptions {
   // is rebuilt only when the prediction moves farther than that (or the uncertainty grows).
   double sensor_range_m = 50.0;
   double recenter_distance_m = 10.0;
+  // Build the next submap (and field) on a worker thread ahead of the vehicle, once it is half
+  // way through the current one's margin, so that a frame waits for a rebuild only when the
+  // worker has not finished (or the vehicle went elsewhere than predicted).
+  bool background_submaps = true;
   // The matched points are merged per match_cell_m cell of the sensor frame (weighted centroid,
   // summed weight; 0 keeps every point): a wall seen by several beams costs one gather per cell.
   double match_cell_m = 0.1;
@@ -210,7 +214,21 @@ struct FrameResult {
   // cached field was used), candidate scoring (ML; for kFused its refinement), FMT matching;
   // total of the frame.
   double weight_ms = 0.0, submap_ms = 0.0, score_ms = 0.0, fmt_ms = 0.0, total_ms = 0.0;
+  // Per kernel, its launches and device time in this frame (Engine::TakeKernelTimes: OpenCL
+  // profiling events, or the CPU twins' wall time).
+  std::vector<KernelTime> kernels;
 };
+
+// A scan weighted ahead of its frame (WeighScan), e.g. by the reading stage of the frame
+// pipeline (gridloc/pipeline.hpp) on its own engine while the localizer matches the frame before.
+struct WeightedScan {
+  double stamp = 0.0;
+  WeightedCloud cloud;
+  double weight_ms = 0.0;           // wall time of the weighting
+  std::vector<KernelTime> kernels;  // its kernels' times (Engine::TakeKernelTimes)
+};
+// Engine::WeightPoints of the scan, timed; throws what it throws.
+WeightedScan WeighScan(const Engine& engine, const Scan& scan, const WeightingOptions& options);
 
 class Localizer {
  public:
@@ -237,6 +255,11 @@ class Localizer {
   // throws for a bad scan. A scan without weighted points or a poor match is a degraded frame, not
   // an error.
   FrameResult Process(const Scan& scan);
+  // The same for a scan weighted already (with weighting options equal to this localizer's);
+  // its FrameResult::total_ms leaves the weighting out (Process(const Scan&) and FramePipeline
+  // add WeightedScan::weight_ms).
+  FrameResult Process(const WeightedScan& scan);
+  const WeightingOptions& weighting() const { return weighting_; }
 
   const LocalizerOptions& options() const { return options_; }
   const MotionModel& motion_model() const { return motion_; }
@@ -245,17 +268,20 @@ class Localizer {
   TrackStatus status() const { return status_; }
   const Pose2& pose() const { return pose_; }
   const Eigen::Matrix3d& covariance() const { return covariance_; }
-  // Likelihood fields built since construction.
+  // Submaps (with their likelihood fields) put in use since construction.
   int fields_built() const { return fields_built_; }
+  // Of those, submaps started on the background worker.
+  int background_builds() const { return background_builds_; }
 
  private:
   struct FieldCache;
+  FrameResult ProcessFrame(const WeightedScan& scan);
   // A branch-and-bound search window: centre, half-extent (m), heading centre and half-window.
   struct SearchPrior {
     double x, y, window_m, yaw, yaw_window_rad;
   };
-  bool Relocalize(const Scan& scan, const SearchPrior& prior, FrameResult* r);
-  FrameResult Initialize(const Scan& scan, FrameResult r);
+  bool Relocalize(const WeightedScan& scan, const SearchPrior& prior, FrameResult* r);
+  FrameResult Initialize(const WeightedScan& scan, FrameResult r);
   // Takes the match's refined pose and floored covariance at `stamp`; status tracking.
   void Accept(const ScanMatchResult& m, double stamp);
   // The last matched (or given) pose, what dead reckoning's uncertainty is measured from.
@@ -301,6 +327,7 @@ class Localizer {
   int consecutive_degraded_ = 0;
   TrackStatus status_ = TrackStatus::kTracking;
   int fields_built_ = 0;
+  int background_builds_ = 0;
   IntegrityMonitor integrity_;
   double last_gps_fused_ = -INFINITY;
   double yaw_rate_bias_ = 0.0;  // rad/s, kFmt / kFused

@@ -2,6 +2,7 @@
 #pragma once
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 namespace gridloc {
@@ -52,6 +53,14 @@ struct WeightedCloud {
   std::vector<WeightedPoint> points;
   WeightingStats stats;
   double TotalWeight() const;
+};
+
+// One kernel's launches and time over a frame (or since the last Engine::TakeKernelTimes):
+// device time from the OpenCL queue's profiling events, or the wall time of the CPU twin.
+struct KernelTime {
+  std::string kernel;  // "gl_weight_points", ..., "vkfft"
+  int launches = 0;
+  double ms = 0.0;
 };
 
 }  // namespace gridloc

@@ -29,7 +29,7 @@ double Percentile(std::vector<double> v, double q) {
 TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   const char* env = std::getenv("GRIDLOC_FMT_FRAMES");
   const int frames = env ? std::max(1, std::atoi(env)) : 20;

@@ -15,11 +15,11 @@
 #include <tuple>
 #include <vector>
 
+#include "gridloc/localizer.hpp"
 #include "gridloc/localizer_presets.hpp"
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
-#include "gridloc/localizer.hpp"
 #include "gridloc/motion_model.hpp"
 #include "gridloc/synthetic_odometry.hpp"
 #include "tests/support/inputs.hpp"
@@ -66,7 +66,7 @@ const Freiburg& Log() {
     f->ds = OpenDataset(FreiburgLog());
     for (int k = 0; k < f->ds->size(); ++k) f->truth.push_back(PlanarPose(f->ds->T_map_sensor(k)));
     f->half = f->ds->size() / 2;
-    const Engine engine(EngineOptions{"cpu", ""});
+    const Engine engine(EngineOptions{"cpu", "", ""});
     const TiledMap map = BuildMap(engine, *f->ds, f->ds->DefaultWeighting(), MapGeoreference{},
                                   GridOptions{}, 0, f->half);
     f->map_dir = ::testing::TempDir() + "gridloc_freiburg_loc_" + std::to_string(getpid());
@@ -102,7 +102,7 @@ struct StretchResult {
 
 StretchResult Localize(const Freiburg& f, int first, int last, double dx = 0.3, double dy = -0.2) {
   const Dataset& ds = *f.ds;
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   MapManager maps(MapStore::Open(f.map_dir));
   const MotionModel motion(f.odometry.odometry, f.odometry.imu);
   Localizer loc(engine, maps, ds.DefaultWeighting(), motion, LocalizerOptionsFor(ds));

@@ -22,7 +22,7 @@ double Yaw(const Eigen::Isometry3d& T) { return std::atan2(T.linear()(1, 0), T.l
 TEST(KittiLocalize, LeaveOneOutFromAPerturbedPose) {
   const auto seqs = testing::KittiSequences();
   if (seqs.empty()) GTEST_SKIP() << "no KITTI data in " << testing::DataDir();
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   const WeightingOptions o = testing::KittiOptions();
   std::mt19937 rng(4);
   std::uniform_real_distribution<double> unit(-1.0, 1.0);
@@ -70,19 +70,22 @@ TEST(KittiLocalize, LeaveOneOutFromAPerturbedPose) {
     std::vector<double> sorted = err;
     std::sort(sorted.begin(), sorted.end());
     double mean = 0.0, mean_deg = 0.0;
-    for (size_t i = 0; i < err.size(); ++i) mean += err[i] / err.size(), mean_deg += err_deg[i] / err.size();
+    for (size_t i = 0; i < err.size(); ++i)
+      mean += err[i] / err.size(), mean_deg += err_deg[i] / err.size();
     std::printf(
         "kitti %s leave-one-out: %zu of %d localized, translation error median %.3f mean %.3f "
         "max %.3f m, rotation error mean %.3f deg\n",
         name.c_str(), err.size(), seq.size(), sorted.empty() ? 0.0 : sorted[sorted.size() / 2],
         mean, sorted.empty() ? 0.0 : sorted.back(), mean_deg);
-    RecordProperty("median_m_" + name, std::to_string(sorted.empty() ? 0.0 : sorted[sorted.size() / 2]));
+    RecordProperty("median_m_" + name,
+                   std::to_string(sorted.empty() ? 0.0 : sorted[sorted.size() / 2]));
   }
   std::sort(all.begin(), all.end());
   ASSERT_FALSE(all.empty());
   const double median = all[all.size() / 2];
-  std::printf("kitti leave-one-out, all sequences: %zu of %d localized, median %.3f m, max %.3f m\n",
-              all.size(), total, median, all.back());
+  std::printf(
+      "kitti leave-one-out, all sequences: %zu of %d localized, median %.3f m, max %.3f m\n",
+      all.size(), total, median, all.back());
   EXPECT_LE(refused, total / 10);
   EXPECT_LT(median, 0.10);
 }

@@ -11,12 +11,14 @@
 #include <random>
 
 #include "gridloc/error.hpp"
+#include "gridloc/localizer.hpp"
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
-#include "gridloc/localizer.hpp"
 #include "gridloc/motion_model.hpp"
 #include "gridloc/simulator.hpp"
+#include "host/backend.hpp"
+#include "tests/support/inputs.hpp"
 #include "tests/support/sim_run.hpp"
 
 namespace gridloc {
@@ -84,8 +86,8 @@ struct TrackSummary {
   int tracking_far = 0;  // tracking with a translation error > 1 m
   std::vector<double> weight_ms, submap_ms, score_ms, total_ms;
   int fields = 0;
-  double min_measurement = 1.0;    // over the frames that were matched
-  std::vector<double> sigma_xy_m;  // reported sqrt(max(var x, var y)) of the matched frames
+  double min_measurement = 1.0;      // over the frames that were matched
+  std::vector<double> sigma_xy_m;    // reported sqrt(max(var x, var y)) of the matched frames
   std::vector<double> lon_m, lat_m;  // |longitudinal|, |lateral| error of the frames with a pose
   std::vector<double> init_ms;       // initialization attempts
   // The frames whose error exceeds 3 reported sigmas (matched frames).
@@ -98,12 +100,11 @@ double Mean(const std::vector<double>& v) {
 
 // Tracks the whole localization run, from `start` (Reset) or, with from_gps, from the run's GPS.
 TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, double sigma_yaw,
-                   const char* label, const LocalizerOptions& options = {},
-                   bool from_gps = false) {
+                   const char* label, const LocalizerOptions& options = {}, bool from_gps = false) {
   const Dataset& ds = *run.localization;
   // The CPU backend: on the two-core test machines it scores faster than PoCL, and the parity
   // tests already hold the two backends to the same best index.
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), options);
   if (from_gps)
@@ -174,9 +175,8 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
       Median(s.err_m), *std::max_element(s.err_m.begin(), s.err_m.end()), Mean(s.lat_m),
       Mean(s.lon_m), mean_deg, *std::max_element(s.err_deg.begin(), s.err_deg.end()),
       s.min_measurement, Median(s.sigma_xy_m), s.outside_3_sigma, Median(s.weight_ms),
-      Median(s.submap_ms), Median(s.score_ms),
-      Median(s.total_ms), s.fields, *std::max_element(s.submap_ms.begin(), s.submap_ms.end()),
-      engine.backend_kind().c_str());
+      Median(s.submap_ms), Median(s.score_ms), Median(s.total_ms), s.fields,
+      *std::max_element(s.submap_ms.begin(), s.submap_ms.end()), engine.backend_kind().c_str());
   return s;
 }
 
@@ -231,14 +231,14 @@ TEST(MlTracking, SmallRunFromGpsAloneMeetsTheAccuracyTargets) {
 // receiver's is), at random frames of the small run: each trial gets 15 attempts (one per second
 // while driving on: Guo's "dead-reckon and retry"; a long street of uniform facades is ambiguous
 // along itself until a cross street comes into view) and must accept a pose within 0.3 m; a pose
-// more than 1 m off must never be accepted. GRIDLOC_INIT_TRIALS sets the number of trials (default 8; the closing note's
-// figure is from 100).
+// more than 1 m off must never be accepted. GRIDLOC_INIT_TRIALS sets the number of trials (default
+// 8; the closing note's figure is from 100).
 TEST(MlInit, RandomGpsFixesTenMetresOff) {
   SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
   const char* env = std::getenv("GRIDLOC_INIT_TRIALS");
   const int trials = env ? std::max(1, std::atoi(env)) : 8;
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   std::mt19937 rng(2026);
   constexpr int kAttempts = 15;
@@ -265,24 +265,26 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
       attempts += f.init_attempted;
       if (f.init_attempted) {
         attempt_ms.push_back(f.total_ms);
-        std::printf("trial %2d frame %3d attempt %d: %.0f ms (submap %.0f, search %.0f: %lld nodes, %lld leaves, %lld points) %s\n",
-                    t, k, attempts, f.total_ms, f.submap_ms, f.score_ms,
-                    static_cast<long long>(f.init.nodes_scored),
-                    static_cast<long long>(f.init.leaves_scored),
-                    static_cast<long long>(f.init.points), f.reason.c_str());
+        std::printf(
+            "trial %2d frame %3d attempt %d: %.0f ms (submap %.0f, search %.0f: %lld nodes, %lld "
+            "leaves, %lld points) %s\n",
+            t, k, attempts, f.total_ms, f.submap_ms, f.score_ms,
+            static_cast<long long>(f.init.nodes_scored),
+            static_cast<long long>(f.init.leaves_scored), static_cast<long long>(f.init.points),
+            f.reason.c_str());
       }
       if (f.status == TrackStatus::kInitializing) continue;
       const double e = std::hypot(f.pose.x - run.truth[k].x, f.pose.y - run.truth[k].y);
-      std::printf("trial %2d frame %3d: accepted at attempt %d, error %.3f m, score %.3f, ratio %.3f\n",
-                  t, k0, attempts, e, f.init.score, f.init.peak_ratio);
+      std::printf(
+          "trial %2d frame %3d: accepted at attempt %d, error %.3f m, score %.3f, ratio %.3f\n", t,
+          k0, attempts, e, f.init.score, f.init.peak_ratio);
       errors.push_back(e);
       accepted += e < 0.3;
       wrong += e > 1.0;
       first_attempt += attempts == 1;
       done = true;
     }
-    if (!done)
-      std::printf("trial %2d frame %3d: not accepted in %d attempts\n", t, k0, kAttempts);
+    if (!done) std::printf("trial %2d frame %3d: not accepted in %d attempts\n", t, k0, kAttempts);
   }
   std::printf(
       "initialization: %d trials, %d accepted within 0.3 m (%d at the first attempt), %d "
@@ -296,7 +298,7 @@ TEST(MlInit, RandomGpsFixesTenMetresOff) {
 TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   const SimRun& run = TinyRun(true);
   const Dataset& ds = *run.localization;
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
   Scan scan = ds.ReadScan(1);
@@ -311,6 +313,104 @@ TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   bad.lost_after = 0;
   EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
 }
+
+// The frame pipeline on each backend, every stage on it (routing "device"; "opencl-copy" is the
+// copying path of discrete GPUs): after a warm-up no frame grows a device buffer pool, every
+// frame reports its kernels' device times, and those fit inside the frame's wall time.
+class FrameCosts : public ::testing::TestWithParam<std::string> {};
+
+TEST_P(FrameCosts, AllocatesNoDeviceBufferAfterWarmUpAndReportsKernelTimes) {
+  const SimRun& run = TinyRun(true);
+  const Dataset& ds = *run.localization;
+  const bool copy = GetParam() == "opencl-copy";
+  if (copy) setenv("GRIDLOC_OPENCL_COPY", "1", 1);
+  const Engine engine = testing::MakeEngine(copy ? "opencl" : GetParam());
+  if (copy) unsetenv("GRIDLOC_OPENCL_COPY");
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
+  loc.Reset(run.truth[0], ds.stamp(0), 0.1, 0.01);
+  const int warm_up = 10, n = ds.size();
+  ASSERT_GT(n, 3 * warm_up);
+  internal::OpenClBufferCounters before;
+  int tracking = 0;
+  for (int k = 0; k < n; ++k) {
+    if (k == warm_up) before = internal::OpenClBuffers();
+    Scan scan = ds.ReadScan(k);
+    scan.stamp = ds.stamp(k);
+    const FrameResult f = loc.Process(scan);
+    tracking += f.status == TrackStatus::kTracking;
+    double device_ms = 0.0;
+    for (const char* kernel : {"gl_range_image_scatter", "gl_weight_points", "gl_rotate_points",
+                               "gl_score_candidates"}) {
+      const auto it = std::find_if(f.kernels.begin(), f.kernels.end(),
+                                   [&](const KernelTime& t) { return t.kernel == kernel; });
+      ASSERT_NE(it, f.kernels.end()) << "frame " << k << " reports no " << kernel;
+      EXPECT_EQ(it->launches, 1) << kernel;
+      EXPECT_GE(it->ms, 0.0) << kernel;
+    }
+    for (const KernelTime& t : f.kernels) device_ms += t.ms;
+    EXPECT_LE(device_ms, f.total_ms + 0.5) << "frame " << k;
+  }
+  const internal::OpenClBufferCounters after = internal::OpenClBuffers();
+  std::printf(
+      "%s: %d of %d frames tracking; device pools: %lld allocations (%lld bytes) before frame %d, "
+      "%lld after; %lld host-array buffers after\n",
+      GetParam().c_str(), tracking, n, static_cast<long long>(before.pool_allocations),
+      static_cast<long long>(before.pool_bytes), warm_up,
+      static_cast<long long>(after.pool_allocations - before.pool_allocations),
+      static_cast<long long>(after.host_wrappers - before.host_wrappers));
+  EXPECT_EQ(tracking, n);
+  EXPECT_EQ(after.pool_allocations, before.pool_allocations)
+      << "frames after the warm-up grew a device buffer pool";
+  if (GetParam() != "cpu") {
+    EXPECT_GT(before.pool_allocations, 0) << "the counters count";
+  }
+}
+
+// The frame pipeline (weighting of scan k + 1 beside the match of scan k, on a second engine)
+// gives the same frames as processing one scan after the other, and refuses a bad range.
+TEST(FramePipeline, GivesTheSameFramesAsProcessingScanAfterScan) {
+  const SimRun& run = TinyRun(true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  Localizer sequential(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
+  Localizer pipelined(engine, maps, ds.DefaultWeighting(), ModelOf(ds));
+  sequential.Reset(run.truth[0], ds.stamp(0), 0.1, 0.01);
+  pipelined.Reset(run.truth[0], ds.stamp(0), 0.1, 0.01);
+  EXPECT_THROW(FramePipeline(ds, pipelined, EngineOptions{"cpu", "", ""}, 5, 5), Error);
+  EXPECT_THROW(FramePipeline(ds, pipelined, EngineOptions{"cpu", "", ""}, 0, ds.size() + 1), Error);
+  FramePipeline pipeline(ds, pipelined, EngineOptions{"cpu", "", ""}, 0, ds.size());
+  FrameResult p;
+  int frames = 0;
+  for (int k = 0; k < ds.size(); ++k) {
+    ASSERT_EQ(pipeline.next_frame(), k);
+    ASSERT_TRUE(pipeline.Next(&p));
+    Scan scan = ds.ReadScan(k);
+    scan.stamp = ds.stamp(k);
+    const FrameResult s = sequential.Process(scan);
+    EXPECT_EQ(p.pose.x, s.pose.x) << k;
+    EXPECT_EQ(p.pose.y, s.pose.y) << k;
+    EXPECT_EQ(p.pose.yaw, s.pose.yaw) << k;
+    EXPECT_EQ(p.status, s.status) << k;
+    EXPECT_EQ(p.points, s.points) << k;
+    EXPECT_GE(p.total_ms, p.weight_ms) << "the latency includes the weighting done ahead";
+    ++frames;
+  }
+  EXPECT_FALSE(pipeline.Next(&p));
+  EXPECT_EQ(frames, ds.size());
+}
+
+std::vector<std::string> PipelineKinds() {
+  std::vector<std::string> kinds = testing::BackendKinds();
+  if (kinds.size() > 1) kinds.push_back("opencl-copy");
+  return kinds;
+}
+
+INSTANTIATE_TEST_SUITE_P(Backends, FrameCosts, ::testing::ValuesIn(PipelineKinds()),
+                         [](const ::testing::TestParamInfo<std::string>& i) {
+                           return i.param == "opencl-copy" ? std::string("opencl_copy") : i.param;
+                         });
 
 }  // namespace
 }  // namespace gridloc

@@ -34,7 +34,7 @@ SpectralSummary TrackSmallRun(LocalizerMethod method, const MatchFaults& faults,
                               const char* label) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
-  const Engine engine(EngineOptions{"cpu", ""});
+  const Engine engine(EngineOptions{"cpu", "", ""});
   MapManager maps(MapStore::Open(run.dir + "/map"));
   LocalizerOptions o;
   o.method = method;

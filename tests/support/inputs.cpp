@@ -141,7 +141,8 @@ std::unique_ptr<internal::Backend> MakeBackend(const std::string& kind) {
   return internal::MakeOpenClBackend("");
 }
 
-Engine MakeEngine(const std::string& kind) { return Engine(EngineOptions{kind, ""}); }
+// Routing "device": an "opencl" engine runs every stage on the device, PoCL included.
+Engine MakeEngine(const std::string& kind) { return Engine(EngineOptions{kind, "", "device"}); }
 
 Grid StreetMap(const Engine& engine, const Scene& scene, uint32_t seed, double x0, double x1) {
   Grid grid(GridGeometry::Centered(0.5 * (x0 + x1), -1.5, 0.5 * (x1 - x0) + 40.0, 0.1));

@@ -52,7 +52,7 @@ SimRun& SimulatedRun(const std::string& scenario, uint32_t seed, bool with_map) 
   }
   if (with_map && !mapped[key]) {
     const auto mapping = OpenDataset(run->dir + "/mapping");
-    const Engine engine(EngineOptions{"cpu", ""});
+    const Engine engine(EngineOptions{"cpu", "", ""});
     const TiledMap map = BuildMap(engine, *mapping, mapping->DefaultWeighting(), MapGeoreference{},
                                   GridOptions{}, 0, -1);
     MapStore::Write(map, run->dir + "/map");

@@ -45,11 +45,11 @@ TEST(Engine, ParsesBackendNames) {
   EXPECT_EQ(ParseBackendChoice("opencl"), BackendChoice::kOpenCl);
   EXPECT_EQ(ParseBackendChoice("cpu"), BackendChoice::kCpu);
   EXPECT_THROW(ParseBackendChoice("cuda"), Error);
-  EXPECT_THROW(Engine(EngineOptions{"gpu", ""}), Error);
+  EXPECT_THROW(Engine(EngineOptions{"gpu", "", ""}), Error);
 }
 
 TEST(Engine, CpuOnRequestAndFromTheEnvironment) {
-  EXPECT_EQ(Engine(EngineOptions{"cpu", ""}).backend_kind(), "cpu");
+  EXPECT_EQ(Engine(EngineOptions{"cpu", "", ""}).backend_kind(), "cpu");
   ScopedEnv env("GRIDLOC_BACKEND", "cpu");
   const Engine e;
   EXPECT_EQ(e.backend_kind(), "cpu");
@@ -58,13 +58,13 @@ TEST(Engine, CpuOnRequestAndFromTheEnvironment) {
 
 TEST(Engine, ExplicitOpenClWithAnUnknownDeviceIsAnError) {
   try {
-    Engine e(EngineOptions{"opencl", "no-such-device-xyz"});
+    Engine e(EngineOptions{"opencl", "no-such-device-xyz", ""});
     FAIL() << "accepted an unknown device";
   } catch (const Error& e) {
     EXPECT_EQ(e.code(), ErrorCode::kUnavailable);
   }
   try {
-    Engine e(EngineOptions{"opencl", "9:9"});
+    Engine e(EngineOptions{"opencl", "9:9", ""});
     FAIL() << "accepted device 9:9";
   } catch (const Error& e) {
     EXPECT_EQ(e.code(), ErrorCode::kUnavailable);
@@ -73,7 +73,7 @@ TEST(Engine, ExplicitOpenClWithAnUnknownDeviceIsAnError) {
 
 TEST(Engine, AutoFallsBackToCpuAndSaysWhy) {
   ScopedEnv env("GRIDLOC_DEVICE", "no-such-device-xyz");
-  const Engine e(EngineOptions{"auto", ""});
+  const Engine e(EngineOptions{"auto", "", ""});
   EXPECT_EQ(e.backend_kind(), "cpu");
   EXPECT_FALSE(e.fallback_reason().empty());
 }
@@ -89,17 +89,40 @@ TEST(Engine, AutoPicksOpenClWhenADeviceWorks) {
   for (const auto& d : ListDevices()) marked += d.auto_pick;
   EXPECT_EQ(marked, 1);
   // Selection by index and by name substring.
-  EXPECT_EQ(Engine(EngineOptions{"opencl", "0:0"}).backend_kind(), "opencl");
+  EXPECT_EQ(Engine(EngineOptions{"opencl", "0:0", ""}).backend_kind(), "opencl");
   const std::string name = ListDevices().front().platform;
-  EXPECT_EQ(Engine(EngineOptions{"opencl", name.substr(0, 5)}).backend_kind(), "opencl");
+  EXPECT_EQ(Engine(EngineOptions{"opencl", name.substr(0, 5), ""}).backend_kind(), "opencl");
+}
+
+TEST(Engine, RoutesStagesOffACpuDeviceOnlyWhenAskedToRouteAutomatically) {
+  EXPECT_THROW(Engine(EngineOptions{"cpu", "", "gpu"}), Error);
+  EXPECT_EQ(ParseRouting(""), Routing::kAuto);
+  EXPECT_EQ(ParseRouting("device"), Routing::kDevice);
+  const Stage stages[] = {Stage::kWeighting, Stage::kRasterization, Stage::kScoring,
+                          Stage::kCandidateSearch, Stage::kSpectral};
+  const Engine cpu(EngineOptions{"cpu", "", "auto"});
+  for (Stage s : stages) EXPECT_EQ(cpu.stage_backend_kind(s), "cpu") << StageName(s);
+  if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
+  const Engine device(EngineOptions{"opencl", "", "device"});
+  const Engine automatic(EngineOptions{"opencl", "", "auto"});
+  const bool cpu_device = device.backend().device_type() == "CPU";
+  for (Stage s : stages) {
+    EXPECT_EQ(device.stage_backend_kind(s), "opencl") << StageName(s);
+    EXPECT_EQ(automatic.stage_backend_kind(s), cpu_device ? "cpu" : "opencl") << StageName(s);
+  }
+  // The chosen backend stays the device either way (parity tests use it directly).
+  EXPECT_EQ(automatic.backend_kind(), "opencl");
+  EXPECT_NE(automatic.routing_summary().find(cpu_device ? "CPU fallback" : "every stage on"),
+            std::string::npos)
+      << automatic.routing_summary();
 }
 
 TEST(OpenClPrograms, AreCachedPerDeviceAcrossEngines) {
   if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
-  { Engine first(EngineOptions{"opencl", ""}); }
+  { Engine first(EngineOptions{"opencl", "", ""}); }
   const int64_t builds = internal::OpenClProgramBuilds();
-  Engine second(EngineOptions{"opencl", ""});
-  Engine third(EngineOptions{"opencl", "0:0"});
+  Engine second(EngineOptions{"opencl", "", ""});
+  Engine third(EngineOptions{"opencl", "0:0", ""});
   EXPECT_EQ(internal::OpenClProgramBuilds(), builds)
       << "a second engine on the device rebuilt its programs";
   internal::BuildOpenClSource("", "__kernel void gl_cache_probe(__global int* a) { a[0] = 1; }");
