@@ -37,7 +37,7 @@ class TwinTimes {
   std::vector<KernelTime> totals_;
 };
 
-// Runs `call` (a cpu:: twin call) timed under the twin's name.
+// GL_TWIN(times, fn, args...) runs cpu::fn(args...), timed under the name "fn".
 #define GL_TWIN(times, fn, ...) (times).Run(#fn, [&] { cpu::fn(__VA_ARGS__); })
 
 // The spectral stages on host arrays: the CPU twins of kernels/spectral.cl, cv::dft for the FFT.
@@ -196,6 +196,8 @@ class CpuBackend final : public Backend {
 };
 
 }  // namespace
+
+#undef GL_TWIN
 
 std::unique_ptr<Backend> MakeCpuBackend() { return std::make_unique<CpuBackend>(); }
 
