@@ -502,8 +502,9 @@ int RunRasterize(int argc, char** argv) {
       g.width, g.height, g.resolution, static_cast<long long>(grid.OccupiedCells()),
       grid.OccupiedCells() * g.resolution * g.resolution, grid.TotalWeight(),
       static_cast<long long>(outside));
-  std::printf("time per scan: weighting %.2f ms, rasterization %.2f ms (%s)\n", weight_ms / n,
-              raster_ms / n, engine.backend_kind().c_str());
+  std::printf("time per scan: weighting %.2f ms (%s), rasterization %.2f ms (%s)\n",
+              weight_ms / n, engine.stage_backend_kind(gridloc::Stage::kWeighting).c_str(),
+              raster_ms / n, engine.stage_backend_kind(gridloc::Stage::kRasterization).c_str());
   std::printf("wrote %s\n", out.c_str());
   return 0;
 }
