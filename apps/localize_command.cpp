@@ -47,6 +47,7 @@ const char* kLocalizeUsage =
     "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
     "  --kitti-out FILE     the same as KITTI poses\n"
+    "  --frame-log FILE.csv one line per frame: status, points, candidates and the stage times\n"
     "  --report R.json      report\n"
     "  --frames A:B         scans A <= k < B\n"
     "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); without it the\n"
@@ -95,7 +96,7 @@ gridloc::MotionModel SyntheticMotion(const gridloc::Dataset& ds, const std::stri
 int RunLocalize(int argc, char** argv) {
   auto args =
       ParseArgs(argc, argv, 2,
-                {"dataset", "map", "method", "out", "kitti-out", "report", "frames", "init",
+                {"dataset", "map", "method", "out", "kitti-out", "frame-log", "report", "frames", "init",
                  "init-sigma", "backend", "device", "synthetic-odometry", "integrity",
                  "lidar-odometry", "inject-faults", "background-submaps", "routing", "pipeline"});
   if (args.count("help")) {
@@ -182,6 +183,14 @@ int RunLocalize(int argc, char** argv) {
         gridloc::EngineOptions{engine.stage_backend_kind(gridloc::Stage::kWeighting),
                                args["device"], "device"},
         first, last);
+  std::FILE* frame_log = nullptr;
+  if (args.count("frame-log")) {
+    frame_log = std::fopen(args["frame-log"].c_str(), "w");
+    if (frame_log == nullptr) Fail("localize: cannot write " + args["frame-log"]);
+    std::fprintf(frame_log,
+                 "frame,stamp,status,points,candidates,field_rebuilt,weight_ms,submap_ms,score_ms,"
+                 "fmt_ms,total_ms,kernel_ms\n");
+  }
   for (int k = first; k < last; ++k) {
     gridloc::FrameResult r;
     if (pipeline) {
@@ -202,6 +211,14 @@ int RunLocalize(int argc, char** argv) {
       rejected += r.match_rejected;
       (r.fault_injected ? injected : good) += 1;
       (r.fault_injected ? injected_rejected : good_rejected) += r.match_rejected;
+    }
+    if (frame_log) {
+      double kernel_ms = 0.0;
+      for (const gridloc::KernelTime& t : r.kernels) kernel_ms += t.ms;
+      std::fprintf(frame_log, "%d,%.6f,%s,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n", k,
+                   r.stamp, gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
+                   static_cast<long long>(r.candidates), r.field_rebuilt ? 1 : 0, r.weight_ms,
+                   r.submap_ms, r.score_ms, r.fmt_ms, r.total_ms, kernel_ms);
     }
     if (r.init_attempted) init_ms += r.total_ms;
     if (r.status == gridloc::TrackStatus::kInitializing) {
@@ -238,6 +255,7 @@ int RunLocalize(int argc, char** argv) {
     estimate.push_back(p);
   }
   std::fprintf(stderr, "\n");
+  if (frame_log && std::fclose(frame_log) != 0) Fail("localize: writing the frame log failed");
   gridloc::WriteTum(estimate, args["out"]);
   if (args.count("kitti-out")) gridloc::WriteKittiPoses(estimate, args["kitti-out"]);
 

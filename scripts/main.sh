@@ -13,6 +13,10 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 export POCL_CACHE_DIR="$PWD/build/pocl-cache"
+# OpenMP threads sleep instead of spinning between parallel regions: the localizer's worker
+# threads (submaps ahead, the frame pipeline) share the two cores with them (large run: 143
+# instead of 119 frames/s).
+export OMP_WAIT_POLICY="${OMP_WAIT_POLICY:-PASSIVE}"
 mkdir -p out
 G=./build/gridloc
 $G devices
