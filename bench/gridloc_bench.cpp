@@ -855,6 +855,15 @@ int main(int argc, char** argv) {
       for (const auto& [impl, backend] : backends)
         Configure(benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16").c_str(),
                                                BM_ScoreCandidates, backend, match));
+      if (backends.size() > 1) {
+        // The GPU kernel (local-memory tiles, 2D range) forced on this device.
+        setenv("GRIDLOC_SCORE_TILED", "1", 1);
+        std::shared_ptr<Backend> tiled = gt::MakeBackend("opencl");
+        unsetenv("GRIDLOC_SCORE_TILED");
+        Configure(
+            benchmark::RegisterBenchmark(Name("ScoreCandidates", "opencl_tiled", "vlp16").c_str(),
+                                         BM_ScoreCandidates, tiled, match));
+      }
       // Scaling: the first N of the sweep's points over the same window, and 4000 points over
       // windows of +-W cells (25 headings).
       const auto scaled = [&](size_t points, int window_cells) {

@@ -224,23 +224,26 @@ class DeviceContext {
   const cl::Device& device() const { return device_; }
   const cl::Context& context() const { return context_; }
 
-  // The program of an embedded kernel file (name without .cl).
-  cl::Program Program(const std::string& name) {
+  // The program of an embedded kernel file (name without .cl), with `defines` ("-D NAME=V ...",
+  // the kernels' tunables) added to the build options.
+  cl::Program Program(const std::string& name, const std::string& defines = "") {
     for (const auto& s : ocl::EmbeddedKernelSources())
-      if (name == s.name) return Build(name, s.source, s.sha256);
+      if (name == s.name) return Build(name, s.source, s.sha256, defines);
     throw Error(ErrorCode::kUnavailable, "no embedded kernel source '" + name + "'");
   }
 
   // Builds (or finds in the cache) a program; `hash` identifies the source.
-  cl::Program Build(const std::string& name, const std::string& source, const std::string& hash) {
+  cl::Program Build(const std::string& name, const std::string& source, const std::string& hash,
+                    const std::string& defines = "") {
     std::lock_guard<std::mutex> lock(mutex_);
-    const std::string key = hash + "|" + options_;
+    const std::string options = defines.empty() ? options_ : options_ + " " + defines;
+    const std::string key = hash + "|" + options;
     auto it = programs_.find(key);
     if (it != programs_.end()) return it->second;
     ++g_program_builds;
     cl::Program program(context_, source);
     try {
-      program.build(std::vector<cl::Device>{device_}, options_.c_str());
+      program.build(std::vector<cl::Device>{device_}, options.c_str());
     } catch (const cl::Error& e) {
       std::string log;
       try {
@@ -705,10 +708,27 @@ class OpenClBackend final : public internal::Backend {
     weight_ = cl::Kernel(weight, "gl_weight_points");
     rasterize_ = cl::Kernel(raster, "gl_rasterize_points");
     finalize_ = cl::Kernel(raster, "gl_finalize_grid");
-    cl::Program score = ctx_->Program("score_candidates");
+    // Candidate scoring: on GPUs (or with GRIDLOC_SCORE_TILED=1, for the parity tests) the
+    // local-memory tiled kernel, its work-group a multiple of the device's preferred size and
+    // its tile as many points as a quarter of the local memory holds (at most 1024).
+    tiled_ = info_.type == "GPU" || EnvFlag("GRIDLOC_SCORE_TILED");
+    const size_t local_mem = ctx_->device().getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
+    const size_t tile = std::clamp<size_t>(local_mem / 4 / (3 * sizeof(cl_int)), 16, 1024);
+    cl::Program score = ctx_->Program(
+        "score_candidates", tiled_ ? "-D GL_SCORE_TILE=" + std::to_string(tile) : std::string());
     rotate_ = cl::Kernel(score, "gl_rotate_points");
-    score_ = cl::Kernel(score, "gl_score_candidates");
+    score_ = cl::Kernel(score, tiled_ ? "gl_score_candidates_tiled" : "gl_score_candidates");
     score_list_ = cl::Kernel(score, "gl_score_candidate_list");
+    if (tiled_) {
+      const cl::Device& d = ctx_->device();
+      const size_t multiple =
+          score_.getWorkGroupInfo<CL_KERNEL_PREFERRED_WORK_GROUP_SIZE_MULTIPLE>(d);
+      const size_t most =
+          std::min<size_t>(score_.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(d), 256);
+      score_group_ = std::max<size_t>(1, multiple);
+      while (score_group_ * 2 <= most && score_group_ < 128) score_group_ *= 2;
+      score_group_ = std::min(score_group_, most);
+    }
     spectral_ = std::make_unique<OpenClSpectral>(ctx_, queue_, profiler_);
   }
 
@@ -829,8 +849,15 @@ class OpenClBackend final : public internal::Backend {
       SetArgs(rotate_, p, points, trig, cells);
       Launch(queue_, *profiler_, "gl_rotate_points", rotate_, cl::NDRange(RoundUp(rotated, 64)));
       SetArgs(score_, p, cells, wq, field_buffer, scores);
-      Launch(queue_, *profiler_, "gl_score_candidates", score_,
-             cl::NDRange(RoundUp(candidates, 64)));
+      if (tiled_) {
+        const size_t per_angle = static_cast<size_t>(p.nx) * p.ny;
+        Launch(queue_, *profiler_, "gl_score_candidates_tiled", score_,
+               cl::NDRange(RoundUp(per_angle, score_group_), static_cast<size_t>(p.num_angles)),
+               cl::NDRange(score_group_, 1));
+      } else {
+        Launch(queue_, *profiler_, "gl_score_candidates", score_,
+               cl::NDRange(RoundUp(candidates, 64)));
+      }
       out->scores.resize(candidates);
       if (out->keep_cells) {
         out->cells.resize(2 * rotated);
@@ -989,6 +1016,8 @@ class OpenClBackend final : public internal::Backend {
   cl::CommandQueue queue_;
   std::shared_ptr<KernelProfiler> profiler_ = std::make_shared<KernelProfiler>();
   cl::Kernel scatter_, weight_, rasterize_, finalize_, rotate_, score_, score_list_;
+  bool tiled_ = false;      // score_ is gl_score_candidates_tiled
+  size_t score_group_ = 1;  // its work-group size
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
   PooledBuffer match_points_, trig_, wq_, cells_, scores_, field_, list_;

@@ -31,6 +31,10 @@ class Parity : public ::testing::Test {
     setenv("GRIDLOC_OPENCL_COPY", "1", 1);
     ocl_copy_ = testing::MakeBackend("opencl");
     unsetenv("GRIDLOC_OPENCL_COPY");
+    // The scoring kernel GPUs get (local-memory tiles, 2D range), forced on this device.
+    setenv("GRIDLOC_SCORE_TILED", "1", 1);
+    ocl_tiled_ = testing::MakeBackend("opencl");
+    unsetenv("GRIDLOC_SCORE_TILED");
   }
 
   // gl_range_image_scatter and gl_weight_points on one prepared scan.
@@ -106,11 +110,13 @@ class Parity : public ::testing::Test {
                     const SearchParameters& s, const std::string& what) {
     SCOPED_TRACE(what);
     const internal::PreparedMatch in = internal::PrepareMatch(cloud, field, pred, s);
-    internal::CandidateScores a, b, c;
+    internal::CandidateScores a, b, c, d;
     a.keep_cells = b.keep_cells = c.keep_cells = true;
     cpu_->ScoreCandidates(in, field, &a);
     ocl_->ScoreCandidates(in, field, &b);
     ocl_copy_->ScoreCandidates(in, field, &c);
+    ocl_tiled_->ScoreCandidates(in, field, &d);
+    EXPECT_EQ(a.scores, d.scores) << "gl_score_candidates_tiled scores differ";
     EXPECT_EQ(a.cells, b.cells) << "gl_rotate_points cells differ";
     EXPECT_EQ(a.cells, c.cells) << "gl_rotate_points cells differ (copying)";
     EXPECT_EQ(a.scores, b.scores) << "gl_score_candidates scores differ";
@@ -123,7 +129,7 @@ class Parity : public ::testing::Test {
     EXPECT_GT(nonzero, static_cast<int64_t>(a.scores.size()) / 2);
   }
 
-  std::unique_ptr<internal::Backend> cpu_, ocl_, ocl_copy_;
+  std::unique_ptr<internal::Backend> cpu_, ocl_, ocl_copy_, ocl_tiled_;
   int64_t weighted_cells_ = 0;
 };
 
