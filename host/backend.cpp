@@ -1,4 +1,8 @@
-// Backend choice: names and parsing (auto | opencl | cpu).
+// Backend choice: names and parsing (auto | opencl | cpu); per-kernel time accumulation.
+#include "host/backend.hpp"
+
+#include <algorithm>
+
 #include "gridloc/engine.hpp"
 #include "gridloc/error.hpp"
 
@@ -22,5 +26,18 @@ const char* BackendChoiceName(BackendChoice choice) {
   }
   return "?";
 }
+
+namespace internal {
+
+void AddKernelTime(std::vector<KernelTime>* totals, const std::string& kernel, int launches,
+                   double ms) {
+  auto it = std::find_if(totals->begin(), totals->end(),
+                         [&](const KernelTime& k) { return k.kernel == kernel; });
+  if (it == totals->end()) it = totals->insert(totals->end(), KernelTime{kernel, 0, 0.0});
+  it->launches += launches;
+  it->ms += ms;
+}
+
+}  // namespace internal
 
 }  // namespace gridloc

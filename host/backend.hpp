@@ -172,6 +172,11 @@ std::unique_ptr<Backend> MakeOpenClBackend(const std::string& device_spec);
 // Builds an OpenCL program from `source` on the device `device_spec` selects, through the same
 // program cache as the kernels (for tests of the cache and of build errors). Throws as above.
 void BuildOpenClSource(const std::string& device_spec, const std::string& source);
+// Adds `launches` launches taking `ms` to kernel `kernel`'s entry of `totals` (a new entry when
+// it has none): the one accumulation behind TakeKernelTimes and the merges of its lists.
+void AddKernelTime(std::vector<KernelTime>* totals, const std::string& kernel, int launches,
+                   double ms);
+
 // OpenCL programs built (cache misses) in this process so far.
 int64_t OpenClProgramBuilds();
 

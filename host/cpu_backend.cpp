@@ -16,15 +16,7 @@ class TwinTimes {
   void Run(const char* name, F&& twin) {
     const Clock::time_point t0 = Clock::now();
     twin();
-    const double ms = MsSince(t0);
-    for (KernelTime& k : totals_) {
-      if (k.kernel == name) {
-        ++k.launches;
-        k.ms += ms;
-        return;
-      }
-    }
-    totals_.push_back(KernelTime{name, 1, ms});
+    AddKernelTime(&totals_, name, 1, MsSince(t0));
   }
 
   std::vector<KernelTime> Take() {

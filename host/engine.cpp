@@ -78,10 +78,9 @@ std::string Engine::stage_backend_kind(Stage stage) const { return backend(stage
 
 std::vector<KernelTime> Engine::TakeKernelTimes() const {
   std::vector<KernelTime> out = backend_->TakeKernelTimes();
-  if (fallback_) {
-    std::vector<KernelTime> more = fallback_->TakeKernelTimes();
-    out.insert(out.end(), more.begin(), more.end());
-  }
+  if (fallback_)
+    for (const KernelTime& k : fallback_->TakeKernelTimes())
+      internal::AddKernelTime(&out, k.kernel, k.launches, k.ms);
   return out;
 }
 

@@ -11,6 +11,7 @@
 
 #include "gridloc/error.hpp"
 #include "gridloc/pose_filter.hpp"
+#include "host/backend.hpp"
 #include "host/scan_match.hpp"
 #include "host/stopwatch.hpp"
 
@@ -539,7 +540,8 @@ FrameResult Localizer::Process(const WeightedScan& scan) {
   engine_.TakeKernelTimes();  // what ran before this frame is not the frame's
   FrameResult r = ProcessFrame(scan);
   r.kernels = scan.kernels;
-  for (KernelTime& k : engine_.TakeKernelTimes()) r.kernels.push_back(std::move(k));
+  for (const KernelTime& k : engine_.TakeKernelTimes())
+    internal::AddKernelTime(&r.kernels, k.kernel, k.launches, k.ms);
   return r;
 }
 

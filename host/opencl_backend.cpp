@@ -331,11 +331,8 @@ class KernelProfiler {
       const cl_ulong t0 = p.begin() != nullptr
                               ? p.begin.getProfilingInfo<CL_PROFILING_COMMAND_END>()
                               : p.end.getProfilingInfo<CL_PROFILING_COMMAND_START>();
-      auto it = std::find_if(totals_.begin(), totals_.end(),
-                             [&](const KernelTime& k) { return k.kernel == p.name; });
-      if (it == totals_.end()) it = totals_.insert(totals_.end(), KernelTime{p.name, 0, 0.0});
-      ++it->launches;
-      it->ms += t1 > t0 ? 1e-6 * static_cast<double>(t1 - t0) : 0.0;
+      internal::AddKernelTime(&totals_, p.name, 1,
+                              t1 > t0 ? 1e-6 * static_cast<double>(t1 - t0) : 0.0);
     }
     pending_.clear();
   }
