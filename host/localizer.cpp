@@ -530,15 +530,13 @@ WeightedScan WeighScan(const Engine& engine, const Scan& scan, const WeightingOp
 
 FrameResult Localizer::Process(const Scan& scan) {
   Require(initialized_, "Process before Reset or StartFromGps");
-  const WeightedScan weighted = WeighScan(engine_, scan, weighting_);
-  FrameResult r = Process(weighted);
-  r.total_ms += weighted.weight_ms;  // the frame's latency includes its weighting
-  return r;
+  return Process(WeighScan(engine_, scan, weighting_));
 }
 
 FrameResult Localizer::Process(const WeightedScan& scan) {
   engine_.TakeKernelTimes();  // what ran before this frame is not the frame's
   FrameResult r = ProcessFrame(scan);
+  r.total_ms += scan.weight_ms;  // the frame's latency includes its weighting, done before
   r.kernels = scan.kernels;
   for (const KernelTime& k : engine_.TakeKernelTimes())
     internal::AddKernelTime(&r.kernels, k.kernel, k.launches, k.ms);

@@ -49,7 +49,6 @@ bool FramePipeline::Next(FrameResult* r) {
   }
   if (++next_ < last_) Start(next_);
   *r = localizer_.Process(scan);
-  r->total_ms += scan.weight_ms;  // the frame's latency includes its weighting, done ahead
   return true;
 }
 

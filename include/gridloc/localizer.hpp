@@ -256,8 +256,7 @@ class Localizer {
   // an error.
   FrameResult Process(const Scan& scan);
   // The same for a scan weighted already (with weighting options equal to this localizer's);
-  // its FrameResult::total_ms leaves the weighting out (Process(const Scan&) and FramePipeline
-  // add WeightedScan::weight_ms).
+  // FrameResult::total_ms includes WeightedScan::weight_ms.
   FrameResult Process(const WeightedScan& scan);
   const WeightingOptions& weighting() const { return weighting_; }
 
