@@ -63,16 +63,14 @@ Engine::Engine(const EngineOptions& options) {
   if (routing == Routing::kAuto && backend_->kind() == "opencl" &&
       backend_->device_type() == "CPU") {
     fallback_ = internal::MakeCpuBackend();
-    for (bool& r : routed_) r = true;
     routing_summary_ =
         "every stage on the CPU fallback: the OpenCL device is a CPU, where the C++ twins on "
         "the same cores are faster (routing auto; --routing device runs them on it)";
   }
 }
 
-internal::Backend& Engine::backend(Stage stage) const {
-  return routed_[static_cast<int>(stage)] ? *fallback_ : *backend_;
-}
+// The routing moves every stage alike (Routing::kAuto), so the stage does not decide yet.
+internal::Backend& Engine::backend(Stage) const { return fallback_ ? *fallback_ : *backend_; }
 
 std::string Engine::stage_backend_kind(Stage stage) const { return backend(stage).kind(); }
 

@@ -22,7 +22,6 @@ const char* BackendChoiceName(BackendChoice choice);
 
 // Where the engine runs each stage (the scheduler's routing; DESIGN.md "Scheduler").
 enum class Stage { kWeighting, kRasterization, kScoring, kCandidateSearch, kSpectral };
-constexpr int kNumStages = 5;
 const char* StageName(Stage stage);  // "weighting", "rasterization", ...
 
 enum class Routing {
@@ -117,8 +116,7 @@ class Engine {
 
  private:
   std::unique_ptr<internal::Backend> backend_;
-  std::unique_ptr<internal::Backend> fallback_;  // the CPU twins for routed stages, or null
-  bool routed_[kNumStages] = {};
+  std::unique_ptr<internal::Backend> fallback_;  // the CPU twins when routed, or null
   std::string fallback_reason_;
   std::string routing_summary_;
 };
