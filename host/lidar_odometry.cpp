@@ -1,11 +1,11 @@
 // LiDAR odometry by Fourier-Mellin registration of consecutive scan images (Rohde §IV-B).
 #include "gridloc/lidar_odometry.hpp"
 
-#include <chrono>
 #include <cmath>
 
 #include "gridloc/engine.hpp"
 #include "gridloc/error.hpp"
+#include "host/stopwatch.hpp"
 
 namespace gridloc {
 
@@ -51,10 +51,9 @@ Pose2 LidarOdometry::IncrementFrom(const Registration& r) const {
 }
 
 OdometryStep LidarOdometry::Process(const Scan& scan, const Pose2& fallback) {
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Clock::time_point start = internal::Clock::now();
   OdometryStep step = Process(engine_.WeightPoints(scan, weighting_), scan.stamp, fallback);
-  step.ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  step.ms = internal::MsSince(start);
   return step;
 }
 
@@ -62,7 +61,7 @@ OdometryStep LidarOdometry::Process(const WeightedCloud& cloud, double stamp,
                                     const Pose2& fallback) {
   if (!std::isfinite(fallback.x) || !std::isfinite(fallback.y) || !std::isfinite(fallback.yaw))
     throw Error(ErrorCode::kInvalidInput, "lidar odometry: non-finite fallback increment");
-  const auto start = std::chrono::steady_clock::now();
+  const internal::Clock::time_point start = internal::Clock::now();
   OdometryStep step;
   step.stamp = stamp;
   Image image = MakeImage(cloud, &step.points);
@@ -94,8 +93,7 @@ OdometryStep LidarOdometry::Process(const WeightedCloud& cloud, double stamp,
   previous_ = std::move(image);
   ++scans_;
   step.pose = pose_;
-  step.ms =
-      std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - start).count();
+  step.ms = internal::MsSince(start);
   return step;
 }
 
