@@ -63,6 +63,16 @@ target_include_directories(gridloc
 target_link_libraries(gridloc PUBLIC Eigen3::Eigen PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX ZLIB::ZLIB BZip2::BZip2
                                       Threads::Threads)
 target_compile_options(gridloc PRIVATE ${GRIDLOC_WARNINGS} ${GRIDLOC_FP_FLAGS})
+# The CPU twins for the build machine's instruction set, as PoCL compiles the kernels for it
+# (gathers and bilinear sampling vectorize, floor is one instruction): the FMT registration's
+# twins take 88 ms instead of 121 on the 2-core VM. Off for binaries that must run on other CPUs.
+option(GRIDLOC_NATIVE "Compile the CPU twins with -march=native" ON)
+include(CheckCXXCompilerFlag)
+check_cxx_compiler_flag(-march=native GRIDLOC_HAVE_MARCH_NATIVE)
+if(GRIDLOC_NATIVE AND GRIDLOC_HAVE_MARCH_NATIVE)
+  file(GLOB GRIDLOC_TWIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/*.cpp)
+  set_source_files_properties(${GRIDLOC_TWIN_SOURCES} PROPERTIES COMPILE_OPTIONS -march=native)
+endif()
 if(GRIDLOC_HAVE_OPENCL)
   target_compile_definitions(gridloc PRIVATE GRIDLOC_HAVE_OPENCL=1 CL_HPP_TARGET_OPENCL_VERSION=120
                                              CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS=1)

@@ -106,6 +106,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   GlSpectralParams& p = in.params;
   p.width = width;
   p.height = height;
+  while ((1 << p.log2_width) < width) ++p.log2_width;
+  while ((1 << p.log2_height) < height) ++p.log2_height;
   p.num_pairs = static_cast<int32_t>(pairs.size());
   p.mode = options.cross_power == CrossPower::kPomf ? GL_POMF : GL_SPOMF;
   p.epsilon = static_cast<float>(options.epsilon);

@@ -32,7 +32,11 @@ typedef struct {
   float epsilon;    /* |X| is guarded as max(|X|, epsilon s_X) */
   float scale;      /* 1 / (width height): the inverse DFT's normalization */
   gl_int max_shift; /* > 0: the peak is sought among circular shifts within +-max_shift px */
+  gl_int log2_width; /* width = 2^log2_width, height = 2^log2_height: items index by shifts */
+  gl_int log2_height;
+  gl_int pad0;
   gl_int pad1;
+  gl_int pad2;
 } GlSpectralParams;
 
 /* One pass of the row FFT over consecutive rows of n complex values, `rows` rows per image (one
@@ -89,14 +93,14 @@ typedef struct {
 GL_INLINE gl_int gl_signed_frequency(gl_int k, gl_int n) { return k < n / 2 ? k : k - n; }
 
 /* Work-item g over pairs of width x height planes: pair *b, index *i in its plane, and the
- * pixel (or frequency) column *x and row *y. */
+ * pixel (or frequency) column *x and row *y (shifts and masks: both sides are powers of two). */
 GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i, gl_int* x,
                              gl_int* y) {
-  const gl_long plane = (gl_long)p->width * p->height;
-  *b = (gl_int)(g / plane);
-  *i = g - (gl_long)*b * plane;
-  *y = (gl_int)(*i / p->width);
-  *x = (gl_int)(*i - (gl_long)*y * p->width);
+  const gl_int log2_plane = p->log2_width + p->log2_height;
+  *b = (gl_int)(g >> log2_plane);
+  *i = g & (((gl_long)1 << log2_plane) - 1);
+  *y = (gl_int)(*i >> p->log2_width);
+  *x = (gl_int)(*i & (p->width - 1));
 }
 
 /* Bilinear sample of a width x height image at (x, y) pixels; 0 outside the pixel centres. */
