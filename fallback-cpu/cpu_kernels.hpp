@@ -33,21 +33,21 @@ void gl_score_candidate_list(const GlScoreParams& p, const int32_t* cells, const
 
 // kernels/spectral.cl
 void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
-                      const float* wx, const float* wy, const float* wmx, const float* wmy,
-                      const int32_t* pairs, const float* pair_f, float* z);
+                      const float* wx, const float* wy, const int32_t* slots, const float* slot_f,
+                      float* z);
 // The twin of the device's 2D FFT (two gl_fft_rows passes, or VkFFT): the 2D DFT of `images`
 // complex width x height images with cv::dft (sign -1 forward, +1 inverse), times `scale`.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out);
-void gl_cross_power(const GlSpectralParams& p, const float* z, const float* pair_f, const float* lx,
-                    const float* ly, float* q);
+void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
+                    const float* pair_f, const float* lx, const float* ly, float* q);
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats, int32_t* row_arg);
 void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t* peaks,
                     int32_t radius, float* window);
 void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float* kx, float* t);
 void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float* ky, float* out);
-void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const float* hx,
-                          const float* hy, float* mag);
+void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const int32_t* pairs,
+                          const float* hx, const float* hy, float* mag);
 void gl_polar_resample(const GlPolarParams& p, const float* mag, const float* trig, float* polar);
 
 }  // namespace gridloc::cpu

@@ -21,12 +21,11 @@ constexpr int64_t kParallelMin = int64_t{1} << 15;
 }  // namespace
 
 void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
-                      const float* wx, const float* wy, const float* wmx, const float* wmy,
-                      const int32_t* pairs, const float* pair_f, float* z) {
-  const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
+                      const float* wx, const float* wy, const int32_t* slots, const float* slot_f,
+                      float* z) {
+  const int64_t total = static_cast<int64_t>(gl_spectrum_planes(&p)) * p.width * p.height;
 #pragma omp parallel for schedule(static) if (total >= kParallelMin)
-  for (int64_t g = 0; g < total; ++g)
-    gl_pack_pixel(&p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, g, z);
+  for (int64_t g = 0; g < total; ++g) gl_pack_pixel(&p, refs, movs, wx, wy, slots, slot_f, g, z);
 }
 
 namespace {
@@ -94,11 +93,11 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
   }
 }
 
-void gl_cross_power(const GlSpectralParams& p, const float* z, const float* pair_f, const float* lx,
-                    const float* ly, float* q) {
-  const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
+void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
+                    const float* pair_f, const float* lx, const float* ly, float* q) {
+  const int64_t total = static_cast<int64_t>(gl_correlation_planes(&p)) * p.width * p.height;
 #pragma omp parallel for schedule(static) if (total >= kParallelMin)
-  for (int64_t g = 0; g < total; ++g) gl_cross_power_at(&p, z, pair_f, lx, ly, g, q);
+  for (int64_t g = 0; g < total; ++g) gl_cross_power_at(&p, z, pairs, pair_f, lx, ly, g, q);
 }
 
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats,
@@ -126,11 +125,11 @@ void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float
   for (int g = 0; g < total; ++g) gl_upsample_col_at(&p, t, ky, g, out);
 }
 
-void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const float* hx,
-                          const float* hy, float* mag) {
+void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const int32_t* pairs,
+                          const float* hx, const float* hy, float* mag) {
   const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
 #pragma omp parallel for schedule(static) if (total >= kParallelMin)
-  for (int64_t g = 0; g < total; ++g) gl_magnitude_at(&p, z, hx, hy, g, mag);
+  for (int64_t g = 0; g < total; ++g) gl_magnitude_at(&p, z, pairs, hx, hy, g, mag);
 }
 
 void gl_polar_resample(const GlPolarParams& p, const float* mag, const float* trig, float* polar) {

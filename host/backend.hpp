@@ -60,17 +60,19 @@ struct CandidateScores {
 
 // A batch of phase correlations (Rohde §III-B), prepared on the host (host/spectral_prep.cpp):
 // params.num_pairs pairs of width x height images, each a reference and a moving image (which
-// the pair may ask to be sampled rotated), with every table the kernels read.
+// the pair may ask to be sampled rotated), with every table the kernels read. The images the
+// kernels transform are the batch's params.num_slots distinct windowed (and rotated) ones.
 struct SpectralInput {
   GlSpectralParams params{};
   const float* references = nullptr;  // num_references images, row-major, contiguous
   int num_references = 0;
   const float* moving = nullptr;  // num_moving images
   int num_moving = 0;
-  std::vector<int32_t> pairs;               // 4 per pair (GlSpectralParams)
-  std::vector<float> pair_f;                // 4 per pair
-  std::vector<float> window_x, window_y;    // the reference's apodization per column / row
-  std::vector<float> window_mx, window_my;  // the moving side's, per pair (pairs x width, x height)
+  std::vector<int32_t> slots;               // 4 per slot (GlSpectralParams)
+  std::vector<float> slot_f;                // 2 per slot: cos, sin of its rotation
+  std::vector<float> slot_wx, slot_wy;      // its window per column / row (slots x width, height)
+  std::vector<int32_t> pairs;               // 2 per pair: reference slot, moving slot
+  std::vector<float> pair_f;                // 2 per pair: s_C, s_D
   std::vector<float> twiddle_x, twiddle_y;  // e^{-2 pi i j / n}, j < n = width / height (re, im)
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
@@ -94,8 +96,9 @@ struct SpectralPeak {
 struct SpectralOutput {
   bool keep_stages = false;
   std::vector<SpectralPeak> peaks;  // one per pair
-  // Per pair, width x height complex values (re, im): gl_spectral_pack's z, its forward FFT,
-  // gl_cross_power's Q and the inverse FFT of Q (whose real part is the correlation surface).
+  // Width x height complex values (re, im) per plane: gl_spectral_pack's z and its forward FFT
+  // (gl_spectrum_planes), gl_cross_power's Q_2j + i Q_2j+1 and its inverse FFT, whose real and
+  // imaginary parts are the correlation surfaces of pairs 2j and 2j+1 (gl_correlation_planes).
   std::vector<float> packed, spectrum, cross_power, correlation;
   // gl_peak_rows' statistics (3 floats) and argmax per (pair, row), and gl_gather_peak's
   // windows ((2 sidelobe_radius + 1)^2 per pair).

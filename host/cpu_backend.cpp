@@ -39,14 +39,14 @@ class CpuSpectral final : public SpectralStages {
 
   void Correlate(const SpectralInput& in, SpectralOutput* out) override {
     const GlSpectralParams& p = in.params;
-    const size_t n = 2 * static_cast<size_t>(p.num_pairs) * p.width * p.height;
-    Forward(in, n);
+    const size_t n = 2 * static_cast<size_t>(gl_correlation_planes(&p)) * p.width * p.height;
+    Forward(in);
     cross_.resize(n);
     corr_.resize(n);
-    GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pair_f.data(), in.lowpass_x.data(),
-            in.lowpass_y.data(), cross_.data());
-    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, p.num_pairs, +1, p.scale, cross_.data(),
-            corr_.data());
+    GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.pair_f.data(),
+            in.lowpass_x.data(), in.lowpass_y.data(), cross_.data());
+    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_correlation_planes(&p), +1, p.scale,
+            cross_.data(), corr_.data());
     if (out->keep_stages) {
       out->packed = packed_;
       out->spectrum = spectrum_;
@@ -80,26 +80,26 @@ class CpuSpectral final : public SpectralStages {
   void Polar(const SpectralInput& in, const PolarRequest& r, PolarOutput* out) {
     const GlSpectralParams& p = in.params;
     const size_t plane = static_cast<size_t>(p.width) * p.height;
-    Forward(in, 2 * p.num_pairs * plane);
+    Forward(in);
     mag_.resize(2 * p.num_pairs * plane);
-    GL_TWIN(*times_, gl_magnitude_spectra, p, spectrum_.data(), r.hx.data(), r.hy.data(),
-            mag_.data());
+    GL_TWIN(*times_, gl_magnitude_spectra, p, spectrum_.data(), in.pairs.data(), r.hx.data(),
+            r.hy.data(), mag_.data());
     out->polar.resize(static_cast<size_t>(r.params.images) * r.params.angles * r.params.radii);
     GL_TWIN(*times_, gl_polar_resample, r.params, mag_.data(), r.trig.data(), out->polar.data());
     if (out->keep_stages) out->magnitude = mag_;
   }
 
  private:
-  // gl_spectral_pack and the forward FFT into spectrum_ (n floats).
-  void Forward(const SpectralInput& in, size_t n) {
+  // gl_spectral_pack and the forward FFT into spectrum_.
+  void Forward(const SpectralInput& in) {
     const GlSpectralParams& p = in.params;
+    const size_t n = 2 * static_cast<size_t>(gl_spectrum_planes(&p)) * p.width * p.height;
     packed_.resize(n);
     spectrum_.resize(n);
-    GL_TWIN(*times_, gl_spectral_pack, p, in.references, in.moving, in.window_x.data(),
-            in.window_y.data(), in.window_mx.data(), in.window_my.data(), in.pairs.data(),
-            in.pair_f.data(), packed_.data());
-    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, p.num_pairs, -1, 1.0f, packed_.data(),
-            spectrum_.data());
+    GL_TWIN(*times_, gl_spectral_pack, p, in.references, in.moving, in.slot_wx.data(),
+            in.slot_wy.data(), in.slots.data(), in.slot_f.data(), packed_.data());
+    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_spectrum_planes(&p), -1, 1.0f,
+            packed_.data(), spectrum_.data());
   }
 
   TwinTimes* times_;

@@ -7,6 +7,7 @@
 #include <cstdlib>
 #include <map>
 #include <mutex>
+#include <tuple>
 
 #include "gridloc/engine.hpp"
 #include "gridloc/error.hpp"
@@ -479,22 +480,25 @@ class OpenClSpectral final : public internal::SpectralStages {
 
   void Correlate(const internal::SpectralInput& in, internal::SpectralOutput* out) override {
     try {
+      const auto& c = ctx_->context();
       const GlSpectralParams& p = in.params;
-      const size_t total = static_cast<size_t>(p.num_pairs) * p.width * p.height;
+      const size_t plane = static_cast<size_t>(p.width) * p.height;
+      const size_t spectra = plane * gl_spectrum_planes(&p);
+      const size_t surfaces = plane * gl_correlation_planes(&p);
       Forward(in);
-      cl::Buffer& q = q_.Get(ctx_->context(), 2 * total * sizeof(float));
-      cl::Buffer& corr = corr_.Get(ctx_->context(), 2 * total * sizeof(float));
-      SetArgs(cross_, p, spectrum_.Get(ctx_->context(), 0), pair_f_.Get(ctx_->context(), 0),
-              lx_.Get(ctx_->context(), 0), ly_.Get(ctx_->context(), 0), q);
-      Launch(queue_, *profiler_, "gl_cross_power", cross_, cl::NDRange(RoundUp(total, 64)));
-      Fft2d(q, corr, p.width, p.height, p.num_pairs, +1);
+      cl::Buffer& q = q_.Get(c, 2 * surfaces * sizeof(float));
+      cl::Buffer& corr = corr_.Get(c, 2 * surfaces * sizeof(float));
+      SetArgs(cross_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), pair_f_.Get(c, 0), lx_.Get(c, 0),
+              ly_.Get(c, 0), q);
+      Launch(queue_, *profiler_, "gl_cross_power", cross_, cl::NDRange(RoundUp(surfaces, 64)));
+      Fft2d(q, corr, p.width, p.height, gl_correlation_planes(&p), +1);
       if (out->keep_stages) {
-        const size_t bytes = 2 * total * sizeof(float);
-        for (auto [buffer, host] :
-             {std::make_pair(&z_, &out->packed), std::make_pair(&spectrum_, &out->spectrum),
-              std::make_pair(&q_, &out->cross_power), std::make_pair(&corr_, &out->correlation)}) {
-          host->resize(2 * total);
-          queue_.enqueueReadBuffer(buffer->Get(ctx_->context(), 0), CL_FALSE, 0, bytes,
+        for (auto [buffer, host, size] : {std::make_tuple(&z_, &out->packed, spectra),
+                                          std::make_tuple(&spectrum_, &out->spectrum, spectra),
+                                          std::make_tuple(&q_, &out->cross_power, surfaces),
+                                          std::make_tuple(&corr_, &out->correlation, surfaces)}) {
+          host->resize(2 * size);
+          queue_.enqueueReadBuffer(buffer->Get(c, 0), CL_FALSE, 0, 2 * size * sizeof(float),
                                    host->data());
         }
         queue_.finish();
@@ -580,7 +584,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       queue_.enqueueWriteBuffer(hx, CL_FALSE, 0, r.hx.size() * sizeof(float), r.hx.data());
       queue_.enqueueWriteBuffer(hy, CL_FALSE, 0, r.hy.size() * sizeof(float), r.hy.data());
       queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, r.trig.size() * sizeof(float), r.trig.data());
-      SetArgs(magnitude_, p, spectrum_.Get(c, 0), hx, hy, mag);
+      SetArgs(magnitude_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), hx, hy, mag);
       Launch(queue_, *profiler_, "gl_magnitude_spectra", magnitude_,
              cl::NDRange(RoundUp(total, 64)));
       SetArgs(polar_, r.params, mag, trig, polar);
@@ -604,7 +608,7 @@ class OpenClSpectral final : public internal::SpectralStages {
     const auto& c = ctx_->context();
     const GlSpectralParams& p = in.params;
     const size_t plane = static_cast<size_t>(p.width) * p.height;
-    const size_t total = plane * p.num_pairs;
+    const size_t total = plane * gl_spectrum_planes(&p);
     auto upload = [&](PooledBuffer& pool, const void* data, size_t bytes) -> cl::Buffer& {
       cl::Buffer& b = pool.Get(c, bytes);
       queue_.enqueueWriteBuffer(b, CL_FALSE, 0, bytes, data);
@@ -612,20 +616,21 @@ class OpenClSpectral final : public internal::SpectralStages {
     };
     cl::Buffer& refs = upload(refs_, in.references, in.num_references * plane * sizeof(float));
     cl::Buffer& movs = upload(movs_, in.moving, in.num_moving * plane * sizeof(float));
-    cl::Buffer& wx = upload(wx_, in.window_x.data(), in.window_x.size() * sizeof(float));
-    cl::Buffer& wy = upload(wy_, in.window_y.data(), in.window_y.size() * sizeof(float));
-    cl::Buffer& wmx = upload(wmx_, in.window_mx.data(), in.window_mx.size() * sizeof(float));
-    cl::Buffer& wmy = upload(wmy_, in.window_my.data(), in.window_my.size() * sizeof(float));
-    cl::Buffer& pairs = upload(pairs_, in.pairs.data(), in.pairs.size() * sizeof(int32_t));
-    cl::Buffer& pair_f = upload(pair_f_, in.pair_f.data(), in.pair_f.size() * sizeof(float));
+    cl::Buffer& wx = upload(wx_, in.slot_wx.data(), in.slot_wx.size() * sizeof(float));
+    cl::Buffer& wy = upload(wy_, in.slot_wy.data(), in.slot_wy.size() * sizeof(float));
+    cl::Buffer& slots = upload(slots_, in.slots.data(), in.slots.size() * sizeof(int32_t));
+    cl::Buffer& slot_f = upload(slot_f_, in.slot_f.data(), in.slot_f.size() * sizeof(float));
+    upload(pairs_, in.pairs.data(), in.pairs.size() * sizeof(int32_t));
+    upload(pair_f_, in.pair_f.data(), in.pair_f.size() * sizeof(float));
     upload(lx_, in.lowpass_x.data(), in.lowpass_x.size() * sizeof(float));
     upload(ly_, in.lowpass_y.data(), in.lowpass_y.size() * sizeof(float));
     upload(tw_x_, in.twiddle_x.data(), in.twiddle_x.size() * sizeof(float));
     upload(tw_y_, in.twiddle_y.data(), in.twiddle_y.size() * sizeof(float));
     cl::Buffer& z = z_.Get(c, 2 * total * sizeof(float));
-    SetArgs(pack_, p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, z);
+    SetArgs(pack_, p, refs, movs, wx, wy, slots, slot_f, z);
     Launch(queue_, *profiler_, "gl_spectral_pack", pack_, cl::NDRange(RoundUp(total, 64)));
-    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height, p.num_pairs, -1);
+    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height,
+          gl_spectrum_planes(&p), -1);
   }
 
   // The 2D FFT of `images` width x height images from src to dst, sign -1 forward, +1 inverse
@@ -685,8 +690,8 @@ class OpenClSpectral final : public internal::SpectralStages {
 #ifdef GRIDLOC_HAVE_VKFFT
   std::unique_ptr<VkFftPlans> vkfft_;  // null: gl_fft_rows
 #endif
-  PooledBuffer refs_, movs_, wx_, wy_, wmx_, wmy_, pairs_, pair_f_, tw_x_, tw_y_, z_, spectrum_,
-      fft_tmp_;
+  PooledBuffer refs_, movs_, wx_, wy_, slots_, slot_f_, pairs_, pair_f_, tw_x_, tw_y_, z_,
+      spectrum_, fft_tmp_;
   PooledBuffer q_, corr_, row_stats_, row_arg_, peaks_, window_, up_kx_, up_ky_, up_t_, up_out_;
   PooledBuffer lx_, ly_, hx_, hy_, trig_, mag_, polar_out_;
 };

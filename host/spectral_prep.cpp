@@ -117,8 +117,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   in.num_references = num_references;
   in.moving = moving;
   in.num_moving = num_moving;
-  in.window_x = Window(width, options.apodize && apodize_x);
-  in.window_y = Window(height, options.apodize && apodize_y);
+  const std::vector<float> window_x = Window(width, options.apodize && apodize_x);
+  const std::vector<float> window_y = Window(height, options.apodize && apodize_y);
   if (!(options.lowpass_sigma >= 0.0) || !std::isfinite(options.lowpass_sigma))
     throw Invalid("lowpass_sigma must be finite and >= 0");
   in.lowpass_x = Lowpass(width, options.lowpass_sigma);
@@ -138,27 +138,55 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
 
   const size_t plane = static_cast<size_t>(width) * height;
   std::vector<double> s_ref(num_references, -1.0), s_mov(num_moving, -1.0);
+  // The slots: each reference once (its window), each distinct windowed, rotated moving image.
+  std::vector<int> ref_slot(num_references, -1);
+  std::vector<PairSpec> moving_slots;  // what each slot of a moving image holds
+  std::vector<int> moving_slot;        // its slot
+  auto add_slot = [&](int source, int image, bool rotate, double rotation,
+                      const std::vector<float>& wx, const std::vector<float>& wy) {
+    in.slots.insert(in.slots.end(), {source, image, rotate ? 1 : 0, 0});
+    in.slot_f.insert(in.slot_f.end(), {static_cast<float>(std::cos(rotation)),
+                                       static_cast<float>(std::sin(rotation))});
+    in.slot_wx.insert(in.slot_wx.end(), wx.begin(), wx.end());
+    in.slot_wy.insert(in.slot_wy.end(), wy.begin(), wy.end());
+    return static_cast<int>(in.slots.size() / 4) - 1;
+  };
   for (const PairSpec& s : pairs) {
     if (s.reference < 0 || s.reference >= num_references || s.moving < 0 || s.moving >= num_moving)
       throw Invalid("a pair names an image that is not given");
     if (!std::isfinite(s.rotation) || !std::isfinite(s.window_dx) || !std::isfinite(s.window_dy))
       throw Invalid("non-finite rotation or window offset");
-    if (s_ref[s.reference] < 0.0)
-      s_ref[s.reference] = SpectralRms(references + plane * s.reference, width, height, in.window_x,
-                                       in.window_y, "the reference image");
+    if (s_ref[s.reference] < 0.0) {
+      s_ref[s.reference] = SpectralRms(references + plane * s.reference, width, height, window_x,
+                                       window_y, "the reference image");
+      ref_slot[s.reference] = add_slot(GL_SLOT_REFERENCE, s.reference, false, 0.0, window_x,
+                                       window_y);
+    }
     if (s_mov[s.moving] < 0.0)
-      s_mov[s.moving] = SpectralRms(moving + plane * s.moving, width, height, in.window_x,
-                                    in.window_y, "the moving image");
-    const std::vector<float> wmx = Window(width, options.apodize && apodize_x, s.window_dx);
-    const std::vector<float> wmy = Window(height, options.apodize && apodize_y, s.window_dy);
-    in.window_mx.insert(in.window_mx.end(), wmx.begin(), wmx.end());
-    in.window_my.insert(in.window_my.end(), wmy.begin(), wmy.end());
-    in.pairs.insert(in.pairs.end(), {s.reference, s.moving, s.rotate ? 1 : 0, 0});
-    in.pair_f.insert(
-        in.pair_f.end(),
-        {static_cast<float>(std::cos(s.rotation)), static_cast<float>(std::sin(s.rotation)),
-         static_cast<float>(s_ref[s.reference]), static_cast<float>(s_mov[s.moving])});
+      s_mov[s.moving] = SpectralRms(moving + plane * s.moving, width, height, window_x, window_y,
+                                    "the moving image");
+    // The window offsets only matter along apodized axes.
+    const double wdx = options.apodize && apodize_x ? s.window_dx : 0.0;
+    const double wdy = options.apodize && apodize_y ? s.window_dy : 0.0;
+    int slot = -1;
+    for (size_t m = 0; m < moving_slots.size() && slot < 0; ++m) {
+      const PairSpec& o = moving_slots[m];
+      if (o.moving == s.moving && o.rotate == s.rotate && (!s.rotate || o.rotation == s.rotation) &&
+          o.window_dx == wdx && o.window_dy == wdy)
+        slot = moving_slot[m];
+    }
+    if (slot < 0) {
+      slot = add_slot(GL_SLOT_MOVING, s.moving, s.rotate, s.rotation,
+                      Window(width, options.apodize && apodize_x, wdx),
+                      Window(height, options.apodize && apodize_y, wdy));
+      moving_slots.push_back({s.reference, s.moving, s.rotate, s.rotation, wdx, wdy});
+      moving_slot.push_back(slot);
+    }
+    in.pairs.insert(in.pairs.end(), {ref_slot[s.reference], slot});
+    in.pair_f.insert(in.pair_f.end(), {static_cast<float>(s_ref[s.reference]),
+                                       static_cast<float>(s_mov[s.moving])});
   }
+  p.num_slots = static_cast<int32_t>(in.slots.size() / 4);
   return in;
 }
 
@@ -214,7 +242,9 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
       for (int k = 0; k < len; ++k) {
         const double cycles = std::remainder(gl_signed_frequency(k, len) * pos, len) / len;
         row[2 * k] = static_cast<float>(std::cos(2.0 * M_PI * cycles));
-        row[2 * k + 1] = static_cast<float>(std::sin(2.0 * M_PI * cycles));
+        // The Nyquist bin is its own mirror: its real factor keeps the DFT of a Hermitian
+        // spectrum real between pixels (two pairs share a plane, gl_dft_upsample_rows).
+        row[2 * k + 1] = 2 * k == len ? 0.0f : static_cast<float>(std::sin(2.0 * M_PI * cycles));
       }
     }
   };

@@ -1,4 +1,4 @@
-/* Phase correlation and Fourier-Mellin spectra (Rohde §III-B eqs. 2-3): apodized pair packing,
+/* Phase correlation and Fourier-Mellin spectra (Rohde §III-B eqs. 2-3): apodized slot packing,
  * a mixed radix-2/4 Stockham FFT of rows in local memory (two transposing passes make a 2D
  * FFT), the SPOMF/POMF cross-power spectrum, the correlation peak per row and the window around
  * it, the matrix-multiply DFT that samples the correlation between pixels (Guizar-Sicairos et
@@ -9,15 +9,15 @@
 
 #include "common/spectral.h"
 
-/* One work-item per (pair, pixel): z = w ref + i w moving (the moving image rotated on request). */
+/* One work-item per (plane, pixel): z = slot 2j + i slot 2j+1, each windowed (and rotated on
+ * request). */
 __kernel void gl_spectral_pack(const GlSpectralParams p, __global const float* refs,
                                __global const float* movs, __global const float* wx,
-                               __global const float* wy, __global const float* wmx,
-                               __global const float* wmy, __global const int* pairs,
-                               __global const float* pair_f, __global float* z) {
+                               __global const float* wy, __global const int* slots,
+                               __global const float* slot_f, __global float* z) {
   const long g = get_global_id(0);
-  if (g >= (long)p.num_pairs * p.width * p.height) return;
-  gl_pack_pixel(&p, refs, movs, wx, wy, wmx, wmy, pairs, pair_f, g, z);
+  if (g >= (long)gl_spectrum_planes(&p) * p.width * p.height) return;
+  gl_pack_pixel(&p, refs, movs, wx, wy, slots, slot_f, g, z);
 }
 
 float2 gl_cmul(float2 a, float2 b) { return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x); }
@@ -99,13 +99,14 @@ __kernel void gl_fft_rows(const GlFftParams p, __global const float2* in, __glob
   }
 }
 
-/* One work-item per (pair, frequency): the cross-power spectrum (Rohde eqs. 2-3). */
+/* One work-item per (plane, frequency): the cross-power spectra of two pairs (Rohde eqs. 2-3). */
 __kernel void gl_cross_power(const GlSpectralParams p, __global const float* z,
-                             __global const float* pair_f, __global const float* lx,
-                             __global const float* ly, __global float* q) {
+                             __global const int* pairs, __global const float* pair_f,
+                             __global const float* lx, __global const float* ly,
+                             __global float* q) {
   const long g = get_global_id(0);
-  if (g >= (long)p.num_pairs * p.width * p.height) return;
-  gl_cross_power_at(&p, z, pair_f, lx, ly, g, q);
+  if (g >= (long)gl_correlation_planes(&p) * p.width * p.height) return;
+  gl_cross_power_at(&p, z, pairs, pair_f, lx, ly, g, q);
 }
 
 /* One work-item per (pair, row) of the correlation surfaces: max, argmax, sum, sum of squares. */
@@ -144,11 +145,11 @@ __kernel void gl_dft_upsample_cols(const GlUpsampleParams p, __global const floa
 
 /* One work-item per (pair, frequency): the high-pass emphasized magnitudes of both images. */
 __kernel void gl_magnitude_spectra(const GlSpectralParams p, __global const float* z,
-                                   __global const float* hx, __global const float* hy,
-                                   __global float* mag) {
+                                   __global const int* pairs, __global const float* hx,
+                                   __global const float* hy, __global float* mag) {
   const long g = get_global_id(0);
   if (g >= (long)p.num_pairs * p.width * p.height) return;
-  gl_magnitude_at(&p, z, hx, hy, g, mag);
+  gl_magnitude_at(&p, z, pairs, hx, hy, g, mag);
 }
 
 /* One work-item per (magnitude image, angle, radius): the polar sample. */

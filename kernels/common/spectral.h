@@ -3,9 +3,14 @@
  * parameter blocks and the per-item math of every spectral kernel except the FFT itself (the
  * device runs its own Stockham FFT, the CPU twin cv::dft).
  *
- * Two real images a (reference) and b (moving) of one pair travel as one complex image
- * z = w a + i w b (w: apodization window); after the FFT their spectra are recovered per
- * frequency k from Z(k) and Z(-k): A = (Z(k) + conj Z(-k)) / 2, B = (Z(k) - conj Z(-k)) / 2i.
+ * A batch's real images ("slots": each distinct reference once, each pair's windowed, possibly
+ * rotated moving image) travel two per complex plane, z = w s_2j + i w s_2j+1 (w: the slot's
+ * apodization window); after the FFT their spectra are recovered per frequency k from Z(k) and
+ * Z(-k): S_2j = (Z(k) + conj Z(-k)) / 2, S_2j+1 = (Z(k) - conj Z(-k)) / 2i. A batch of P pairs
+ * over one reference takes ceil((P + 1) / 2) forward FFTs instead of P. The cross-power spectra
+ * Q are Hermitian (their correlation surfaces are real), so two of them travel as one plane too,
+ * Q_2j + i Q_2j+1, whose inverse FFT holds surface 2j in its real and 2j+1 in its imaginary part:
+ * ceil(P / 2) inverse FFTs.
  * Complex arrays are interleaved (re, im) floats; images are row-major, x fastest. Every table
  * the math needs (windows, twiddles, rotations, high-pass factors, DFT kernels) is computed on
  * the host in double precision, so both sides start from identical floats. */
@@ -18,12 +23,16 @@
 #define GL_SPOMF 0 /* Q = D C* / (|D| |C|) (Rohde eq. 2), both sides phase only */
 #define GL_POMF 1  /* Q = D C* / (|C| s_D), the reference side phase only */
 
-/* One batch of image pairs of width x height pixels (powers of two). Pair b correlates reference
- * image pairs[4b] with moving image pairs[4b + 1]; pairs[4b + 2] = 1 samples the moving image
- * rotated (bilinear, about pixel (width/2, height/2)) by the angle whose cosine and sine are
- * pair_f[4b], pair_f[4b + 1]; pair_f[4b + 2] and pair_f[4b + 3] are the spectral RMS magnitudes
- * s_C, s_D of the reference and the moving image, both unrotated under the reference's window
- * (the scale of the epsilon guard and of POMF: exact for unrotated, unshifted pairs). */
+/* One batch of image pairs of width x height pixels (powers of two). Slot s is image slots[4s + 1]
+ * of the references (slots[4s] = GL_SLOT_REFERENCE) or of the moving images (GL_SLOT_MOVING),
+ * times its window slot_wx[s][x] slot_wy[s][y]; slots[4s + 2] = 1 samples it rotated (bilinear,
+ * about pixel (width/2, height/2)) by the angle whose cosine and sine are slot_f[2s],
+ * slot_f[2s + 1]. Pair b correlates slot pairs[2b] (reference C) with slot pairs[2b + 1] (moving
+ * D); pair_f[2b] and pair_f[2b + 1] are the spectral RMS magnitudes s_C, s_D of the reference and
+ * the moving image, both unrotated under the reference's window (the scale of the epsilon guard
+ * and of POMF: exact for unrotated, unshifted pairs). */
+#define GL_SLOT_REFERENCE 0
+#define GL_SLOT_MOVING 1
 typedef struct {
   gl_int width;
   gl_int height;
@@ -34,10 +43,14 @@ typedef struct {
   gl_int max_shift; /* > 0: the peak is sought among circular shifts within +-max_shift px */
   gl_int log2_width; /* width = 2^log2_width, height = 2^log2_height: items index by shifts */
   gl_int log2_height;
+  gl_int num_slots; /* real images, two per plane of the forward FFT */
   gl_int pad0;
   gl_int pad1;
-  gl_int pad2;
 } GlSpectralParams;
+
+/* Complex planes of the forward FFT (two slots each) and of the inverse FFT (two pairs each). */
+GL_INLINE gl_int gl_spectrum_planes(const GlSpectralParams* p) { return (p->num_slots + 1) / 2; }
+GL_INLINE gl_int gl_correlation_planes(const GlSpectralParams* p) { return (p->num_pairs + 1) / 2; }
 
 /* One pass of the row FFT over consecutive rows of n complex values, `rows` rows per image (one
  * work-group per row of every image); sign -1 forward, +1 inverse; transpose = 1 writes row y of
@@ -125,50 +138,61 @@ GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int hei
   return top + ty * (bottom - top);
 }
 
-/* Work-item g of gl_spectral_pack (pair b, pixel (x, y)): z = wx[x] wy[y] a + i wmx[b][x]
- * wmy[b][y] b, with the moving image rotated when the pair asks for it (R(theta)(p - c) + c,
- * c = (w/2, h/2)). The moving side's window is per pair: it may be centred where the content
- * of the reference's window centre lies in the moving image. */
-GL_INLINE void gl_pack_pixel(const GlSpectralParams* p, GL_GLOBAL const float* refs,
-                             GL_GLOBAL const float* movs, GL_GLOBAL const float* wx,
-                             GL_GLOBAL const float* wy, GL_GLOBAL const float* wmx,
-                             GL_GLOBAL const float* wmy, GL_GLOBAL const gl_int* pairs,
-                             GL_GLOBAL const float* pair_f, gl_long g, GL_GLOBAL float* z) {
+/* Slot s at pixel (x, y) (index i in the plane): its image times its window, rotated when the
+ * slot asks for it (R(theta)(p - c) + c, c = (w/2, h/2)). */
+GL_INLINE float gl_slot_value(const GlSpectralParams* p, GL_GLOBAL const float* refs,
+                              GL_GLOBAL const float* movs, GL_GLOBAL const float* wx,
+                              GL_GLOBAL const float* wy, GL_GLOBAL const gl_int* slots,
+                              GL_GLOBAL const float* slot_f, gl_int s, gl_int x, gl_int y,
+                              gl_long i) {
   const gl_long plane = (gl_long)p->width * p->height;
-  gl_int b, x, y;
-  gl_long i;
-  gl_plane_item(p, g, &b, &i, &x, &y);
-  const float w = wx[x] * wy[y];
-  const float wm = wmx[(gl_long)b * p->width + x] * wmy[(gl_long)b * p->height + y];
-  const float a = refs[(gl_long)pairs[4 * b] * plane + i];
-  GL_GLOBAL const float* mov = movs + (gl_long)pairs[4 * b + 1] * plane;
-  float m;
-  if (pairs[4 * b + 2]) {
-    const float c = pair_f[4 * b];
-    const float s = pair_f[4 * b + 1];
+  GL_GLOBAL const float* img =
+      (slots[4 * s] == GL_SLOT_REFERENCE ? refs : movs) + (gl_long)slots[4 * s + 1] * plane;
+  const float w = wx[(gl_long)s * p->width + x] * wy[(gl_long)s * p->height + y];
+  float v;
+  if (slots[4 * s + 2]) {
+    const float c = slot_f[2 * s];
+    const float sn = slot_f[2 * s + 1];
     const float dx = (float)(x - p->width / 2);
     const float dy = (float)(y - p->height / 2);
-    m = gl_bilinear(mov, p->width, p->height, c * dx - s * dy + (float)(p->width / 2),
-                    s * dx + c * dy + (float)(p->height / 2));
+    v = gl_bilinear(img, p->width, p->height, c * dx - sn * dy + (float)(p->width / 2),
+                    sn * dx + c * dy + (float)(p->height / 2));
   } else {
-    m = mov[i];
+    v = img[i];
   }
-  z[2 * g] = w * a;
-  z[2 * g + 1] = wm * m;
+  return w * v;
 }
 
-/* The spectra C (reference) and D (moving) of pair b at frequency (kx, ky) from the packed Z. */
-GL_INLINE void gl_unpack_pair(const GlSpectralParams* p, GL_GLOBAL const float* z, gl_int b,
-                              gl_int kx, gl_int ky, float* c, float* d) {
+/* Work-item g of gl_spectral_pack (plane j, pixel (x, y)): z = slot 2j + i slot 2j+1 (0 past the
+ * last slot). */
+GL_INLINE void gl_pack_pixel(const GlSpectralParams* p, GL_GLOBAL const float* refs,
+                             GL_GLOBAL const float* movs, GL_GLOBAL const float* wx,
+                             GL_GLOBAL const float* wy, GL_GLOBAL const gl_int* slots,
+                             GL_GLOBAL const float* slot_f, gl_long g, GL_GLOBAL float* z) {
+  gl_int j, x, y;
+  gl_long i;
+  gl_plane_item(p, g, &j, &i, &x, &y);
+  z[2 * g] = gl_slot_value(p, refs, movs, wx, wy, slots, slot_f, 2 * j, x, y, i);
+  z[2 * g + 1] = 2 * j + 1 < p->num_slots
+                     ? gl_slot_value(p, refs, movs, wx, wy, slots, slot_f, 2 * j + 1, x, y, i)
+                     : 0.0f;
+}
+
+/* The spectrum of slot s at frequency (kx, ky), from its packed plane z. */
+GL_INLINE void gl_unpack_slot(const GlSpectralParams* p, GL_GLOBAL const float* z, gl_int s,
+                              gl_int kx, gl_int ky, float* v) {
   const gl_long plane = (gl_long)p->width * p->height;
   const gl_int mx = kx == 0 ? 0 : p->width - kx;
   const gl_int my = ky == 0 ? 0 : p->height - ky;
-  GL_GLOBAL const float* zk = z + 2 * ((gl_long)b * plane + (gl_long)ky * p->width + kx);
-  GL_GLOBAL const float* zm = z + 2 * ((gl_long)b * plane + (gl_long)my * p->width + mx);
-  c[0] = 0.5f * (zk[0] + zm[0]);
-  c[1] = 0.5f * (zk[1] - zm[1]);
-  d[0] = 0.5f * (zk[1] + zm[1]);
-  d[1] = -0.5f * (zk[0] - zm[0]);
+  GL_GLOBAL const float* zk = z + 2 * ((gl_long)(s >> 1) * plane + (gl_long)ky * p->width + kx);
+  GL_GLOBAL const float* zm = z + 2 * ((gl_long)(s >> 1) * plane + (gl_long)my * p->width + mx);
+  if (s & 1) {
+    v[0] = 0.5f * (zk[1] + zm[1]);
+    v[1] = -0.5f * (zk[0] - zm[0]);
+  } else {
+    v[0] = 0.5f * (zk[0] + zm[0]);
+    v[1] = 0.5f * (zk[1] - zm[1]);
+  }
 }
 
 GL_INLINE float gl_magnitude(const float* v) { return GL_SQRTF(v[0] * v[0] + v[1] * v[1]); }
@@ -176,19 +200,18 @@ GL_INLINE float gl_magnitude(const float* v) { return GL_SQRTF(v[0] * v[0] + v[1
 /* The epsilon guard of a magnitude: max(m, floor). */
 GL_INLINE float gl_guarded(float m, float floor) { return m > floor ? m : floor; }
 
-/* Work-item g of gl_cross_power (pair b, frequency (kx, ky)): Rohde eqs. (2)-(3), SPOMF
+/* The cross-power spectrum of pair b at frequency (kx, ky): Rohde eqs. (2)-(3), SPOMF
  * Q = D C* / (|D| |C|), or POMF Q = D C* / (|C| s_D), with |X| guarded as max(|X|, eps s_X),
  * times the separable frequency weight lx[kx] ly[ky] (ones, or a low-pass of mean 1). */
-GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
-                                 GL_GLOBAL const float* pair_f, GL_GLOBAL const float* lx,
-                                 GL_GLOBAL const float* ly, gl_long g, GL_GLOBAL float* q) {
-  gl_int b, kx, ky;
-  gl_long i;
-  gl_plane_item(p, g, &b, &i, &kx, &ky);
+GL_INLINE void gl_pair_cross_power(const GlSpectralParams* p, GL_GLOBAL const float* z,
+                                   GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* pair_f,
+                                   GL_GLOBAL const float* lx, GL_GLOBAL const float* ly, gl_int b,
+                                   gl_int kx, gl_int ky, float* q) {
   float c[2], d[2];
-  gl_unpack_pair(p, z, b, kx, ky, c, d);
-  const float s_c = pair_f[4 * b + 2];
-  const float s_d = pair_f[4 * b + 3];
+  gl_unpack_slot(p, z, pairs[2 * b], kx, ky, c);
+  gl_unpack_slot(p, z, pairs[2 * b + 1], kx, ky, d);
+  const float s_c = pair_f[2 * b];
+  const float s_d = pair_f[2 * b + 1];
   const float mc = gl_guarded(gl_magnitude(c), p->epsilon * s_c);
   const float nd = p->mode == GL_SPOMF ? gl_guarded(gl_magnitude(d), p->epsilon * s_d) : s_d;
   const float cr = c[0] / mc;
@@ -196,16 +219,40 @@ GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const floa
   const float dr = d[0] / nd;
   const float di = d[1] / nd;
   const float wl = lx[kx] * ly[ky];
-  q[2 * g] = (dr * cr + di * ci) * wl;
-  q[2 * g + 1] = (di * cr - dr * ci) * wl;
+  q[0] = (dr * cr + di * ci) * wl;
+  q[1] = (di * cr - dr * ci) * wl;
 }
 
-/* Work-item (b, y) of gl_peak_rows: over row y of pair b's correlation surface (the real parts
- * of the complex inverse FFT), the maximum and its column (the lowest on ties), the sum and the
+/* Work-item g of gl_cross_power (plane j, frequency (kx, ky)): Q_2j + i Q_2j+1 (Q_2j alone past
+ * the last pair). */
+GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
+                                 GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* pair_f,
+                                 GL_GLOBAL const float* lx, GL_GLOBAL const float* ly, gl_long g,
+                                 GL_GLOBAL float* q) {
+  gl_int j, kx, ky;
+  gl_long i;
+  gl_plane_item(p, g, &j, &i, &kx, &ky);
+  float q0[2], q1[2] = {0.0f, 0.0f};
+  gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j, kx, ky, q0);
+  if (2 * j + 1 < p->num_pairs) gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j + 1, kx, ky, q1);
+  q[2 * g] = q0[0] - q1[1];
+  q[2 * g + 1] = q0[1] + q1[0];
+}
+
+/* Pair b's correlation surface: the real (b even) or imaginary (b odd) parts of plane b / 2 of
+ * the inverse FFT, two floats apart. */
+GL_INLINE GL_GLOBAL const float* gl_surface(const GlSpectralParams* p, GL_GLOBAL const float* corr,
+                                            gl_int b) {
+  return corr + 2 * (gl_long)(b >> 1) * p->width * p->height + (b & 1);
+}
+
+/* Work-item r = (b, y) of gl_peak_rows: over row y of pair b's correlation surface, the maximum and its column (the lowest on ties), the sum and the
  * sum of squares (for the peak-to-sidelobe ratio). */
 GL_INLINE void gl_peak_row(const GlSpectralParams* p, GL_GLOBAL const float* corr, gl_int r,
                            GL_GLOBAL float* row_stats, GL_GLOBAL gl_int* row_arg) {
-  GL_GLOBAL const float* row = corr + 2 * (gl_long)r * p->width;
+  const gl_int b = r >> p->log2_height;
+  GL_GLOBAL const float* row =
+      gl_surface(p, corr, b) + 2 * (gl_long)(r - (b << p->log2_height)) * p->width;
   float best = row[0];
   gl_int arg = 0;
   float sum = 0.0f;
@@ -240,7 +287,7 @@ GL_INLINE void gl_gather_at(const GlSpectralParams* p, GL_GLOBAL const float* co
   gl_int y = (peaks[2 * b + 1] + j - radius) % p->height;
   x = x < 0 ? x + p->width : x;
   y = y < 0 ? y + p->height : y;
-  window[g] = corr[2 * ((gl_long)b * p->width * p->height + (gl_long)y * p->width + x)];
+  window[g] = gl_surface(p, corr, b)[2 * ((gl_long)y * p->width + x)];
 }
 
 /* The bin of band entry r (of count) of n bins: 0 .. band, then n - band .. n - 1. */
@@ -248,8 +295,11 @@ GL_INLINE gl_int gl_band_bin(gl_int r, gl_int band, gl_int count, gl_int n) {
   return r <= band ? r : n - (count - r);
 }
 
-/* Work-item (b, band row r, sample s) of gl_dft_upsample_rows: T = sum_k Q(l, k) kx(b, s, k)
- * over the band's columns k, l the band's row r. */
+/* Work-item (b, band row r, sample s) of gl_dft_upsample_rows: T = sum_k W(l, k) kx(b, s, k)
+ * over the band's columns k, l the band's row r, W = Q_2j + i Q_2j+1 the plane holding pair b's
+ * Q (j = b / 2). Both Q are Hermitian and the band symmetric, so each one's DFT is real at any
+ * point (the tables' Nyquist factors are real): W's gives pair b's in its real (b even) or
+ * imaginary (b odd) part, which gl_dft_upsample_cols keeps. */
 GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const float* q,
                                   GL_GLOBAL const float* kx, gl_int g, GL_GLOBAL float* t) {
   const gl_int per_pair = p->count_y * p->samples;
@@ -258,7 +308,8 @@ GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const flo
   const gl_int lr = r / p->samples;
   const gl_int s = r - lr * p->samples;
   const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
-  GL_GLOBAL const float* row = q + 2 * ((gl_long)b * p->width * p->height + (gl_long)l * p->width);
+  GL_GLOBAL const float* row =
+      q + 2 * ((gl_long)(b >> 1) * p->width * p->height + (gl_long)l * p->width);
   GL_GLOBAL const float* e = kx + 2 * ((gl_long)b * p->samples + s) * p->width;
   float re = 0.0f;
   float im = 0.0f;
@@ -272,7 +323,8 @@ GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const flo
 }
 
 /* Work-item (b, sample row u, sample column s) of gl_dft_upsample_cols:
- * q = Re sum_l ky(b, u, l) T(b, l, s) / (width height) over the band's rows. */
+ * q = Re (b even) or Im (b odd) of sum_l ky(b, u, l) T(b, l, s) / (width height) over the band's
+ * rows. */
 GL_INLINE void gl_upsample_col_at(const GlUpsampleParams* p, GL_GLOBAL const float* t,
                                   GL_GLOBAL const float* ky, gl_int g, GL_GLOBAL float* out) {
   const gl_int per_pair = p->samples * p->samples;
@@ -282,27 +334,36 @@ GL_INLINE void gl_upsample_col_at(const GlUpsampleParams* p, GL_GLOBAL const flo
   const gl_int s = r - u * p->samples;
   GL_GLOBAL const float* e = ky + 2 * ((gl_long)b * p->samples + u) * p->height;
   GL_GLOBAL const float* col = t + 2 * ((gl_long)b * p->count_y * p->samples + s);
-  float re = 0.0f;
-  for (gl_int lr = 0; lr < p->count_y; ++lr) {
-    const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
-    GL_GLOBAL const float* v = col + 2 * (gl_long)lr * p->samples;
-    re += e[2 * l] * v[0] - e[2 * l + 1] * v[1];
+  float sum = 0.0f;
+  if (b & 1) {
+    for (gl_int lr = 0; lr < p->count_y; ++lr) {
+      const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
+      GL_GLOBAL const float* v = col + 2 * (gl_long)lr * p->samples;
+      sum += e[2 * l] * v[1] + e[2 * l + 1] * v[0];
+    }
+  } else {
+    for (gl_int lr = 0; lr < p->count_y; ++lr) {
+      const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
+      GL_GLOBAL const float* v = col + 2 * (gl_long)lr * p->samples;
+      sum += e[2 * l] * v[0] - e[2 * l + 1] * v[1];
+    }
   }
-  out[g] = re * p->scale;
+  out[g] = sum * p->scale;
 }
 
 /* Work-item g of gl_magnitude_spectra (pair b, frequency (kx, ky)): |C| H and |D| H with the
  * high-pass emphasis H = (1 - X)(2 - X), X = cos(pi xi) cos(pi eta) (Reddy & Chatterji 1996);
  * hx[kx] = cos(pi xi), hy[ky] = cos(pi eta). Writes magnitude images 2b (reference), 2b + 1. */
 GL_INLINE void gl_magnitude_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
-                               GL_GLOBAL const float* hx, GL_GLOBAL const float* hy, gl_long g,
-                               GL_GLOBAL float* mag) {
+                               GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* hx,
+                               GL_GLOBAL const float* hy, gl_long g, GL_GLOBAL float* mag) {
   const gl_long plane = (gl_long)p->width * p->height;
   gl_int b, kx, ky;
   gl_long i;
   gl_plane_item(p, g, &b, &i, &kx, &ky);
   float c[2], d[2];
-  gl_unpack_pair(p, z, b, kx, ky, c, d);
+  gl_unpack_slot(p, z, pairs[2 * b], kx, ky, c);
+  gl_unpack_slot(p, z, pairs[2 * b + 1], kx, ky, d);
   const float x = hx[kx] * hy[ky];
   const float h = (1.0f - x) * (2.0f - x);
   mag[2 * (gl_long)b * plane + i] = gl_magnitude(c) * h;

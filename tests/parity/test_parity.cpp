@@ -478,13 +478,15 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       std::vector<float> twin(b.spectrum.size());
 
       EXPECT_EQ(a.packed, b.packed) << "gl_spectral_pack differs";
-      cpu::gl_fft_2d(w, h, p.num_pairs, -1, 1.0f, b.packed.data(), twin.data());
+      cpu::gl_fft_2d(w, h, gl_spectrum_planes(&p), -1, 1.0f, b.packed.data(), twin.data());
       const double fwd = MaxAbsDiff(twin, b.spectrum) / MaxAbs(twin);
       EXPECT_LE(fwd, 2e-6) << "forward FFT";
-      cpu::gl_cross_power(p, b.spectrum.data(), in.pair_f.data(), in.lowpass_x.data(),
-                          in.lowpass_y.data(), twin.data());
+      twin.resize(b.cross_power.size());
+      cpu::gl_cross_power(p, b.spectrum.data(), in.pairs.data(), in.pair_f.data(),
+                          in.lowpass_x.data(), in.lowpass_y.data(), twin.data());
       EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
-      cpu::gl_fft_2d(w, h, p.num_pairs, +1, p.scale, b.cross_power.data(), twin.data());
+      cpu::gl_fft_2d(w, h, gl_correlation_planes(&p), +1, p.scale, b.cross_power.data(),
+                     twin.data());
       const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
       EXPECT_LE(inv, 2e-6) << "inverse FFT";
       std::printf(
@@ -536,7 +538,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       cpu_->PolarSpectra(in, r, &pa);
       device->PolarSpectra(in, r, &pb);
       std::vector<float> mag(pb.magnitude.size()), polar(pb.polar.size());
-      cpu::gl_magnitude_spectra(p, b.spectrum.data(), r.hx.data(), r.hy.data(), mag.data());
+      cpu::gl_magnitude_spectra(p, b.spectrum.data(), in.pairs.data(), r.hx.data(), r.hy.data(),
+                                mag.data());
       EXPECT_EQ(mag, pb.magnitude) << "gl_magnitude_spectra differs";
       cpu::gl_polar_resample(r.params, pb.magnitude.data(), r.trig.data(), polar.data());
       EXPECT_EQ(polar, pb.polar) << "gl_polar_resample differs";

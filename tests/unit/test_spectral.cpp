@@ -295,11 +295,14 @@ TEST_P(Spectral, ABatchGivesWhatSeparateCallsGive) {
   ASSERT_EQ(batch.size(), movs.size());
   for (size_t k = 0; k < movs.size(); ++k) {
     const PhaseCorrelation one = PhaseCorrelate(engine_, ref, movs[k]);
+    // A batch shares FFT planes among its images (two per plane, the reference once), so its
+    // sums round differently from a call of its own: the 0.01 px level of the upsampled DFT
+    // resolves float noise of ~1e-4 px, well under the 1e-3 px parity bound.
     EXPECT_EQ(batch[k].peak_x, one.peak_x);
     EXPECT_EQ(batch[k].peak_y, one.peak_y);
-    EXPECT_NEAR(batch[k].dx, one.dx, 1e-6);
-    EXPECT_NEAR(batch[k].dy, one.dy, 1e-6);
-    EXPECT_NEAR(batch[k].psr, one.psr, 1e-6 * one.psr);
+    EXPECT_NEAR(batch[k].dx, one.dx, 1e-3);
+    EXPECT_NEAR(batch[k].dy, one.dy, 1e-3);
+    EXPECT_NEAR(batch[k].psr, one.psr, 1e-5 * one.psr);
     EXPECT_NEAR(batch[k].dx, 3.3 * k - 4.0, 0.05);
   }
 }
