@@ -342,20 +342,65 @@ class KernelProfiler {
   std::vector<KernelTime> totals_;
 };
 
-// Enqueues a kernel and records its event.
-void Launch(cl::CommandQueue& queue, KernelProfiler& profiler, const char* name,
-            const cl::Kernel& kernel, const cl::NDRange& global,
-            const cl::NDRange& local = cl::NullRange) {
+// The largest power-of-two multiple of a kernel's preferred work-group size multiple up to
+// `target` work-items (and the kernel's limit).
+size_t PreferredGroup(const cl::Kernel& kernel, const cl::Device& device, size_t target) {
+  const size_t most = kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(device);
+  size_t group = std::max<size_t>(
+      1, kernel.getWorkGroupInfo<CL_KERNEL_PREFERRED_WORK_GROUP_SIZE_MULTIPLE>(device));
+  while (group * 2 <= std::min(most, target)) group *= 2;
+  return std::min(group, most);
+}
+
+// The work-group size of a kernel's 1D launches: GRIDLOC_WORK_GROUP=N (a tunable, on any
+// device), else PreferredGroup on GPUs, and 0 on CPU devices: the runtime's choice (PoCL runs a
+// group's work-items as vectorized loops and sizes the groups itself).
+size_t GroupSize(const cl::Kernel& kernel, const cl::Device& device, size_t target) {
+  if (const char* env = std::getenv("GRIDLOC_WORK_GROUP")) {
+    const long n = std::strtol(env, nullptr, 10);
+    if (n > 0)
+      return std::min(static_cast<size_t>(n),
+                      kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(device));
+  }
+  if (device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) return 0;
+  return PreferredGroup(kernel, device, target);
+}
+
+// A kernel with its name (what the profiler records) and the work-group size of its 1D launches
+// (GroupSize, 128 work-items on GPUs: four warps / two wavefronts).
+struct DeviceKernel {
+  DeviceKernel() = default;
+  DeviceKernel(const cl::Program& program, const char* kernel_name, const cl::Device& device,
+               size_t target = 128)
+      : kernel(program, kernel_name), name(kernel_name), group(GroupSize(kernel, device, target)) {}
+  cl::Kernel kernel;
+  const char* name = "";
+  size_t group = 0;  // 0: the runtime's choice
+};
+
+// Enqueues a kernel over a global (and local) range and records its event.
+void Launch(cl::CommandQueue& queue, KernelProfiler& profiler, const DeviceKernel& k,
+            const cl::NDRange& global, const cl::NDRange& local) {
   cl::Event event;
-  queue.enqueueNDRangeKernel(kernel, cl::NullRange, global, local, nullptr, &event);
-  profiler.Record(name, event);
+  queue.enqueueNDRangeKernel(k.kernel, cl::NullRange, global, local, nullptr, &event);
+  profiler.Record(k.name, event);
+}
+
+// One work-item per item (the kernels return past the last): the range rounded up to the
+// kernel's work-group size, or to 64 under the runtime's choice.
+void Launch(cl::CommandQueue& queue, KernelProfiler& profiler, const DeviceKernel& k,
+            size_t items) {
+  if (k.group > 0)
+    Launch(queue, profiler, k, cl::NDRange(RoundUp(items, k.group)), cl::NDRange(k.group));
+  else
+    Launch(queue, profiler, k, cl::NDRange(RoundUp(items, 64)), cl::NullRange);
 }
 
 // Sets a kernel's arguments in order.
 template <typename... Args>
-void SetArgs(cl::Kernel& kernel, const Args&... args) {
+void SetArgs(DeviceKernel& k, const Args&... args) {
   cl_uint index = 0;
-  (kernel.setArg(index++, args), ...);
+  (k.kernel.setArg(index++, args), ...);
 }
 
 // GRIDLOC_OPENCL_COPY=1 forces the copying path on unified-memory devices (to test it on PoCL).
@@ -456,19 +501,19 @@ class OpenClSpectral final : public internal::SpectralStages {
                  std::shared_ptr<KernelProfiler> profiler)
       : ctx_(std::move(ctx)), queue_(queue), profiler_(std::move(profiler)) {
     cl::Program program = ctx_->Program("spectral");
-    pack_ = cl::Kernel(program, "gl_spectral_pack");
-    fft_ = cl::Kernel(program, "gl_fft_rows");
-    cross_ = cl::Kernel(program, "gl_cross_power");
-    peak_rows_ = cl::Kernel(program, "gl_peak_rows");
-    gather_ = cl::Kernel(program, "gl_gather_peak");
-    up_rows_ = cl::Kernel(program, "gl_dft_upsample_rows");
-    up_cols_ = cl::Kernel(program, "gl_dft_upsample_cols");
-    magnitude_ = cl::Kernel(program, "gl_magnitude_spectra");
-    polar_ = cl::Kernel(program, "gl_polar_resample");
     const cl::Device& d = ctx_->device();
+    pack_ = DeviceKernel(program, "gl_spectral_pack", d);
+    fft_ = DeviceKernel(program, "gl_fft_rows", d);
+    cross_ = DeviceKernel(program, "gl_cross_power", d);
+    peak_rows_ = DeviceKernel(program, "gl_peak_rows", d);
+    gather_ = DeviceKernel(program, "gl_gather_peak", d);
+    up_rows_ = DeviceKernel(program, "gl_dft_upsample_rows", d);
+    up_cols_ = DeviceKernel(program, "gl_dft_upsample_cols", d);
+    magnitude_ = DeviceKernel(program, "gl_magnitude_spectra", d);
+    polar_ = DeviceKernel(program, "gl_polar_resample", d);
     local_bytes_ = d.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
     size_t wg = std::min(d.getInfo<CL_DEVICE_MAX_WORK_GROUP_SIZE>(),
-                         fft_.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(d));
+                         fft_.kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(d));
     fft_group_ = 1;
     while (fft_group_ * 2 <= std::min<size_t>(wg, 256)) fft_group_ *= 2;
 #ifdef GRIDLOC_HAVE_VKFFT
@@ -490,7 +535,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       cl::Buffer& corr = corr_.Get(c, 2 * surfaces * sizeof(float));
       SetArgs(cross_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), pair_f_.Get(c, 0), lx_.Get(c, 0),
               ly_.Get(c, 0), q);
-      Launch(queue_, *profiler_, "gl_cross_power", cross_, cl::NDRange(RoundUp(surfaces, 64)));
+      Launch(queue_, *profiler_, cross_, surfaces);
       Fft2d(q, corr, p.width, p.height, gl_correlation_planes(&p), +1);
       if (out->keep_stages) {
         for (auto [buffer, host, size] : {std::make_tuple(&z_, &out->packed, spectra),
@@ -516,7 +561,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       cl::Buffer& s = row_stats_.Get(c, 3 * rows * sizeof(float));
       cl::Buffer& a = row_arg_.Get(c, rows * sizeof(int32_t));
       SetArgs(peak_rows_, in.params, corr_.Get(c, 0), s, a);
-      Launch(queue_, *profiler_, "gl_peak_rows", peak_rows_, cl::NDRange(RoundUp(rows, 64)));
+      Launch(queue_, *profiler_, peak_rows_, rows);
       stats->resize(3 * rows);
       arg->resize(rows);
       queue_.enqueueReadBuffer(s, CL_FALSE, 0, 3 * rows * sizeof(float), stats->data());
@@ -536,7 +581,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       cl::Buffer& win = window_.Get(c, total * sizeof(float));
       queue_.enqueueWriteBuffer(pk, CL_FALSE, 0, peaks.size() * sizeof(int32_t), peaks.data());
       SetArgs(gather_, in.params, corr_.Get(c, 0), pk, cl_int{radius}, win);
-      Launch(queue_, *profiler_, "gl_gather_peak", gather_, cl::NDRange(RoundUp(total, 64)));
+      Launch(queue_, *profiler_, gather_, total);
       window->resize(total);
       queue_.enqueueReadBuffer(win, CL_TRUE, 0, total * sizeof(float), window->data());
     } catch (const cl::Error& e) {
@@ -557,9 +602,9 @@ class OpenClSpectral final : public internal::SpectralStages {
       queue_.enqueueWriteBuffer(bx, CL_FALSE, 0, kx.size() * sizeof(float), kx.data());
       queue_.enqueueWriteBuffer(by, CL_FALSE, 0, ky.size() * sizeof(float), ky.data());
       SetArgs(up_rows_, p, q_.Get(c, 0), bx, t);
-      Launch(queue_, *profiler_, "gl_dft_upsample_rows", up_rows_, cl::NDRange(RoundUp(rows, 64)));
+      Launch(queue_, *profiler_, up_rows_, rows);
       SetArgs(up_cols_, p, t, by, o);
-      Launch(queue_, *profiler_, "gl_dft_upsample_cols", up_cols_, cl::NDRange(RoundUp(total, 64)));
+      Launch(queue_, *profiler_, up_cols_, total);
       samples->resize(total);
       queue_.enqueueReadBuffer(o, CL_TRUE, 0, total * sizeof(float), samples->data());
     } catch (const cl::Error& e) {
@@ -585,10 +630,9 @@ class OpenClSpectral final : public internal::SpectralStages {
       queue_.enqueueWriteBuffer(hy, CL_FALSE, 0, r.hy.size() * sizeof(float), r.hy.data());
       queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, r.trig.size() * sizeof(float), r.trig.data());
       SetArgs(magnitude_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), hx, hy, mag);
-      Launch(queue_, *profiler_, "gl_magnitude_spectra", magnitude_,
-             cl::NDRange(RoundUp(total, 64)));
+      Launch(queue_, *profiler_, magnitude_, total);
       SetArgs(polar_, r.params, mag, trig, polar);
-      Launch(queue_, *profiler_, "gl_polar_resample", polar_, cl::NDRange(RoundUp(polar_n, 64)));
+      Launch(queue_, *profiler_, polar_, polar_n);
       out->polar.resize(polar_n);
       if (out->keep_stages) {
         out->magnitude.resize(2 * total);
@@ -628,7 +672,7 @@ class OpenClSpectral final : public internal::SpectralStages {
     upload(tw_y_, in.twiddle_y.data(), in.twiddle_y.size() * sizeof(float));
     cl::Buffer& z = z_.Get(c, 2 * total * sizeof(float));
     SetArgs(pack_, p, refs, movs, wx, wy, slots, slot_f, z);
-    Launch(queue_, *profiler_, "gl_spectral_pack", pack_, cl::NDRange(RoundUp(total, 64)));
+    Launch(queue_, *profiler_, pack_, total);
     Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height,
           gl_spectrum_planes(&p), -1);
   }
@@ -676,7 +720,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       fp.scale = pass.scale;
       const size_t group = std::min<size_t>(fft_group_, pass.n / 4);
       SetArgs(fft_, fp, *pass.in, *pass.out, pass.twiddle->Get(c, 0), cl::Local(local));
-      Launch(queue_, *profiler_, "gl_fft_rows", fft_, cl::NDRange(group * pass.rows * images),
+      Launch(queue_, *profiler_, fft_, cl::NDRange(group * pass.rows * images),
              cl::NDRange(group));
     }
   }
@@ -684,7 +728,7 @@ class OpenClSpectral final : public internal::SpectralStages {
   std::shared_ptr<DeviceContext> ctx_;
   cl::CommandQueue queue_;
   std::shared_ptr<KernelProfiler> profiler_;
-  cl::Kernel pack_, fft_, cross_, peak_rows_, gather_, up_rows_, up_cols_, magnitude_, polar_;
+  DeviceKernel pack_, fft_, cross_, peak_rows_, gather_, up_rows_, up_cols_, magnitude_, polar_;
   size_t local_bytes_ = 0;
   size_t fft_group_ = 1;               // work-items per FFT row (a power of two, at most 256)
 #ifdef GRIDLOC_HAVE_VKFFT
@@ -706,31 +750,24 @@ class OpenClBackend final : public internal::Backend {
         !EnvFlag("GRIDLOC_OPENCL_COPY") && ctx_->device().getInfo<CL_DEVICE_HOST_UNIFIED_MEMORY>();
     cl::Program weight = ctx_->Program("weight_points");  // kernels/weight_points.cl
     cl::Program raster = ctx_->Program("rasterize");
-    scatter_ = cl::Kernel(weight, "gl_range_image_scatter");
-    weight_ = cl::Kernel(weight, "gl_weight_points");
-    rasterize_ = cl::Kernel(raster, "gl_rasterize_points");
-    finalize_ = cl::Kernel(raster, "gl_finalize_grid");
+    const cl::Device& d = ctx_->device();
+    scatter_ = DeviceKernel(weight, "gl_range_image_scatter", d);
+    weight_ = DeviceKernel(weight, "gl_weight_points", d);
+    rasterize_ = DeviceKernel(raster, "gl_rasterize_points", d);
+    finalize_ = DeviceKernel(raster, "gl_finalize_grid", d);
     // Candidate scoring: on GPUs (or with GRIDLOC_SCORE_TILED=1, for the parity tests) the
-    // local-memory tiled kernel, its work-group a multiple of the device's preferred size and
-    // its tile as many points as a quarter of the local memory holds (at most 1024).
+    // local-memory tiled kernel, its work-group a multiple of the device's preferred size (at
+    // least one, also on CPU devices) and its tile as many points as a quarter of the local
+    // memory holds (at most 1024).
     tiled_ = info_.type == "GPU" || EnvFlag("GRIDLOC_SCORE_TILED");
-    const size_t local_mem = ctx_->device().getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
+    const size_t local_mem = d.getInfo<CL_DEVICE_LOCAL_MEM_SIZE>();
     const size_t tile = std::clamp<size_t>(local_mem / 4 / (3 * sizeof(cl_int)), 16, 1024);
     cl::Program score = ctx_->Program(
         "score_candidates", tiled_ ? "-D GL_SCORE_TILE=" + std::to_string(tile) : std::string());
-    rotate_ = cl::Kernel(score, "gl_rotate_points");
-    score_ = cl::Kernel(score, tiled_ ? "gl_score_candidates_tiled" : "gl_score_candidates");
-    score_list_ = cl::Kernel(score, "gl_score_candidate_list");
-    if (tiled_) {
-      const cl::Device& d = ctx_->device();
-      const size_t multiple =
-          score_.getWorkGroupInfo<CL_KERNEL_PREFERRED_WORK_GROUP_SIZE_MULTIPLE>(d);
-      const size_t most =
-          std::min<size_t>(score_.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(d), 256);
-      score_group_ = std::max<size_t>(1, multiple);
-      while (score_group_ * 2 <= most && score_group_ < 128) score_group_ *= 2;
-      score_group_ = std::min(score_group_, most);
-    }
+    rotate_ = DeviceKernel(score, "gl_rotate_points", d);
+    score_ = DeviceKernel(score, tiled_ ? "gl_score_candidates_tiled" : "gl_score_candidates", d);
+    score_list_ = DeviceKernel(score, "gl_score_candidate_list", d);
+    if (tiled_ && score_.group == 0) score_.group = PreferredGroup(score_.kernel, d, 128);
     spectral_ = std::make_unique<OpenClSpectral>(ctx_, queue_, profiler_);
   }
 
@@ -763,10 +800,10 @@ class OpenClBackend final : public internal::Backend {
                                cells * sizeof(uint64_t));
 
       SetArgs(scatter_, in.params, points, rows, border, image);
-      Launch(queue_, *profiler_, "gl_range_image_scatter", scatter_, cl::NDRange(RoundUp(n, 64)));
+      Launch(queue_, *profiler_, scatter_, n);
 
       SetArgs(weight_, in.params, points, image, row_params, xyzw, flags);
-      Launch(queue_, *profiler_, "gl_weight_points", weight_, cl::NDRange(RoundUp(cells, 64)));
+      Launch(queue_, *profiler_, weight_, cells);
 
       out->xyzw.resize(4 * cells);
       out->flags.resize(cells);
@@ -792,7 +829,7 @@ class OpenClBackend final : public internal::Backend {
       queue_.enqueueWriteBuffer(points, CL_FALSE, 0, n * 4 * sizeof(float), points4);
       queue_.enqueueFillBuffer(dropped, cl_int{0}, 0, sizeof(int32_t));
       SetArgs(rasterize_, params, points, g.count, g.weight_q, g.zmax, g.zmin, dropped);
-      Launch(queue_, *profiler_, "gl_rasterize_points", rasterize_, cl::NDRange(RoundUp(n, 64)));
+      Launch(queue_, *profiler_, rasterize_, n);
       ReturnAccumulators(g, grid, window);
       int32_t n_dropped = 0;
       queue_.enqueueReadBuffer(dropped, CL_TRUE, 0, sizeof(int32_t), &n_dropped);
@@ -810,7 +847,7 @@ class OpenClBackend final : public internal::Backend {
       cl::Buffer value = unified_ ? HostBuffer(grid->value().data(), cells, CL_MEM_WRITE_ONLY)
                                   : value_.Get(ctx_->context(), cells);
       SetArgs(finalize_, params, g.count, g.weight_q, g.zmax, g.zmin, value);
-      Launch(queue_, *profiler_, "gl_finalize_grid", finalize_, cl::NDRange(RoundUp(cells, 64)));
+      Launch(queue_, *profiler_, finalize_, cells);
       if (unified_)
         Sync(value, cells);
       else
@@ -849,16 +886,15 @@ class OpenClBackend final : public internal::Backend {
       }
 
       SetArgs(rotate_, p, points, trig, cells);
-      Launch(queue_, *profiler_, "gl_rotate_points", rotate_, cl::NDRange(RoundUp(rotated, 64)));
+      Launch(queue_, *profiler_, rotate_, rotated);
       SetArgs(score_, p, cells, wq, field_buffer, scores);
       if (tiled_) {
         const size_t per_angle = static_cast<size_t>(p.nx) * p.ny;
-        Launch(queue_, *profiler_, "gl_score_candidates_tiled", score_,
-               cl::NDRange(RoundUp(per_angle, score_group_), static_cast<size_t>(p.num_angles)),
-               cl::NDRange(score_group_, 1));
+        Launch(queue_, *profiler_, score_,
+               cl::NDRange(RoundUp(per_angle, score_.group), static_cast<size_t>(p.num_angles)),
+               cl::NDRange(score_.group, 1));
       } else {
-        Launch(queue_, *profiler_, "gl_score_candidates", score_,
-               cl::NDRange(RoundUp(candidates, 64)));
+        Launch(queue_, *profiler_, score_, candidates);
       }
       out->scores.resize(candidates);
       if (out->keep_cells) {
@@ -888,7 +924,7 @@ class OpenClBackend final : public internal::Backend {
       queue_.enqueueWriteBuffer(trig, CL_FALSE, 0, in.trig.size() * sizeof(float), in.trig.data());
       queue_.enqueueWriteBuffer(wq, CL_FALSE, 0, in.wq.size() * sizeof(int32_t), in.wq.data());
       SetArgs(rotate_, in.params, points, trig, cells);
-      Launch(queue_, *profiler_, "gl_rotate_points", rotate_, cl::NDRange(RoundUp(rotated, 64)));
+      Launch(queue_, *profiler_, rotate_, rotated);
       // Each level once: in place on unified memory (page-aligned arrays), else copied.
       levels_.clear();
       level_size_.clear();
@@ -925,8 +961,7 @@ class OpenClBackend final : public internal::Backend {
       queue_.enqueueWriteBuffer(buf, CL_FALSE, 0, list.size() * sizeof(int32_t), list.data());
       // cells_ and wq_ hold what BeginCandidateSearch put there (Get never shrinks a buffer).
       SetArgs(score_list_, p, cells_.Get(c, 0), wq_.Get(c, 0), levels_.at(level), buf, out);
-      Launch(queue_, *profiler_, "gl_score_candidate_list", score_list_,
-             cl::NDRange(RoundUp(n, 64)));
+      Launch(queue_, *profiler_, score_list_, n);
       queue_.enqueueReadBuffer(out, CL_TRUE, 0, n * sizeof(int64_t), scores->data());
     } catch (const cl::Error& e) {
       throw ToError(e, "score_candidate_list");
@@ -1017,9 +1052,8 @@ class OpenClBackend final : public internal::Backend {
   bool unified_ = false;  // device memory is host memory: work on the host arrays in place
   cl::CommandQueue queue_;
   std::shared_ptr<KernelProfiler> profiler_ = std::make_shared<KernelProfiler>();
-  cl::Kernel scatter_, weight_, rasterize_, finalize_, rotate_, score_, score_list_;
+  DeviceKernel scatter_, weight_, rasterize_, finalize_, rotate_, score_, score_list_;
   bool tiled_ = false;      // score_ is gl_score_candidates_tiled
-  size_t score_group_ = 1;  // its work-group size
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
   PooledBuffer match_points_, trig_, wq_, cells_, scores_, field_, list_;

@@ -19,3 +19,11 @@ file(GLOB GRIDLOC_INTEGRATION_TESTS CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR
 gridloc_test(gridloc_unit_tests unit ${GRIDLOC_UNIT_TESTS})
 gridloc_test(gridloc_parity_tests parity ${GRIDLOC_PARITY_TESTS})
 gridloc_test(gridloc_integration_tests integration ${GRIDLOC_INTEGRATION_TESTS})
+
+# The parity suite once more with explicit work-groups of 48 work-items on every 1D launch
+# (GRIDLOC_WORK_GROUP; GPUs get theirs from device queries, PoCL otherwise sizes its own): every
+# kernel's range guard under a group size that divides none of the ranges, and the tiled scoring
+# kernel with that group.
+add_test(NAME Parity.EveryKernelUnderExplicitWorkGroupsOf48 COMMAND gridloc_parity_tests)
+set_tests_properties(Parity.EveryKernelUnderExplicitWorkGroupsOf48 PROPERTIES LABELS parity
+                     ENVIRONMENT "${GRIDLOC_TEST_ENV};GRIDLOC_WORK_GROUP=48")
