@@ -6,6 +6,7 @@
 #include <cmath>
 #include <limits>
 #include <string>
+#include <utility>
 
 #include "gridloc/error.hpp"
 
@@ -140,8 +141,7 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   std::vector<double> s_ref(num_references, -1.0), s_mov(num_moving, -1.0);
   // The slots: each reference once (its window), each distinct windowed, rotated moving image.
   std::vector<int> ref_slot(num_references, -1);
-  std::vector<PairSpec> moving_slots;  // what each slot of a moving image holds
-  std::vector<int> moving_slot;        // its slot
+  std::vector<std::pair<PairSpec, int>> moving_slots;  // what a moving image's slot holds, slot
   auto add_slot = [&](int source, int image, bool rotate, double rotation,
                       const std::vector<float>& wx, const std::vector<float>& wy) {
     in.slots.insert(in.slots.end(), {source, image, rotate ? 1 : 0, 0});
@@ -169,18 +169,15 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
     const double wdx = options.apodize && apodize_x ? s.window_dx : 0.0;
     const double wdy = options.apodize && apodize_y ? s.window_dy : 0.0;
     int slot = -1;
-    for (size_t m = 0; m < moving_slots.size() && slot < 0; ++m) {
-      const PairSpec& o = moving_slots[m];
+    for (const auto& [o, o_slot] : moving_slots)
       if (o.moving == s.moving && o.rotate == s.rotate && (!s.rotate || o.rotation == s.rotation) &&
           o.window_dx == wdx && o.window_dy == wdy)
-        slot = moving_slot[m];
-    }
+        slot = o_slot;
     if (slot < 0) {
       slot = add_slot(GL_SLOT_MOVING, s.moving, s.rotate, s.rotation,
                       Window(width, options.apodize && apodize_x, wdx),
                       Window(height, options.apodize && apodize_y, wdy));
-      moving_slots.push_back({s.reference, s.moving, s.rotate, s.rotation, wdx, wdy});
-      moving_slot.push_back(slot);
+      moving_slots.push_back({{s.reference, s.moving, s.rotate, s.rotation, wdx, wdy}, slot});
     }
     in.pairs.insert(in.pairs.end(), {ref_slot[s.reference], slot});
     in.pair_f.insert(in.pair_f.end(), {static_cast<float>(s_ref[s.reference]),

@@ -291,19 +291,27 @@ TEST_P(Spectral, ABatchGivesWhatSeparateCallsGive) {
   const Image ref = Render(scene, n, n);
   std::vector<Image> movs;
   for (int k = 0; k < 4; ++k) movs.push_back(Render(scene, n, n, 0.0, 3.3 * k - 4.0, 1.7 - k));
-  const std::vector<PhaseCorrelation> batch = PhaseCorrelate(engine_, ref, movs);
-  ASSERT_EQ(batch.size(), movs.size());
-  for (size_t k = 0; k < movs.size(); ++k) {
-    const PhaseCorrelation one = PhaseCorrelate(engine_, ref, movs[k]);
-    // A batch shares FFT planes among its images (two per plane, the reference once), so its
-    // sums round differently from a call of its own: the 0.01 px level of the upsampled DFT
-    // resolves float noise of ~1e-4 px, well under the 1e-3 px parity bound.
-    EXPECT_EQ(batch[k].peak_x, one.peak_x);
-    EXPECT_EQ(batch[k].peak_y, one.peak_y);
-    EXPECT_NEAR(batch[k].dx, one.dx, 1e-3);
-    EXPECT_NEAR(batch[k].dy, one.dy, 1e-3);
-    EXPECT_NEAR(batch[k].psr, one.psr, 1e-5 * one.psr);
-    EXPECT_NEAR(batch[k].dx, 3.3 * k - 4.0, 0.05);
+  // Without the low-pass the upsampled DFT's band holds the Nyquist bins, where two pairs that
+  // share a plane would leak into each other unless their factors are real.
+  PhaseCorrelationOptions no_lowpass;
+  no_lowpass.lowpass_sigma = 0.0;
+  for (const PhaseCorrelationOptions& o : {PhaseCorrelationOptions{}, no_lowpass}) {
+    SCOPED_TRACE(o.lowpass_sigma > 0.0 ? "low-pass" : "no low-pass");
+    const std::vector<PhaseCorrelation> batch = PhaseCorrelate(engine_, ref, movs, o);
+    ASSERT_EQ(batch.size(), movs.size());
+    for (size_t k = 0; k < movs.size(); ++k) {
+      const PhaseCorrelation one = PhaseCorrelate(engine_, ref, movs[k], o);
+      // A batch shares FFT planes among its images (two per plane, the reference once), so its
+      // sums round differently from a call of its own: the 0.01 px level of the upsampled DFT
+      // resolves float noise of ~1e-4 px, well under the 1e-3 px parity bound.
+      EXPECT_EQ(batch[k].peak_x, one.peak_x);
+      EXPECT_EQ(batch[k].peak_y, one.peak_y);
+      EXPECT_NEAR(batch[k].dx, one.dx, 1e-3);
+      EXPECT_NEAR(batch[k].dy, one.dy, 1e-3);
+      EXPECT_NEAR(batch[k].psr, one.psr, 1e-5 * one.psr);
+      // The true shift (the low-pass is what brings the error under 0.05 px).
+      EXPECT_NEAR(batch[k].dx, 3.3 * k - 4.0, o.lowpass_sigma > 0.0 ? 0.05 : 0.1);
+    }
   }
 }
 
