@@ -98,8 +98,8 @@ class CpuSpectral final : public SpectralStages {
     spectrum_.resize(n);
     GL_TWIN(*times_, gl_spectral_pack, p, in.references, in.moving, in.slot_wx.data(),
             in.slot_wy.data(), in.slots.data(), in.slot_f.data(), packed_.data());
-    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_spectrum_planes(&p), -1, 1.0f,
-            packed_.data(), spectrum_.data());
+    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_spectrum_planes(&p), -1, 1.0f, packed_.data(),
+            spectrum_.data());
   }
 
   TwinTimes* times_;

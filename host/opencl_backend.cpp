@@ -673,8 +673,8 @@ class OpenClSpectral final : public internal::SpectralStages {
     cl::Buffer& z = z_.Get(c, 2 * total * sizeof(float));
     SetArgs(pack_, p, refs, movs, wx, wy, slots, slot_f, z);
     Launch(queue_, *profiler_, pack_, total);
-    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height,
-          gl_spectrum_planes(&p), -1);
+    Fft2d(z, spectrum_.Get(c, 2 * total * sizeof(float)), p.width, p.height, gl_spectrum_planes(&p),
+          -1);
   }
 
   // The 2D FFT of `images` width x height images from src to dst, sign -1 forward, +1 inverse
@@ -720,8 +720,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       fp.scale = pass.scale;
       const size_t group = std::min<size_t>(fft_group_, pass.n / 4);
       SetArgs(fft_, fp, *pass.in, *pass.out, pass.twiddle->Get(c, 0), cl::Local(local));
-      Launch(queue_, *profiler_, fft_, cl::NDRange(group * pass.rows * images),
-             cl::NDRange(group));
+      Launch(queue_, *profiler_, fft_, cl::NDRange(group * pass.rows * images), cl::NDRange(group));
     }
   }
 
@@ -1053,7 +1052,7 @@ class OpenClBackend final : public internal::Backend {
   cl::CommandQueue queue_;
   std::shared_ptr<KernelProfiler> profiler_ = std::make_shared<KernelProfiler>();
   DeviceKernel scatter_, weight_, rasterize_, finalize_, rotate_, score_, score_list_;
-  bool tiled_ = false;      // score_ is gl_score_candidates_tiled
+  bool tiled_ = false;  // score_ is gl_score_candidates_tiled
   PooledBuffer points_, rows_, border_, row_params_, image_, xyzw_, flags_;
   PooledBuffer raster_points_, dropped_, count_, weight_q_, zmax_, zmin_, value_;
   PooledBuffer match_points_, trig_, wq_, cells_, scores_, field_, list_;

@@ -159,8 +159,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
     if (s_ref[s.reference] < 0.0) {
       s_ref[s.reference] = SpectralRms(references + plane * s.reference, width, height, window_x,
                                        window_y, "the reference image");
-      ref_slot[s.reference] = add_slot(GL_SLOT_REFERENCE, s.reference, false, 0.0, window_x,
-                                       window_y);
+      ref_slot[s.reference] =
+          add_slot(GL_SLOT_REFERENCE, s.reference, false, 0.0, window_x, window_y);
     }
     if (s_mov[s.moving] < 0.0)
       s_mov[s.moving] = SpectralRms(moving + plane * s.moving, width, height, window_x, window_y,
@@ -180,8 +180,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
       moving_slots.push_back({{s.reference, s.moving, s.rotate, s.rotation, wdx, wdy}, slot});
     }
     in.pairs.insert(in.pairs.end(), {ref_slot[s.reference], slot});
-    in.pair_f.insert(in.pair_f.end(), {static_cast<float>(s_ref[s.reference]),
-                                       static_cast<float>(s_mov[s.moving])});
+    in.pair_f.insert(in.pair_f.end(),
+                     {static_cast<float>(s_ref[s.reference]), static_cast<float>(s_mov[s.moving])});
   }
   p.num_slots = static_cast<int32_t>(in.slots.size() / 4);
   return in;

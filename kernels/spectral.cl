@@ -20,7 +20,9 @@ __kernel void gl_spectral_pack(const GlSpectralParams p, __global const float* r
   gl_pack_pixel(&p, refs, movs, wx, wy, slots, slot_f, g, z);
 }
 
-float2 gl_cmul(float2 a, float2 b) { return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x); }
+float2 gl_cmul(float2 a, float2 b) {
+  return (float2)(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x);
+}
 
 /* One work-group per row (of every image): the row's DFT of length n = 2^log2n, sign p.sign,
  * as Stockham autosort stages ping-ponging between the two halves of `buf` (2 n values of local
@@ -119,8 +121,7 @@ __kernel void gl_peak_rows(const GlSpectralParams p, __global const float* corr,
 
 /* One work-item per (pair, window element): the wrapped window around each pair's peak. */
 __kernel void gl_gather_peak(const GlSpectralParams p, __global const float* corr,
-                             __global const int* peaks, const int radius,
-                             __global float* window) {
+                             __global const int* peaks, const int radius, __global float* window) {
   const int g = get_global_id(0);
   if (g >= p.num_pairs * (2 * radius + 1) * (2 * radius + 1)) return;
   gl_gather_at(&p, corr, peaks, radius, g, window);

@@ -37,10 +37,10 @@ typedef struct {
   gl_int width;
   gl_int height;
   gl_int num_pairs;
-  gl_int mode;      /* GL_SPOMF | GL_POMF */
-  float epsilon;    /* |X| is guarded as max(|X|, epsilon s_X) */
-  float scale;      /* 1 / (width height): the inverse DFT's normalization */
-  gl_int max_shift; /* > 0: the peak is sought among circular shifts within +-max_shift px */
+  gl_int mode;       /* GL_SPOMF | GL_POMF */
+  float epsilon;     /* |X| is guarded as max(|X|, epsilon s_X) */
+  float scale;       /* 1 / (width height): the inverse DFT's normalization */
+  gl_int max_shift;  /* > 0: the peak is sought among circular shifts within +-max_shift px */
   gl_int log2_width; /* width = 2^log2_width, height = 2^log2_height: items index by shifts */
   gl_int log2_height;
   gl_int num_slots; /* real images, two per plane of the forward FFT */
@@ -234,7 +234,8 @@ GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const floa
   gl_plane_item(p, g, &j, &i, &kx, &ky);
   float q0[2], q1[2] = {0.0f, 0.0f};
   gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j, kx, ky, q0);
-  if (2 * j + 1 < p->num_pairs) gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j + 1, kx, ky, q1);
+  if (2 * j + 1 < p->num_pairs)
+    gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j + 1, kx, ky, q1);
   q[2 * g] = q0[0] - q1[1];
   q[2 * g + 1] = q0[1] + q1[0];
 }
@@ -246,8 +247,8 @@ GL_INLINE GL_GLOBAL const float* gl_surface(const GlSpectralParams* p, GL_GLOBAL
   return corr + 2 * (gl_long)(b >> 1) * p->width * p->height + (b & 1);
 }
 
-/* Work-item r = (b, y) of gl_peak_rows: over row y of pair b's correlation surface, the maximum and its column (the lowest on ties), the sum and the
- * sum of squares (for the peak-to-sidelobe ratio). */
+/* Work-item r = (b, y) of gl_peak_rows: over row y of pair b's correlation surface, the maximum
+ * and its column (the lowest on ties), the sum and the sum of squares (for the PSR). */
 GL_INLINE void gl_peak_row(const GlSpectralParams* p, GL_GLOBAL const float* corr, gl_int r,
                            GL_GLOBAL float* row_stats, GL_GLOBAL gl_int* row_arg) {
   const gl_int b = r >> p->log2_height;
