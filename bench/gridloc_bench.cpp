@@ -15,6 +15,7 @@
 
 #include <algorithm>
 #include <cctype>
+#include <chrono>
 #include <cmath>
 #include <cstdint>
 #include <cstdlib>
@@ -184,20 +185,35 @@ struct MatchInput {
   gridloc::internal::PreparedMatch prepared;
 };
 
+// latency_median_ms and latency_p99_ms of a run's calls (or frames), in milliseconds.
+void LatencyCounters(benchmark::State& state, std::vector<double> ms) {
+  if (ms.empty()) return;
+  std::sort(ms.begin(), ms.end());
+  state.counters["latency_median_ms"] = ms[ms.size() / 2];
+  state.counters["latency_p99_ms"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+}
+
+// Every call is timed on its own as well: the spread of identical calls (same inputs, same
+// work) is what the machine adds to a frame's latency.
 void BM_ScoreCandidates(benchmark::State& state, std::shared_ptr<Backend> backend,
                         std::shared_ptr<const MatchInput> in) {
+  std::vector<double> ms;
   try {
     gridloc::internal::CandidateScores out;
     backend->ScoreCandidates(in->prepared, in->field, &out);  // warm-up
     for (auto _ : state) {
+      const auto t0 = std::chrono::steady_clock::now();
       backend->ScoreCandidates(in->prepared, in->field, &out);
       benchmark::DoNotOptimize(out.scores.data());
       benchmark::ClobberMemory();
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     }
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
     return;
   }
+  LatencyCounters(state, std::move(ms));
   const int64_t evals =
       static_cast<int64_t>(in->prepared.params.num_points) * in->prepared.params.num_candidates;
   state.SetItemsProcessed(state.iterations() * evals);
@@ -351,11 +367,9 @@ void BM_Localize(benchmark::State& state, std::shared_ptr<Engine> engine,
     state.SkipWithError(e.what());
     return;
   }
-  std::sort(ms.begin(), ms.end());
   std::sort(err.begin(), err.end());
   state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(run->scans.size()));
-  state.counters["latency_median_ms"] = ms[ms.size() / 2];
-  state.counters["latency_p99_ms"] = ms[std::min(ms.size() - 1, ms.size() * 99 / 100)];
+  LatencyCounters(state, std::move(ms));
   state.counters["error_median_m"] = err[err.size() / 2];
 }
 
@@ -855,6 +869,18 @@ int main(int argc, char** argv) {
       for (const auto& [impl, backend] : backends)
         Configure(benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16").c_str(),
                                                BM_ScoreCandidates, backend, match));
+      // The tracker's smallest window (gridloc/localizer.hpp: +-0.5 m, +-1 deg; 11 x 11 x 9).
+      gridloc::SearchParameters tracking = search;
+      tracking.linear_window_cells = 5;
+      tracking.angular_window_rad = 1.0 * M_PI / 180.0;
+      auto track = std::make_shared<MatchInput>();
+      track->field = match->field;
+      track->prepared = gridloc::internal::PrepareMatch(cloud, match->field,
+                                                        {0.4, -1.8, M_PI / 180.0}, tracking);
+      for (const auto& [impl, backend] : backends)
+        Configure(
+            benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16_tracking").c_str(),
+                                         BM_ScoreCandidates, backend, track));
       if (backends.size() > 1) {
         // The GPU kernel (local-memory tiles, 2D range) forced on this device.
         setenv("GRIDLOC_SCORE_TILED", "1", 1);
