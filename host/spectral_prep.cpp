@@ -356,11 +356,13 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
   if (in.subpixel != SubPixel::kUpsampledDft) return;
 
   // Guizar-Sicairos et al. (2008): the DFT-interpolated surface on a grid around the estimate,
-  // twice (0.1 px over +-0.7 px, then 0.01 px around the best sample), then a paraboloid
-  // through the finest samples around their maximum.
+  // twice (0.1 px over +-0.7 px, then 0.01 px around the best sample; or the first level only),
+  // then a paraboloid through the finest samples around their maximum.
   const int s = kUpsampleSamples, mid = (s - 1) / 2;
+  const int levels = std::clamp(in.upsample_levels, 1, 2);
   std::vector<float> samples;
-  for (double spacing : kUpsampleSpacing) {
+  for (int level = 0; level < levels; ++level) {
+    const double spacing = kUpsampleSpacing[level];
     UpsampleTables(in, cx, cy, spacing, &out->upsample_params, &out->upsample_kx,
                    &out->upsample_ky);
     stages->Upsample(out->upsample_params, out->upsample_kx, out->upsample_ky, &samples);
@@ -369,7 +371,7 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
       const int best = static_cast<int>(std::max_element(g, g + s * s) - g);
       const int bi = best % s, bj = best / s;
       double ox = 0.0, oy = 0.0, v = g[best];
-      if (spacing == kUpsampleSpacing[1] && bi > 0 && bj > 0 && bi < s - 1 && bj < s - 1) {
+      if (level == levels - 1 && bi > 0 && bj > 0 && bi < s - 1 && bj < s - 1) {
         float z[9];
         for (int j = 0; j < 3; ++j)
           for (int i = 0; i < 3; ++i) z[3 * j + i] = g[(bj - 1 + j) * s + bi - 1 + i];
