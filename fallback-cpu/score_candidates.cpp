@@ -1,4 +1,6 @@
-// CPU twin of kernels/score_candidates.cl.
+// CPU twin of kernels/score_candidates.cl. The candidates go out in chunks of 16 as threads
+// free up: a thread the machine preempts no longer holds back half of a call (identical
+// tracking-window calls, 4 alternated runs on the 2-core VM: p99 26-37 ms instead of 63-84 ms).
 #include "fallback-cpu/cpu_kernels.hpp"
 
 namespace gridloc::cpu {
@@ -17,13 +19,13 @@ void gl_rotate_points(const GlScoreParams& p, const float* points4, const float*
 
 void gl_score_candidates(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
                          const uint16_t* field, int64_t* scores) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(dynamic, 16)
   for (int c = 0; c < p.num_candidates; ++c) scores[c] = gl_score_candidate(&p, cells, wq, field, c);
 }
 
 void gl_score_candidate_list(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
                              const uint16_t* field, const int32_t* list, int64_t* scores) {
-#pragma omp parallel for schedule(static)
+#pragma omp parallel for schedule(dynamic, 16)
   for (int k = 0; k < p.num_candidates; ++k)
     scores[k] = gl_score_listed(&p, cells, wq, field, list, k);
 }
