@@ -105,8 +105,9 @@ typedef struct {
 /* The signed frequency of DFT bin k of n: k for k < n/2, k - n from n/2 on. */
 GL_INLINE gl_int gl_signed_frequency(gl_int k, gl_int n) { return k < n / 2 ? k : k - n; }
 
-/* Work-item g over pairs of width x height planes: pair *b, index *i in its plane, and the
- * pixel (or frequency) column *x and row *y (shifts and masks: both sides are powers of two). */
+/* Work-item g over consecutive width x height planes (of slots, pairs or pairs of pairs): plane
+ * *b, index *i in it, and the pixel (or frequency) column *x and row *y (shifts and masks: both
+ * sides are powers of two). */
 GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i, gl_int* x,
                              gl_int* y) {
   const gl_int log2_plane = p->log2_width + p->log2_height;
