@@ -386,26 +386,38 @@ struct InitInput {
   gridloc::LikelihoodField field;
   gridloc::WeightedCloud cloud;
   gridloc::Pose2 center;
+  gridloc::PoseInitOptions options;
+  gridloc::Pose2 truth;
 };
 
+// The branch-and-bound search (gridloc/pose_init.hpp) with the input's options; error_m and
+// error_deg: its pose against the truth.
 void BM_PoseInit(benchmark::State& state, std::shared_ptr<Engine> engine,
                  std::shared_ptr<const InitInput> in) {
   gridloc::PoseInitResult r;
+  std::vector<double> ms;
   try {
-    gridloc::PoseInitOptions o;
-    o.linear_window_m = 30.0;
     for (auto _ : state) {
-      r = gridloc::InitializePose(*engine, in->cloud, in->field, in->center, o);
+      const auto t0 = std::chrono::steady_clock::now();
+      r = gridloc::InitializePose(*engine, in->cloud, in->field, in->center, in->options);
       benchmark::DoNotOptimize(r.score);
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
     }
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
     return;
   }
   state.SetItemsProcessed(state.iterations());
+  LatencyCounters(state, std::move(ms));
   state.counters["nodes"] = static_cast<double>(r.nodes_scored);
   state.counters["exhaustive"] = static_cast<double>(r.exhaustive);
   state.counters["accepted"] = r.accepted ? 1.0 : 0.0;
+  state.counters["pyramid_ms"] = r.pyramid_ms;  // of the last call
+  state.counters["search_ms"] = r.search_ms;
+  state.counters["error_m"] = std::hypot(r.pose.x - in->truth.x, r.pose.y - in->truth.y);
+  state.counters["error_deg"] =
+      std::fabs(std::remainder(r.pose.yaw - in->truth.yaw, 2.0 * M_PI)) * 180.0 / M_PI;
 }
 
 void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
@@ -921,9 +933,28 @@ int main(int argc, char** argv) {
       init->field = match->field;
       init->cloud = cloud;
       init->center = {6.0, -1.5 - 6.2, 2.0};  // the sweep is at (0, -1.5, 0)
+      init->options.linear_window_m = 30.0;
+      init->truth = {0.0, -1.5, 0.0};
       for (const auto& [impl, engine] : engines)
         Configure(benchmark::RegisterBenchmark(Name("PoseInit", impl, "vlp16_30m").c_str(),
                                                BM_PoseInit, engine, init));
+      // The tracking window (+-1.5 m x +-1.5 m x +-3 deg, 0.1 m and 0.25 deg steps, the
+      // ScoreCandidates/vlp16 window around the same prediction) searched exactly by branch and
+      // bound at full resolution, points merged per field cell, both searches of the
+      // acceptance included; the localizer tracks with the exhaustive adaptive window instead.
+      auto window = std::make_shared<InitInput>(*init);
+      window->center = {0.4, -1.8, M_PI / 180.0};
+      window->options.linear_window_m = 1.5;
+      window->options.angular_window_rad = 3.0 * M_PI / 180.0;
+      window->options.angular_step_rad = 0.25 * M_PI / 180.0;
+      window->options.coarsen = 1;
+      window->options.depth = 4;
+      window->options.point_cell_m = 0.1;
+      window->options.distinct_m = 0.5;
+      window->options.distinct_rad = 1.0 * M_PI / 180.0;
+      for (const auto& [impl, engine] : engines)
+        Configure(benchmark::RegisterBenchmark(Name("PoseInit", impl, "vlp16_window").c_str(),
+                                               BM_PoseInit, engine, window));
 #ifdef GRIDLOC_HAVE_MRPT
       Configure(benchmark::RegisterBenchmark(
           Name("ScoreCandidates", "mrpt", "vlp16").c_str(), BM_ScoreCandidatesMrpt,
