@@ -65,7 +65,8 @@ Engine::Engine(const EngineOptions& options) {
     fallback_ = internal::MakeCpuBackend();
     routing_summary_ =
         "every stage on the CPU fallback: the OpenCL device is a CPU, where the C++ twins on "
-        "the same cores are faster (routing auto; --routing device runs them on it)";
+        "the same cores are as fast or faster end to end (routing auto; --routing device runs them "
+        "on it)";
   }
 }
 
