@@ -357,10 +357,14 @@ size_t PreferredGroup(const cl::Kernel& kernel, const cl::Device& device, size_t
 // group's work-items as vectorized loops and sizes the groups itself).
 size_t GroupSize(const cl::Kernel& kernel, const cl::Device& device, size_t target) {
   if (const char* env = std::getenv("GRIDLOC_WORK_GROUP")) {
-    const long n = std::strtol(env, nullptr, 10);
-    if (n > 0)
-      return std::min(static_cast<size_t>(n),
-                      kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(device));
+    char* end = nullptr;
+    const long n = std::strtol(env, &end, 10);
+    if (end == env || *end != '\0' || n <= 0)
+      throw Error(ErrorCode::kInvalidArgument,
+                  std::string("GRIDLOC_WORK_GROUP must be a positive number of work-items, not '") +
+                      env + "'");
+    return std::min(static_cast<size_t>(n),
+                    kernel.getWorkGroupInfo<CL_KERNEL_WORK_GROUP_SIZE>(device));
   }
   if (device.getInfo<CL_DEVICE_TYPE>() & CL_DEVICE_TYPE_CPU) return 0;
   return PreferredGroup(kernel, device, target);

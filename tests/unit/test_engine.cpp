@@ -71,6 +71,27 @@ TEST(Engine, ExplicitOpenClWithAnUnknownDeviceIsAnError) {
   }
 }
 
+TEST(Engine, AWorkGroupSizeThatIsNotAPositiveNumberIsAnError) {
+  if (!HaveOpenCl()) GTEST_SKIP() << "no OpenCL device";
+  for (const char* bad : {"many", "0", "-32", "64x", ""}) {
+    ScopedEnv env("GRIDLOC_WORK_GROUP", bad);
+    try {
+      Engine e(EngineOptions{"opencl", "", ""});
+      FAIL() << "accepted GRIDLOC_WORK_GROUP='" << bad << "'";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kInvalidArgument);
+      EXPECT_NE(std::string(e.what()).find("GRIDLOC_WORK_GROUP"), std::string::npos) << e.what();
+    }
+    // auto falls back to the CPU and says why.
+    const Engine fallback(EngineOptions{"auto", "", ""});
+    EXPECT_EQ(fallback.backend_kind(), "cpu");
+    EXPECT_NE(fallback.fallback_reason().find("GRIDLOC_WORK_GROUP"), std::string::npos)
+        << fallback.fallback_reason();
+  }
+  ScopedEnv env("GRIDLOC_WORK_GROUP", "48");
+  EXPECT_EQ(Engine(EngineOptions{"opencl", "", ""}).backend_kind(), "opencl");
+}
+
 TEST(Engine, AutoFallsBackToCpuAndSaysWhy) {
   ScopedEnv env("GRIDLOC_DEVICE", "no-such-device-xyz");
   const Engine e(EngineOptions{"auto", "", ""});
