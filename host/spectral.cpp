@@ -54,26 +54,81 @@ std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, i
   return out.peaks;
 }
 
+// The images 2 x 2 box-averaged: pixel (x, y) of the result is the mean of pixels 2x..2x+1,
+// 2y..2y+1 (count images of width x height, both even).
+std::vector<float> HalveImages(const float* images, int count, int width, int height) {
+  const int w = width / 2, h = height / 2;
+  std::vector<float> out(static_cast<size_t>(count) * w * h);
+  for (int m = 0; m < count; ++m) {
+    const float* in = images + static_cast<size_t>(m) * width * height;
+    float* o = out.data() + static_cast<size_t>(m) * w * h;
+    for (int y = 0; y < h; ++y)
+      for (int x = 0; x < w; ++x) {
+        const float* p = in + static_cast<size_t>(2 * y) * width + 2 * x;
+        o[static_cast<size_t>(y) * w + x] = 0.25f * ((p[0] + p[1]) + (p[width] + p[width + 1]));
+      }
+  }
+  return out;
+}
+
+bool IsPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
+
 // Correlate, then (options.recentre_window, with a window) again with each pair's moving
-// window centred on the first pass's shift.
+// window centred on the first pass's shift. The first pass only places the window (one off by
+// a tenth of a pixel moves the result by about 1e-4 px), so it runs on the images halved (2 x 2
+// means; the low-pass, shift bound and sidelobe scaled to match) with the paraboloid peak: a
+// quarter of the FFT work.
 std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
                                                  const float* reference, const float* moving,
                                                  int num_moving,
                                                  std::vector<internal::PairSpec> pairs,
                                                  const PhaseCorrelationOptions& options,
                                                  bool apodize_x, bool apodize_y) {
-  const bool again = options.recentre_window && options.apodize;
   std::vector<PhaseCorrelation> out;
-  for (int pass = 0; pass < (again ? 2 : 1); ++pass) {
-    const std::vector<internal::SpectralPeak> peaks = Correlate(
-        engine, width, height, reference, moving, num_moving, pairs, options, apodize_x, apodize_y);
-    out.clear();
-    for (size_t i = 0; i < peaks.size(); ++i) {
-      out.push_back(internal::ToPhaseCorrelation(peaks[i], width, height));
-      pairs[i].window_dx = apodize_x ? out.back().dx : 0.0;
-      pairs[i].window_dy = apodize_y ? out.back().dy : 0.0;
+  if (options.recentre_window && options.apodize) {
+    const int w = width / 2, h = height / 2;
+    PhaseCorrelationOptions coarse = options;
+    coarse.subpixel = SubPixel::kParaboloid;
+    std::vector<internal::SpectralPeak> first;
+    bool halved = false;
+    if (IsPowerOfTwo(width) && IsPowerOfTwo(height) && w >= internal::kMinSpectralSize &&
+        h >= internal::kMinSpectralSize) {
+      const std::vector<float> ref_half = HalveImages(reference, 1, width, height);
+      const std::vector<float> mov_half = HalveImages(moving, num_moving, width, height);
+      std::vector<internal::PairSpec> half = pairs;
+      for (internal::PairSpec& p : half) {
+        p.window_dx /= 2.0;
+        p.window_dy /= 2.0;
+      }
+      PhaseCorrelationOptions halved_options = coarse;
+      halved_options.lowpass_sigma = 2.0 * options.lowpass_sigma;  // per (twice as wide) pixel
+      halved_options.max_shift = options.max_shift > 0 ? (options.max_shift + 1) / 2 + 1 : 0;
+      halved_options.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
+      try {
+        first = Correlate(engine, w, h, ref_half.data(), mov_half.data(), num_moving, half,
+                          halved_options, apodize_x, apodize_y);
+        halved = true;
+      } catch (const Error& e) {
+        // Halved images refused (a non-finite pixel, nothing under the window): the full-size
+        // pass below says what is wrong with the images themselves, or works.
+        if (e.code() != ErrorCode::kInvalidArgument) throw;
+      }
+    }
+    if (!halved)
+      first = Correlate(engine, width, height, reference, moving, num_moving, pairs, coarse,
+                        apodize_x, apodize_y);
+    const double scale = halved ? 2.0 : 1.0;
+    for (size_t i = 0; i < first.size(); ++i) {
+      const PhaseCorrelation c =
+          internal::ToPhaseCorrelation(first[i], halved ? w : width, halved ? h : height);
+      pairs[i].window_dx = apodize_x ? scale * c.dx : 0.0;
+      pairs[i].window_dy = apodize_y ? scale * c.dy : 0.0;
     }
   }
+  for (const internal::SpectralPeak& peak :
+       Correlate(engine, width, height, reference, moving, num_moving, pairs, options, apodize_x,
+                 apodize_y))
+    out.push_back(internal::ToPhaseCorrelation(peak, width, height));
   return out;
 }
 
