@@ -887,8 +887,8 @@ int main(int argc, char** argv) {
       tracking.angular_window_rad = 1.0 * M_PI / 180.0;
       auto track = std::make_shared<MatchInput>();
       track->field = match->field;
-      track->prepared = gridloc::internal::PrepareMatch(cloud, match->field,
-                                                        {0.4, -1.8, M_PI / 180.0}, tracking);
+      track->prepared =
+          gridloc::internal::PrepareMatch(cloud, match->field, {0.4, -1.8, M_PI / 180.0}, tracking);
       for (const auto& [impl, backend] : backends)
         Configure(
             benchmark::RegisterBenchmark(Name("ScoreCandidates", impl, "vlp16_tracking").c_str(),
