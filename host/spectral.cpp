@@ -73,58 +73,74 @@ std::vector<float> HalveImages(const float* images, int count, int width, int he
 
 bool IsPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
 
+// A coarse estimate of the pairs' peaks, in full-size pixels, with the paraboloid peak: on the
+// images halved (2 x 2 means; the low-pass, shift bound, sidelobe and window offsets scaled to
+// match; a quarter of the FFT work), or at full size where halving is not possible (a side that
+// is not a power of two of at least twice the smallest) or the halved images are refused (a
+// non-finite pixel, nothing under the window: the full-size correlation says what is wrong
+// with the images themselves, or works).
+std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, int height,
+                                              const float* reference, const float* moving,
+                                              int num_moving,
+                                              const std::vector<internal::PairSpec>& pairs,
+                                              const PhaseCorrelationOptions& options,
+                                              bool apodize_x, bool apodize_y) {
+  PhaseCorrelationOptions coarse = options;
+  coarse.subpixel = SubPixel::kParaboloid;
+  std::vector<PhaseCorrelation> out;
+  const int w = width / 2, h = height / 2;
+  if (IsPowerOfTwo(width) && IsPowerOfTwo(height) && w >= internal::kMinSpectralSize &&
+      h >= internal::kMinSpectralSize) {
+    const std::vector<float> ref_half = HalveImages(reference, 1, width, height);
+    const std::vector<float> mov_half = HalveImages(moving, num_moving, width, height);
+    std::vector<internal::PairSpec> half = pairs;
+    for (internal::PairSpec& p : half) {
+      p.window_dx /= 2.0;
+      p.window_dy /= 2.0;
+    }
+    PhaseCorrelationOptions halved = coarse;
+    halved.lowpass_sigma = 2.0 * options.lowpass_sigma;  // cycles per (twice as wide) pixel
+    halved.max_shift = options.max_shift > 0 ? (options.max_shift + 1) / 2 + 1 : 0;
+    halved.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
+    try {
+      for (const internal::SpectralPeak& peak :
+           Correlate(engine, w, h, ref_half.data(), mov_half.data(), num_moving, half, halved,
+                     apodize_x, apodize_y)) {
+        PhaseCorrelation c = internal::ToPhaseCorrelation(peak, w, h);
+        c.dx *= 2.0;
+        c.dy *= 2.0;
+        out.push_back(c);
+      }
+      return out;
+    } catch (const Error& e) {
+      if (e.code() != ErrorCode::kInvalidArgument) throw;
+    }
+  }
+  for (const internal::SpectralPeak& peak :
+       Correlate(engine, width, height, reference, moving, num_moving, pairs, coarse, apodize_x,
+                 apodize_y))
+    out.push_back(internal::ToPhaseCorrelation(peak, width, height));
+  return out;
+}
+
 // Correlate, then (options.recentre_window, with a window) again with each pair's moving
 // window centred on the first pass's shift. The first pass only places the window (one off by
-// a tenth of a pixel moves the result by about 1e-4 px), so it runs on the images halved (2 x 2
-// means; the low-pass, shift bound and sidelobe scaled to match) with the paraboloid peak: a
-// quarter of the FFT work.
+// a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse.
 std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
                                                  const float* reference, const float* moving,
                                                  int num_moving,
                                                  std::vector<internal::PairSpec> pairs,
                                                  const PhaseCorrelationOptions& options,
                                                  bool apodize_x, bool apodize_y) {
-  std::vector<PhaseCorrelation> out;
   if (options.recentre_window && options.apodize) {
-    const int w = width / 2, h = height / 2;
-    PhaseCorrelationOptions coarse = options;
-    coarse.subpixel = SubPixel::kParaboloid;
-    std::vector<internal::SpectralPeak> first;
-    bool halved = false;
-    if (IsPowerOfTwo(width) && IsPowerOfTwo(height) && w >= internal::kMinSpectralSize &&
-        h >= internal::kMinSpectralSize) {
-      const std::vector<float> ref_half = HalveImages(reference, 1, width, height);
-      const std::vector<float> mov_half = HalveImages(moving, num_moving, width, height);
-      std::vector<internal::PairSpec> half = pairs;
-      for (internal::PairSpec& p : half) {
-        p.window_dx /= 2.0;
-        p.window_dy /= 2.0;
-      }
-      PhaseCorrelationOptions halved_options = coarse;
-      halved_options.lowpass_sigma = 2.0 * options.lowpass_sigma;  // per (twice as wide) pixel
-      halved_options.max_shift = options.max_shift > 0 ? (options.max_shift + 1) / 2 + 1 : 0;
-      halved_options.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
-      try {
-        first = Correlate(engine, w, h, ref_half.data(), mov_half.data(), num_moving, half,
-                          halved_options, apodize_x, apodize_y);
-        halved = true;
-      } catch (const Error& e) {
-        // Halved images refused (a non-finite pixel, nothing under the window): the full-size
-        // pass below says what is wrong with the images themselves, or works.
-        if (e.code() != ErrorCode::kInvalidArgument) throw;
-      }
-    }
-    if (!halved)
-      first = Correlate(engine, width, height, reference, moving, num_moving, pairs, coarse,
-                        apodize_x, apodize_y);
-    const double scale = halved ? 2.0 : 1.0;
+    const std::vector<PhaseCorrelation> first = CorrelateCoarse(
+        engine, width, height, reference, moving, num_moving, pairs, options, apodize_x, apodize_y);
     for (size_t i = 0; i < first.size(); ++i) {
-      const PhaseCorrelation c =
-          internal::ToPhaseCorrelation(first[i], halved ? w : width, halved ? h : height);
-      pairs[i].window_dx = apodize_x ? scale * c.dx : 0.0;
-      pairs[i].window_dy = apodize_y ? scale * c.dy : 0.0;
+      pairs[i].window_dx = apodize_x ? first[i].dx : 0.0;
+      pairs[i].window_dy = apodize_y ? first[i].dy : 0.0;
     }
   }
+  std::vector<PhaseCorrelation> out;
   for (const internal::SpectralPeak& peak :
        Correlate(engine, width, height, reference, moving, num_moving, pairs, options, apodize_x,
                  apodize_y))
