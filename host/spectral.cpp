@@ -71,7 +71,17 @@ std::vector<float> HalveImages(const float* images, int count, int width, int he
   return out;
 }
 
-bool IsPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
+// The public results of a batch's peaks on width x height images, their shifts times scale.
+std::vector<PhaseCorrelation> ToCorrelations(const std::vector<internal::SpectralPeak>& peaks,
+                                             int width, int height, double scale = 1.0) {
+  std::vector<PhaseCorrelation> out;
+  for (const internal::SpectralPeak& peak : peaks) {
+    out.push_back(internal::ToPhaseCorrelation(peak, width, height));
+    out.back().dx *= scale;
+    out.back().dy *= scale;
+  }
+  return out;
+}
 
 // A coarse estimate of the pairs' peaks, in full-size pixels, with the paraboloid peak: on the
 // images halved (2 x 2 means; the low-pass, shift bound, sidelobe and window offsets scaled to
@@ -87,10 +97,9 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
                                               bool apodize_x, bool apodize_y) {
   PhaseCorrelationOptions coarse = options;
   coarse.subpixel = SubPixel::kParaboloid;
-  std::vector<PhaseCorrelation> out;
   const int w = width / 2, h = height / 2;
-  if (IsPowerOfTwo(width) && IsPowerOfTwo(height) && w >= internal::kMinSpectralSize &&
-      h >= internal::kMinSpectralSize) {
+  if (internal::IsSpectralSize(width) && internal::IsSpectralSize(height) &&
+      internal::IsSpectralSize(w) && internal::IsSpectralSize(h)) {
     const std::vector<float> ref_half = HalveImages(reference, 1, width, height);
     const std::vector<float> mov_half = HalveImages(moving, num_moving, width, height);
     std::vector<internal::PairSpec> half = pairs;
@@ -103,24 +112,16 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
     halved.max_shift = options.max_shift > 0 ? (options.max_shift + 1) / 2 + 1 : 0;
     halved.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
     try {
-      for (const internal::SpectralPeak& peak :
-           Correlate(engine, w, h, ref_half.data(), mov_half.data(), num_moving, half, halved,
-                     apodize_x, apodize_y)) {
-        PhaseCorrelation c = internal::ToPhaseCorrelation(peak, w, h);
-        c.dx *= 2.0;
-        c.dy *= 2.0;
-        out.push_back(c);
-      }
-      return out;
+      return ToCorrelations(Correlate(engine, w, h, ref_half.data(), mov_half.data(), num_moving,
+                                      half, halved, apodize_x, apodize_y),
+                            w, h, 2.0);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
   }
-  for (const internal::SpectralPeak& peak :
-       Correlate(engine, width, height, reference, moving, num_moving, pairs, coarse, apodize_x,
-                 apodize_y))
-    out.push_back(internal::ToPhaseCorrelation(peak, width, height));
-  return out;
+  return ToCorrelations(Correlate(engine, width, height, reference, moving, num_moving, pairs,
+                                  coarse, apodize_x, apodize_y),
+                        width, height);
 }
 
 // Correlate, then (options.recentre_window, with a window) again with each pair's moving
@@ -140,12 +141,9 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
       pairs[i].window_dy = apodize_y ? first[i].dy : 0.0;
     }
   }
-  std::vector<PhaseCorrelation> out;
-  for (const internal::SpectralPeak& peak :
-       Correlate(engine, width, height, reference, moving, num_moving, pairs, options, apodize_x,
-                 apodize_y))
-    out.push_back(internal::ToPhaseCorrelation(peak, width, height));
-  return out;
+  return ToCorrelations(Correlate(engine, width, height, reference, moving, num_moving, pairs,
+                                  options, apodize_x, apodize_y),
+                        width, height);
 }
 
 double WrapAngle(double a) {

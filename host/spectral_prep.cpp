@@ -17,8 +17,6 @@ Error Invalid(const std::string& message) {
   return Error(ErrorCode::kInvalidArgument, "phase correlation: " + message);
 }
 
-bool IsPowerOfTwo(int n) { return n > 0 && (n & (n - 1)) == 0; }
-
 // The periodic Hann window of n samples, symmetric about n/2 + offset (n/2: the rotation
 // centre); or ones.
 std::vector<float> Window(int n, bool apodize, double offset = 0.0) {
@@ -78,8 +76,12 @@ double SpectralRms(const float* img, int width, int height, const std::vector<fl
 
 }  // namespace
 
+bool IsSpectralSize(int n) {
+  return n >= kMinSpectralSize && n <= kMaxSpectralSize && (n & (n - 1)) == 0;
+}
+
 void CheckSpectralSize(int n, const char* what) {
-  if (!IsPowerOfTwo(n) || n < kMinSpectralSize || n > kMaxSpectralSize)
+  if (!IsSpectralSize(n))
     throw Invalid(std::string(what) + " " + std::to_string(n) + " is not a power of two in [" +
                   std::to_string(kMinSpectralSize) + ", " + std::to_string(kMaxSpectralSize) + "]");
 }

@@ -32,8 +32,11 @@ struct PairSpec {
   double window_dy = 0.0;
 };
 
-// Throws Error(kInvalidArgument) unless n is a power of two in [kMinSpectralSize,
-// kMaxSpectralSize]; `what` names the image side in the message.
+// Whether n is a power of two in [kMinSpectralSize, kMaxSpectralSize], an image side the
+// kernels take.
+bool IsSpectralSize(int n);
+// Throws Error(kInvalidArgument) unless IsSpectralSize(n); `what` names the image side in the
+// message.
 void CheckSpectralSize(int n, const char* what);
 
 // The kernel inputs for `pairs` over contiguous width x height images (the arrays must outlive
