@@ -20,6 +20,9 @@ find_package(OpenMP REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(BZip2 REQUIRED)
 find_package(Threads REQUIRED)
+# FFTW (Debian libfftw3-dev): the CPU twins' 2D FFTs.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(FFTW3F REQUIRED IMPORTED_TARGET fftw3f)
 
 set(GRIDLOC_HAVE_OPENCL OFF)
 if(GRIDLOC_WITH_OPENCL)
@@ -61,18 +64,22 @@ target_include_directories(gridloc
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/kernels)
 target_link_libraries(gridloc PUBLIC Eigen3::Eigen PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX ZLIB::ZLIB BZip2::BZip2
-                                      Threads::Threads)
+                                      Threads::Threads PkgConfig::FFTW3F)
 target_compile_options(gridloc PRIVATE ${GRIDLOC_WARNINGS} ${GRIDLOC_FP_FLAGS})
 # The CPU twins for the build machine's instruction set, as PoCL compiles the kernels for it
 # (gathers and bilinear sampling vectorize, floor is one instruction): the FMT registration's
 # twins take 88 ms instead of 121 on the 2-core VM. Off for binaries that must run on other CPUs.
+# -fno-math-errno -fno-trapping-math: sqrt and floor are single instructions (no errno guard, no
+# care for floating-point exception flags), so the twins' loops vectorize; the values are the same.
 option(GRIDLOC_NATIVE "Compile the CPU twins with -march=native" ON)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native GRIDLOC_HAVE_MARCH_NATIVE)
+file(GLOB GRIDLOC_TWIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/*.cpp)
+set(GRIDLOC_TWIN_FLAGS -fno-math-errno -fno-trapping-math)
 if(GRIDLOC_NATIVE AND GRIDLOC_HAVE_MARCH_NATIVE)
-  file(GLOB GRIDLOC_TWIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/*.cpp)
-  set_source_files_properties(${GRIDLOC_TWIN_SOURCES} PROPERTIES COMPILE_OPTIONS -march=native)
+  list(APPEND GRIDLOC_TWIN_FLAGS -march=native)
 endif()
+set_source_files_properties(${GRIDLOC_TWIN_SOURCES} PROPERTIES COMPILE_OPTIONS "${GRIDLOC_TWIN_FLAGS}")
 if(GRIDLOC_HAVE_OPENCL)
   target_compile_definitions(gridloc PRIVATE GRIDLOC_HAVE_OPENCL=1 CL_HPP_TARGET_OPENCL_VERSION=120
                                              CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS=1)

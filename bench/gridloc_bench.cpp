@@ -11,6 +11,7 @@
 // building the kernels (backend construction), and one warm-up call per benchmark so that
 // grow-only device buffers are allocated before timing starts.
 #include <benchmark/benchmark.h>
+#include <fftw3.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -443,17 +444,21 @@ void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
 // re-centred window, upsampled-DFT peak; or one cv::phaseCorrelate with a Hann window).
 struct SpectralPair {
   gridloc::Image reference, moving;
+  double dx = 0.0, dy = 0.0;  // the true shift (pixels), for the error_px counter
 };
+
+// The distance (pixels) between a measured shift and the pair's true one.
+double ShiftError(const SpectralPair& in, double dx, double dy) {
+  return std::hypot(dx - in.dx, dy - in.dy);
+}
 
 void BM_PhaseCorrelate(benchmark::State& state, std::shared_ptr<Engine> engine,
                        std::shared_ptr<const SpectralPair> in) {
   try {
-    gridloc::PhaseCorrelate(*engine, in->reference, in->moving);  // warm-up
-    for (auto _ : state) {
-      const gridloc::PhaseCorrelation r =
-          gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
-      benchmark::DoNotOptimize(r.dx);
-    }
+    gridloc::PhaseCorrelation r =
+        gridloc::PhaseCorrelate(*engine, in->reference, in->moving);  // warm-up
+    for (auto _ : state) r = gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
+    state.counters["error_px"] = ShiftError(*in, r.dx, r.dy);
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
     return;
@@ -486,13 +491,72 @@ void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const Spec
   const cv::Mat b(n, n, CV_32F, const_cast<float*>(in->moving.data.data()));
   cv::Mat window, ac = a.clone(), bc = b.clone();
   cv::createHanningWindow(window, a.size(), CV_32F);
+  cv::Point2d shift;
   for (auto _ : state) {
     a.copyTo(ac);
     b.copyTo(bc);
-    const cv::Point2d shift = cv::phaseCorrelate(ac, bc, window);
-    benchmark::DoNotOptimize(shift.x);
+    shift = cv::phaseCorrelate(ac, bc, window);
   }
   state.SetItemsProcessed(state.iterations());
+  state.counters["error_px"] = ShiftError(*in, shift.x, shift.y);
+}
+
+// The textbook phase correlation on FFTW (what a user would write with it): Hann window,
+// real-input FFTs of both images, the normalized cross-power spectrum, the inverse FFT, the
+// integer peak and a parabola through it and its neighbours along each axis. Plans measured
+// (FFTW_MEASURE) before the timing, single-threaded as FFTW is by default.
+void BM_PhaseCorrelateFftw(benchmark::State& state, std::shared_ptr<const SpectralPair> in) {
+  const int n = in->reference.width;
+  const size_t pixels = static_cast<size_t>(n) * n, bins = static_cast<size_t>(n) * (n / 2 + 1);
+  float* a = fftwf_alloc_real(pixels);
+  float* b = fftwf_alloc_real(pixels);
+  fftwf_complex* fa = fftwf_alloc_complex(bins);
+  fftwf_complex* fb = fftwf_alloc_complex(bins);
+  const fftwf_plan plan_a = fftwf_plan_dft_r2c_2d(n, n, a, fa, FFTW_MEASURE);
+  const fftwf_plan plan_b = fftwf_plan_dft_r2c_2d(n, n, b, fb, FFTW_MEASURE);
+  const fftwf_plan plan_inv = fftwf_plan_dft_c2r_2d(n, n, fa, a, FFTW_MEASURE);
+  std::vector<float> hann(n);
+  for (int i = 0; i < n; ++i)
+    hann[i] = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * i / n));
+  double dx = 0.0, dy = 0.0;
+  for (auto _ : state) {
+    for (int y = 0; y < n; ++y)
+      for (int x = 0; x < n; ++x) {
+        const size_t i = static_cast<size_t>(y) * n + x;
+        a[i] = in->reference.data[i] * hann[x] * hann[y];
+        b[i] = in->moving.data[i] * hann[x] * hann[y];
+      }
+    fftwf_execute(plan_a);
+    fftwf_execute(plan_b);
+    for (size_t k = 0; k < bins; ++k) {  // B conj(A) / |B conj(A)|
+      const float re = fb[k][0] * fa[k][0] + fb[k][1] * fa[k][1];
+      const float im = fb[k][1] * fa[k][0] - fb[k][0] * fa[k][1];
+      const float m = std::max(std::sqrt(re * re + im * im), 1e-20f);
+      fa[k][0] = re / m;
+      fa[k][1] = im / m;
+    }
+    fftwf_execute(plan_inv);  // destroys fa; a holds the surface
+    const size_t peak = std::max_element(a, a + pixels) - a;
+    const int px = static_cast<int>(peak % n), py = static_cast<int>(peak / n);
+    const auto at = [&](int x, int y) {
+      return a[static_cast<size_t>((y + n) % n) * n + (x + n) % n];
+    };
+    const auto vertex = [](float m, float c, float p) {
+      const float d = m - 2.0f * c + p;
+      return d < 0.0f ? 0.5 * (m - p) / d : 0.0;
+    };
+    dx = px + vertex(at(px - 1, py), at(px, py), at(px + 1, py));
+    dy = py + vertex(at(px, py - 1), at(px, py), at(px, py + 1));
+    if (dx >= n / 2) dx -= n;
+    if (dy >= n / 2) dy -= n;
+  }
+  state.SetItemsProcessed(state.iterations());
+  state.counters["error_px"] = ShiftError(*in, dx, dy);
+  for (fftwf_plan p : {plan_a, plan_b, plan_inv}) fftwf_destroy_plan(p);
+  fftwf_free(a);
+  fftwf_free(b);
+  fftwf_free(fa);
+  fftwf_free(fb);
 }
 
 benchmark::internal::Benchmark* Configure(benchmark::internal::Benchmark* b) {
@@ -1030,12 +1094,16 @@ int main(int argc, char** argv) {
         auto pair = std::make_shared<SpectralPair>();
         pair->reference = gridloc::ImageFromCloud(cloud, {0.0, 0.0, 0.0}, g);
         pair->moving = gridloc::ImageFromCloud(cloud, {0.137, -0.261, 0.0}, g);
+        pair->dx = 1.37;
+        pair->dy = -2.61;
         const std::string size = std::to_string(n);
         for (const auto& [impl, engine] : engines)
           Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", impl, size).c_str(),
                                                  BM_PhaseCorrelate, engine, pair));
         Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "opencv", size).c_str(),
                                                BM_PhaseCorrelateOpenCv, pair));
+        Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "fftw", size).c_str(),
+                                               BM_PhaseCorrelateFftw, pair));
         // Fourier-Mellin: the moving scan also turned by 2 degrees; the polar step's defaults.
         auto turned = std::make_shared<SpectralPair>();
         turned->reference = pair->reference;

@@ -36,7 +36,7 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
                       const float* wx, const float* wy, const int32_t* slots, const float* slot_f,
                       float* z);
 // The twin of the device's 2D FFT (two gl_fft_rows passes, or VkFFT): the 2D DFT of `images`
-// complex width x height images with cv::dft (sign -1 forward, +1 inverse), times `scale`.
+// complex width x height images with FFTW (sign -1 forward, +1 inverse), times `scale`.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out);
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,

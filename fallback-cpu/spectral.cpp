@@ -1,11 +1,19 @@
 // CPU twin of kernels/spectral.cl (Rohde §III-B phase correlation, Guizar-Sicairos upsampled
 // DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
-// OpenMP, and OpenCV's cv::dft (on blocks of rows and of columns, in OpenMP threads) in place of
-// the device's FFT passes.
-#include <omp.h>
+// OpenMP, and FFTW's 2D DFT (one plane per OpenMP thread) in place of the device's FFT passes.
+#include <fftw3.h>
+#include <unistd.h>
 
-#include <algorithm>
-#include <opencv2/core.hpp>
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <map>
+#include <mutex>
+#include <new>
+#include <stdexcept>
+#include <string>
+#include <system_error>
+#include <tuple>
 #include <vector>
 
 #include "fallback-cpu/cpu_kernels.hpp"
@@ -20,84 +28,276 @@ constexpr int64_t kParallelMin = int64_t{1} << 15;
 
 }  // namespace
 
+namespace {
+
+// Row y of an image rotated (gl_rotated_sample), into out (ivdep: GCC does not see that the
+// gathers cannot alias the store, restrict or not).
+void RotatedRow(const float* __restrict img, int width, int height, float c, float sn, int y,
+                float* __restrict out) {
+#pragma GCC ivdep
+  for (int x = 0; x < width; ++x) out[x] = gl_rotated_sample(img, width, height, c, sn, x, y);
+}
+
+// Row y of slot s into every other float of `out` (the real or the imaginary parts of a packed
+// row): gl_slot_value per pixel, the slot's choices made outside the loops, which vectorize (a
+// rotated slot's samples go through `scratch`, width floats: gathers and a strided store in one
+// loop do not).
+void PackSlotRow(const GlSpectralParams& p, const float* refs, const float* movs, const float* wx,
+                 const float* wy, const int32_t* slots, const float* slot_f, int s, int y,
+                 float* __restrict scratch, float* __restrict out) {
+  const int width = p.width, height = p.height;
+  const size_t plane = static_cast<size_t>(width) * height;
+  const float* img = (slots[4 * s] == GL_SLOT_REFERENCE ? refs : movs) + slots[4 * s + 1] * plane;
+  const float* wxs = wx + static_cast<size_t>(s) * width;
+  const float wys = wy[static_cast<size_t>(s) * height + y];
+  const float* v = img + static_cast<size_t>(y) * width;
+  if (slots[4 * s + 2]) {
+    RotatedRow(img, width, height, slot_f[2 * s], slot_f[2 * s + 1], y, scratch);
+    v = scratch;
+  }
+  for (int x = 0; x < width; ++x) out[2 * x] = (wxs[x] * wys) * v[x];
+}
+
+}  // namespace
+
+// Row by row (gl_pack_pixel's values: each plane row holds slots 2j and 2j + 1).
 void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
                       const float* wx, const float* wy, const int32_t* slots, const float* slot_f,
                       float* z) {
-  const int64_t total = static_cast<int64_t>(gl_spectrum_planes(&p)) * p.width * p.height;
-#pragma omp parallel for schedule(static) if (total >= kParallelMin)
-  for (int64_t g = 0; g < total; ++g) gl_pack_pixel(&p, refs, movs, wx, wy, slots, slot_f, g, z);
+  const int64_t rows = static_cast<int64_t>(gl_spectrum_planes(&p)) * p.height;
+#pragma omp parallel if (rows * p.width >= kParallelMin)
+  {
+    std::vector<float> scratch(p.width);
+#pragma omp for schedule(static)
+    for (int64_t r = 0; r < rows; ++r) {
+      const int j = static_cast<int>(r >> p.log2_height);
+      const int y = static_cast<int>(r & (p.height - 1));
+      float* row = z + (2 * r << p.log2_width);
+      PackSlotRow(p, refs, movs, wx, wy, slots, slot_f, 2 * j, y, scratch.data(), row);
+      if (2 * j + 1 < p.num_slots)
+        PackSlotRow(p, refs, movs, wx, wy, slots, slot_f, 2 * j + 1, y, scratch.data(), row + 1);
+      else
+        for (int x = 0; x < p.width; ++x) row[2 * x + 1] = 0.0f;
+    }
+  }
 }
 
 namespace {
 
-// The DFT of each of `rows` rows of n complex values, times scale: each OpenMP thread runs
-// cv::dft over its own block of rows (so OpenCV's thread pool does not compete with OpenMP's).
-void DftRows(int n, int rows, int flags, float scale, const float* in, float* out) {
-#pragma omp parallel if (int64_t{rows} * n >= kParallelMin)
-  {
-    const int t = omp_get_thread_num(), nt = omp_get_num_threads();
-    const int r0 = static_cast<int>(static_cast<int64_t>(rows) * t / nt);
-    const int r1 = static_cast<int>(static_cast<int64_t>(rows) * (t + 1) / nt);
-    if (r1 > r0) {
-      const size_t offset = 2 * static_cast<size_t>(r0) * n;
-      const cv::Mat src(r1 - r0, n, CV_32FC2, const_cast<float*>(in + offset));
-      cv::Mat dst(r1 - r0, n, CV_32FC2, out + offset);
-      cv::dft(src, dst, flags | cv::DFT_ROWS);
-      if (scale != 1.0f) dst *= scale;
-    }
+// The twin's FFTW plans: one per transform shape (size, direction, in or out of place, the
+// arrays' alignments), measured on first use (FFTW_MEASURE: 0.1-0.6 s per shape on the 2-core
+// VM, for transforms 3.6x faster than cv::dft) and kept for the process. FFTW's wisdom persists
+// in a file, so that a shape is measured once per machine: GRIDLOC_FFTW_WISDOM names it (empty:
+// none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else ~/.cache/gridloc/fftwf.wisdom.
+// A file that cannot be read or written only costs the measurement.
+class FftwPlans {
+ public:
+  static FftwPlans& Get() {
+    static FftwPlans plans;
+    return plans;
   }
-}
 
-// The DFT of every column of a width x height complex image, in place, times scale: each
-// OpenMP thread gathers blocks of adjacent columns into rows of its own buffer, runs cv::dft over
-// them and scatters the result back.
-void DftColumns(int width, int height, int flags, float scale, float* data) {
-  constexpr int kBlock = 16;
-#pragma omp parallel if (int64_t{width} * height >= kParallelMin)
-  {
-    std::vector<float> buffer(2 * static_cast<size_t>(kBlock) * height);
-#pragma omp for schedule(static)
-    for (int x0 = 0; x0 < width; x0 += kBlock) {
-      const int nb = std::min(kBlock, width - x0);
-      for (int y = 0; y < height; ++y)
-        for (int c = 0; c < nb; ++c) {
-          const size_t from = 2 * (static_cast<size_t>(y) * width + x0 + c);
-          const size_t to = 2 * (static_cast<size_t>(c) * height + y);
-          buffer[to] = data[from];
-          buffer[to + 1] = data[from + 1];
-        }
-      cv::Mat block(nb, height, CV_32FC2, buffer.data());
-      cv::dft(block, block, flags | cv::DFT_ROWS);
-      if (scale != 1.0f) block *= scale;
-      for (int y = 0; y < height; ++y)
-        for (int c = 0; c < nb; ++c) {
-          const size_t to = 2 * (static_cast<size_t>(y) * width + x0 + c);
-          const size_t from = 2 * (static_cast<size_t>(c) * height + y);
-          data[to] = buffer[from];
-          data[to + 1] = buffer[from + 1];
-        }
-    }
+  // The plan of the 2D DFT of one width x height complex image from `in` to `out` (sign -1
+  // forward, +1 inverse), to be run with fftwf_execute_dft on arrays aligned like these.
+  fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out) {
+    const int align_in = fftwf_alignment_of(const_cast<float*>(in));
+    const int align_out = fftwf_alignment_of(const_cast<float*>(out));
+    const Key key{width, height, sign, in == out, align_in, align_out};
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = plans_.find(key);
+    if (it != plans_.end()) return it->second;
+    // FFTW_MEASURE overwrites the arrays it plans on: scratch ones, aligned like the caller's.
+    const size_t n = 2 * static_cast<size_t>(width) * height;
+    float* scratch = fftwf_alloc_real(2 * n + 64);
+    if (!scratch) throw std::bad_alloc();
+    float* a = Aligned(scratch, align_in);
+    float* b = in == out ? a : Aligned(a + n + 16, align_out);
+    fftwf_plan plan = fftwf_plan_dft_2d(height, width, reinterpret_cast<fftwf_complex*>(a),
+                                        reinterpret_cast<fftwf_complex*>(b),
+                                        sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_MEASURE);
+    fftwf_free(scratch);
+    if (!plan)
+      throw std::runtime_error("gl_fft_2d: FFTW has no plan for " + std::to_string(width) + " x " +
+                               std::to_string(height));
+    plans_.emplace(key, plan);
+    SaveWisdom();
+    return plan;
   }
-}
+
+ private:
+  using Key = std::tuple<int, int, int, bool, int, int>;
+
+  FftwPlans() {
+    if (const char* env = std::getenv("GRIDLOC_FFTW_WISDOM")) {
+      wisdom_ = env;
+    } else {
+      const char* xdg = std::getenv("XDG_CACHE_HOME");
+      const char* home = std::getenv("HOME");
+      std::string dir;
+      if (xdg && *xdg)
+        dir = std::string(xdg) + "/gridloc";
+      else if (home && *home)
+        dir = std::string(home) + "/.cache/gridloc";
+      if (!dir.empty()) {
+        std::error_code ignored;
+        std::filesystem::create_directories(dir, ignored);
+        wisdom_ = dir + "/fftwf.wisdom";
+      }
+    }
+    if (!wisdom_.empty()) fftwf_import_wisdom_from_filename(wisdom_.c_str());
+  }
+
+  ~FftwPlans() {
+    for (auto& [key, plan] : plans_) fftwf_destroy_plan(plan);
+  }
+
+  // The first pointer from p on whose FFTW alignment is `alignment`.
+  static float* Aligned(float* p, int alignment) {
+    for (int k = 0; k < 32; ++k)
+      if (fftwf_alignment_of(p + k) == alignment) return p + k;
+    return p;
+  }
+
+  // Merges the file's wisdom (another process may have added to it) with this process's and
+  // writes it back atomically (a rename).
+  void SaveWisdom() const {
+    if (wisdom_.empty()) return;
+    fftwf_import_wisdom_from_filename(wisdom_.c_str());
+    const std::string tmp = wisdom_ + "." + std::to_string(::getpid());
+    if (fftwf_export_wisdom_to_filename(tmp.c_str()) && std::rename(tmp.c_str(), wisdom_.c_str()))
+      std::remove(tmp.c_str());
+  }
+
+  std::mutex mutex_;
+  std::map<Key, fftwf_plan> plans_;
+  std::string wisdom_;
+};
 
 }  // namespace
 
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out) {
-  const size_t plane = static_cast<size_t>(width) * height;
-  const int flags = sign > 0 ? cv::DFT_INVERSE : 0;
+  const size_t plane = 2 * static_cast<size_t>(width) * height;
+  // Planes are 64-byte multiples apart (both sides are powers of two of at least 8), so every
+  // plane has the first one's alignment and runs the same plan; one plane per thread.
+  const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out);
+#pragma omp parallel for schedule(static) if (images > 1)
   for (int m = 0; m < images; ++m) {
-    // Like the device's two gl_fft_rows passes: the rows, then the columns.
-    DftRows(width, height, flags, 1.0f, in + 2 * plane * m, out + 2 * plane * m);
-    DftColumns(width, height, flags, scale, out + 2 * plane * m);
+    // Out of place, a complex DFT preserves its input (FFTW_PRESERVE_INPUT is the default).
+    fftwf_execute_dft(plan, reinterpret_cast<fftwf_complex*>(const_cast<float*>(in) + plane * m),
+                      reinterpret_cast<fftwf_complex*>(out + plane * m));
+    if (scale != 1.0f)
+      for (float *o = out + plane * m, *e = o + plane; o != e; ++o) *o *= scale;
   }
 }
 
+namespace {
+
+// Z(-kx, -ky) for kx = 0 .. width - 1 from row -ky (`mirror`) of a packed plane: the bins that
+// pair with row ky's, in its order, so that the cross-power loop reads both forwards.
+void MirroredRow(const float* mirror, int width, float* out) {
+  out[0] = mirror[0];
+  out[1] = mirror[1];
+  for (int kx = 1; kx < width; ++kx) {
+    out[2 * kx] = mirror[2 * (width - kx)];
+    out[2 * kx + 1] = mirror[2 * (width - kx) + 1];
+  }
+}
+
+// One pair's operands along a row ky of frequencies: for the reference (c) and the moving image
+// (d), the parts of row ky of its packed plane and of the mirrored row -ky (MirroredRow, in
+// `buffer`) that gl_unpack_parts takes, and the pair's guards.
+struct PairRow {
+  const float *c_re_k, *c_re_m, *c_im_k, *c_im_m, *d_re_k, *d_re_m, *d_im_k, *d_im_m;
+  float c_sign, d_sign, floor_c, floor_d, s_d;
+};
+
+PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pairs,
+                    const float* pair_f, int b, int ky, float* buffer) {
+  const size_t plane = static_cast<size_t>(p.width) * p.height;
+  const int my = ky == 0 ? 0 : p.height - ky;
+  const auto row = [&](int32_t s, int y) {
+    return z + 2 * ((s >> 1) * plane + static_cast<size_t>(y) * p.width);
+  };
+  const int32_t c = pairs[2 * b], d = pairs[2 * b + 1];
+  const int co = c & 1, od = d & 1;
+  const float *ck = row(c, ky), *cm = buffer, *dk = row(d, ky), *dm = buffer + 2 * p.width;
+  MirroredRow(row(c, my), p.width, buffer);
+  MirroredRow(row(d, my), p.width, buffer + 2 * p.width);
+  return {ck + co,
+          cm + co,
+          ck + 1 - co,
+          cm + 1 - co,
+          dk + od,
+          dm + od,
+          dk + 1 - od,
+          dm + 1 - od,
+          co ? -0.5f : 0.5f,
+          od ? -0.5f : 0.5f,
+          p.epsilon * pair_f[2 * b],
+          p.epsilon * pair_f[2 * b + 1],
+          pair_f[2 * b + 1]};
+}
+
+// gl_pair_cross_power at (kx, ky) from the pair's rows.
+template <int kSpomf>
+inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
+  const int i = 2 * kx;
+  float c[2], d[2];
+  gl_unpack_parts(r.c_re_k[i], r.c_re_m[i], r.c_im_k[i], r.c_im_m[i], r.c_sign, c);
+  gl_unpack_parts(r.d_re_k[i], r.d_re_m[i], r.d_im_k[i], r.d_im_m[i], r.d_sign, d);
+  gl_cross_power_bins(c, d, r.floor_c, r.floor_d, kSpomf, r.s_d, wl, q);
+}
+
+// Row ky of a plane of gl_cross_power, with both pairs of the plane or the first alone: the
+// kernel's helpers per frequency, in a loop the compiler vectorizes (every choice made outside).
+template <int kSpomf, bool kTwoPairs>
+void CrossPowerRow(const PairRow a, const PairRow b, const int width, const float ly,
+                   const float* lx, float* __restrict q) {
+  for (int kx = 0; kx < width; ++kx) {
+    const float wl = lx[kx] * ly;
+    float q0[2], q1[2] = {0.0f, 0.0f};
+    PairCrossPower<kSpomf>(a, kx, wl, q0);
+    if (kTwoPairs) PairCrossPower<kSpomf>(b, kx, wl, q1);
+    q[2 * kx] = q0[0] - q1[1];
+    q[2 * kx + 1] = q0[1] + q1[0];
+  }
+}
+
+template <int kSpomf>
+void CrossPowerRow(const PairRow& a, const PairRow* b, int width, float ly, const float* lx,
+                   float* q) {
+  if (b)
+    CrossPowerRow<kSpomf, true>(a, *b, width, ly, lx, q);
+  else
+    CrossPowerRow<kSpomf, false>(a, a, width, ly, lx, q);
+}
+
+}  // namespace
+
+// Row by row (gl_cross_power_at per frequency, in the order the compiler vectorizes).
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* pair_f, const float* lx, const float* ly, float* q) {
-  const int64_t total = static_cast<int64_t>(gl_correlation_planes(&p)) * p.width * p.height;
-#pragma omp parallel for schedule(static) if (total >= kParallelMin)
-  for (int64_t g = 0; g < total; ++g) gl_cross_power_at(&p, z, pairs, pair_f, lx, ly, g, q);
+  const int64_t rows = static_cast<int64_t>(gl_correlation_planes(&p)) * p.height;
+  const int spomf = p.mode == GL_SPOMF;
+#pragma omp parallel if (rows * p.width >= kParallelMin)
+  {
+    std::vector<float> mirrored(8 * static_cast<size_t>(p.width));
+#pragma omp for schedule(static)
+    for (int64_t r = 0; r < rows; ++r) {
+      const int j = static_cast<int>(r >> p.log2_height);
+      const int ky = static_cast<int>(r & (p.height - 1));
+      float* row = q + (2 * r << p.log2_width);
+      const PairRow a = MakePairRow(p, z, pairs, pair_f, 2 * j, ky, mirrored.data());
+      PairRow b{};
+      const bool two = 2 * j + 1 < p.num_pairs;
+      if (two) b = MakePairRow(p, z, pairs, pair_f, 2 * j + 1, ky, mirrored.data() + 4 * p.width);
+      if (spomf)
+        CrossPowerRow<1>(a, two ? &b : nullptr, p.width, ly[ky], lx, row);
+      else
+        CrossPowerRow<0>(a, two ? &b : nullptr, p.width, ly[ky], lx, row);
+    }
+  }
 }
 
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats,

@@ -3,7 +3,7 @@
  * FFT), the SPOMF/POMF cross-power spectrum, the correlation peak per row and the window around
  * it, the matrix-multiply DFT that samples the correlation between pixels (Guizar-Sicairos et
  * al. 2008), high-pass emphasized magnitude spectra and their polar resampling.
- * CPU twin: fallback-cpu/spectral.cpp (cv::dft for the FFT); the per-item math is in
+ * CPU twin: fallback-cpu/spectral.cpp (FFTW for the FFT); the per-item math is in
  * common/spectral.h. */
 #pragma OPENCL FP_CONTRACT OFF
 

@@ -6,7 +6,7 @@ cd "$(dirname "$0")/.."
 
 PACKAGES=(cmake g++ make pkg-config pocl-opencl-icd ocl-icd-opencl-dev opencl-headers
           opencl-clhpp-headers clinfo libeigen3-dev libopencv-dev libgtest-dev libbenchmark-dev
-          zlib1g-dev libbz2-dev libvkfft-dev libmrpt-dev)
+          zlib1g-dev libbz2-dev libfftw3-dev libvkfft-dev libmrpt-dev)
 if ! dpkg -s "${PACKAGES[@]}" >/dev/null 2>&1; then
   echo "== installing ${PACKAGES[*]}"
   export DEBIAN_FRONTEND=noninteractive

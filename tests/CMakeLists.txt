@@ -3,7 +3,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-set(GRIDLOC_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache")
+set(GRIDLOC_TEST_ENV "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache;GRIDLOC_FFTW_WISDOM=${CMAKE_BINARY_DIR}/fftw-wisdom")
 
 function(gridloc_test name label)
   add_executable(${name} ${ARGN})

@@ -1,7 +1,7 @@
 /* Phase correlation and Fourier-Mellin spectra (Rohde §III-B eqs. 2-3; Reddy & Chatterji 1996;
  * Guizar-Sicairos et al. 2008), shared by kernels/spectral.cl and fallback-cpu/spectral.cpp: the
  * parameter blocks and the per-item math of every spectral kernel except the FFT itself (the
- * device runs its own Stockham FFT, the CPU twin cv::dft).
+ * device runs its own Stockham FFT, the CPU twin FFTW).
  *
  * A batch's real images ("slots": each distinct reference once, each pair's windowed, possibly
  * rotated moving image) travel two per complex plane, z = w s_2j + i w s_2j+1 (w: the slot's
@@ -122,10 +122,13 @@ GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int hei
                             float y) {
   const float fx0 = GL_FLOORF(x);
   const float fy0 = GL_FLOORF(y);
-  if (!(fx0 >= 0.0f && fy0 >= 0.0f && fx0 <= (float)(width - 1) && fy0 <= (float)(height - 1)))
-    return 0.0f;
-  const gl_int x0 = (gl_int)fx0;
-  const gl_int y0 = (gl_int)fy0;
+  const float last_x = (float)(width - 1);
+  const float last_y = (float)(height - 1);
+  const gl_int inside = (fx0 >= 0.0f) & (fy0 >= 0.0f) & (fx0 <= last_x) & (fy0 <= last_y);
+  /* Without branches (the CPU twin's loops vectorize): the corner clamped into the image, so
+   * that the loads stay in it when the sample is outside and only the select drops them. */
+  const gl_int x0 = (gl_int)(fx0 < 0.0f ? 0.0f : (fx0 > last_x ? last_x : fx0));
+  const gl_int y0 = (gl_int)(fy0 < 0.0f ? 0.0f : (fy0 > last_y ? last_y : fy0));
   const gl_int x1 = x0 + 1 < width ? x0 + 1 : x0;
   const gl_int y1 = y0 + 1 < height ? y0 + 1 : y0;
   const float tx = x - fx0;
@@ -136,7 +139,17 @@ GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int hei
   const float v11 = img[(gl_long)y1 * width + x1];
   const float top = v00 + tx * (v10 - v00);
   const float bottom = v01 + tx * (v11 - v01);
-  return top + ty * (bottom - top);
+  return inside ? top + ty * (bottom - top) : 0.0f;
+}
+
+/* Pixel (x, y) of a width x height image rotated about pixel (width/2, height/2) by the angle of
+ * cosine c and sine sn: the image sampled at R(theta)(p - c) + c. */
+GL_INLINE float gl_rotated_sample(GL_GLOBAL const float* img, gl_int width, gl_int height, float c,
+                                  float sn, gl_int x, gl_int y) {
+  const float dx = (float)(x - width / 2);
+  const float dy = (float)(y - height / 2);
+  return gl_bilinear(img, width, height, c * dx - sn * dy + (float)(width / 2),
+                     sn * dx + c * dy + (float)(height / 2));
 }
 
 /* Slot s at pixel (x, y) (index i in the plane): its image times its window, rotated when the
@@ -150,17 +163,10 @@ GL_INLINE float gl_slot_value(const GlSpectralParams* p, GL_GLOBAL const float* 
   GL_GLOBAL const float* img =
       (slots[4 * s] == GL_SLOT_REFERENCE ? refs : movs) + (gl_long)slots[4 * s + 1] * plane;
   const float w = wx[(gl_long)s * p->width + x] * wy[(gl_long)s * p->height + y];
-  float v;
-  if (slots[4 * s + 2]) {
-    const float c = slot_f[2 * s];
-    const float sn = slot_f[2 * s + 1];
-    const float dx = (float)(x - p->width / 2);
-    const float dy = (float)(y - p->height / 2);
-    v = gl_bilinear(img, p->width, p->height, c * dx - sn * dy + (float)(p->width / 2),
-                    sn * dx + c * dy + (float)(p->height / 2));
-  } else {
-    v = img[i];
-  }
+  const float v = slots[4 * s + 2]
+                      ? gl_rotated_sample(img, p->width, p->height, slot_f[2 * s],
+                                          slot_f[2 * s + 1], x, y)
+                      : img[i];
   return w * v;
 }
 
@@ -179,6 +185,15 @@ GL_INLINE void gl_pack_pixel(const GlSpectralParams* p, GL_GLOBAL const float* r
                      : 0.0f;
 }
 
+/* The spectrum of a slot at bin k from its packed plane Z: re_k, re_m are the parts of Z(k) and
+ * Z(-k) that carry the slot as their real part (the real parts for an even slot, the imaginary
+ * ones for an odd slot), im_k, im_m the other parts; half_sign is 0.5 (even) or -0.5 (odd). */
+GL_INLINE void gl_unpack_parts(float re_k, float re_m, float im_k, float im_m, float half_sign,
+                               float* v) {
+  v[0] = 0.5f * (re_k + re_m);
+  v[1] = half_sign * (im_k - im_m);
+}
+
 /* The spectrum of slot s at frequency (kx, ky), from its packed plane z. */
 GL_INLINE void gl_unpack_slot(const GlSpectralParams* p, GL_GLOBAL const float* z, gl_int s,
                               gl_int kx, gl_int ky, float* v) {
@@ -187,13 +202,8 @@ GL_INLINE void gl_unpack_slot(const GlSpectralParams* p, GL_GLOBAL const float* 
   const gl_int my = ky == 0 ? 0 : p->height - ky;
   GL_GLOBAL const float* zk = z + 2 * ((gl_long)(s >> 1) * plane + (gl_long)ky * p->width + kx);
   GL_GLOBAL const float* zm = z + 2 * ((gl_long)(s >> 1) * plane + (gl_long)my * p->width + mx);
-  if (s & 1) {
-    v[0] = 0.5f * (zk[1] + zm[1]);
-    v[1] = -0.5f * (zk[0] - zm[0]);
-  } else {
-    v[0] = 0.5f * (zk[0] + zm[0]);
-    v[1] = 0.5f * (zk[1] - zm[1]);
-  }
+  const gl_int odd = s & 1;
+  gl_unpack_parts(zk[odd], zm[odd], zk[1 - odd], zm[1 - odd], odd ? -0.5f : 0.5f, v);
 }
 
 GL_INLINE float gl_magnitude(const float* v) { return GL_SQRTF(v[0] * v[0] + v[1] * v[1]); }
@@ -201,9 +211,23 @@ GL_INLINE float gl_magnitude(const float* v) { return GL_SQRTF(v[0] * v[0] + v[1
 /* The epsilon guard of a magnitude: max(m, floor). */
 GL_INLINE float gl_guarded(float m, float floor) { return m > floor ? m : floor; }
 
-/* The cross-power spectrum of pair b at frequency (kx, ky): Rohde eqs. (2)-(3), SPOMF
- * Q = D C* / (|D| |C|), or POMF Q = D C* / (|C| s_D), with |X| guarded as max(|X|, eps s_X),
- * times the separable frequency weight lx[kx] ly[ky] (ones, or a low-pass of mean 1). */
+/* Rohde eqs. (2)-(3) at one frequency, from the reference's spectrum c and the moving image's d:
+ * SPOMF Q = D C* / (|D| |C|), or POMF Q = D C* / (|C| s_D), with |X| guarded as
+ * max(|X|, floor_X) (floor_X = eps s_X), times the frequency weight wl. */
+GL_INLINE void gl_cross_power_bins(const float* c, const float* d, float floor_c, float floor_d,
+                                   gl_int spomf, float s_d, float wl, float* q) {
+  const float mc = gl_guarded(gl_magnitude(c), floor_c);
+  const float nd = spomf ? gl_guarded(gl_magnitude(d), floor_d) : s_d;
+  const float cr = c[0] / mc;
+  const float ci = c[1] / mc;
+  const float dr = d[0] / nd;
+  const float di = d[1] / nd;
+  q[0] = (dr * cr + di * ci) * wl;
+  q[1] = (di * cr - dr * ci) * wl;
+}
+
+/* The cross-power spectrum of pair b at frequency (kx, ky) (gl_cross_power_bins), weighted by the
+ * separable lx[kx] ly[ky] (ones, or a low-pass of mean 1). */
 GL_INLINE void gl_pair_cross_power(const GlSpectralParams* p, GL_GLOBAL const float* z,
                                    GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* pair_f,
                                    GL_GLOBAL const float* lx, GL_GLOBAL const float* ly, gl_int b,
@@ -211,17 +235,9 @@ GL_INLINE void gl_pair_cross_power(const GlSpectralParams* p, GL_GLOBAL const fl
   float c[2], d[2];
   gl_unpack_slot(p, z, pairs[2 * b], kx, ky, c);
   gl_unpack_slot(p, z, pairs[2 * b + 1], kx, ky, d);
-  const float s_c = pair_f[2 * b];
   const float s_d = pair_f[2 * b + 1];
-  const float mc = gl_guarded(gl_magnitude(c), p->epsilon * s_c);
-  const float nd = p->mode == GL_SPOMF ? gl_guarded(gl_magnitude(d), p->epsilon * s_d) : s_d;
-  const float cr = c[0] / mc;
-  const float ci = c[1] / mc;
-  const float dr = d[0] / nd;
-  const float di = d[1] / nd;
-  const float wl = lx[kx] * ly[ky];
-  q[0] = (dr * cr + di * ci) * wl;
-  q[1] = (di * cr - dr * ci) * wl;
+  gl_cross_power_bins(c, d, p->epsilon * pair_f[2 * b], p->epsilon * s_d, p->mode == GL_SPOMF,
+                      s_d, lx[kx] * ly[ky], q);
 }
 
 /* Work-item g of gl_cross_power (plane j, frequency (kx, ky)): Q_2j + i Q_2j+1 (Q_2j alone past

@@ -397,9 +397,9 @@ TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
 // low-pass and the upsampled DFT and under plain POMF with the paraboloid. Each kernel is fed
 // the device's own input of that stage, so errors do not compound; the device runs its default
 // FFT (VkFFT when built with it) and gridloc's Stockham kernel gl_fft_rows (GRIDLOC_FFT=stockham),
-// both against the cv::dft twin gl_fft_2d. The tolerances: the per-item
+// both against the FFTW twin gl_fft_2d. The tolerances: the per-item
 // kernels (pack, cross power, peak rows, peak window, upsampled DFT, magnitude, polar) share
-// their helpers and round identically: equal. The FFT (Stockham radix-2/4 on the device, cv::dft
+// their helpers and round identically: equal. The FFT (Stockham radix-2/4 on the device, FFTW
 // on the CPU): max |difference| <= 2e-6 of the largest magnitude (float rounding over log2 n
 // stages; the DC bin of an image dominates).
 // End to end (compounded): the same integer peaks, sub-pixel peaks within 1e-3 px, peak values
@@ -490,7 +490,7 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
       EXPECT_LE(inv, 2e-6) << "inverse FFT";
       std::printf(
-          "%s vs cv::dft on the same input, max |difference| / max |value|: forward "
+          "%s vs FFTW on the same input, max |difference| / max |value|: forward "
           "%.2e, inverse %.2e\n",
           device == ocl_.get() ? "device FFT" : "Stockham FFT", fwd, inv);
       std::vector<float> stats(b.row_stats.size()), window(b.window.size());

@@ -6,12 +6,14 @@
 // the imposed pose, so a sub-pixel shift is a real one, not an interpolation.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <complex>
 #include <cstdio>
 #include <cstdlib>
 #include <random>
 
+#include "fallback-cpu/cpu_kernels.hpp"
 #include "gridloc/error.hpp"
 #include "gridloc/spectral.hpp"
 #include "host/spectral_prep.hpp"
@@ -169,6 +171,37 @@ TEST_P(Spectral, FftMatchesADoublePrecisionDft) {
                   h, fwd, inv);
       EXPECT_LT(fwd, 2e-6) << name;
       EXPECT_LT(inv, 2e-6) << name;
+    }
+  }
+}
+
+// The CPU twin's FFT (FFTW, one plan per shape, direction, placement and alignment): several
+// images per call, in place and out of place, from arrays that are not 16-byte aligned, both
+// directions with a scale, against the double-precision DFT (the measured plans may differ, so in
+// place and out of place need not round alike).
+TEST(SpectralTwin, FftOfEveryLayoutMatchesADoublePrecisionDft) {
+  const int w = 32, h = 8, images = 3;
+  const size_t n = 2 * static_cast<size_t>(w) * h * images;
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+  std::vector<float> in(n);
+  for (float& v : in) v = u(rng);
+  for (int sign : {-1, +1}) {
+    const float scale = sign > 0 ? 1.0f / (w * h) : 1.0f;
+    const std::vector<Cd> want = ReferenceDft(in, w, h, images, sign);
+    for (int offset : {0, 1}) {  // floats: 1 makes both arrays 4 mod 16 bytes
+      SCOPED_TRACE("sign " + std::to_string(sign) + ", offset " + std::to_string(offset));
+      std::vector<float> src(n + offset), dst(n + offset), same(n + offset);
+      std::copy(in.begin(), in.end(), src.begin() + offset);
+      std::copy(in.begin(), in.end(), same.begin() + offset);
+      cpu::gl_fft_2d(w, h, images, sign, scale, src.data() + offset, dst.data() + offset);
+      cpu::gl_fft_2d(w, h, images, sign, scale, same.data() + offset, same.data() + offset);
+      const std::vector<float> out(dst.begin() + offset, dst.end());
+      const std::vector<float> inplace(same.begin() + offset, same.end());
+      EXPECT_LT(RelativeMaxError(out, want, scale), 2e-6) << "out of place";
+      EXPECT_LT(RelativeMaxError(inplace, want, scale), 2e-6) << "in place";
+      EXPECT_TRUE(std::equal(in.begin(), in.end(), src.begin() + offset))
+          << "the input of an out-of-place FFT was changed";
     }
   }
 }
