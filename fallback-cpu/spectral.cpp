@@ -313,10 +313,51 @@ void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t*
   for (int g = 0; g < total; ++g) gl_gather_at(&p, corr, peaks, radius, g, window);
 }
 
+namespace {
+
+// Every sample of pair b's band row lr of gl_dft_upsample_rows at once (gl_upsample_row_at's
+// sums, term by term in its order): each Q(l, k) is read once and the loop over the samples,
+// adjacent in kx, vectorizes. At most kMaxRowSamples samples.
+constexpr int kMaxRowSamples = 32;
+
+void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* kx, int b, int lr,
+                 float* __restrict t) {
+  const int samples = p.samples;
+  const int l = gl_band_bin(lr, p.band_y, p.count_y, p.height);
+  const float* row = q + 2 * ((static_cast<size_t>(b >> 1) * p.height + l) * p.width);
+  const float* e = kx + 2 * static_cast<size_t>(b) * p.count_x * samples;
+  float re[kMaxRowSamples] = {}, im[kMaxRowSamples] = {};
+  for (int kr = 0; kr < p.count_x; ++kr) {
+    const int k = gl_band_bin(kr, p.band_x, p.count_x, p.width);
+    const float a = row[2 * k], c = row[2 * k + 1];
+    const float* ek = e + 2 * static_cast<size_t>(kr) * samples;
+    for (int s = 0; s < samples; ++s) {
+      re[s] += a * ek[2 * s] - c * ek[2 * s + 1];
+      im[s] += a * ek[2 * s + 1] + c * ek[2 * s];
+    }
+  }
+  for (int s = 0; s < samples; ++s) {
+    t[2 * s] = re[s];
+    t[2 * s + 1] = im[s];
+  }
+}
+
+}  // namespace
+
+// Row by row (UpsampleRow), or item by item for more than kMaxRowSamples samples.
 void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float* kx, float* t) {
-  const int total = p.num_pairs * p.count_y * p.samples;
-#pragma omp parallel for schedule(static) if (int64_t{total} * p.count_x >= kParallelMin)
-  for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
+  const int rows = p.num_pairs * p.count_y;
+  const bool parallel = int64_t{rows} * p.samples * p.count_x >= kParallelMin;
+  if (p.samples > kMaxRowSamples) {
+    const int total = rows * p.samples;
+#pragma omp parallel for schedule(static) if (parallel)
+    for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
+    return;
+  }
+#pragma omp parallel for schedule(static) if (parallel)
+  for (int br = 0; br < rows; ++br)
+    UpsampleRow(p, q, kx, br / p.count_y, br % p.count_y,
+                t + 2 * static_cast<size_t>(br) * p.samples);
 }
 
 void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float* ky, float* out) {

@@ -60,14 +60,22 @@ double SpectralRms(const float* img, int width, int height, const std::vector<fl
                    const std::vector<float>& wy, const std::string& what) {
   double sum = 0.0;
   for (int y = 0; y < height; ++y) {
+    const float* row = img + static_cast<size_t>(y) * width;
+    // Per row sum (wx v)^2, times wy^2; a SIMD reduction (v - v is 0 for finite v only).
+    double row_sum = 0.0;
+    int bad = 0;
+#pragma omp simd reduction(+ : row_sum) reduction(| : bad)
     for (int x = 0; x < width; ++x) {
-      const float v = img[static_cast<size_t>(y) * width + x];
-      if (!std::isfinite(v))
-        throw Invalid(what + " has a non-finite pixel at (" + std::to_string(x) + ", " +
-                      std::to_string(y) + ")");
-      const double w = static_cast<double>(wx[x]) * wy[y] * v;
-      sum += w * w;
+      bad |= !(row[x] - row[x] == 0.0f);
+      const double w = static_cast<double>(wx[x]) * row[x];
+      row_sum += w * w;
     }
+    if (bad)
+      for (int x = 0; x < width; ++x)
+        if (!std::isfinite(row[x]))
+          throw Invalid(what + " has a non-finite pixel at (" + std::to_string(x) + ", " +
+                        std::to_string(y) + ")");
+    sum += row_sum * (static_cast<double>(wy[y]) * wy[y]);
   }
   if (!(sum > 0.0))
     throw Invalid(what + " is zero everywhere (under the window): nothing to match");
@@ -231,26 +239,30 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   p->band_y = in.band_y;
   p->count_x = std::min(2 * in.band_x + 1, w);
   p->count_y = std::min(2 * in.band_y + 1, hh);
-  kx->resize(2 * static_cast<size_t>(n) * s * w);
+  kx->resize(2 * static_cast<size_t>(n) * p->count_x * s);
   ky->resize(2 * static_cast<size_t>(n) * s * hh);
-  // e^{2 pi i f pos / len}, the phase reduced exactly before the trigonometry.
-  auto fill = [s, h](std::vector<float>* e, int b, double centre, int len) {
+  // e^{2 pi i f pos / len} at sample i of the pair centred at `centre`, frequency bin k, the phase
+  // reduced exactly before the trigonometry.
+  auto factor = [s, h](double centre, int i, int k, int len, float* out) {
+    const double pos = centre + (i - (s - 1) / 2) * h;
+    const double cycles = std::remainder(gl_signed_frequency(k, len) * pos, len) / len;
+    out[0] = static_cast<float>(std::cos(2.0 * M_PI * cycles));
+    // The Nyquist bin is its own mirror: its real factor keeps the DFT of a Hermitian spectrum
+    // real between pixels (two pairs share a plane, gl_dft_upsample_rows).
+    out[1] = 2 * k == len ? 0.0f : static_cast<float>(std::sin(2.0 * M_PI * cycles));
+  };
+  // Only the band's bins, the only ones the kernels read: kx per (pair, band column, sample),
+  // ky per (pair, sample, row bin; the rows outside the band are left as they are).
+  for (int b = 0; b < n; ++b)
     for (int i = 0; i < s; ++i) {
-      const double pos = centre + (i - (s - 1) / 2) * h;
-      float* row = e->data() + 2 * (static_cast<size_t>(b) * s + i) * len;
-      for (int k = 0; k < len; ++k) {
-        const double cycles = std::remainder(gl_signed_frequency(k, len) * pos, len) / len;
-        row[2 * k] = static_cast<float>(std::cos(2.0 * M_PI * cycles));
-        // The Nyquist bin is its own mirror: its real factor keeps the DFT of a Hermitian
-        // spectrum real between pixels (two pairs share a plane, gl_dft_upsample_rows).
-        row[2 * k + 1] = 2 * k == len ? 0.0f : static_cast<float>(std::sin(2.0 * M_PI * cycles));
+      for (int r = 0; r < p->count_x; ++r)
+        factor(cx[b], i, gl_band_bin(r, p->band_x, p->count_x, w), w,
+               kx->data() + 2 * ((static_cast<size_t>(b) * p->count_x + r) * s + i));
+      for (int r = 0; r < p->count_y; ++r) {
+        const int k = gl_band_bin(r, p->band_y, p->count_y, hh);
+        factor(cy[b], i, k, hh, ky->data() + 2 * ((static_cast<size_t>(b) * s + i) * hh + k));
       }
     }
-  };
-  for (int b = 0; b < n; ++b) {
-    fill(kx, b, cx[b], w);
-    fill(ky, b, cy[b], hh);
-  }
 }
 
 void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {

@@ -69,8 +69,10 @@ typedef struct {
 
 /* The matrix-multiply DFT of Guizar-Sicairos et al. (2008): the correlation surface
  * q(x, y) = Re sum_k Q(k) e^{2 pi i (fx x / width + fy y / height)} / (width height) on a grid
- * of samples x samples points per pair. kx holds per pair, per sample s and frequency column k
- * the factor e^{2 pi i fx(k) x_s / width} (complex), ky the same per row frequency. The sums
+ * of samples x samples points per pair. kx holds per pair, per band column kr (frequency column
+ * k = gl_band_bin(kr)) and per sample s the factor e^{2 pi i fx(k) x_s / width} (complex; the
+ * samples adjacent, as adjacent work-items read them), ky per pair, per sample s and frequency
+ * row l the same along y. The sums
  * run over the band |fx| <= band_x, |fy| <= band_y only (the support of the low-pass weight;
  * band >= n/2 is every bin): count_x = min(2 band_x + 1, width) columns, likewise rows. */
 typedef struct {
@@ -313,7 +315,7 @@ GL_INLINE gl_int gl_band_bin(gl_int r, gl_int band, gl_int count, gl_int n) {
   return r <= band ? r : n - (count - r);
 }
 
-/* Work-item (b, band row r, sample s) of gl_dft_upsample_rows: T = sum_k W(l, k) kx(b, s, k)
+/* Work-item (b, band row r, sample s) of gl_dft_upsample_rows: T = sum_k W(l, k) kx(b, k, s)
  * over the band's columns k, l the band's row r, W = Q_2j + i Q_2j+1 the plane holding pair b's
  * Q (j = b / 2). Both Q are Hermitian and the band symmetric, so each one's DFT is real at any
  * point (the tables' Nyquist factors are real): W's gives pair b's in its real (b even) or
@@ -328,13 +330,14 @@ GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const flo
   const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
   GL_GLOBAL const float* row =
       q + 2 * ((gl_long)(b >> 1) * p->width * p->height + (gl_long)l * p->width);
-  GL_GLOBAL const float* e = kx + 2 * ((gl_long)b * p->samples + s) * p->width;
+  GL_GLOBAL const float* e = kx + 2 * ((gl_long)b * p->count_x * p->samples + s);
   float re = 0.0f;
   float im = 0.0f;
   for (gl_int kr = 0; kr < p->count_x; ++kr) {
     const gl_int k = gl_band_bin(kr, p->band_x, p->count_x, p->width);
-    re += row[2 * k] * e[2 * k] - row[2 * k + 1] * e[2 * k + 1];
-    im += row[2 * k] * e[2 * k + 1] + row[2 * k + 1] * e[2 * k];
+    GL_GLOBAL const float* ek = e + 2 * (gl_long)kr * p->samples;
+    re += row[2 * k] * ek[0] - row[2 * k + 1] * ek[1];
+    im += row[2 * k] * ek[1] + row[2 * k + 1] * ek[0];
   }
   t[2 * (gl_long)g] = re;
   t[2 * (gl_long)g + 1] = im;
