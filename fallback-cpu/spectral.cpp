@@ -86,10 +86,10 @@ namespace {
 
 // The twin's FFTW plans: one per transform shape (size, direction, in or out of place, the
 // arrays' alignments), measured on first use (FFTW_MEASURE: 0.1-0.6 s per shape on the 2-core
-// VM, for transforms 3.6x faster than cv::dft) and kept for the process. FFTW's wisdom persists
-// in a file, so that a shape is measured once per machine: GRIDLOC_FFTW_WISDOM names it (empty:
-// none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else ~/.cache/gridloc/fftwf.wisdom.
-// A file that cannot be read or written only costs the measurement.
+// VM, for 512 x 512 transforms of 1.2 ms against 4.6 ms with cv::dft) and kept for the process.
+// FFTW's wisdom persists in a file, so that a shape is measured once per machine:
+// GRIDLOC_FFTW_WISDOM names it (empty: none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else
+// ~/.cache/gridloc/fftwf.wisdom. A file that cannot be read or written only costs the measurement.
 class FftwPlans {
  public:
   static FftwPlans& Get() {
@@ -112,9 +112,11 @@ class FftwPlans {
     if (!scratch) throw std::bad_alloc();
     float* a = Aligned(scratch, align_in);
     float* b = in == out ? a : Aligned(a + n + 16, align_out);
-    fftwf_plan plan = fftwf_plan_dft_2d(height, width, reinterpret_cast<fftwf_complex*>(a),
-                                        reinterpret_cast<fftwf_complex*>(b),
-                                        sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_MEASURE);
+    // (Every float alignment is found within 4 floats; were one not, the plan must not rely on it.)
+    const bool matched = fftwf_alignment_of(a) == align_in && fftwf_alignment_of(b) == align_out;
+    fftwf_plan plan = fftwf_plan_dft_2d(
+        height, width, reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
+        sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
     fftwf_free(scratch);
     if (!plan)
       throw std::runtime_error("gl_fft_2d: FFTW has no plan for " + std::to_string(width) + " x " +
@@ -275,7 +277,7 @@ void CrossPowerRow(const PairRow& a, const PairRow* b, int width, float ly, cons
 
 }  // namespace
 
-// Row by row (gl_cross_power_at per frequency, in the order the compiler vectorizes).
+// Row by row: gl_cross_power_at's values, from its helpers, in loops the compiler vectorizes.
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* pair_f, const float* lx, const float* ly, float* q) {
   const int64_t rows = static_cast<int64_t>(gl_correlation_planes(&p)) * p.height;

@@ -127,10 +127,11 @@ GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int hei
   const float last_x = (float)(width - 1);
   const float last_y = (float)(height - 1);
   const gl_int inside = (fx0 >= 0.0f) & (fy0 >= 0.0f) & (fx0 <= last_x) & (fy0 <= last_y);
-  /* Without branches (the CPU twin's loops vectorize): the corner clamped into the image, so
-   * that the loads stay in it when the sample is outside and only the select drops them. */
-  const gl_int x0 = (gl_int)(fx0 < 0.0f ? 0.0f : (fx0 > last_x ? last_x : fx0));
-  const gl_int y0 = (gl_int)(fy0 < 0.0f ? 0.0f : (fy0 > last_y ? last_y : fy0));
+  /* Without branches (the CPU twin's loops vectorize): the corner clamped into the image (NaN
+   * to 0), so that the loads stay in it when the sample is outside and only the select drops
+   * them. */
+  const gl_int x0 = (gl_int)(fx0 >= 0.0f ? (fx0 < last_x ? fx0 : last_x) : 0.0f);
+  const gl_int y0 = (gl_int)(fy0 >= 0.0f ? (fy0 < last_y ? fy0 : last_y) : 0.0f);
   const gl_int x1 = x0 + 1 < width ? x0 + 1 : x0;
   const gl_int y1 = y0 + 1 < height ? y0 + 1 : y0;
   const float tx = x - fx0;
