@@ -166,10 +166,9 @@ GL_INLINE float gl_slot_value(const GlSpectralParams* p, GL_GLOBAL const float* 
   GL_GLOBAL const float* img =
       (slots[4 * s] == GL_SLOT_REFERENCE ? refs : movs) + (gl_long)slots[4 * s + 1] * plane;
   const float w = wx[(gl_long)s * p->width + x] * wy[(gl_long)s * p->height + y];
-  const float v = slots[4 * s + 2]
-                      ? gl_rotated_sample(img, p->width, p->height, slot_f[2 * s],
-                                          slot_f[2 * s + 1], x, y)
-                      : img[i];
+  const float v = slots[4 * s + 2] ? gl_rotated_sample(img, p->width, p->height, slot_f[2 * s],
+                                                       slot_f[2 * s + 1], x, y)
+                                   : img[i];
   return w * v;
 }
 
@@ -239,8 +238,8 @@ GL_INLINE void gl_pair_cross_power(const GlSpectralParams* p, GL_GLOBAL const fl
   gl_unpack_slot(p, z, pairs[2 * b], kx, ky, c);
   gl_unpack_slot(p, z, pairs[2 * b + 1], kx, ky, d);
   const float s_d = pair_f[2 * b + 1];
-  gl_cross_power_bins(c, d, p->epsilon * pair_f[2 * b], p->epsilon * s_d, p->mode == GL_SPOMF,
-                      s_d, lx[kx] * ly[ky], q);
+  gl_cross_power_bins(c, d, p->epsilon * pair_f[2 * b], p->epsilon * s_d, p->mode == GL_SPOMF, s_d,
+                      lx[kx] * ly[ky], q);
 }
 
 /* Work-item g of gl_cross_power (plane j, frequency (kx, ky)): Q_2j + i Q_2j+1 (Q_2j alone past
