@@ -466,6 +466,33 @@ void BM_PhaseCorrelate(benchmark::State& state, std::shared_ptr<Engine> engine,
   state.SetItemsProcessed(state.iterations());
 }
 
+// A batch of moving images against one reference in one PhaseCorrelate call (the reference's
+// spectrum computed once, two moving images per forward FFT, two surfaces per inverse FFT).
+// items = registrations; error_px: the largest error of the batch.
+struct SpectralBatch {
+  gridloc::Image reference;
+  std::vector<gridloc::Image> moving;
+  std::vector<std::pair<double, double>> shifts;  // the true ones, pixels
+};
+
+void BM_PhaseCorrelateBatch(benchmark::State& state, std::shared_ptr<Engine> engine,
+                            std::shared_ptr<const SpectralBatch> in) {
+  try {
+    std::vector<gridloc::PhaseCorrelation> r =
+        gridloc::PhaseCorrelate(*engine, in->reference, in->moving);  // warm-up
+    for (auto _ : state) r = gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
+    double worst = 0.0;
+    for (size_t i = 0; i < r.size(); ++i)
+      worst = std::max(worst,
+                       std::hypot(r[i].dx - in->shifts[i].first, r[i].dy - in->shifts[i].second));
+    state.counters["error_px"] = worst;
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  state.SetItemsProcessed(state.iterations() * static_cast<int64_t>(in->moving.size()));
+}
+
 // One Fourier-Mellin registration (gridloc/spectral.hpp) with the given options.
 void BM_FmtRegister(benchmark::State& state, std::shared_ptr<Engine> engine,
                     std::shared_ptr<const SpectralPair> in, gridloc::FmtOptions options) {
@@ -1113,6 +1140,17 @@ int main(int argc, char** argv) {
                                                  BM_FmtRegister, engine, turned,
                                                  gridloc::FmtOptions{}));
         if (n != 512) continue;
+        // Eight moving images against the reference in one call: batch throughput.
+        auto batch = std::make_shared<SpectralBatch>();
+        batch->reference = pair->reference;
+        for (int i = 0; i < 8; ++i) {
+          const double dx = 0.137 + 0.05 * i, dy = -0.261 + 0.031 * i;  // metres
+          batch->moving.push_back(gridloc::ImageFromCloud(cloud, {dx, dy, 0.0}, g));
+          batch->shifts.emplace_back(dx / g.resolution, dy / g.resolution);
+        }
+        for (const auto& [impl, engine] : engines)
+          Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", impl, "512_batch8").c_str(),
+                                                 BM_PhaseCorrelateBatch, engine, batch));
         // Map matching's configuration (gridloc/fmt_matcher.hpp, the localizer's windows at their
         // minimum: +-0.5 deg in 3 rotations, refined by 5, shift within +-0.5 m).
         gridloc::FmtOptions tracking = gridloc::FmtMatchOptions{}.fmt;
