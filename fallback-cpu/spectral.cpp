@@ -251,28 +251,31 @@ inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
   gl_cross_power_bins(c, d, r.floor_c, r.floor_d, kSpomf, r.s_d, wl, q);
 }
 
-// Row ky of a plane of gl_cross_power, with both pairs of the plane or the first alone: the
-// kernel's helpers per frequency, in a loop the compiler vectorizes (every choice made outside).
-template <int kSpomf, bool kTwoPairs>
-void CrossPowerRow(const PairRow a, const PairRow b, const int width, const float ly,
-                   const float* lx, float* __restrict q) {
+// Row ky of a plane of gl_cross_power: the kernel's helpers per frequency, in a loop the
+// compiler vectorizes (every choice made outside). The plane's first pair writes Q_2j (kSecond
+// false), its second adds i Q_2j+1 (gl_cross_power_at's sums, in its order): one pair per loop,
+// as a loop over both pairs' 16 operand streams vectorized 3x worse.
+template <int kSpomf, bool kSecond>
+void CrossPowerRow(const PairRow r, const int width, const float ly, const float* lx,
+                   float* __restrict q) {
   for (int kx = 0; kx < width; ++kx) {
-    const float wl = lx[kx] * ly;
-    float q0[2], q1[2] = {0.0f, 0.0f};
-    PairCrossPower<kSpomf>(a, kx, wl, q0);
-    if (kTwoPairs) PairCrossPower<kSpomf>(b, kx, wl, q1);
-    q[2 * kx] = q0[0] - q1[1];
-    q[2 * kx + 1] = q0[1] + q1[0];
+    float v[2];
+    PairCrossPower<kSpomf>(r, kx, lx[kx] * ly, v);
+    if (kSecond) {
+      q[2 * kx] -= v[1];
+      q[2 * kx + 1] += v[0];
+    } else {
+      q[2 * kx] = v[0];
+      q[2 * kx + 1] = v[1];
+    }
   }
 }
 
 template <int kSpomf>
 void CrossPowerRow(const PairRow& a, const PairRow* b, int width, float ly, const float* lx,
                    float* q) {
-  if (b)
-    CrossPowerRow<kSpomf, true>(a, *b, width, ly, lx, q);
-  else
-    CrossPowerRow<kSpomf, false>(a, a, width, ly, lx, q);
+  CrossPowerRow<kSpomf, false>(a, width, ly, lx, q);
+  if (b) CrossPowerRow<kSpomf, true>(*b, width, ly, lx, q);
 }
 
 }  // namespace
@@ -322,17 +325,23 @@ namespace {
 // adjacent in kx, vectorizes. At most kMaxRowSamples samples.
 constexpr int kMaxRowSamples = 32;
 
+template <int kSamples>
 void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* kx, int b, int lr,
                  float* __restrict t) {
-  const int samples = p.samples;
+  const int samples = kSamples > 0 ? kSamples : p.samples;
   const int l = gl_band_bin(lr, p.band_y, p.count_y, p.height);
   const float* row = q + 2 * ((static_cast<size_t>(b >> 1) * p.height + l) * p.width);
   const float* e = kx + 2 * static_cast<size_t>(b) * p.count_x * samples;
-  float re[kMaxRowSamples] = {}, im[kMaxRowSamples] = {};
+  // Sums sized to a fixed count stay in vector registers. The sample loop must stay a loop:
+  // unrolled, it leaves the column loop innermost, which -O3 vectorizes as in-order reductions
+  // (10-15x slower).
+  constexpr int kSums = kSamples > 0 ? kSamples : kMaxRowSamples;
+  float re[kSums] = {}, im[kSums] = {};
   for (int kr = 0; kr < p.count_x; ++kr) {
     const int k = gl_band_bin(kr, p.band_x, p.count_x, p.width);
     const float a = row[2 * k], c = row[2 * k + 1];
     const float* ek = e + 2 * static_cast<size_t>(kr) * samples;
+#pragma GCC unroll 1
     for (int s = 0; s < samples; ++s) {
       re[s] += a * ek[2 * s] - c * ek[2 * s + 1];
       im[s] += a * ek[2 * s + 1] + c * ek[2 * s];
@@ -356,10 +365,19 @@ void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float
     for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
     return;
   }
+  auto run = [&](auto row) {
 #pragma omp parallel for schedule(static) if (parallel)
-  for (int br = 0; br < rows; ++br)
-    UpsampleRow(p, q, kx, br / p.count_y, br % p.count_y,
-                t + 2 * static_cast<size_t>(br) * p.samples);
+    for (int br = 0; br < rows; ++br)
+      row(p, q, kx, br / p.count_y, br % p.count_y, t + 2 * static_cast<size_t>(br) * p.samples);
+  };
+  // The levels' sample counts (host/spectral_prep.hpp) fixed at compile time: the sample loop
+  // then becomes whole vectors (4-5x faster than a run-time count on AVX-512).
+  if (p.samples == 8)
+    run(UpsampleRow<8>);
+  else if (p.samples == 16)
+    run(UpsampleRow<16>);
+  else
+    run(UpsampleRow<0>);
 }
 
 void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float* ky, float* out) {

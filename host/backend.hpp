@@ -76,9 +76,6 @@ struct SpectralInput {
   std::vector<float> twiddle_x, twiddle_y;  // e^{-2 pi i j / n}, j < n = width / height (re, im)
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
-  // With kUpsampledDft: how many levels of kUpsampleSpacing run (2: 0.1 px then 0.01 px; 1: the
-  // 0.1 px level, whose paraboloid gives the peak height to ~1e-5 but the position to ~0.01 px).
-  int upsample_levels = 2;
   int sidelobe_radius = 5;     // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
   int band_x = 0, band_y = 0;  // the upsampled DFT's band (GlUpsampleParams): where the low-pass
                                // weight is above 1e-5 of its maximum, else every bin

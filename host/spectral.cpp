@@ -37,18 +37,15 @@ void CheckSameSize(const Image& reference, const Image& moving) {
                     std::to_string(moving.width) + " x " + std::to_string(moving.height) + ")");
 }
 
-// Runs the pairs over one reference and num_moving moving images on the engine's backend
-// (upsample_levels: SpectralInput's).
+// Runs the pairs over one reference and num_moving moving images on the engine's backend.
 std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, int height,
                                               const float* reference, const float* moving,
                                               int num_moving,
                                               const std::vector<internal::PairSpec>& pairs,
                                               const PhaseCorrelationOptions& options,
-                                              bool apodize_x, bool apodize_y,
-                                              int upsample_levels = 2) {
-  internal::SpectralInput in = internal::PrepareSpectral(
+                                              bool apodize_x, bool apodize_y) {
+  const internal::SpectralInput in = internal::PrepareSpectral(
       width, height, reference, 1, moving, num_moving, pairs, options, apodize_x, apodize_y);
-  in.upsample_levels = upsample_levels;
   internal::SpectralOutput out;
   engine.backend(Stage::kSpectral).PhaseCorrelate(in, &out);
   return out.peaks;
@@ -314,7 +311,6 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   // Refinement: 2 K + 1 rotations around theta in one batch, the moving window centred on the
   // translation found; the vertex of the least-squares parabola through all their peak heights
   // (the heights of a grid's peak are noisy: three points follow the noise), else the highest.
-  // Only the heights matter here: one upsampled-DFT level gives them.
   const int k_steps = options.refine_steps;
   double rotation_curvature = 0.0;
   if (k_steps > 0) {
@@ -323,7 +319,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     for (int k = -k_steps; k <= k_steps; ++k)
       pairs.push_back({0, 0, true, theta + k * step, t.dx, t.dy});
     const std::vector<internal::SpectralPeak> tried =
-        Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true, 1);
+        Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true);
     // v(k) = a + b k + c k^2 over k = -K..K: sum k = sum k^3 = 0 decouples b.
     double s0 = 0, s2 = 0, s4 = 0, sv = 0, skv = 0, sk2v = 0;
     size_t best = 0;

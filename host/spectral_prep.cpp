@@ -226,10 +226,10 @@ PolarRequest PreparePolar(const SpectralInput& in, int angles, int radii, double
 }
 
 void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
-                    const std::vector<double>& cy, double h, GlUpsampleParams* p,
+                    const std::vector<double>& cy, int samples, double h, GlUpsampleParams* p,
                     std::vector<float>* kx, std::vector<float>* ky) {
   const int w = in.params.width, hh = in.params.height, n = in.params.num_pairs;
-  const int s = kUpsampleSamples;
+  const int s = samples;
   p->width = w;
   p->height = hh;
   p->num_pairs = n;
@@ -244,7 +244,7 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   // e^{2 pi i f pos / len} at sample i of the pair centred at `centre`, frequency bin k, the phase
   // reduced exactly before the trigonometry.
   auto factor = [s, h](double centre, int i, int k, int len, float* out) {
-    const double pos = centre + (i - (s - 1) / 2) * h;
+    const double pos = centre + (i - 0.5 * (s - 1)) * h;
     const double cycles = std::remainder(gl_signed_frequency(k, len) * pos, len) / len;
     out[0] = static_cast<float>(std::cos(2.0 * M_PI * cycles));
     // The Nyquist bin is its own mirror: its real factor keeps the DFT of a Hermitian spectrum
@@ -301,6 +301,18 @@ void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {
   *ox = x;
   *oy = y;
   *value = a + b * x + c * y + d * x * x + e * x * y + f * y * y;
+}
+
+bool GaussianPeak(const float* z, double* ox, double* oy, double* value) {
+  float logz[9];
+  for (int i = 0; i < 9; ++i) {
+    if (!(z[i] > 0.0f)) return false;
+    logz[i] = std::log(z[i]);
+  }
+  double v = 0.0;
+  ParaboloidPeak(logz, ox, oy, &v);
+  *value = std::exp(v);
+  return true;
 }
 
 void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, SpectralOutput* out) {
@@ -364,41 +376,59 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
     pk.sub_x = pk.x + ox;
     pk.sub_y = pk.y + oy;
     pk.sub_value = v;
-    cx[b] = pk.sub_x;
-    cy[b] = pk.sub_y;
+    // The upsampled DFT starts from the Gaussian through the 3 x 3 where it exists: within
+    // 0.04 px of the interpolated peak on the FMT matches of the small run, where the
+    // paraboloid is up to 0.05 px off.
+    if (in.subpixel == SubPixel::kUpsampledDft) GaussianPeak(z, &ox, &oy, &v);
+    cx[b] = pk.x + ox;
+    cy[b] = pk.y + oy;
   }
   if (in.subpixel != SubPixel::kUpsampledDft) return;
 
-  // Guizar-Sicairos et al. (2008): the DFT-interpolated surface on a grid around the estimate,
-  // twice (0.1 px over +-0.7 px, then 0.01 px around the best sample; or the first level only),
-  // then a paraboloid through the finest samples around their maximum.
-  const int s = kUpsampleSamples, mid = (s - 1) / 2;
-  const int levels = std::clamp(in.upsample_levels, 1, 2);
+  // Guizar-Sicairos et al. (2008): the DFT-interpolated surface on a grid around the start, and
+  // a paraboloid through the samples around its maximum (at 0.05 px spacing the paraboloid's
+  // vertex is within ~1e-5 px of the smooth peak's). One fine level normally; when a pair's
+  // maximum falls on its border (a start farther off, a flat or sharp peak), the batch runs the
+  // coarse level around the start and the fine one around its best sample.
   std::vector<float> samples;
-  for (int level = 0; level < levels; ++level) {
-    const double spacing = kUpsampleSpacing[level];
-    UpsampleTables(in, cx, cy, spacing, &out->upsample_params, &out->upsample_kx,
+  // One level around (cx, cy): moves them to the best sample (final: and the paraboloid there);
+  // false if some pair's best sample lies on the grid's border.
+  auto level = [&](int s, double spacing, bool final, std::vector<double>* lx,
+                   std::vector<double>* ly) {
+    UpsampleTables(in, *lx, *ly, s, spacing, &out->upsample_params, &out->upsample_kx,
                    &out->upsample_ky);
     stages->Upsample(out->upsample_params, out->upsample_kx, out->upsample_ky, &samples);
+    const double mid = 0.5 * (s - 1);
+    bool inside = true;
     for (int b = 0; b < n; ++b) {
       const float* g = samples.data() + static_cast<size_t>(b) * s * s;
       const int best = static_cast<int>(std::max_element(g, g + s * s) - g);
       const int bi = best % s, bj = best / s;
+      const bool interior = bi > 0 && bj > 0 && bi < s - 1 && bj < s - 1;
+      inside = inside && interior;
       double ox = 0.0, oy = 0.0, v = g[best];
-      if (level == levels - 1 && bi > 0 && bj > 0 && bi < s - 1 && bj < s - 1) {
+      if (final && interior) {
         float z[9];
         for (int j = 0; j < 3; ++j)
           for (int i = 0; i < 3; ++i) z[3 * j + i] = g[(bj - 1 + j) * s + bi - 1 + i];
         ParaboloidPeak(z, &ox, &oy, &v);
       }
-      cx[b] += (bi - mid + ox) * spacing;
-      cy[b] += (bj - mid + oy) * spacing;
+      (*lx)[b] += (bi - mid + ox) * spacing;
+      (*ly)[b] += (bj - mid + oy) * spacing;
       out->peaks[b].sub_value = v;
     }
+    return inside;
+  };
+  std::vector<double> fx = cx, fy = cy;
+  if (!level(kUpsampleFineSamples, kUpsampleFineSpacing, true, &fx, &fy)) {
+    fx = cx;
+    fy = cy;
+    level(kUpsampleCoarseSamples, kUpsampleCoarseSpacing, false, &fx, &fy);
+    level(kUpsampleFineSamples, kUpsampleFineSpacing, true, &fx, &fy);
   }
   for (int b = 0; b < n; ++b) {
-    out->peaks[b].sub_x = cx[b];
-    out->peaks[b].sub_y = cy[b];
+    out->peaks[b].sub_x = fx[b];
+    out->peaks[b].sub_y = fy[b];
   }
   out->upsampled = samples;
 }

@@ -14,9 +14,13 @@ namespace gridloc::internal {
 // Power-of-two image sides the kernels take (the device FFT holds 2 rows in local memory).
 constexpr int kMinSpectralSize = 8;
 constexpr int kMaxSpectralSize = 2048;
-// Samples per axis of one upsampled-DFT level, and the levels' spacings in pixels.
-constexpr int kUpsampleSamples = 15;
-constexpr double kUpsampleSpacing[2] = {0.1, 0.01};
+// The upsampled-DFT levels (RunPhaseCorrelation): samples per axis (symmetric about the centre)
+// and their spacing in pixels. The fine level (+-0.175 px) runs around the start estimate; the
+// coarse one (+-0.75 px) only for a batch in which a pair's fine maximum fell on the border.
+constexpr int kUpsampleFineSamples = 8;
+constexpr double kUpsampleFineSpacing = 0.05;
+constexpr int kUpsampleCoarseSamples = 16;
+constexpr double kUpsampleCoarseSpacing = 0.1;
 
 // One pair of a batch: reference image `reference`, moving image `moving` sampled rotated by
 // `rotation` radians about pixel (width/2, height/2) when `rotate`. The moving side's window is
@@ -76,15 +80,19 @@ class SpectralStages {
 void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, SpectralOutput* out);
 
 // The upsampled-DFT tables of one level: per pair the samples x samples grid of spacing h
-// centred on (cx[b], cy[b]) pixels.
+// centred on (cx[b], cy[b]) pixels (sample i at (i - (samples - 1) / 2) h from the centre).
 void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
-                    const std::vector<double>& cy, double h, GlUpsampleParams* p,
+                    const std::vector<double>& cy, int samples, double h, GlUpsampleParams* p,
                     std::vector<float>* kx, std::vector<float>* ky);
 
 // The peak of a 3 x 3 neighbourhood z (row-major, centre z[4]) of a surface, by a least-squares
 // paraboloid: offset (*ox, *oy) from the centre in [-1, 1] and the paraboloid's value there.
 // Falls back to separate parabolas along x and y when the paraboloid has no maximum.
 void ParaboloidPeak(const float* z, double* ox, double* oy, double* value);
+// The same for a Gaussian peak: the paraboloid through log z, exact for a sampled Gaussian (a
+// low-passed phase correlation peak is one, the low-pass weight's transform). False, leaving the
+// outputs as they are, unless all nine values are positive.
+bool GaussianPeak(const float* z, double* ox, double* oy, double* value);
 
 // The public result of a pair's peak (shift wrapped into [-n/2, n/2)).
 PhaseCorrelation ToPhaseCorrelation(const SpectralPeak& peak, int width, int height);

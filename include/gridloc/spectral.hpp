@@ -53,9 +53,10 @@ enum class CrossPower {
 enum class SubPixel {
   kNone,          // the integer peak
   kParaboloid,    // least-squares paraboloid through the 3 x 3 pixels around the peak
-  kUpsampledDft,  // the DFT-interpolated surface sampled at 0.1 px, then 0.01 px, around the
-                  // paraboloid's estimate, and a paraboloid through the finest samples
-                  // (Guizar-Sicairos et al. 2008, matrix-multiply DFT)
+  kUpsampledDft,  // the DFT-interpolated surface sampled at 0.05 px around the Gaussian through
+                  // the 3 x 3 pixels (first at 0.1 px where that start is off), and a
+                  // paraboloid through the finest samples (Guizar-Sicairos et al. 2008,
+                  // matrix-multiply DFT)
 };
 
 struct PhaseCorrelationOptions {

@@ -274,6 +274,95 @@ TEST_P(Spectral, RecoversSubPixelShiftsEvenAcrossTheWrapAround) {
   EXPECT_LE(err_none, 0.6);
 }
 
+// The upsampled DFT's peak is the maximum of the DFT-interpolated surface itself: that surface
+// evaluated in double from the kept cross-power spectrum on a 0.005 px grid around the result.
+// Four kinds of peak: the default low-pass (SPOMF), POMF with the FMT matcher's low-pass, no
+// low-pass (a sharp peak), and the scene seen twice, 1.3 px apart (a skewed peak, where the
+// Gaussian through the 3 x 3 pixels starts off by more than the fine level's +-0.175 px and the
+// coarse level runs first; the test checks that one of the cases does this).
+TEST_P(Spectral, UpsampledPeakIsTheMaximumOfTheInterpolatedSurface) {
+  const int n = 64;
+  const SyntheticScene scene = RandomScene(41, n, n, 1.0, 2.0);
+  const Image ref = Render(scene, n, n), mov = Render(scene, n, n, 0.0, 3.37, -2.81);
+  Image skewed = Render(scene, n, n, 0.0, -4.2, 1.6);
+  const Image second = Render(scene, n, n, 0.0, -3.0, 1.96);
+  for (size_t i = 0; i < skewed.data.size(); ++i) skewed.data[i] += 0.6f * second.data[i];
+  PhaseCorrelationOptions spomf, pomf, sharp;
+  pomf.cross_power = CrossPower::kPomf;
+  pomf.lowpass_sigma = 0.1;
+  sharp.lowpass_sigma = 0.0;
+  double worst_start = 0.0;
+  for (auto [name, moving, o] : {std::tuple{"SPOMF", &mov, spomf}, std::tuple{"POMF", &mov, pomf},
+                                 std::tuple{"no low-pass", &mov, sharp},
+                                 std::tuple{"skewed", static_cast<const Image*>(&skewed), sharp}}) {
+    SCOPED_TRACE(name);
+    const internal::SpectralInput in = internal::PrepareSpectral(
+        n, n, ref.data.data(), 1, moving->data.data(), 1, {internal::PairSpec{}}, o, true, true);
+    internal::SpectralOutput out;
+    out.keep_stages = true;
+    engine_.backend().PhaseCorrelate(in, &out);
+    const internal::SpectralPeak& pk = out.peaks[0];
+    // q(x, y) = Re sum over the band of Q e^{2 pi i (fx x + fy y) / n} / n^2 (real factors at
+    // the Nyquist bins, as the kernels take them).
+    const auto bins = [&](int band) {
+      std::vector<int> k;
+      for (int f = -std::min(band, n / 2 - 1); f <= std::min(band, n / 2 - 1); ++f) k.push_back(f);
+      if (band >= n / 2) k.push_back(n / 2);
+      return k;
+    };
+    const std::vector<int> kx = bins(in.band_x), ky = bins(in.band_y);
+    const auto factor = [&](int f, double pos) {
+      const double a = 2.0 * M_PI * f * pos / n;
+      return 2 * f == n ? Cd(std::cos(a), 0.0) : std::polar(1.0, a);
+    };
+    const int steps = 50;
+    const double h = 0.005;
+    std::vector<std::vector<Cd>> t(2 * steps + 1, std::vector<Cd>(ky.size()));
+    for (int i = 0; i <= 2 * steps; ++i) {
+      const double x = pk.sub_x + (i - steps) * h;
+      for (size_t l = 0; l < ky.size(); ++l) {
+        const int row = (ky[l] + n) % n;
+        for (int f : kx) {
+          const size_t b = static_cast<size_t>(row) * n + (f + n) % n;
+          t[i][l] += Cd(out.cross_power[2 * b], out.cross_power[2 * b + 1]) * factor(f, x);
+        }
+      }
+    }
+    double best = -1e300, bx = 0.0, by = 0.0;
+    for (int j = 0; j <= 2 * steps; ++j) {
+      const double y = pk.sub_y + (j - steps) * h;
+      for (int i = 0; i <= 2 * steps; ++i) {
+        Cd q = 0.0;
+        for (size_t l = 0; l < ky.size(); ++l) q += t[i][l] * factor(ky[l], y);
+        if (q.real() / (n * n) > best) {
+          best = q.real() / (n * n);
+          bx = pk.sub_x + (i - steps) * h;
+          by = pk.sub_y + (j - steps) * h;
+        }
+      }
+    }
+    // Where the Gaussian through the 3 x 3 pixels around the integer peak put the start.
+    const int r = in.sidelobe_radius, side = 2 * r + 1;
+    float z[9];
+    for (int j = 0; j < 3; ++j)
+      for (int i = 0; i < 3; ++i) z[3 * j + i] = out.window[(r - 1 + j) * side + r - 1 + i];
+    double ox = 0.0, oy = 0.0, v = 0.0;
+    if (!internal::GaussianPeak(z, &ox, &oy, &v)) internal::ParaboloidPeak(z, &ox, &oy, &v);
+    const double start = std::max(std::fabs(pk.x + ox - bx), std::fabs(pk.y + oy - by));
+    worst_start = std::max(worst_start, start);
+    std::printf(
+        "%s %s: upsampled peak (%.4f, %.4f), interpolated surface's maximum (%.4f, %.4f), "
+        "heights %.6f / %.6f; start %.3f px off\n",
+        GetParam().c_str(), name, pk.sub_x, pk.sub_y, bx, by, pk.sub_value, best, start);
+    EXPECT_LT(std::fabs(pk.sub_x - bx), h) << "the maximum is on the grid's border: " << steps;
+    EXPECT_LT(std::fabs(pk.sub_y - by), h);
+    EXPECT_NEAR(pk.sub_value, best, 1e-4 * std::fabs(best));
+  }
+  EXPECT_GT(worst_start,
+            internal::kUpsampleFineSpacing * 0.5 * (internal::kUpsampleFineSamples - 1))
+      << "no case needed the coarse level";
+}
+
 TEST_P(Spectral, SpomfAndPomfBothFindTheShiftSpomfIsSharperOnCleanImages) {
   const int n = 128;
   const SyntheticScene scene = RandomScene(21, n, n);
@@ -335,8 +424,8 @@ TEST_P(Spectral, ABatchGivesWhatSeparateCallsGive) {
     for (size_t k = 0; k < movs.size(); ++k) {
       const PhaseCorrelation one = PhaseCorrelate(engine_, ref, movs[k], o);
       // A batch shares FFT planes among its images (two per plane, the reference once), so its
-      // sums round differently from a call of its own: the 0.01 px level of the upsampled DFT
-      // resolves float noise of ~1e-4 px, well under the 1e-3 px parity bound.
+      // sums round differently from a call of its own: the upsampled DFT's finest level resolves
+      // float noise of ~1e-4 px, well under the 1e-3 px parity bound.
       EXPECT_EQ(batch[k].peak_x, one.peak_x);
       EXPECT_EQ(batch[k].peak_y, one.peak_y);
       EXPECT_NEAR(batch[k].dx, one.dx, 1e-3);
@@ -533,6 +622,27 @@ TEST(SpectralHost, ParaboloidFindsTheVertexOfAQuadratic) {
     EXPECT_NEAR(ox, x0, 1e-5);
     EXPECT_NEAR(oy, y0, 1e-5);
     EXPECT_NEAR(v, 2.0, 1e-5);
+  }
+}
+
+TEST(SpectralHost, GaussianFindsTheVertexOfASampledGaussian) {
+  for (auto [x0, y0, e] : {std::tuple{0.3, -0.2, 0.0}, std::tuple{-0.45, 0.8, 0.3}}) {
+    float z[9];
+    for (int j = -1; j <= 1; ++j)
+      for (int i = -1; i <= 1; ++i)
+        z[(j + 1) * 3 + i + 1] =
+            static_cast<float>(0.7 * std::exp(-0.2 * (i - x0) * (i - x0) - e * (i - x0) * (j - y0) -
+                                              0.3 * (j - y0) * (j - y0)));
+    double ox, oy, v;
+    ASSERT_TRUE(internal::GaussianPeak(z, &ox, &oy, &v));
+    EXPECT_NEAR(ox, x0, 1e-5);
+    EXPECT_NEAR(oy, y0, 1e-5);
+    EXPECT_NEAR(v, 0.7, 1e-5);
+    z[7] = 0.0f;  // no logarithm: refused, the outputs left alone
+    ox = oy = v = 5.0;
+    EXPECT_FALSE(internal::GaussianPeak(z, &ox, &oy, &v));
+    EXPECT_EQ(ox, 5.0);
+    EXPECT_EQ(v, 5.0);
   }
 }
 
