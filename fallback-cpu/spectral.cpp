@@ -2,6 +2,7 @@
 // DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
 // OpenMP, and FFTW's 2D DFT (one plane per OpenMP thread) in place of the device's FFT passes.
 #include <fftw3.h>
+#include <omp.h>
 #include <unistd.h>
 
 #include <cstdio>
@@ -98,12 +99,16 @@ class FftwPlans {
   }
 
   // The plan of the 2D DFT of one width x height complex image from `in` to `out` (sign -1
-  // forward, +1 inverse), to be run with fftwf_execute_dft on arrays aligned like these.
-  fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out) {
+  // forward, +1 inverse) on `threads` OpenMP threads (1: the calling one; more only where
+  // FFTW's threads initialized, else 1), to be run with fftwf_execute_dft on arrays aligned like
+  // these.
+  fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out,
+                  int threads = 1) {
     const int align_in = fftwf_alignment_of(const_cast<float*>(in));
     const int align_out = fftwf_alignment_of(const_cast<float*>(out));
-    const Key key{width, height, sign, in == out, align_in, align_out};
     std::lock_guard<std::mutex> lock(mutex_);
+    if (!threaded_) threads = 1;
+    const Key key{width, height, sign, in == out, align_in, align_out, threads};
     auto it = plans_.find(key);
     if (it != plans_.end()) return it->second;
     // FFTW_MEASURE overwrites the arrays it plans on: scratch ones, aligned like the caller's.
@@ -114,6 +119,7 @@ class FftwPlans {
     float* b = in == out ? a : Aligned(a + n + 16, align_out);
     // (Every float alignment is found within 4 floats; were one not, the plan must not rely on it.)
     const bool matched = fftwf_alignment_of(a) == align_in && fftwf_alignment_of(b) == align_out;
+    if (threaded_) fftwf_plan_with_nthreads(threads);
     fftwf_plan plan = fftwf_plan_dft_2d(
         height, width, reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
         sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
@@ -127,9 +133,9 @@ class FftwPlans {
   }
 
  private:
-  using Key = std::tuple<int, int, int, bool, int, int>;
+  using Key = std::tuple<int, int, int, bool, int, int, int>;
 
-  FftwPlans() {
+  FftwPlans() : threaded_(fftwf_init_threads() != 0) {
     if (const char* env = std::getenv("GRIDLOC_FFTW_WISDOM")) {
       wisdom_ = env;
     } else {
@@ -171,9 +177,14 @@ class FftwPlans {
   }
 
   std::mutex mutex_;
+  const bool threaded_;
   std::map<Key, fftwf_plan> plans_;
   std::string wisdom_;
 };
+
+// Planes at least this large run on all threads when they cannot each have one (512 x 512 on
+// the 2-core VM: 0.8 ms on 2 threads, 1.3-1.8 ms on one).
+constexpr int64_t kThreadedFftMin = int64_t{1} << 16;
 
 }  // namespace
 
@@ -181,15 +192,36 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
                float* out) {
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   // Planes are 64-byte multiples apart (both sides are powers of two of at least 8), so every
-  // plane has the first one's alignment and runs the same plan; one plane per thread.
-  const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out);
-#pragma omp parallel for schedule(static) if (images > 1)
-  for (int m = 0; m < images; ++m) {
-    // Out of place, a complex DFT preserves its input (FFTW_PRESERVE_INPUT is the default).
+  // plane has the first one's alignment and runs the same plan. One plane per thread, as many
+  // rounds of them as fill every thread; the planes left over (fewer than the threads) one
+  // after another, each on all threads, where they are large enough.
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const bool large = int64_t{width} * height >= kThreadedFftMin;
+  const int shared = threads > 1 && large ? images % threads : 0;
+  const int own = images - shared;
+  // Out of place, a complex DFT preserves its input (FFTW_PRESERVE_INPUT is the default).
+  const auto run = [&](fftwf_plan plan, int m) {
     fftwf_execute_dft(plan, reinterpret_cast<fftwf_complex*>(const_cast<float*>(in) + plane * m),
                       reinterpret_cast<fftwf_complex*>(out + plane * m));
-    if (scale != 1.0f)
-      for (float *o = out + plane * m, *e = o + plane; o != e; ++o) *o *= scale;
+  };
+  if (own > 0) {
+    const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out);
+#pragma omp parallel for schedule(static) if (own > 1)
+    for (int m = 0; m < own; ++m) {
+      run(plan, m);
+      if (scale != 1.0f)
+        for (float *o = out + plane * m, *e = o + plane; o != e; ++o) *o *= scale;
+    }
+  }
+  if (shared > 0) {
+    const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out, threads);
+    for (int m = own; m < images; ++m) {
+      run(plan, m);
+      if (scale == 1.0f) continue;
+      float* o = out + plane * m;
+#pragma omp parallel for schedule(static)
+      for (int64_t i = 0; i < static_cast<int64_t>(plane); ++i) o[i] *= scale;
+    }
   }
 }
 

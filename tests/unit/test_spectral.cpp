@@ -97,6 +97,9 @@ Image Roll(const Image& in, int dx, int dy) {
 std::vector<Cd> ReferenceDft(const std::vector<float>& in, int width, int height, int images,
                              int sign) {
   std::vector<Cd> out(static_cast<size_t>(images) * width * height), tmp(out.size());
+  std::vector<Cd> ex(width), ey(height);  // e^{sign 2 pi i j / n}
+  for (int j = 0; j < width; ++j) ex[j] = std::polar(1.0, sign * 2.0 * M_PI * j / width);
+  for (int j = 0; j < height; ++j) ey[j] = std::polar(1.0, sign * 2.0 * M_PI * j / height);
   for (int m = 0; m < images; ++m) {
     const size_t base = static_cast<size_t>(m) * width * height;
     for (int y = 0; y < height; ++y)
@@ -104,9 +107,7 @@ std::vector<Cd> ReferenceDft(const std::vector<float>& in, int width, int height
         Cd acc = 0.0;
         for (int x = 0; x < width; ++x) {
           const size_t i = base + static_cast<size_t>(y) * width + x;
-          acc +=
-              Cd(in[2 * i], in[2 * i + 1]) *
-              std::polar(1.0, sign * 2.0 * M_PI * ((static_cast<int64_t>(k) * x) % width) / width);
+          acc += Cd(in[2 * i], in[2 * i + 1]) * ex[(static_cast<int64_t>(k) * x) % width];
         }
         tmp[base + static_cast<size_t>(y) * width + k] = acc;
       }
@@ -115,8 +116,7 @@ std::vector<Cd> ReferenceDft(const std::vector<float>& in, int width, int height
         Cd acc = 0.0;
         for (int y = 0; y < height; ++y)
           acc += tmp[base + static_cast<size_t>(y) * width + x] *
-                 std::polar(1.0,
-                            sign * 2.0 * M_PI * ((static_cast<int64_t>(l) * y) % height) / height);
+                 ey[(static_cast<int64_t>(l) * y) % height];
         out[base + static_cast<size_t>(l) * width + x] = acc;
       }
   }
@@ -180,28 +180,33 @@ TEST_P(Spectral, FftMatchesADoublePrecisionDft) {
 // directions with a scale, against the double-precision DFT (the measured plans may differ, so in
 // place and out of place need not round alike).
 TEST(SpectralTwin, FftOfEveryLayoutMatchesADoublePrecisionDft) {
-  const int w = 32, h = 8, images = 3;
-  const size_t n = 2 * static_cast<size_t>(w) * h * images;
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<float> u(-1.0f, 1.0f);
-  std::vector<float> in(n);
-  for (float& v : in) v = u(rng);
-  for (int sign : {-1, +1}) {
-    const float scale = sign > 0 ? 1.0f / (w * h) : 1.0f;
-    const std::vector<Cd> want = ReferenceDft(in, w, h, images, sign);
-    for (int offset : {0, 1}) {  // floats: 1 makes both arrays 4 mod 16 bytes
-      SCOPED_TRACE("sign " + std::to_string(sign) + ", offset " + std::to_string(offset));
-      std::vector<float> src(n + offset), dst(n + offset), same(n + offset);
-      std::copy(in.begin(), in.end(), src.begin() + offset);
-      std::copy(in.begin(), in.end(), same.begin() + offset);
-      cpu::gl_fft_2d(w, h, images, sign, scale, src.data() + offset, dst.data() + offset);
-      cpu::gl_fft_2d(w, h, images, sign, scale, same.data() + offset, same.data() + offset);
-      const std::vector<float> out(dst.begin() + offset, dst.end());
-      const std::vector<float> inplace(same.begin() + offset, same.end());
-      EXPECT_LT(RelativeMaxError(out, want, scale), 2e-6) << "out of place";
-      EXPECT_LT(RelativeMaxError(inplace, want, scale), 2e-6) << "in place";
-      EXPECT_TRUE(std::equal(in.begin(), in.end(), src.begin() + offset))
-          << "the input of an out-of-place FFT was changed";
+  // Small planes one per thread; large ones (>= 2^16 values) also on all threads for the plane
+  // left over.
+  for (auto [w, h] : {std::pair{32, 8}, std::pair{512, 128}}) {
+    SCOPED_TRACE(std::to_string(w) + " x " + std::to_string(h));
+    const int images = 3;
+    const size_t n = 2 * static_cast<size_t>(w) * h * images;
+    std::mt19937 rng(7);
+    std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+    std::vector<float> in(n);
+    for (float& v : in) v = u(rng);
+    for (int sign : {-1, +1}) {
+      const float scale = sign > 0 ? 1.0f / (w * h) : 1.0f;
+      const std::vector<Cd> want = ReferenceDft(in, w, h, images, sign);
+      for (int offset : {0, 1}) {  // floats: 1 makes both arrays 4 mod 16 bytes
+        SCOPED_TRACE("sign " + std::to_string(sign) + ", offset " + std::to_string(offset));
+        std::vector<float> src(n + offset), dst(n + offset), same(n + offset);
+        std::copy(in.begin(), in.end(), src.begin() + offset);
+        std::copy(in.begin(), in.end(), same.begin() + offset);
+        cpu::gl_fft_2d(w, h, images, sign, scale, src.data() + offset, dst.data() + offset);
+        cpu::gl_fft_2d(w, h, images, sign, scale, same.data() + offset, same.data() + offset);
+        const std::vector<float> out(dst.begin() + offset, dst.end());
+        const std::vector<float> inplace(same.begin() + offset, same.end());
+        EXPECT_LT(RelativeMaxError(out, want, scale), 2e-6) << "out of place";
+        EXPECT_LT(RelativeMaxError(inplace, want, scale), 2e-6) << "in place";
+        EXPECT_TRUE(std::equal(in.begin(), in.end(), src.begin() + offset))
+            << "the input of an out-of-place FFT was changed";
+      }
     }
   }
 }
