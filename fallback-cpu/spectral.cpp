@@ -5,6 +5,7 @@
 #include <omp.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -31,21 +32,56 @@ constexpr int64_t kParallelMin = int64_t{1} << 15;
 
 namespace {
 
-// Row y of an image rotated (gl_rotated_sample), into out (ivdep: GCC does not see that the
-// gathers cannot alias the store, restrict or not).
+// Row y of an image rotated (gl_rotated_sample's values), into out, without gathers: the sample
+// positions and their corners first (into the scratch rows), then runs of pixels whose bilinear
+// corner is (x + offset, y0) for one offset and y0 (all of a row for small rotations, 115 px at
+// 0.5 deg), loaded from two image rows as they lie; the rest (outside, or on the last column or
+// row) through gl_bilinear. 3x faster than the gathers per pixel on the AVX-512 VM.
+struct RotatedScratch {
+  float *sx, *sy;  // sample position per pixel
+  int32_t* run;    // 1 where the pixel continues the previous pixel's run
+};
+
 void RotatedRow(const float* __restrict img, int width, int height, float c, float sn, int y,
-                float* __restrict out) {
+                const RotatedScratch& t, float* __restrict out) {
+  float* __restrict sx = t.sx;
+  float* __restrict sy = t.sy;
+  int32_t* __restrict run = t.run;
+  for (int x = 0; x < width; ++x) gl_rotated_position(width, height, c, sn, x, y, sx + x, sy + x);
+  const float last_x = static_cast<float>(width - 1), last_y = static_cast<float>(height - 1);
+  // Interior corners (not outside, not on the last column or row) that advance one column from
+  // the previous pixel's in the same row.
+  run[0] = 0;
+  for (int x = 1; x < width; ++x) {
+    const float fx = GL_FLOORF(sx[x]), fy = GL_FLOORF(sy[x]);
+    run[x] = (fx >= 0.0f) & (fx < last_x) & (fy >= 0.0f) & (fy < last_y) &
+             (fy == GL_FLOORF(sy[x - 1])) & (fx == GL_FLOORF(sx[x - 1]) + 1.0f);
+  }
+  int x = 0;
+  while (x < width) {
+    const float fx0 = GL_FLOORF(sx[x]), fy0 = GL_FLOORF(sy[x]);
+    if (!(fx0 >= 0.0f && fx0 < last_x && fy0 >= 0.0f && fy0 < last_y)) {
+      out[x] = gl_bilinear(img, width, height, sx[x], sy[x]);
+      ++x;
+      continue;
+    }
+    int end = x + 1;
+    while (end < width && run[end]) ++end;
+    const float* r0 = img + static_cast<size_t>(fy0) * width + static_cast<int>(fx0);
+    const float* r1 = r0 + width;
 #pragma GCC ivdep
-  for (int x = 0; x < width; ++x) out[x] = gl_rotated_sample(img, width, height, c, sn, x, y);
+    for (int k = 0; k < end - x; ++k)
+      out[x + k] = gl_bilinear_blend(r0[k], r0[k + 1], r1[k], r1[k + 1],
+                                     sx[x + k] - (fx0 + static_cast<float>(k)), sy[x + k] - fy0);
+    x = end;
+  }
 }
 
-// Row y of slot s into every other float of `out` (the real or the imaginary parts of a packed
-// row): gl_slot_value per pixel, the slot's choices made outside the loops, which vectorize (a
-// rotated slot's samples go through `scratch`, width floats: gathers and a strided store in one
-// loop do not).
-void PackSlotRow(const GlSpectralParams& p, const float* refs, const float* movs, const float* wx,
-                 const float* wy, const int32_t* slots, const float* slot_f, int s, int y,
-                 float* __restrict scratch, float* __restrict out) {
+// Row y of slot s into `out` (width floats): gl_slot_value per pixel, the slot's choices made
+// outside the loops, which vectorize.
+void SlotRow(const GlSpectralParams& p, const float* refs, const float* movs, const float* wx,
+             const float* wy, const int32_t* slots, const float* slot_f, int s, int y,
+             const RotatedScratch& t, float* __restrict out) {
   const int width = p.width, height = p.height;
   const size_t plane = static_cast<size_t>(width) * height;
   const float* img = (slots[4 * s] == GL_SLOT_REFERENCE ? refs : movs) + slots[4 * s + 1] * plane;
@@ -53,32 +89,42 @@ void PackSlotRow(const GlSpectralParams& p, const float* refs, const float* movs
   const float wys = wy[static_cast<size_t>(s) * height + y];
   const float* v = img + static_cast<size_t>(y) * width;
   if (slots[4 * s + 2]) {
-    RotatedRow(img, width, height, slot_f[2 * s], slot_f[2 * s + 1], y, scratch);
-    v = scratch;
+    RotatedRow(img, width, height, slot_f[2 * s], slot_f[2 * s + 1], y, t, out);
+    v = out;
   }
-  for (int x = 0; x < width; ++x) out[2 * x] = (wxs[x] * wys) * v[x];
+  for (int x = 0; x < width; ++x) out[x] = (wxs[x] * wys) * v[x];
 }
 
 }  // namespace
 
-// Row by row (gl_pack_pixel's values: each plane row holds slots 2j and 2j + 1).
+// Row by row (gl_pack_pixel's values: each plane row holds slots 2j and 2j + 1): each slot's row
+// on its own, then both interleaved (a strided store in the slots' loops does not vectorize).
 void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float* movs,
                       const float* wx, const float* wy, const int32_t* slots, const float* slot_f,
                       float* z) {
   const int64_t rows = static_cast<int64_t>(gl_spectrum_planes(&p)) * p.height;
+  const size_t w = static_cast<size_t>(p.width);
 #pragma omp parallel if (rows * p.width >= kParallelMin)
   {
-    std::vector<float> scratch(p.width);
+    std::vector<float> scratch(4 * w);
+    std::vector<int32_t> run(w);
+    const RotatedScratch t{scratch.data() + 2 * w, scratch.data() + 3 * w, run.data()};
+    float* __restrict a = scratch.data();
+    float* __restrict b = scratch.data() + w;
 #pragma omp for schedule(static)
     for (int64_t r = 0; r < rows; ++r) {
       const int j = static_cast<int>(r >> p.log2_height);
       const int y = static_cast<int>(r & (p.height - 1));
-      float* row = z + (2 * r << p.log2_width);
-      PackSlotRow(p, refs, movs, wx, wy, slots, slot_f, 2 * j, y, scratch.data(), row);
+      float* __restrict row = z + (2 * r << p.log2_width);
+      SlotRow(p, refs, movs, wx, wy, slots, slot_f, 2 * j, y, t, a);
       if (2 * j + 1 < p.num_slots)
-        PackSlotRow(p, refs, movs, wx, wy, slots, slot_f, 2 * j + 1, y, scratch.data(), row + 1);
+        SlotRow(p, refs, movs, wx, wy, slots, slot_f, 2 * j + 1, y, t, b);
       else
-        for (int x = 0; x < p.width; ++x) row[2 * x + 1] = 0.0f;
+        std::fill(b, b + w, 0.0f);
+      for (size_t x = 0; x < w; ++x) {
+        row[2 * x] = a[x];
+        row[2 * x + 1] = b[x];
+      }
     }
   }
 }

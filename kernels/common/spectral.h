@@ -119,6 +119,14 @@ GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl
   *x = (gl_int)(*i & (p->width - 1));
 }
 
+/* The bilinear blend of the corners v00 (x0, y0), v10 (x0 + 1, y0), v01, v11 at fractions
+ * (tx, ty) from (x0, y0). */
+GL_INLINE float gl_bilinear_blend(float v00, float v10, float v01, float v11, float tx, float ty) {
+  const float top = v00 + tx * (v10 - v00);
+  const float bottom = v01 + tx * (v11 - v01);
+  return top + ty * (bottom - top);
+}
+
 /* Bilinear sample of a width x height image at (x, y) pixels; 0 outside the pixel centres. */
 GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int height, float x,
                             float y) {
@@ -140,19 +148,26 @@ GL_INLINE float gl_bilinear(GL_GLOBAL const float* img, gl_int width, gl_int hei
   const float v10 = img[(gl_long)y0 * width + x1];
   const float v01 = img[(gl_long)y1 * width + x0];
   const float v11 = img[(gl_long)y1 * width + x1];
-  const float top = v00 + tx * (v10 - v00);
-  const float bottom = v01 + tx * (v11 - v01);
-  return inside ? top + ty * (bottom - top) : 0.0f;
+  const float v = gl_bilinear_blend(v00, v10, v01, v11, tx, ty);
+  return inside ? v : 0.0f;
 }
 
-/* Pixel (x, y) of a width x height image rotated about pixel (width/2, height/2) by the angle of
- * cosine c and sine sn: the image sampled at R(theta)(p - c) + c. */
-GL_INLINE float gl_rotated_sample(GL_GLOBAL const float* img, gl_int width, gl_int height, float c,
-                                  float sn, gl_int x, gl_int y) {
+/* Where pixel (x, y) of a width x height image rotated about pixel (width/2, height/2) by the
+ * angle of cosine c and sine sn samples the image: R(theta)(p - c) + c. */
+GL_INLINE void gl_rotated_position(gl_int width, gl_int height, float c, float sn, gl_int x,
+                                   gl_int y, float* sx, float* sy) {
   const float dx = (float)(x - width / 2);
   const float dy = (float)(y - height / 2);
-  return gl_bilinear(img, width, height, c * dx - sn * dy + (float)(width / 2),
-                     sn * dx + c * dy + (float)(height / 2));
+  *sx = c * dx - sn * dy + (float)(width / 2);
+  *sy = sn * dx + c * dy + (float)(height / 2);
+}
+
+/* Pixel (x, y) of the image rotated (gl_rotated_position), bilinearly sampled. */
+GL_INLINE float gl_rotated_sample(GL_GLOBAL const float* img, gl_int width, gl_int height, float c,
+                                  float sn, gl_int x, gl_int y) {
+  float sx, sy;
+  gl_rotated_position(width, height, c, sn, x, y, &sx, &sy);
+  return gl_bilinear(img, width, height, sx, sy);
 }
 
 /* Slot s at pixel (x, y) (index i in the plane): its image times its window, rotated when the

@@ -393,7 +393,8 @@ TEST_F(Parity, ScoreCandidateListOnEveryPyramidLevel) {
 }
 
 // The spectral kernels (kernels/spectral.cl) against their twins (fallback-cpu/spectral.cpp), on
-// two pairs of real KITTI scan images and a rotated, re-windowed pair, under SPOMF with the
+// two pairs of real KITTI scan images and rotated, re-windowed pairs (0.3 rad, and small
+// rotations, which the twin samples in runs of contiguous loads), under SPOMF with the
 // low-pass and the upsampled DFT and under plain POMF with the paraboloid. Each kernel is fed
 // the device's own input of that stage, so errors do not compound; the device runs its default
 // FFT (VkFFT when built with it) and gridloc's Stockham kernel gl_fft_rows (GRIDLOC_FFT=stockham),
@@ -451,7 +452,11 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
     movs.insert(movs.end(), moved.data.begin(), moved.data.end());
   }
   const std::vector<internal::PairSpec> pairs = {
-      {0, 0, false, 0.0, 0.0, 0.0}, {1, 1, false, 0.0, 3.7, -8.1}, {0, 1, true, 0.3, 2.5, -1.25}};
+      {0, 0, false, 0.0, 0.0, 0.0},
+      {1, 1, false, 0.0, 3.7, -8.1},
+      {0, 1, true, 0.3, 2.5, -1.25},
+      {1, 1, true, 0.008, 0.0, 0.0},  // long runs in the twin
+      {0, 1, true, -0.012, 1.0, 2.0}};
   setenv("GRIDLOC_FFT", "stockham", 1);
   const std::unique_ptr<internal::Backend> stockham = testing::MakeBackend("opencl");
   unsetenv("GRIDLOC_FFT");
