@@ -78,21 +78,26 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
   const bool weights = o.map_channel == GridChannel::kWeight;
   Require(!weights || !submap.values_only(), "weight channel on a values-only map");
   const double inner = o.max_range_m - o.taper_m;
-  for (int j = 0; j < n; ++j) {
+  const double range2 = o.max_range_m * o.max_range_m, inner2 = inner * inner;
+  // Per row only the columns of the submap and (to a cell's margin) of the disc.
+  const int i_lo = std::max(0, -ox), i_hi = std::min(n, sg.width - ox);
+  for (int j = std::max(0, -oy); j < std::min(n, sg.height - oy); ++j) {
     const int sy = oy + j;
-    if (sy < 0 || sy >= sg.height) continue;
     const double wy = win.origin_y + (j + 0.5) * res - prediction.y;
-    for (int i = 0; i < n; ++i) {
-      const int sx = ox + i;
-      if (sx < 0 || sx >= sg.width) continue;
+    if (wy * wy >= range2) continue;
+    const double half = std::sqrt(range2 - wy * wy);
+    const double x0 = prediction.x - win.origin_x - 0.5 * res;  // i at wx = 0
+    const int a = std::max(i_lo, static_cast<int>(std::floor((x0 - half) / res)));
+    const int b = std::min(i_hi, static_cast<int>(std::ceil((x0 + half) / res)) + 1);
+    for (int i = a; i < b; ++i) {
       const double wx = win.origin_x + (i + 0.5) * res - prediction.x;
-      const double r = std::hypot(wx, wy);
-      if (r >= o.max_range_m) continue;
-      const int64_t cell = static_cast<int64_t>(sy) * sg.width + sx;
+      const double r2 = wx * wx + wy * wy;
+      if (r2 >= range2) continue;
+      const int64_t cell = static_cast<int64_t>(sy) * sg.width + ox + i;
       const double v = weights ? submap.WeightSum(cell) : submap.value()[cell] / 255.0;
       if (v <= 0.0) continue;
       const double taper =
-          r <= inner ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (r - inner) / o.taper_m));
+          r2 <= inner2 ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (std::sqrt(r2) - inner) / o.taper_m));
       reference.at(i, j) = static_cast<float>(v * taper);
       m.map_mass += v * taper;
     }

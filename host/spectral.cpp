@@ -37,15 +37,18 @@ void CheckSameSize(const Image& reference, const Image& moving) {
                     std::to_string(moving.width) + " x " + std::to_string(moving.height) + ")");
 }
 
-// Runs the pairs over one reference and num_moving moving images on the engine's backend.
+// Runs the pairs over one reference and num_moving moving images on the engine's backend
+// (scales: PrepareSpectral's).
 std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, int height,
                                               const float* reference, const float* moving,
                                               int num_moving,
                                               const std::vector<internal::PairSpec>& pairs,
                                               const PhaseCorrelationOptions& options,
-                                              bool apodize_x, bool apodize_y) {
-  const internal::SpectralInput in = internal::PrepareSpectral(
-      width, height, reference, 1, moving, num_moving, pairs, options, apodize_x, apodize_y);
+                                              bool apodize_x, bool apodize_y,
+                                              internal::SpectralScales* scales = nullptr) {
+  const internal::SpectralInput in =
+      internal::PrepareSpectral(width, height, reference, 1, moving, num_moving, pairs, options,
+                                apodize_x, apodize_y, scales);
   internal::SpectralOutput out;
   engine.backend(Stage::kSpectral).PhaseCorrelate(in, &out);
   return out.peaks;
@@ -123,13 +126,12 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
 
 // Correlate, then (options.recentre_window, with a window) again with each pair's moving
 // window centred on the first pass's shift. The first pass only places the window (one off by
-// a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse.
-std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
-                                                 const float* reference, const float* moving,
-                                                 int num_moving,
-                                                 std::vector<internal::PairSpec> pairs,
-                                                 const PhaseCorrelationOptions& options,
-                                                 bool apodize_x, bool apodize_y) {
+// a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse. (scales: the full-size
+// pass's, PrepareSpectral's.)
+std::vector<PhaseCorrelation> CorrelateRecentred(
+    const Engine& engine, int width, int height, const float* reference, const float* moving,
+    int num_moving, std::vector<internal::PairSpec> pairs, const PhaseCorrelationOptions& options,
+    bool apodize_x, bool apodize_y, internal::SpectralScales* scales = nullptr) {
   if (options.recentre_window && options.apodize) {
     const std::vector<PhaseCorrelation> first = CorrelateCoarse(
         engine, width, height, reference, moving, num_moving, pairs, options, apodize_x, apodize_y);
@@ -139,7 +141,7 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
     }
   }
   return ToCorrelations(Correlate(engine, width, height, reference, moving, num_moving, pairs,
-                                  options, apodize_x, apodize_y),
+                                  options, apodize_x, apodize_y, scales),
                         width, height);
 }
 
@@ -254,6 +256,8 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
   const float* mov = moving.data.data();
+  // The images' spectral RMS, once for every full-size correlation of the two below.
+  internal::SpectralScales scales;
 
   double theta = 0.0;
   bool flipped = false;
@@ -271,7 +275,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     PhaseCorrelationOptions coarse = co;  // only the best of the batch matters here
     if (coarse.subpixel == SubPixel::kUpsampledDft) coarse.subpixel = SubPixel::kParaboloid;
     const std::vector<internal::SpectralPeak> tried =
-        Correlate(engine, w, h, ref, mov, 1, pairs, coarse, true, true);
+        Correlate(engine, w, h, ref, mov, 1, pairs, coarse, true, true, &scales);
     size_t best = 0;
     for (size_t i = 1; i < tried.size(); ++i)
       if (tried[i].sub_value > tried[best].sub_value) best = i;
@@ -281,8 +285,8 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   } else {
     // Rotation modulo pi: the polar magnitude spectra, correlated along the angle (rows,
     // periodic: no window) and the radius (columns, apodized).
-    const internal::SpectralInput spectra =
-        internal::PrepareSpectral(w, h, ref, 1, mov, 1, {internal::PairSpec{}}, co, true, true);
+    const internal::SpectralInput spectra = internal::PrepareSpectral(
+        w, h, ref, 1, mov, 1, {internal::PairSpec{}}, co, true, true, &scales);
     const internal::PolarRequest request =
         internal::PreparePolar(spectra, angles, radii, options.min_radius);
     internal::PolarOutput polar;
@@ -302,7 +306,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     // the higher peak wins.
     const std::vector<internal::SpectralPeak> branches =
         Correlate(engine, w, h, ref, mov, 1, {{0, 0, true, theta0}, {0, 0, true, theta0 + M_PI}},
-                  co, true, true);
+                  co, true, true, &scales);
     flipped = branches[1].sub_value > branches[0].sub_value;
     theta = theta0 + (flipped ? M_PI : 0.0);
     t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
@@ -319,7 +323,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     for (int k = -k_steps; k <= k_steps; ++k)
       pairs.push_back({0, 0, true, theta + k * step, t.dx, t.dy});
     const std::vector<internal::SpectralPeak> tried =
-        Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true);
+        Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true, &scales);
     // v(k) = a + b k + c k^2 over k = -K..K: sum k = sum k^3 = 0 decouples b.
     double s0 = 0, s2 = 0, s4 = 0, sv = 0, skv = 0, sk2v = 0;
     size_t best = 0;
@@ -342,7 +346,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   }
   // The translation of the moving image unrotated by theta (window centred on the estimate).
   t = CorrelateRecentred(engine, w, h, ref, mov, 1, {{0, 0, true, theta, t.dx, t.dy}}, co, true,
-                         true)[0];
+                         true, &scales)[0];
 
   r.rotation = WrapAngle(theta);
   const double c = std::cos(theta), s = std::sin(theta);

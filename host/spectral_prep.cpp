@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <complex>
 #include <limits>
 #include <string>
 #include <utility>
@@ -98,7 +99,7 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
                               const float* moving, int num_moving,
                               const std::vector<PairSpec>& pairs,
                               const PhaseCorrelationOptions& options, bool apodize_x,
-                              bool apodize_y) {
+                              bool apodize_y, SpectralScales* scales) {
   CheckSpectralSize(width, "image width");
   CheckSpectralSize(height, "image height");
   if (references == nullptr || moving == nullptr || num_references <= 0 || num_moving <= 0)
@@ -148,7 +149,12 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   in.sidelobe_radius = options.sidelobe_radius;
 
   const size_t plane = static_cast<size_t>(width) * height;
-  std::vector<double> s_ref(num_references, -1.0), s_mov(num_moving, -1.0);
+  SpectralScales own;
+  SpectralScales& sc = scales ? *scales : own;
+  sc.reference.resize(num_references, -1.0);
+  sc.moving.resize(num_moving, -1.0);
+  std::vector<double>& s_ref = sc.reference;
+  std::vector<double>& s_mov = sc.moving;
   // The slots: each reference once (its window), each distinct windowed, rotated moving image.
   std::vector<int> ref_slot(num_references, -1);
   std::vector<std::pair<PairSpec, int>> moving_slots;  // what a moving image's slot holds, slot
@@ -166,12 +172,12 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
       throw Invalid("a pair names an image that is not given");
     if (!std::isfinite(s.rotation) || !std::isfinite(s.window_dx) || !std::isfinite(s.window_dy))
       throw Invalid("non-finite rotation or window offset");
-    if (s_ref[s.reference] < 0.0) {
+    if (s_ref[s.reference] < 0.0)
       s_ref[s.reference] = SpectralRms(references + plane * s.reference, width, height, window_x,
                                        window_y, "the reference image");
+    if (ref_slot[s.reference] < 0)
       ref_slot[s.reference] =
           add_slot(GL_SLOT_REFERENCE, s.reference, false, 0.0, window_x, window_y);
-    }
     if (s_mov[s.moving] < 0.0)
       s_mov[s.moving] = SpectralRms(moving + plane * s.moving, width, height, window_x, window_y,
                                     "the moving image");
@@ -241,28 +247,35 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   p->count_y = std::min(2 * in.band_y + 1, hh);
   kx->resize(2 * static_cast<size_t>(n) * p->count_x * s);
   ky->resize(2 * static_cast<size_t>(n) * s * hh);
-  // e^{2 pi i f pos / len} at sample i of the pair centred at `centre`, frequency bin k, the phase
-  // reduced exactly before the trigonometry.
-  auto factor = [s, h](double centre, int i, int k, int len, float* out) {
-    const double pos = centre + (i - 0.5 * (s - 1)) * h;
-    const double cycles = std::remainder(gl_signed_frequency(k, len) * pos, len) / len;
-    out[0] = static_cast<float>(std::cos(2.0 * M_PI * cycles));
-    // The Nyquist bin is its own mirror: its real factor keeps the DFT of a Hermitian spectrum
-    // real between pixels (two pairs share a plane, gl_dft_upsample_rows).
-    out[1] = 2 * k == len ? 0.0f : static_cast<float>(std::sin(2.0 * M_PI * cycles));
+  // e^{2 pi i f pos_i / len} for the samples pos_i = centre + (i - (s - 1) / 2) h of a pair,
+  // frequency bin k, into out[i * stride]: the first sample's phase and the step's reduced
+  // exactly before the trigonometry, the others by complex multiplication in double (a rounding
+  // of ~1e-16 per sample; two sincos per bin instead of one per sample).
+  auto factors = [s, h](double centre, int k, int len, float* out, size_t stride) {
+    const double f = gl_signed_frequency(k, len);
+    const double first = std::remainder(f * (centre - 0.5 * (s - 1) * h), len) / len;
+    const double step = std::remainder(f * h, len) / len;
+    const std::complex<double> e = std::polar(1.0, 2.0 * M_PI * step);
+    std::complex<double> v = std::polar(1.0, 2.0 * M_PI * first);
+    for (int i = 0; i < s; ++i, v *= e) {
+      out[i * stride] = static_cast<float>(v.real());
+      // The Nyquist bin is its own mirror: its real factor keeps the DFT of a Hermitian spectrum
+      // real between pixels (two pairs share a plane, gl_dft_upsample_rows).
+      out[i * stride + 1] = 2 * k == len ? 0.0f : static_cast<float>(v.imag());
+    }
   };
   // Only the band's bins, the only ones the kernels read: kx per (pair, band column, sample),
   // ky per (pair, sample, row bin; the rows outside the band are left as they are).
-  for (int b = 0; b < n; ++b)
-    for (int i = 0; i < s; ++i) {
-      for (int r = 0; r < p->count_x; ++r)
-        factor(cx[b], i, gl_band_bin(r, p->band_x, p->count_x, w), w,
-               kx->data() + 2 * ((static_cast<size_t>(b) * p->count_x + r) * s + i));
-      for (int r = 0; r < p->count_y; ++r) {
-        const int k = gl_band_bin(r, p->band_y, p->count_y, hh);
-        factor(cy[b], i, k, hh, ky->data() + 2 * ((static_cast<size_t>(b) * s + i) * hh + k));
-      }
+  for (int b = 0; b < n; ++b) {
+    for (int r = 0; r < p->count_x; ++r)
+      factors(cx[b], gl_band_bin(r, p->band_x, p->count_x, w), w,
+              kx->data() + 2 * (static_cast<size_t>(b) * p->count_x + r) * s, 2);
+    for (int r = 0; r < p->count_y; ++r) {
+      const int k = gl_band_bin(r, p->band_y, p->count_y, hh);
+      factors(cy[b], k, hh, ky->data() + 2 * (static_cast<size_t>(b) * s * hh + k),
+              2 * static_cast<size_t>(hh));
     }
+  }
 }
 
 void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {

@@ -43,15 +43,24 @@ bool IsSpectralSize(int n);
 // message.
 void CheckSpectralSize(int n, const char* what);
 
+// The spectral RMS of each image under its window (the s_C, s_D of GlSpectralParams), per
+// reference and per moving image; negative: not computed yet.
+struct SpectralScales {
+  std::vector<double> reference, moving;
+};
+
 // The kernel inputs for `pairs` over contiguous width x height images (the arrays must outlive
 // the input). Validates sizes, options, every pixel (finite) and every image (not zero
 // everywhere under the window); apodize_x / apodize_y select the Hann window per axis (the
-// angle axis of a polar image is periodic and takes none).
+// angle axis of a polar image is periodic and takes none). With `scales`, the RMS (and the
+// validation) of an image runs only where scales has none yet, and the ones computed are kept
+// there: calls on the same images with the same options.apodize, apodize_x and apodize_y can
+// share one.
 SpectralInput PrepareSpectral(int width, int height, const float* references, int num_references,
                               const float* moving, int num_moving,
                               const std::vector<PairSpec>& pairs,
                               const PhaseCorrelationOptions& options, bool apodize_x,
-                              bool apodize_y);
+                              bool apodize_y, SpectralScales* scales = nullptr);
 
 // The polar tables for the magnitude spectra of `in`'s images: `angles` over [0, pi) and `radii`
 // from min_radius to 0.5 cycles per pixel (both powers of two).
