@@ -8,6 +8,7 @@
 #include <map>
 #include <memory>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "cli_util.hpp"
@@ -43,6 +44,10 @@ const char* kLocalizeUsage =
     "                       matched (same frames, higher throughput); default on\n"
     "  --background-submaps on|off  build the next submap on a worker thread ahead of the\n"
     "                       vehicle; off builds it in the frame that needs it; default on\n"
+    "  --rate X             take scan k no earlier than (its stamp - the first's) / X after\n"
+    "                       the start: X = 1 as the LiDAR delivers them, 5 at five times\n"
+    "                       that (the latencies of a sensor stream, the workers in the\n"
+    "                       gaps); default 0: every scan as soon as the last is done\n"
     "  --inject-faults \"RATE MIN_M MAX_M [SEED]\"  fmt, fused: replace this share of the map\n"
     "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
@@ -94,11 +99,27 @@ gridloc::MotionModel SyntheticMotion(const gridloc::Dataset& ds, const std::stri
 }  // namespace
 
 int RunLocalize(int argc, char** argv) {
-  auto args =
-      ParseArgs(argc, argv, 2,
-                {"dataset", "map", "method", "out", "kitti-out", "frame-log", "report", "frames", "init",
-                 "init-sigma", "backend", "device", "synthetic-odometry", "integrity",
-                 "lidar-odometry", "inject-faults", "background-submaps", "routing", "pipeline"});
+  auto args = ParseArgs(argc, argv, 2,
+                        {"dataset",
+                         "map",
+                         "method",
+                         "out",
+                         "kitti-out",
+                         "frame-log",
+                         "report",
+                         "frames",
+                         "init",
+                         "init-sigma",
+                         "backend",
+                         "device",
+                         "synthetic-odometry",
+                         "integrity",
+                         "lidar-odometry",
+                         "inject-faults",
+                         "background-submaps",
+                         "routing",
+                         "pipeline",
+                         "rate"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
     return 0;
@@ -134,6 +155,13 @@ int RunLocalize(int argc, char** argv) {
     Fail("--init-sigma must be two positive numbers \"sxy syaw\"");
   int first, last;
   gridloc::cli::ParseFrames(args, &first, &last);
+  double rate = 0.0;
+  if (args.count("rate")) {
+    char tail = 0;
+    if (std::sscanf(args["rate"].c_str(), "%lf %c", &rate, &tail) != 1 || !(rate >= 0.0) ||
+        !std::isfinite(rate))
+      Fail("--rate must be a number >= 0 (0: as fast as possible)");
+  }
 
   const auto ds = gridloc::OpenDataset(args["dataset"]);
   if (last < 0 || last > ds->size()) last = ds->size();
@@ -192,6 +220,10 @@ int RunLocalize(int argc, char** argv) {
                  "fmt_ms,total_ms,kernel_ms\n");
   }
   for (int k = first; k < last; ++k) {
+    if (rate > 0.0)
+      std::this_thread::sleep_until(
+          start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
+                      std::chrono::duration<double>((ds->stamp(k) - ds->stamp(first)) / rate)));
     gridloc::FrameResult r;
     if (pipeline) {
       pipeline->Next(&r);
@@ -215,8 +247,8 @@ int RunLocalize(int argc, char** argv) {
     if (frame_log) {
       double kernel_ms = 0.0;
       for (const gridloc::KernelTime& t : r.kernels) kernel_ms += t.ms;
-      std::fprintf(frame_log, "%d,%.6f,%s,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n", k,
-                   r.stamp, gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
+      std::fprintf(frame_log, "%d,%.6f,%s,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n", k, r.stamp,
+                   gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
                    static_cast<long long>(r.candidates), r.field_rebuilt ? 1 : 0, r.weight_ms,
                    r.submap_ms, r.score_ms, r.fmt_ms, r.total_ms, kernel_ms);
     }
@@ -310,6 +342,7 @@ int RunLocalize(int argc, char** argv) {
   report.Set("scoring_backend", engine.stage_backend_kind(gridloc::Stage::kScoring));
   report.Set("routing", engine.routing_summary());
   report.Set("pipeline", pipeline ? "on" : "off");
+  report.Set("rate", rate);
   report.Set("method", method);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
   report.Set("wall_s", s);  // reading the scans included
