@@ -1,6 +1,7 @@
 // CPU twin of kernels/spectral.cl (Rohde §III-B phase correlation, Guizar-Sicairos upsampled
 // DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
-// OpenMP, and FFTW's 2D DFT (one plane per OpenMP thread) in place of the device's FFT passes.
+// OpenMP, and FFTW's 2D DFT (one plane per OpenMP thread, a plane left over on all of them) in
+// place of the device's FFT passes.
 #include <fftw3.h>
 #include <omp.h>
 #include <unistd.h>
@@ -169,6 +170,8 @@ class FftwPlans {
     fftwf_plan plan = fftwf_plan_dft_2d(
         height, width, reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
         sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
+    if (threaded_)
+      fftwf_plan_with_nthreads(1);  // FFTW's default, for other planners in the process
     fftwf_free(scratch);
     if (!plan)
       throw std::runtime_error("gl_fft_2d: FFTW has no plan for " + std::to_string(width) + " x " +
