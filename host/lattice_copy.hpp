@@ -14,6 +14,9 @@ namespace gridloc::internal {
 // is poorer (a values-only tile makes the submap values-only). Returns the number of cells
 // copied.
 int64_t CopyOverlap(const Grid& src, int64_t sx0, int64_t sy0, Grid* dst, int64_t dx0, int64_t dy0);
+// The same for the values only, into the row-major cell values `dst` of a grid of geometry `dg`.
+int64_t CopyOverlapValues(const Grid& src, int64_t sx0, int64_t sy0, const GridGeometry& dg,
+                          uint8_t* dst, int64_t dx0, int64_t dy0);
 
 // The number of cells the rectangles [ax0, ax0 + aw) x [ay0, ay0 + ah) and
 // [bx0, bx0 + bw) x [by0, by0 + bh) (lattice cells) have in common.

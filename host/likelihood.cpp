@@ -12,8 +12,12 @@
 namespace gridloc {
 
 LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& options) {
-  const GridGeometry& g = grid.geometry();
-  if (g.cells() == 0 || static_cast<int64_t>(grid.value().size()) != g.cells())
+  return MakeLikelihoodField(grid.geometry(), grid.value(), options);
+}
+
+LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8_t>& value,
+                                    const LikelihoodOptions& options) {
+  if (g.cells() == 0 || static_cast<int64_t>(value.size()) != g.cells())
     throw Error(ErrorCode::kInvalidArgument, "likelihood field: empty grid");
   if (!(options.sigma_cells > 0.0) || !std::isfinite(options.sigma_cells))
     throw Error(ErrorCode::kInvalidArgument, "likelihood field: sigma_cells must be > 0");
@@ -23,35 +27,45 @@ LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& o
   // exp(-d^2 / 2 sigma^2) = gauss(dx) * gauss(dy): the max over the square factorizes.
   std::vector<float> gauss(r + 1);
   for (int d = 0; d <= r; ++d)
-    gauss[d] = static_cast<float>(
-        std::exp(-0.5 * d * d / (options.sigma_cells * options.sigma_cells)));
+    gauss[d] =
+        static_cast<float>(std::exp(-0.5 * d * d / (options.sigma_cells * options.sigma_cells)));
   const int w = g.width, h = g.height;
+  // Both passes take one offset at a time over a whole row (contiguous, so the loops vectorize);
+  // the maxima of the same products in any order are the same floats.
   std::vector<float> rows(static_cast<size_t>(g.cells()));
-  const uint8_t* m = grid.value().data();
+  const uint8_t* m = value.data();
 #pragma omp parallel for schedule(static)
   for (int y = 0; y < h; ++y) {
-    const uint8_t* row = m + static_cast<int64_t>(y) * w;
-    float* out = rows.data() + static_cast<int64_t>(y) * w;
-    for (int x = 0; x < w; ++x) {
-      float best = 0.0f;
-      for (int dx = std::max(-r, -x); dx <= std::min(r, w - 1 - x); ++dx)
-        best = std::max(best, static_cast<float>(row[x + dx]) * gauss[dx < 0 ? -dx : dx]);
-      out[x] = best;
+    const uint8_t* __restrict row = m + static_cast<int64_t>(y) * w;
+    float* __restrict out = rows.data() + static_cast<int64_t>(y) * w;
+    std::fill(out, out + w, 0.0f);
+    for (int dx = -r; dx <= r; ++dx) {
+      const float wd = gauss[dx < 0 ? -dx : dx];
+      const int lo = std::max(0, -dx), hi = std::min(w, w - dx);
+      const uint8_t* __restrict src = row + dx;
+      for (int x = lo; x < hi; ++x) out[x] = std::max(out[x], static_cast<float>(src[x]) * wd);
     }
   }
   LikelihoodField field;
   field.geometry = g;
   field.value.assign(static_cast<size_t>(g.cells()), 0);
   const float scale = static_cast<float>(LikelihoodField::kLikelihoodMax) / 255.0f;
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < h; ++y) {
-    for (int x = 0; x < w; ++x) {
-      float best = 0.0f;
-      for (int dy = std::max(-r, -y); dy <= std::min(r, h - 1 - y); ++dy)
-        best = std::max(best, rows[static_cast<int64_t>(y + dy) * w + x] * gauss[dy < 0 ? -dy : dy]);
-      const float q = std::rint(best * scale);
-      field.value[static_cast<int64_t>(y) * w + x] = static_cast<uint16_t>(
-          std::min(q, static_cast<float>(LikelihoodField::kLikelihoodMax)));
+#pragma omp parallel
+  {
+    std::vector<float> best(w);
+#pragma omp for schedule(static)
+    for (int y = 0; y < h; ++y) {
+      float* __restrict b = best.data();
+      std::fill(b, b + w, 0.0f);
+      for (int dy = std::max(-r, -y); dy <= std::min(r, h - 1 - y); ++dy) {
+        const float* __restrict in = rows.data() + static_cast<int64_t>(y + dy) * w;
+        const float wd = gauss[dy < 0 ? -dy : dy];
+        for (int x = 0; x < w; ++x) b[x] = std::max(b[x], in[x] * wd);
+      }
+      uint16_t* out = field.value.data() + static_cast<int64_t>(y) * w;
+      for (int x = 0; x < w; ++x)
+        out[x] = static_cast<uint16_t>(
+            std::min(std::rint(b[x] * scale), static_cast<float>(LikelihoodField::kLikelihoodMax)));
     }
   }
   return field;

@@ -80,13 +80,19 @@ SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
                              const LikelihoodOptions& likelihood, double cx, double cy,
                              double radius) {
   SubmapField f;
-  SubmapResult sub = maps.Submap(cx, cy, radius);
-  if (method != LocalizerMethod::kFmt) f.field = MakeLikelihoodField(sub.grid, likelihood);
-  if (method != LocalizerMethod::kMl) f.grid = std::move(sub.grid);
+  if (method == LocalizerMethod::kMl) {  // the field alone: the cells' values suffice
+    const SubmapValues sub = maps.SubmapCellValues(cx, cy, radius);
+    f.field = MakeLikelihoodField(sub.geometry, sub.value, likelihood);
+    f.degraded_share = sub.degraded_share;
+  } else {
+    SubmapResult sub = maps.Submap(cx, cy, radius);
+    if (method != LocalizerMethod::kFmt) f.field = MakeLikelihoodField(sub.grid, likelihood);
+    f.grid = std::move(sub.grid);
+    f.degraded_share = sub.degraded_share;
+  }
   f.cx = cx;
   f.cy = cy;
   f.radius = radius;
-  f.degraded_share = sub.degraded_share;
   return f;
 }
 

@@ -233,7 +233,11 @@ std::shared_ptr<const Grid> MapManager::Tile(const TileKey& key) {
   return e.grid;
 }
 
-SubmapResult MapManager::Submap(double x, double y, double radius_m) {
+// The tiles of the lattice-aligned region around (x, y): fills the coverage and calls
+// copy(tile, tile cell x0, tile cell y0, region cell x0, region cell y0) for every loaded one.
+template <typename Copy>
+GridGeometry MapManager::Assemble(double x, double y, double radius_m, SubmapCoverage* r,
+                                  Copy&& copy) {
   CheckFinite(x, "submap centre x");
   CheckFinite(y, "submap centre y");
   if (!(radius_m >= 0.0) || !std::isfinite(radius_m))
@@ -241,8 +245,6 @@ SubmapResult MapManager::Submap(double x, double y, double radius_m) {
   const MapGeoreference& g = impl_->store.georef();
   const GridGeometry region =
       impl_->lattice.AlignedRegion(x - radius_m, y - radius_m, x + radius_m, y + radius_m);
-  SubmapResult r;
-  r.grid = Grid(region, impl_->store.options());
   const int64_t cx0 = std::llround((region.origin_x - g.origin_x) / g.resolution);
   const int64_t cy0 = std::llround((region.origin_y - g.origin_y) / g.resolution);
   const int64_t w = region.width, h = region.height, tc = g.tile_cells;
@@ -251,27 +253,60 @@ SubmapResult MapManager::Submap(double x, double y, double radius_m) {
   if (std::min(tx0, ty0) < std::numeric_limits<int32_t>::min() ||
       std::max(tx1, ty1) > std::numeric_limits<int32_t>::max())
     throw Error(ErrorCode::kInvalidArgument, "map manager: submap outside the tile index range");
+  copy.Begin(region);
   for (int64_t tx = tx0; tx <= tx1; ++tx) {
     for (int64_t ty = ty0; ty <= ty1; ++ty) {
       const TileKey key{static_cast<int32_t>(tx), static_cast<int32_t>(ty)};
-      r.tiles.push_back(key);
+      r->tiles.push_back(key);
       const int64_t shared = internal::OverlapCells(tx * tc, ty * tc, tc, tc, cx0, cy0, w, h);
       if (!impl_->store.Contains(key)) {
-        r.unmapped.push_back(key);
-        r.unmapped_cells += shared;
+        r->unmapped.push_back(key);
+        r->unmapped_cells += shared;
         continue;
       }
       const Entry e = impl_->Acquire(key);
       if (!e.grid) {
-        r.degraded.push_back(key);
-        r.errors.push_back(e.error);
-        r.degraded_cells += shared;
+        r->degraded.push_back(key);
+        r->errors.push_back(e.error);
+        r->degraded_cells += shared;
         continue;
       }
-      internal::CopyOverlap(*e.grid, tx * tc, ty * tc, &r.grid, cx0, cy0);
+      copy.Tile(*e.grid, tx * tc, ty * tc, cx0, cy0);
     }
   }
-  r.degraded_share = static_cast<double>(r.degraded_cells) / static_cast<double>(r.grid.cells());
+  r->degraded_share = static_cast<double>(r->degraded_cells) / static_cast<double>(region.cells());
+  return region;
+}
+
+SubmapResult MapManager::Submap(double x, double y, double radius_m) {
+  struct Copy {
+    SubmapResult* r;
+    const GridOptions& options;
+    void Begin(const GridGeometry& region) { r->grid = Grid(region, options); }
+    void Tile(const Grid& t, int64_t sx0, int64_t sy0, int64_t dx0, int64_t dy0) {
+      internal::CopyOverlap(t, sx0, sy0, &r->grid, dx0, dy0);
+    }
+  };
+  SubmapResult r;
+  Assemble(x, y, radius_m, &r, Copy{&r, impl_->store.options()});
+  return r;
+}
+
+SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m) {
+  struct Copy {
+    SubmapValues* r;
+    void Begin(const GridGeometry& region) {
+      r->geometry = region;
+      r->value.assign(static_cast<size_t>(region.cells()), 0);
+    }
+    void Tile(const Grid& t, int64_t sx0, int64_t sy0, int64_t dx0, int64_t dy0) {
+      if (internal::CopyOverlapValues(t, sx0, sy0, r->geometry, r->value.data(), dx0, dy0) > 0 &&
+          t.content() > r->content)
+        r->content = t.content();
+    }
+  };
+  SubmapValues r;
+  Assemble(x, y, radius_m, &r, Copy{&r});
   return r;
 }
 

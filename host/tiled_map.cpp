@@ -219,26 +219,45 @@ int64_t OverlapCells(int64_t ax0, int64_t ay0, int64_t aw, int64_t ah, int64_t b
   return w > 0 && h > 0 ? w * h : 0;
 }
 
-int64_t CopyOverlap(const Grid& src, int64_t sx0, int64_t sy0, Grid* dst, int64_t dx0,
-                    int64_t dy0) {
-  const int64_t sw = src.geometry().width, sh = src.geometry().height;
-  const int64_t dw = dst->geometry().width, dh = dst->geometry().height;
+namespace {
+
+// Calls run(source index, destination index, cells) for each row of the cells a grid with
+// (sx0, sy0, sw, sh) and one with (dx0, dy0, dw, dh) share; returns their number.
+template <typename Run>
+int64_t ForOverlapRows(int64_t sx0, int64_t sy0, int64_t sw, int64_t sh, int64_t dx0, int64_t dy0,
+                       int64_t dw, int64_t dh, Run&& run) {
   const int64_t ax = std::max(sx0, dx0), bx = std::min(sx0 + sw, dx0 + dw);
   const int64_t ay = std::max(sy0, dy0), by = std::min(sy0 + sh, dy0 + dh);
   if (ax >= bx || ay >= by) return 0;
-  const size_t run = static_cast<size_t>(bx - ax);
-  for (int64_t cy = ay; cy < by; ++cy) {
-    const size_t s = static_cast<size_t>((cy - sy0) * sw + (ax - sx0));
-    const size_t d = static_cast<size_t>((cy - dy0) * dw + (ax - dx0));
-    std::memcpy(&dst->count()[d], &src.count()[s], run * sizeof(int32_t));
-    std::memcpy(&dst->weight_q()[d], &src.weight_q()[s], run * sizeof(int64_t));
-    std::memcpy(&dst->zmax_q()[d], &src.zmax_q()[s], run * sizeof(int32_t));
-    std::memcpy(&dst->zmin_q()[d], &src.zmin_q()[s], run * sizeof(int32_t));
-    std::memcpy(&dst->value()[d], &src.value()[s], run * sizeof(uint8_t));
-  }
-  // The destination holds what the poorer of the two holds (GridContent runs from more to less).
-  if (src.content() > dst->content()) dst->set_content(src.content());
+  for (int64_t cy = ay; cy < by; ++cy)
+    run(static_cast<size_t>((cy - sy0) * sw + (ax - sx0)),
+        static_cast<size_t>((cy - dy0) * dw + (ax - dx0)), static_cast<size_t>(bx - ax));
   return (bx - ax) * (by - ay);
+}
+
+}  // namespace
+
+int64_t CopyOverlap(const Grid& src, int64_t sx0, int64_t sy0, Grid* dst, int64_t dx0,
+                    int64_t dy0) {
+  const int64_t n = ForOverlapRows(
+      sx0, sy0, src.geometry().width, src.geometry().height, dx0, dy0, dst->geometry().width,
+      dst->geometry().height, [&](size_t s, size_t d, size_t run) {
+        std::memcpy(&dst->count()[d], &src.count()[s], run * sizeof(int32_t));
+        std::memcpy(&dst->weight_q()[d], &src.weight_q()[s], run * sizeof(int64_t));
+        std::memcpy(&dst->zmax_q()[d], &src.zmax_q()[s], run * sizeof(int32_t));
+        std::memcpy(&dst->zmin_q()[d], &src.zmin_q()[s], run * sizeof(int32_t));
+        std::memcpy(&dst->value()[d], &src.value()[s], run * sizeof(uint8_t));
+      });
+  // The destination holds what the poorer of the two holds (GridContent runs from more to less).
+  if (n > 0 && src.content() > dst->content()) dst->set_content(src.content());
+  return n;
+}
+
+int64_t CopyOverlapValues(const Grid& src, int64_t sx0, int64_t sy0, const GridGeometry& dg,
+                          uint8_t* dst, int64_t dx0, int64_t dy0) {
+  return ForOverlapRows(
+      sx0, sy0, src.geometry().width, src.geometry().height, dx0, dy0, dg.width, dg.height,
+      [&](size_t s, size_t d, size_t run) { std::memcpy(dst + d, &src.value()[s], run); });
 }
 
 }  // namespace internal

@@ -30,6 +30,10 @@ struct LikelihoodField {
 
 // Throws Error(kInvalidArgument) for an empty grid, sigma <= 0 or a radius outside [0, 64].
 LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& options = {});
+// The same from the cell values M of a grid of this geometry (geometry.cells() of them, row-major;
+// MapManager::SubmapValues).
+LikelihoodField MakeLikelihoodField(const GridGeometry& geometry, const GridArray<uint8_t>& value,
+                                    const LikelihoodOptions& options = {});
 
 // The precomputation grids of branch-and-bound matching (Hess et al. 2016, Guo §IV-A): level h
 // holds, for every cell offset x of a search node, the max of L over the 2^h x 2^h block of the

@@ -43,17 +43,29 @@ struct MapManagerCounters {
   uint64_t evictions = 0;         // entries pushed out of the LRU cache
 };
 
-// One contiguous grid around a point, cut across tile borders.
-struct SubmapResult {
-  Grid grid;                        // lattice-aligned, covers the circle's bounding box
+// Which tiles a submap was cut from, and what was missing.
+struct SubmapCoverage {
   std::vector<TileKey> tiles;       // every tile the grid overlaps
   std::vector<TileKey> unmapped;    // never mapped (not in the index): empty cells by design
   std::vector<TileKey> degraded;    // in the index but failed to load: empty cells, not garbage
   std::vector<std::string> errors;  // why, one message per degraded tile (same order)
-  int64_t unmapped_cells = 0;       // cells of `grid` lying in unmapped tiles
-  int64_t degraded_cells = 0;       // cells of `grid` lying in degraded tiles
+  int64_t unmapped_cells = 0;       // cells of the grid lying in unmapped tiles
+  int64_t degraded_cells = 0;       // cells of the grid lying in degraded tiles
   double degraded_share = 0.0;      // degraded_cells / grid cells, in [0, 1]
   bool is_degraded() const { return !degraded.empty(); }
+};
+
+// One contiguous grid around a point, cut across tile borders.
+struct SubmapResult : SubmapCoverage {
+  Grid grid;  // lattice-aligned, covers the circle's bounding box
+};
+
+// The same cells' values M only (what a likelihood field is made of: a 21st of the bytes to
+// fill and copy).
+struct SubmapValues : SubmapCoverage {
+  GridGeometry geometry;                             // as SubmapResult::grid's
+  GridArray<uint8_t> value;                          // M per cell, row-major
+  GridContent content = GridContent::kAccumulators;  // the poorest of the tiles' (Grid::content)
 };
 
 class MapManager {
@@ -81,6 +93,8 @@ class MapManager {
   // for a bad tile; throws Error(kInvalidArgument) for a non-finite centre, a negative radius or
   // a region too large for one Grid (2^31 cells).
   SubmapResult Submap(double x, double y, double radius_m);
+  // The same submap's cell values only; the same errors.
+  SubmapValues SubmapCellValues(double x, double y, double radius_m);
 
   // Queues for the background thread the mapped, not yet cached tiles that submaps of
   // `radius_m` will need along the straight path from `pose` over speed_mps * horizon_s metres
@@ -101,6 +115,9 @@ class MapManager {
 
  private:
   struct Impl;
+  // The tile walk of Submap and SubmapCellValues (host/map_manager.cpp).
+  template <typename Copy>
+  GridGeometry Assemble(double x, double y, double radius_m, SubmapCoverage* coverage, Copy&& copy);
   std::unique_ptr<Impl> impl_;
 };
 

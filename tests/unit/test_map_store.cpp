@@ -376,6 +376,16 @@ TEST(MapStore, FlippedByteInATileIsDetected) {
   EXPECT_GT(in_bad, 0);
   EXPECT_EQ(r.degraded_cells, in_bad);
   EXPECT_DOUBLE_EQ(r.degraded_share, static_cast<double>(in_bad) / r.grid.cells());
+  // The values-only submap reports the same and holds the same values.
+  const SubmapValues v = mgr.SubmapCellValues(tg.origin_x, tg.origin_y, 1.0);
+  EXPECT_EQ(v.tiles, r.tiles);
+  EXPECT_EQ(v.degraded, r.degraded);
+  EXPECT_EQ(v.errors, r.errors);
+  EXPECT_EQ(v.degraded_cells, in_bad);
+  EXPECT_DOUBLE_EQ(v.degraded_share, r.degraded_share);
+  EXPECT_EQ(v.geometry.width, r.grid.geometry().width);
+  EXPECT_EQ(v.geometry.origin_y, r.grid.geometry().origin_y);
+  EXPECT_EQ(v.value, r.grid.value());
   EXPECT_THROW(mgr.Tile(bad), Error);
   EXPECT_EQ(mgr.counters().load_failures, 1u);  // remembered, not re-read
 }
@@ -626,11 +636,16 @@ TEST(MapManager, ConcurrentSubmapsWithEvictionAndPrefetchStayExact) {
       for (int i = 0; i < 25; ++i) {
         const double x = w.origin_x + span * u(rng), y = w.origin_y + span * u(rng);
         mgr.Prefetch(Pose2{x, y, 6.28 * u(rng)}, 2.0, 1.0, 0.5);
-        const SubmapResult r = mgr.Submap(x, y, 0.3 + 1.5 * u(rng));
+        const double radius = 0.3 + 1.5 * u(rng);
+        const SubmapResult r = mgr.Submap(x, y, radius);
         const Grid expect = Cut(s.whole, r.grid.geometry(), SomeOptions());
         bad[t] += r.is_degraded() || r.grid.count() != expect.count() ||
                   r.grid.weight_q() != expect.weight_q() || r.grid.zmin_q() != expect.zmin_q() ||
                   r.grid.value() != expect.value();
+        const SubmapValues v = mgr.SubmapCellValues(x, y, radius);
+        bad[t] += v.is_degraded() || v.value != expect.value() ||
+                  v.geometry.cells() != expect.cells() || v.tiles != r.tiles ||
+                  v.content != GridContent::kAccumulators;
       }
     });
   for (auto& th : threads) th.join();
@@ -1042,6 +1057,9 @@ TEST(MapStoreValues, ValuesOnlyGridsRefuseMergeRasterizeAndFinalize) {
   EXPECT_EQ(r.tiles.size(), 4u);
   EXPECT_EQ(r.grid.content(), GridContent::kValuesAndGaps);
   EXPECT_EQ(r.grid.value(), Cut(s.whole, r.grid.geometry(), SomeOptions()).value());
+  const SubmapValues v = mgr.SubmapCellValues(corner.origin_x, corner.origin_y, 0.5);
+  EXPECT_EQ(v.content, GridContent::kValuesAndGaps);
+  EXPECT_EQ(v.value, r.grid.value());
   // Cleared, a grid holds accumulators again and takes points.
   t.Clear();
   EXPECT_EQ(t.content(), GridContent::kAccumulators);

@@ -3,6 +3,7 @@
 // featureless corridor is uncertain along itself, bad input is refused; and the likelihood field.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cmath>
 #include <random>
 
@@ -48,13 +49,50 @@ TEST(LikelihoodField, PeaksOnOccupiedCellsAndFallsOff) {
   EXPECT_THROW(MakeLikelihoodField(grid, bad), Error);
 }
 
+// The field on a random grid equals its definition, the 2D max over the square of
+// M(q) g(dx) g(dy) evaluated cell by cell (the same float products), borders included.
+TEST(LikelihoodField, EqualsTheMaxOverTheSquareCellByCell) {
+  GridGeometry geo;
+  geo.resolution = kRes;
+  geo.width = 37;
+  geo.height = 23;
+  Grid grid(geo);
+  std::mt19937 rng(4);
+  std::uniform_int_distribution<int> v(0, 255), sparse(0, 9);
+  for (uint8_t& m : grid.value()) m = sparse(rng) == 0 ? static_cast<uint8_t>(v(rng)) : 0;
+  for (int r : {0, 2, 4}) {
+    LikelihoodOptions o;
+    o.radius_cells = r;
+    const LikelihoodField f = MakeLikelihoodField(grid, o);
+    std::vector<float> g(r + 1);
+    for (int d = 0; d <= r; ++d)
+      g[d] = static_cast<float>(std::exp(-0.5 * d * d / (o.sigma_cells * o.sigma_cells)));
+    int wrong = 0;
+    for (int y = 0; y < geo.height; ++y)
+      for (int x = 0; x < geo.width; ++x) {
+        float best = 0.0f;
+        for (int dy = -r; dy <= r; ++dy)
+          for (int dx = -r; dx <= r; ++dx) {
+            const int qx = x + dx, qy = y + dy;
+            if (qx < 0 || qy < 0 || qx >= geo.width || qy >= geo.height) continue;
+            const float m = static_cast<float>(grid.value()[qy * geo.width + qx]);
+            best = std::max(best, (m * g[std::abs(dx)]) * g[std::abs(dy)]);
+          }
+        const float q = std::min(std::rint(best * (65535.0f / 255.0f)), 65535.0f);
+        wrong += f.value[y * geo.width + x] != static_cast<uint16_t>(q);
+      }
+    EXPECT_EQ(wrong, 0) << "radius " << r;
+  }
+}
+
 TEST_P(ScoreCandidates, TruePoseScoresHighestOnRandomStreets) {
   for (uint32_t seed : {3u, 8u}) {
     const Scene scene = Scene::Street(seed);
     const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 100 * seed));
     const double x = -6.0 + 3.0 * seed;
-    const WeightedCloud cloud = engine_.WeightPoints(
-        SimulateScan(scene, LidarModel{}, testing::StreetPose(x), 7 * seed), testing::Vlp16Options());
+    const WeightedCloud cloud =
+        engine_.WeightPoints(SimulateScan(scene, LidarModel{}, testing::StreetPose(x), 7 * seed),
+                             testing::Vlp16Options());
     const ScanMatchResult r = engine_.ScoreCandidates(cloud, field, {x, -1.5, 0.0}, Window());
     SCOPED_TRACE("seed " + std::to_string(seed));
     EXPECT_EQ(r.candidates, 9 * 21 * 21);
@@ -87,8 +125,8 @@ TEST_P(ScoreCandidates, RecoversAnImposedOffsetAnywhereInTheWindow) {
     EXPECT_LT(std::fabs(r.refined_pose.x - 2.0), 0.5 * kRes);
     EXPECT_LT(std::fabs(r.refined_pose.y + 1.5), 0.5 * kRes);
     EXPECT_LT(std::fabs(r.refined_pose.yaw), 0.5 * s.angular_step_rad);
-    refined_err = std::max({refined_err, std::fabs(r.refined_pose.x - 2.0),
-                            std::fabs(r.refined_pose.y + 1.5)});
+    refined_err = std::max(
+        {refined_err, std::fabs(r.refined_pose.x - 2.0), std::fabs(r.refined_pose.y + 1.5)});
   }
   RecordProperty("max_refined_error_m", std::to_string(refined_err));
 }
