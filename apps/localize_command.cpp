@@ -42,8 +42,10 @@ const char* kLocalizeUsage =
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
     "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
     "                       matched (same frames, higher throughput); default on\n"
-    "  --background-submaps on|off  build the next submap on a worker thread ahead of the\n"
-    "                       vehicle; off builds it in the frame that needs it; default on\n"
+    "  --background-submaps on|off|auto  build the next submap on a worker thread ahead of\n"
+    "                       the vehicle; off builds it in the frame that needs it; auto\n"
+    "                       (default): ahead for fmt and fused, and for ml on more than 2\n"
+    "                       hardware threads\n"
     "  --rate X             take scan k no earlier than (its stamp - the first's) / X after\n"
     "                       the start: X = 1 as the LiDAR delivers them, 5 at five times\n"
     "                       that (the latencies of a sensor stream, the workers in the\n"
@@ -174,7 +176,14 @@ int RunLocalize(int argc, char** argv) {
   options.method = gridloc::ParseLocalizerMethod(method);
   options.check_integrity = OnOff(args, "integrity", true);
   options.fuse_lidar_odometry = OnOff(args, "lidar-odometry", false);
-  options.background_submaps = OnOff(args, "background-submaps", true);
+  if (args.count("background-submaps")) {
+    const std::string& b = args["background-submaps"];
+    if (b != "on" && b != "off" && b != "auto")
+      Fail("--background-submaps must be on, off or auto");
+    options.background_submaps = b == "on"    ? gridloc::BackgroundSubmaps::kOn
+                                 : b == "off" ? gridloc::BackgroundSubmaps::kOff
+                                              : gridloc::BackgroundSubmaps::kAuto;
+  }
   const bool pipelined = OnOff(args, "pipeline", true);
   options.faults = faults;
   gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
@@ -338,6 +347,7 @@ int RunLocalize(int argc, char** argv) {
   }
   report.Set("submaps_built", loc.fields_built());
   report.Set("submaps_started_in_background", loc.background_builds());
+  report.Set("background_submaps", loc.builds_submaps_ahead() ? "on" : "off");
   report.Set("backend", engine.backend_kind());
   report.Set("scoring_backend", engine.stage_backend_kind(gridloc::Stage::kScoring));
   report.Set("routing", engine.routing_summary());

@@ -8,6 +8,7 @@
 #include <cmath>
 #include <future>
 #include <sstream>
+#include <thread>
 
 #include "gridloc/error.hpp"
 #include "gridloc/pose_filter.hpp"
@@ -120,6 +121,9 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
       integrity_(options.integrity),
       fault_rng_(options.faults.seed) {
   const LocalizerOptions& o = options_;
+  build_ahead_ = o.background_submaps == BackgroundSubmaps::kOn ||
+                 (o.background_submaps == BackgroundSubmaps::kAuto &&
+                  (o.method != LocalizerMethod::kMl || std::thread::hardware_concurrency() > 2));
   Require(o.sensor_range_m > 0.0 && std::isfinite(o.sensor_range_m), "sensor_range_m must be > 0");
   Require(o.match_cell_m >= 0.0 && std::isfinite(o.match_cell_m), "match_cell_m must be >= 0");
   Require(o.recenter_distance_m >= 0.0 && std::isfinite(o.recenter_distance_m),
@@ -687,8 +691,8 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   // Half way through the current submap's margin, start the next one recenter_distance_m / 2
   // ahead along the direction travelled since its centre.
   const double moved = std::hypot(prediction.x - fc.cx, prediction.y - fc.cy);
-  if (options_.background_submaps && !cache.next.valid() &&
-      moved > 0.5 * options_.recenter_distance_m && moved > 0.0) {
+  if (build_ahead_ && !cache.next.valid() && moved > 0.5 * options_.recenter_distance_m &&
+      moved > 0.0) {
     const double ahead = 0.5 * options_.recenter_distance_m / moved;
     const double nx = prediction.x + ahead * (prediction.x - fc.cx);
     const double ny = prediction.y + ahead * (prediction.y - fc.cy);

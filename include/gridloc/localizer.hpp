@@ -42,6 +42,13 @@ const char* TrackStatusName(TrackStatus status);
 // with the prediction (and GPS fixes). kFused: the FMT match is refined by ML candidate scoring
 // over a small window around it, then checked and fused as kFmt's.
 enum class LocalizerMethod { kMl, kFmt, kFused };
+
+// Where the next submap is built (LocalizerOptions::background_submaps).
+enum class BackgroundSubmaps {
+  kAuto,  // kOn for fmt and fused, and for ml on more than 2 hardware threads; else kOff
+  kOn,    // on a worker thread ahead of the vehicle
+  kOff,   // in the frame that needs it
+};
 const char* LocalizerMethodName(LocalizerMethod method);
 // "ml" | "fmt" | "fused"; throws Error(kInvalidArgument) for anything else.
 LocalizerMethod ParseLocalizerMethod(const std::string& name);
@@ -66,10 +73,15 @@ struct LocalizerOptions {
   // is rebuilt only when the prediction moves farther than that (or the uncertainty grows).
   double sensor_range_m = 50.0;
   double recenter_distance_m = 10.0;
-  // Build the next submap (and field) on a worker thread ahead of the vehicle, once it is half
-  // way through the current one's margin, so that a frame waits for a rebuild only when the
-  // worker has not finished (or the vehicle went elsewhere than predicted).
-  bool background_submaps = true;
+  // kOn: build the next submap (and field) on a worker thread ahead of the vehicle, once it is
+  // half way through the current one's margin, so that a frame waits for a rebuild only when the
+  // worker has not finished (or the vehicle went elsewhere than predicted). kOff: in the frame
+  // that leaves the current one. kAuto: fmt and fused keep the whole grid (25-40 ms to build on
+  // the 2-core VM), so they build ahead; ml's field comes from the cell values alone (5.5 ms),
+  // and on 2 cores a worker beside the frames costs them more than that: large run, 2026-12-16,
+  // ahead 174-189 frames/s with a latency p99 of 14.6-16.0 ms, in the frame 207 frames/s and
+  // 12.2 ms. With more cores ml builds ahead too.
+  BackgroundSubmaps background_submaps = BackgroundSubmaps::kAuto;
   // The matched points are merged per match_cell_m cell of the sensor frame (weighted centroid,
   // summed weight; 0 keeps every point): a wall seen by several beams costs one gather per cell.
   double match_cell_m = 0.1;
@@ -271,6 +283,8 @@ class Localizer {
   int fields_built() const { return fields_built_; }
   // Of those, submaps started on the background worker.
   int background_builds() const { return background_builds_; }
+  // Whether the next submap is built ahead on a worker (background_submaps, kAuto resolved).
+  bool builds_submaps_ahead() const { return build_ahead_; }
 
  private:
   struct FieldCache;
@@ -327,6 +341,7 @@ class Localizer {
   TrackStatus status_ = TrackStatus::kTracking;
   int fields_built_ = 0;
   int background_builds_ = 0;
+  bool build_ahead_ = true;
   IntegrityMonitor integrity_;
   double last_gps_fused_ = -INFINITY;
   double yaw_rate_bias_ = 0.0;  // rad/s, kFmt / kFused

@@ -86,6 +86,8 @@ struct TrackSummary {
   int tracking_far = 0;  // tracking with a translation error > 1 m
   std::vector<double> weight_ms, submap_ms, score_ms, total_ms;
   int fields = 0;
+  int fields_ahead = 0;  // of `fields`, those built on the worker
+  bool builds_ahead = false;
   double min_measurement = 1.0;      // over the frames that were matched
   std::vector<double> sigma_xy_m;    // reported sqrt(max(var x, var y)) of the matched frames
   std::vector<double> lon_m, lat_m;  // |longitudinal|, |lateral| error of the frames with a pose
@@ -161,6 +163,8 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
     previous = f.status;
   }
   s.fields = loc.fields_built();
+  s.fields_ahead = loc.background_builds();
+  s.builds_ahead = loc.builds_submaps_ahead();
   const double mean = std::accumulate(s.err_m.begin(), s.err_m.end(), 0.0) / s.err_m.size();
   const double mean_deg =
       std::accumulate(s.err_deg.begin(), s.err_deg.end(), 0.0) / s.err_deg.size();
@@ -180,20 +184,33 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
   return s;
 }
 
+// With the next submap built ahead on the worker and in the frame that needs it (kAuto picks one
+// of the two by method and cores).
 TEST(MlTracking, TracksTheTinyRunFromAPerturbedTruePose) {
   const SimRun& run = TinyRun(true);
   const Pose2& t0 = run.truth[0];
-  LocalizerOptions o;
-  const TrackSummary s = Track(run, Pose2{t0.x + 0.5, t0.y - 0.3, t0.yaw + 1.0 * kDeg}, 1.0,
-                               2.0 * kDeg, "perturbed", o);
-  const double mean = std::accumulate(s.err_m.begin(), s.err_m.end(), 0.0) / s.err_m.size();
-  // Measured: mean 0.011 m, median 0.009 m, max 0.037 m (the first frame already pulls the
-  // 0.58 m / 1 deg offset in), every frame tracking.
-  EXPECT_EQ(s.lost, 0);
-  EXPECT_EQ(s.degraded, 0);
-  EXPECT_LT(mean, 0.05);
-  EXPECT_LT(*std::max_element(s.err_m.begin(), s.err_m.end()), 0.15);
-  EXPECT_LT(std::accumulate(s.err_deg.begin(), s.err_deg.end(), 0.0) / s.err_deg.size(), 0.2);
+  for (BackgroundSubmaps mode : {BackgroundSubmaps::kOn, BackgroundSubmaps::kOff}) {
+    const bool ahead = mode == BackgroundSubmaps::kOn;
+    SCOPED_TRACE(ahead ? "submaps built ahead" : "submaps built in the frame");
+    LocalizerOptions o;
+    o.background_submaps = mode;
+    const TrackSummary s = Track(run, Pose2{t0.x + 0.5, t0.y - 0.3, t0.yaw + 1.0 * kDeg}, 1.0,
+                                 2.0 * kDeg, "perturbed", o);
+    const double mean = std::accumulate(s.err_m.begin(), s.err_m.end(), 0.0) / s.err_m.size();
+    // Measured: mean 0.011 m, median 0.009 m, max 0.037 m (the first frame already pulls the
+    // 0.58 m / 1 deg offset in), every frame tracking.
+    EXPECT_EQ(s.lost, 0);
+    EXPECT_EQ(s.degraded, 0);
+    EXPECT_LT(mean, 0.05);
+    EXPECT_LT(*std::max_element(s.err_m.begin(), s.err_m.end()), 0.15);
+    EXPECT_LT(std::accumulate(s.err_deg.begin(), s.err_deg.end(), 0.0) / s.err_deg.size(), 0.2);
+    EXPECT_EQ(s.builds_ahead, ahead);
+    EXPECT_GT(s.fields, 1) << "the run leaves its first submap";
+    if (ahead)
+      EXPECT_GT(s.fields_ahead, 0);
+    else
+      EXPECT_EQ(s.fields_ahead, 0);
+  }
 }
 
 TEST(MlTracking, AWrongInitialPoseIsNotReportedAsTracking) {
