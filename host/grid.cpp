@@ -25,14 +25,18 @@ GridGeometry GridGeometry::Centered(double cx, double cy, double half_extent, do
   return g;
 }
 
-Grid::Grid(const GridGeometry& geometry, const GridOptions& options)
-    : geometry_(geometry), options_(options) {
+void CheckGridGeometry(const GridGeometry& geometry) {
   if (!(geometry.resolution > 0.0) || geometry.width <= 0 || geometry.height <= 0)
     throw Error(ErrorCode::kInvalidArgument, "grid: resolution, width and height must be > 0");
   if (geometry.cells() > (int64_t{1} << 31) - 1)
     throw Error(ErrorCode::kInvalidArgument, "grid: more than 2^31 cells; use tiles");
   if (!std::isfinite(geometry.origin_x) || !std::isfinite(geometry.origin_y))
     throw Error(ErrorCode::kInvalidArgument, "grid: non-finite origin");
+}
+
+Grid::Grid(const GridGeometry& geometry, const GridOptions& options)
+    : geometry_(geometry), options_(options) {
+  CheckGridGeometry(geometry);
   if (options.min_points < 1 || !(options.gap_unit > 0.0) || !(options.knee > 0.0))
     throw Error(ErrorCode::kInvalidArgument, "grid: need min_points >= 1, gap_unit > 0, knee > 0");
   Clear();

@@ -233,11 +233,11 @@ std::shared_ptr<const Grid> MapManager::Tile(const TileKey& key) {
   return e.grid;
 }
 
-// The tiles of the lattice-aligned region around (x, y): fills the coverage and calls
-// copy(tile, tile cell x0, tile cell y0, region cell x0, region cell y0) for every loaded one.
+// The tiles of the lattice-aligned region around (x, y): calls copy.Begin(region), then fills
+// the coverage and calls copy.Tile(tile, its cell (0, 0) on the lattice, the region's) for every
+// loaded tile.
 template <typename Copy>
-GridGeometry MapManager::Assemble(double x, double y, double radius_m, SubmapCoverage* r,
-                                  Copy&& copy) {
+void MapManager::Assemble(double x, double y, double radius_m, SubmapCoverage* r, Copy&& copy) {
   CheckFinite(x, "submap centre x");
   CheckFinite(y, "submap centre y");
   if (!(radius_m >= 0.0) || !std::isfinite(radius_m))
@@ -275,7 +275,6 @@ GridGeometry MapManager::Assemble(double x, double y, double radius_m, SubmapCov
     }
   }
   r->degraded_share = static_cast<double>(r->degraded_cells) / static_cast<double>(region.cells());
-  return region;
 }
 
 SubmapResult MapManager::Submap(double x, double y, double radius_m) {
@@ -296,6 +295,7 @@ SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m) {
   struct Copy {
     SubmapValues* r;
     void Begin(const GridGeometry& region) {
+      CheckGridGeometry(region);  // as a Grid would
       r->geometry = region;
       r->value.assign(static_cast<size_t>(region.cells()), 0);
     }

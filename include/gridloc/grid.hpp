@@ -77,6 +77,10 @@ enum class GridContent : uint8_t {
   kValues = 2,         // exact values only
 };
 
+// Throws Error(kInvalidArgument) for a geometry no Grid takes: resolution, width or height not
+// > 0, 2^31 cells or more, a non-finite origin.
+void CheckGridGeometry(const GridGeometry& geometry);
+
 class Grid {
  public:
   // Fixed-point scales of the accumulators.

@@ -117,7 +117,7 @@ class MapManager {
   struct Impl;
   // The tile walk of Submap and SubmapCellValues (host/map_manager.cpp).
   template <typename Copy>
-  GridGeometry Assemble(double x, double y, double radius_m, SubmapCoverage* coverage, Copy&& copy);
+  void Assemble(double x, double y, double radius_m, SubmapCoverage* coverage, Copy&& copy);
   std::unique_ptr<Impl> impl_;
 };
 

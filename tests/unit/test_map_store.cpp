@@ -546,6 +546,18 @@ TEST(MapManager, SubmapReportsNeverMappedTilesAsEmptyNotDegraded) {
   EXPECT_EQ(mgr.Tile(TileKey{-1, 0}), nullptr);
   EXPECT_THROW(mgr.Submap(0, 0, -1.0), Error);
   EXPECT_THROW(mgr.Submap(std::nan(""), 0, 1.0), Error);
+  // The values-only submap: the same coverage and values, the same refusals (also of a region
+  // larger than any Grid: 1e5 m at 0.1 m is 2e6 cells a side).
+  const SubmapValues v =
+      mgr.SubmapCellValues(t.origin_x, t.origin_y + 0.5 * s.map.tile_size_m(), 1.0);
+  EXPECT_EQ(v.unmapped, r.unmapped);
+  EXPECT_EQ(v.unmapped_cells, r.unmapped_cells);
+  EXPECT_EQ(v.value, r.grid.value());
+  EXPECT_THROW(mgr.SubmapCellValues(0, 0, -1.0), Error);
+  EXPECT_THROW(mgr.SubmapCellValues(std::nan(""), 0, 1.0), Error);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { mgr.SubmapCellValues(0, 0, 1e5); }),
+            ErrorCode::kInvalidArgument);
+  EXPECT_EQ(testing::ErrorCodeOf([&] { mgr.Submap(0, 0, 1e5); }), ErrorCode::kInvalidArgument);
 }
 
 TEST(MapManager, LruEvictsTheLeastRecentlyUsedTile) {
