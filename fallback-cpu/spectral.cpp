@@ -256,21 +256,16 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
   if (own > 0) {
     const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out);
 #pragma omp parallel for schedule(static) if (own > 1)
-    for (int m = 0; m < own; ++m) {
-      run(plan, m);
-      if (scale != 1.0f)
-        for (float *o = out + plane * m, *e = o + plane; o != e; ++o) *o *= scale;
-    }
+    for (int m = 0; m < own; ++m) run(plan, m);
   }
   if (shared > 0) {
     const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out, threads);
-    for (int m = own; m < images; ++m) {
-      run(plan, m);
-      if (scale == 1.0f) continue;
-      float* o = out + plane * m;
-#pragma omp parallel for schedule(static)
-      for (int64_t i = 0; i < static_cast<int64_t>(plane); ++i) o[i] *= scale;
-    }
+    for (int m = own; m < images; ++m) run(plan, m);
+  }
+  if (scale != 1.0f) {
+    const int64_t n = static_cast<int64_t>(plane) * images;
+#pragma omp parallel for schedule(static) if (n >= kParallelMin)
+    for (int64_t i = 0; i < n; ++i) out[i] *= scale;
   }
 }
 
@@ -451,12 +446,12 @@ void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float
     for (int br = 0; br < rows; ++br)
       row(p, q, kx, br / p.count_y, br % p.count_y, t + 2 * static_cast<size_t>(br) * p.samples);
   };
-  // The levels' sample counts (host/spectral_prep.hpp) fixed at compile time: the sample loop
-  // then becomes whole vectors (4-5x faster than a run-time count on AVX-512).
-  if (p.samples == 8)
-    run(UpsampleRow<8>);
-  else if (p.samples == 16)
-    run(UpsampleRow<16>);
+  // The levels' sample counts fixed at compile time: the sample loop then becomes whole vectors
+  // (4-5x faster than a run-time count on AVX-512).
+  if (p.samples == GL_UPSAMPLE_FINE_SAMPLES)
+    run(UpsampleRow<GL_UPSAMPLE_FINE_SAMPLES>);
+  else if (p.samples == GL_UPSAMPLE_COARSE_SAMPLES)
+    run(UpsampleRow<GL_UPSAMPLE_COARSE_SAMPLES>);
   else
     run(UpsampleRow<0>);
 }

@@ -256,7 +256,7 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
   const float* mov = moving.data.data();
-  // The images' spectral RMS, once for every full-size correlation of the two below.
+  // The two images' spectral RMS, computed once for all the full-size correlations below.
   internal::SpectralScales scales;
 
   double theta = 0.0;

@@ -17,9 +17,9 @@ constexpr int kMaxSpectralSize = 2048;
 // The upsampled-DFT levels (RunPhaseCorrelation): samples per axis (symmetric about the centre)
 // and their spacing in pixels. The fine level (+-0.175 px) runs around the start estimate; the
 // coarse one (+-0.75 px) only for a batch in which a pair's fine maximum fell on the border.
-constexpr int kUpsampleFineSamples = 8;
+constexpr int kUpsampleFineSamples = GL_UPSAMPLE_FINE_SAMPLES;
 constexpr double kUpsampleFineSpacing = 0.05;
-constexpr int kUpsampleCoarseSamples = 16;
+constexpr int kUpsampleCoarseSamples = GL_UPSAMPLE_COARSE_SAMPLES;
 constexpr double kUpsampleCoarseSpacing = 0.1;
 
 // One pair of a batch: reference image `reference`, moving image `moving` sampled rotated by

@@ -67,6 +67,11 @@ typedef struct {
   gl_int pad1;
 } GlFftParams;
 
+/* The sample counts per axis of the host's upsampled-DFT levels (host/spectral_prep.hpp), here
+ * so that the CPU twin can fix them at compile time. */
+#define GL_UPSAMPLE_FINE_SAMPLES 8
+#define GL_UPSAMPLE_COARSE_SAMPLES 16
+
 /* The matrix-multiply DFT of Guizar-Sicairos et al. (2008): the correlation surface
  * q(x, y) = Re sum_k Q(k) e^{2 pi i (fx x / width + fy y / height)} / (width height) on a grid
  * of samples x samples points per pair. kx holds per pair, per band column kr (frequency column
