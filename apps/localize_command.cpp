@@ -46,6 +46,9 @@ const char* kLocalizeUsage =
     "                       the vehicle; off builds it in the frame that needs it; auto\n"
     "                       (default): ahead for fmt and fused, and for ml on more than 2\n"
     "                       hardware threads\n"
+    "  --tracking-search exhaustive|bnb  ml: score every candidate of the adaptive 3-sigma\n"
+    "                       window (exhaustive, default), or search the fixed +-1.5 m x +-3 deg\n"
+    "                       window exactly by branch and bound over the submap's max pyramid\n"
     "  --rate X             take scan k no earlier than (its stamp - the first's) / X after\n"
     "                       the start: X = 1 as the LiDAR delivers them, 5 at five times\n"
     "                       that (the latencies of a sensor stream, the workers in the\n"
@@ -119,6 +122,7 @@ int RunLocalize(int argc, char** argv) {
                          "lidar-odometry",
                          "inject-faults",
                          "background-submaps",
+                         "tracking-search",
                          "routing",
                          "pipeline",
                          "rate"});
@@ -184,6 +188,8 @@ int RunLocalize(int argc, char** argv) {
                                  : b == "off" ? gridloc::BackgroundSubmaps::kOff
                                               : gridloc::BackgroundSubmaps::kAuto;
   }
+  if (args.count("tracking-search"))
+    options.tracking_search = gridloc::ParseTrackingSearch(args["tracking-search"]);
   const bool pipelined = OnOff(args, "pipeline", true);
   options.faults = faults;
   gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
@@ -225,7 +231,8 @@ int RunLocalize(int argc, char** argv) {
     frame_log = std::fopen(args["frame-log"].c_str(), "w");
     if (frame_log == nullptr) Fail("localize: cannot write " + args["frame-log"]);
     std::fprintf(frame_log,
-                 "frame,stamp,status,points,candidates,field_rebuilt,weight_ms,submap_ms,score_ms,"
+                 "frame,stamp,status,points,candidates,search_nodes,field_rebuilt,weight_ms,"
+                 "submap_ms,score_ms,"
                  "fmt_ms,total_ms,kernel_ms\n");
   }
   for (int k = first; k < last; ++k) {
@@ -256,10 +263,11 @@ int RunLocalize(int argc, char** argv) {
     if (frame_log) {
       double kernel_ms = 0.0;
       for (const gridloc::KernelTime& t : r.kernels) kernel_ms += t.ms;
-      std::fprintf(frame_log, "%d,%.6f,%s,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n", k, r.stamp,
-                   gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
-                   static_cast<long long>(r.candidates), r.field_rebuilt ? 1 : 0, r.weight_ms,
-                   r.submap_ms, r.score_ms, r.fmt_ms, r.total_ms, kernel_ms);
+      std::fprintf(frame_log, "%d,%.6f,%s,%lld,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n", k,
+                   r.stamp, gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
+                   static_cast<long long>(r.candidates), static_cast<long long>(r.search_nodes),
+                   r.field_rebuilt ? 1 : 0, r.weight_ms, r.submap_ms, r.score_ms, r.fmt_ms,
+                   r.total_ms, kernel_ms);
     }
     if (r.init_attempted) init_ms += r.total_ms;
     if (r.status == gridloc::TrackStatus::kInitializing) {
@@ -348,6 +356,7 @@ int RunLocalize(int argc, char** argv) {
   report.Set("submaps_built", loc.fields_built());
   report.Set("submaps_started_in_background", loc.background_builds());
   report.Set("background_submaps", loc.builds_submaps_ahead() ? "on" : "off");
+  report.Set("tracking_search", gridloc::TrackingSearchName(options.tracking_search));
   report.Set("backend", engine.backend_kind());
   report.Set("scoring_backend", engine.stage_backend_kind(gridloc::Stage::kScoring));
   report.Set("routing", engine.routing_summary());

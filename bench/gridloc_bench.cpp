@@ -421,6 +421,47 @@ void BM_PoseInit(benchmark::State& state, std::shared_ptr<Engine> engine,
       std::fabs(std::remainder(r.pose.yaw - in->truth.yaw, 2.0 * M_PI)) * 180.0 / M_PI;
 }
 
+// The tracker's full-window search (Engine::SearchCandidates): the window of the input searched
+// exactly by branch and bound over the field's max pyramid, built once beforehand as each submap
+// keeps it; points merged per field cell as the localizer does. Items are the point-candidate
+// evaluations an exhaustive search of the same window would make (so items_per_second compares
+// with ScoreCandidates' directly); error_m and error_deg: the best pose against the truth.
+struct WindowSearchInput {
+  gridloc::LikelihoodPyramid pyramid;
+  gridloc::WeightedCloud cloud;
+  gridloc::Pose2 prediction, truth;
+  gridloc::SearchParameters search;
+  gridloc::MotionPrior prior;
+  gridloc::WindowSearchOptions options;
+};
+
+void BM_SearchCandidates(benchmark::State& state, std::shared_ptr<Engine> engine,
+                         std::shared_ptr<const WindowSearchInput> in) {
+  gridloc::ScanMatchResult r;
+  std::vector<double> ms;
+  try {
+    for (auto _ : state) {
+      const auto t0 = std::chrono::steady_clock::now();
+      r = engine->SearchCandidates(in->cloud, in->pyramid, in->prediction, in->search, in->prior,
+                                   in->options);
+      benchmark::DoNotOptimize(r.best_score);
+      ms.push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  LatencyCounters(state, std::move(ms));
+  state.SetItemsProcessed(state.iterations() * r.points * r.candidates);
+  state.counters["points"] = static_cast<double>(r.points);
+  state.counters["candidates"] = static_cast<double>(r.candidates);
+  state.counters["nodes"] = static_cast<double>(r.nodes_scored);
+  state.counters["error_m"] = std::hypot(r.best_pose.x - in->truth.x, r.best_pose.y - in->truth.y);
+  state.counters["error_deg"] =
+      std::fabs(std::remainder(r.best_pose.yaw - in->truth.yaw, 2.0 * M_PI)) * 180.0 / M_PI;
+}
+
 void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
                  std::shared_ptr<const StreetDrive> drive) {
   try {
@@ -1030,22 +1071,21 @@ int main(int argc, char** argv) {
         Configure(benchmark::RegisterBenchmark(Name("PoseInit", impl, "vlp16_30m").c_str(),
                                                BM_PoseInit, engine, init));
       // The tracking window (+-1.5 m x +-1.5 m x +-3 deg, 0.1 m and 0.25 deg steps, the
-      // ScoreCandidates/vlp16 window around the same prediction) searched exactly by branch and
-      // bound at full resolution, points merged per field cell, both searches of the
-      // acceptance included; the localizer tracks with the exhaustive adaptive window instead.
-      auto window = std::make_shared<InitInput>(*init);
-      window->center = {0.4, -1.8, M_PI / 180.0};
-      window->options.linear_window_m = 1.5;
-      window->options.angular_window_rad = 3.0 * M_PI / 180.0;
-      window->options.angular_step_rad = 0.25 * M_PI / 180.0;
-      window->options.coarsen = 1;
-      window->options.depth = 4;
-      window->options.point_cell_m = 0.1;
-      window->options.distinct_m = 0.5;
-      window->options.distinct_rad = 1.0 * M_PI / 180.0;
+      // ScoreCandidates/vlp16 window around the same prediction) as the localizer searches it
+      // with --tracking-search bnb: branch and bound over the pyramid of its submap (depth 4),
+      // points merged per field cell, the localizer's prior floors and peak-ratio floor.
+      auto window = std::make_shared<WindowSearchInput>();
+      window->pyramid = gridloc::MakeLikelihoodPyramid(match->field, 4);
+      window->cloud = gridloc::internal::MergePoints(cloud, 0.1, 50.0, "bench");
+      window->prediction = {0.4, -1.8, M_PI / 180.0};
+      window->truth = {0.0, -1.5, 0.0};
+      window->search = search;
+      window->prior.sigma_xy = 1.0;
+      window->prior.sigma_yaw = 2.0 * M_PI / 180.0;
+      window->options.second_floor = gridloc::LocalizerOptions{}.max_peak_ratio;
       for (const auto& [impl, engine] : engines)
-        Configure(benchmark::RegisterBenchmark(Name("PoseInit", impl, "vlp16_window").c_str(),
-                                               BM_PoseInit, engine, window));
+        Configure(benchmark::RegisterBenchmark(Name("SearchCandidates", impl, "vlp16").c_str(),
+                                               BM_SearchCandidates, engine, window));
 #ifdef GRIDLOC_HAVE_MRPT
       Configure(benchmark::RegisterBenchmark(
           Name("ScoreCandidates", "mrpt", "vlp16").c_str(), BM_ScoreCandidatesMrpt,

@@ -163,4 +163,19 @@ ScanMatchResult Engine::ScoreCandidates(const WeightedCloud& cloud, const Likeli
   return internal::SummarizeMatch(in, out.scores, field, prediction, search, prior);
 }
 
+ScanMatchResult Engine::SearchCandidates(const WeightedCloud& cloud,
+                                         const LikelihoodPyramid& pyramid, const Pose2& prediction,
+                                         const SearchParameters& search, const MotionPrior& prior,
+                                         const WindowSearchOptions& options) const {
+  if (!(prior.sigma_xy > 0.0) || !(prior.sigma_yaw > 0.0))
+    throw Error(ErrorCode::kInvalidArgument, "search candidates: prior sigmas must be > 0");
+  if (pyramid.levels.empty() ||
+      static_cast<int64_t>(pyramid.levels[0].value.size()) != pyramid.geometry.cells())
+    throw Error(ErrorCode::kInvalidArgument, "search candidates: empty pyramid");
+  const internal::PreparedMatch in =
+      internal::PrepareMatch(cloud, pyramid.geometry, prediction, search);
+  return internal::SearchMatch(backend(Stage::kCandidateSearch), in, pyramid, prediction, search,
+                               prior, options);
+}
+
 }  // namespace gridloc

@@ -4,7 +4,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <deque>
 #include <vector>
 
 #include "gridloc/error.hpp"
@@ -71,26 +70,6 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
   return field;
 }
 
-namespace {
-
-// out[j] = max of in[(j - w + 1) * stride .. j * stride] (indices clipped to [0, n)) for
-// j in [0, n + w - 1): a trailing sliding-window max with a monotonic deque, O(n).
-void TrailingMax(const uint16_t* in, int n, int64_t stride, int w, uint16_t* out,
-                 int64_t out_stride, std::deque<int>* dq) {
-  dq->clear();
-  for (int j = 0; j < n + w - 1; ++j) {
-    if (j < n) {
-      const uint16_t v = in[j * stride];
-      while (!dq->empty() && in[dq->back() * stride] <= v) dq->pop_back();
-      dq->push_back(j);
-    }
-    while (dq->front() <= j - w) dq->pop_front();
-    out[j * out_stride] = in[dq->front() * stride];
-  }
-}
-
-}  // namespace
-
 LikelihoodField CoarsenField(const LikelihoodField& field, int factor) {
   const GridGeometry& g = field.geometry;
   if (g.cells() == 0 || static_cast<int64_t>(field.value.size()) != g.cells())
@@ -123,29 +102,37 @@ LikelihoodPyramid MakeLikelihoodPyramid(const LikelihoodField& field, int depth)
   pyr.levels[0].width = g.width;
   pyr.levels[0].height = g.height;
   pyr.levels[0].value.assign(field.value.begin(), field.value.end());
+  // Level h from level h - 1 by doubling: with s = 2^(h-1), the block ending at (X, Y) is the
+  // union of the four level h - 1 blocks ending at X or X - s and Y or Y - s (indices outside
+  // the level hold blocks wholly outside the field: 0). Three maxima per cell and level.
   for (int h = 1; h <= depth; ++h) {
+    const LikelihoodLevel& in = pyr.levels[h - 1];
     LikelihoodLevel& lv = pyr.levels[h];
-    const int w = 1 << h;
-    lv.pad = w - 1;
+    const int s = 1 << (h - 1);
+    lv.pad = 2 * s - 1;
     lv.width = g.width + lv.pad;
     lv.height = g.height + lv.pad;
-    // Rows, then columns of the row maxima.
-    std::vector<uint16_t> rows(static_cast<size_t>(lv.width) * g.height);
-#pragma omp parallel
-    {
-      std::deque<int> dq;
-#pragma omp for schedule(static)
-      for (int y = 0; y < g.height; ++y)
-        TrailingMax(field.value.data() + static_cast<int64_t>(y) * g.width, g.width, 1, w,
-                    rows.data() + static_cast<int64_t>(y) * lv.width, 1, &dq);
-    }
     lv.value.assign(static_cast<size_t>(lv.width) * lv.height, 0);
+    const int iw = in.width, ih = in.height, ow = lv.width;
 #pragma omp parallel
     {
-      std::deque<int> dq;
+      std::vector<uint16_t> both(static_cast<size_t>(iw));
 #pragma omp for schedule(static)
-      for (int x = 0; x < lv.width; ++x)
-        TrailingMax(rows.data() + x, g.height, lv.width, w, lv.value.data() + x, lv.width, &dq);
+      for (int y = 0; y < lv.height; ++y) {
+        const uint16_t* __restrict r0 =
+            y < ih ? in.value.data() + static_cast<int64_t>(y) * iw : nullptr;
+        const uint16_t* __restrict r1 =
+            y >= s ? in.value.data() + static_cast<int64_t>(y - s) * iw : nullptr;
+        uint16_t* __restrict b = both.data();
+        if (r0 && r1)
+          for (int x = 0; x < iw; ++x) b[x] = std::max(r0[x], r1[x]);
+        else
+          std::copy(r0 ? r0 : r1, (r0 ? r0 : r1) + iw, b);
+        uint16_t* __restrict out = lv.value.data() + static_cast<int64_t>(y) * ow;
+        for (int x = 0; x < s; ++x) out[x] = b[x];
+        for (int x = s; x < iw; ++x) out[x] = std::max(b[x], b[x - s]);
+        for (int x = iw; x < ow; ++x) out[x] = b[x - s];
+      }
     }
   }
   return pyr;

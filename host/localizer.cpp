@@ -46,6 +46,17 @@ const char* LocalizerMethodName(LocalizerMethod method) {
   return "?";
 }
 
+const char* TrackingSearchName(TrackingSearch search) {
+  return search == TrackingSearch::kBranchAndBound ? "bnb" : "exhaustive";
+}
+
+TrackingSearch ParseTrackingSearch(const std::string& name) {
+  for (TrackingSearch t : {TrackingSearch::kExhaustive, TrackingSearch::kBranchAndBound})
+    if (name == TrackingSearchName(t)) return t;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown tracking search '" + name + "' (exhaustive | bnb)");
+}
+
 LocalizerMethod ParseLocalizerMethod(const std::string& name) {
   for (LocalizerMethod m : {LocalizerMethod::kMl, LocalizerMethod::kFmt, LocalizerMethod::kFused})
     if (name == LocalizerMethodName(m)) return m;
@@ -73,17 +84,20 @@ namespace {
 struct SubmapField {
   double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
   double degraded_share = 0.0;
-  Grid grid;              // the submap (kFmt, kFused)
-  LikelihoodField field;  // its likelihood field (kMl, kFused)
+  Grid grid;                  // the submap (kFmt, kFused)
+  LikelihoodField field;      // its likelihood field (kMl, kFused)
+  LikelihoodPyramid pyramid;  // the field's max pyramid (kMl with kBranchAndBound)
 };
 
+// pyramid_depth 0: no pyramid.
 SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
-                             const LikelihoodOptions& likelihood, double cx, double cy,
-                             double radius) {
+                             const LikelihoodOptions& likelihood, int pyramid_depth, double cx,
+                             double cy, double radius) {
   SubmapField f;
   if (method == LocalizerMethod::kMl) {  // the field alone: the cells' values suffice
     const SubmapValues sub = maps.SubmapCellValues(cx, cy, radius);
     f.field = MakeLikelihoodField(sub.geometry, sub.value, likelihood);
+    if (pyramid_depth > 0) f.pyramid = MakeLikelihoodPyramid(f.field, pyramid_depth);
     f.degraded_share = sub.degraded_share;
   } else {
     SubmapResult sub = maps.Submap(cx, cy, radius);
@@ -121,10 +135,18 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
       integrity_(options.integrity),
       fault_rng_(options.faults.seed) {
   const LocalizerOptions& o = options_;
+  bnb_tracking_ =
+      o.method == LocalizerMethod::kMl && o.tracking_search == TrackingSearch::kBranchAndBound;
   build_ahead_ = o.background_submaps == BackgroundSubmaps::kOn ||
                  (o.background_submaps == BackgroundSubmaps::kAuto &&
                   (o.method != LocalizerMethod::kMl || std::thread::hardware_concurrency() > 2));
   Require(o.sensor_range_m > 0.0 && std::isfinite(o.sensor_range_m), "sensor_range_m must be > 0");
+  Require(o.tracking_search == TrackingSearch::kExhaustive ||
+              (o.full_window_m > 0.0 && o.full_window_m <= 100.0 && o.full_window_rad > 0.0 &&
+               o.full_window_rad < M_PI && o.search_depth >= 1 && o.search_depth <= 12 &&
+               o.max_search_nodes >= 1 && o.linear_step_cells == 1),
+          "branch-and-bound tracking: need full windows in (0, 100 m] and (0, pi), search_depth "
+          "in [1, 12], max_search_nodes >= 1 and a linear step of 1 cell");
   Require(o.match_cell_m >= 0.0 && std::isfinite(o.match_cell_m), "match_cell_m must be >= 0");
   Require(o.recenter_distance_m >= 0.0 && std::isfinite(o.recenter_distance_m),
           "recenter_distance_m must be >= 0");
@@ -292,6 +314,7 @@ bool Localizer::Relocalize(const WeightedScan& scan, const SearchPrior& prior, F
   const ScanMatchResult m = engine_.ScoreCandidates(matched, field, r->init.pose, search);
   r->score_ms = MsSince(t);
   r->candidates = m.candidates;
+  r->search_nodes = m.nodes_scored;
   r->points = m.points;
   r->measurement = m.best_measurement;
   r->score = m.best_score;
@@ -409,6 +432,7 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
     const ScanMatchResult m = engine_.ScoreCandidates(cloud, fc.field, z, search);
     r->score_ms = MsSince(t);
     r->candidates = m.candidates;
+    r->search_nodes = m.nodes_scored;
     r->score = m.best_score;
     r->measurement = m.best_measurement;
     r->peak_ratio = m.peak_ratio;
@@ -642,10 +666,14 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     r.prediction = prediction;
   }
 
-  // Candidate window: 3 sigma of the prediction, clamped.
+  // Candidate window: the fixed full window for branch and bound, else 3 sigma of the
+  // prediction, clamped.
   const double res = maps_.georef().resolution;
   double lin_win = options_.min_linear_window_m, ang_win = options_.min_angular_window_rad;
-  if (options_.adaptive_window) {
+  if (bnb_tracking_) {
+    lin_win = options_.full_window_m;
+    ang_win = options_.full_window_rad;
+  } else if (options_.adaptive_window) {
     lin_win = std::clamp(3.0 * PositionSigma(predicted_cov), options_.min_linear_window_m,
                          options_.max_linear_window_m);
     ang_win = std::clamp(3.0 * std::sqrt(std::max(predicted_cov(2, 2), 0.0)),
@@ -681,8 +709,9 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
       }
     }
     if (!swapped)
-      cache.current = BuildSubmapField(maps_, options_.method, options_.likelihood, prediction.x,
-                                       prediction.y, needed + options_.recenter_distance_m);
+      cache.current =
+          BuildSubmapField(maps_, options_.method, options_.likelihood, pyramid_depth(),
+                           prediction.x, prediction.y, needed + options_.recenter_distance_m);
     cache.valid = true;
     ++fields_built_;
     r.field_rebuilt = true;
@@ -697,7 +726,8 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     const double nx = prediction.x + ahead * (prediction.x - fc.cx);
     const double ny = prediction.y + ahead * (prediction.y - fc.cy);
     cache.next = std::async(std::launch::async, BuildSubmapField, std::ref(maps_), options_.method,
-                            options_.likelihood, nx, ny, needed + options_.recenter_distance_m);
+                            options_.likelihood, pyramid_depth(), nx, ny,
+                            needed + options_.recenter_distance_m);
     ++background_builds_;
   }
   r.submap_ms = MsSince(t);
@@ -738,9 +768,18 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     prior.sigma_yaw =
         std::max(std::sqrt(std::max(predicted_cov(2, 2), 0.0)), options_.prior_sigma_yaw_floor_rad);
   }
-  const ScanMatchResult m = engine_.ScoreCandidates(cloud, fc.field, prediction, search, prior);
+  ScanMatchResult m;
+  if (bnb_tracking_) {
+    WindowSearchOptions wo;
+    wo.max_nodes = options_.max_search_nodes;
+    wo.second_floor = options_.max_peak_ratio;  // the acceptance below needs no lower peak
+    m = engine_.SearchCandidates(cloud, fc.pyramid, prediction, search, prior, wo);
+  } else {
+    m = engine_.ScoreCandidates(cloud, fc.field, prediction, search, prior);
+  }
   r.score_ms = MsSince(t);
   r.candidates = m.candidates;
+  r.search_nodes = m.nodes_scored;
   r.score = m.best_score;
   r.measurement = m.best_measurement;
   r.peak_ratio = m.peak_ratio;
@@ -748,7 +787,9 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   // Accept or reject the match.
   std::ostringstream why;
   why.precision(3);
-  if (m.best_index < 0) {
+  if (m.budget_exceeded) {
+    why << "search budget of " << options_.max_search_nodes << " nodes exceeded";
+  } else if (m.best_index < 0) {
     why << "no candidate scored";
   } else if (m.best_measurement < options_.min_measurement) {
     why << "low score: measurement " << m.best_measurement << " < " << options_.min_measurement;

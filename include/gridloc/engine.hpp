@@ -105,6 +105,18 @@ class Engine {
                                   const Pose2& prediction, const SearchParameters& search,
                                   const MotionPrior& prior = {}) const;
 
+  // The same window searched by branch and bound (Hess et al. 2016) over `pyramid`, the max
+  // pyramid of the field (MakeLikelihoodPyramid, depth >= 1; kept with the field so it is built
+  // once per submap): the same best candidate and posterior as ScoreCandidates, the second
+  // distinct peak down to options.second_floor of the best, the same refinement and covariance;
+  // it scores a fraction of the candidates (nodes_scored), at most options.max_nodes
+  // (budget_exceeded, best_index -1, beyond). Runs on Stage::kCandidateSearch's backend. Also
+  // throws Error(kInvalidArgument) for a linear step other than one cell.
+  ScanMatchResult SearchCandidates(const WeightedCloud& cloud, const LikelihoodPyramid& pyramid,
+                                   const Pose2& prediction, const SearchParameters& search,
+                                   const MotionPrior& prior = {},
+                                   const WindowSearchOptions& options = {}) const;
+
   // The chosen backend, and the one that runs `stage` (the chosen one or the CPU fallback).
   internal::Backend& backend() const { return *backend_; }
   internal::Backend& backend(Stage stage) const;

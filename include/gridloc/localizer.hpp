@@ -49,6 +49,14 @@ enum class BackgroundSubmaps {
   kOn,    // on a worker thread ahead of the vehicle
   kOff,   // in the frame that needs it
 };
+// How kMl searches its candidate window (LocalizerOptions::tracking_search).
+enum class TrackingSearch {
+  kExhaustive,     // every candidate of the (adaptive) window is scored
+  kBranchAndBound  // the fixed full window, exactly, by branch and bound over a max pyramid
+};
+const char* TrackingSearchName(TrackingSearch search);  // "exhaustive" | "bnb"
+// "exhaustive" | "bnb"; throws Error(kInvalidArgument) for anything else.
+TrackingSearch ParseTrackingSearch(const std::string& name);
 const char* LocalizerMethodName(LocalizerMethod method);
 // "ml" | "fmt" | "fused"; throws Error(kInvalidArgument) for anything else.
 LocalizerMethod ParseLocalizerMethod(const std::string& name);
@@ -94,6 +102,17 @@ struct LocalizerOptions {
   double min_angular_window_rad = 1.0 * M_PI / 180.0;
   double max_angular_window_rad = 2.0 * M_PI / 180.0;
   int linear_step_cells = 1;  // 0.1 m on a 0.1 m map
+  // kMl with kBranchAndBound: the window is fixed at +-full_window_m and +-full_window_rad (the
+  // steps above; the linear step must be 1 cell) whatever the covariance, and searched exactly
+  // by branch and bound (Engine::SearchCandidates) over a max pyramid of search_depth levels
+  // that each submap keeps with its field. A search that has scored max_search_nodes nodes
+  // stops and the frame is degraded (a bounded worst case: the exhaustive window is
+  // (2 full_window_m / 0.1 m + 1)^2 x (2 full_window_rad / angular_step_rad + 1) candidates).
+  TrackingSearch tracking_search = TrackingSearch::kExhaustive;
+  double full_window_m = 1.5;
+  double full_window_rad = 3.0 * M_PI / 180.0;
+  int search_depth = 4;
+  int64_t max_search_nodes = 60000;
   double angular_step_rad = 0.25 * M_PI / 180.0;
   // Guo eq. (9): the prior is the Gaussian of the predicted covariance, its sigmas floored here.
   // The floors are wide on purpose: the eq. (10) score is a normalized sum (a best candidate of
@@ -205,8 +224,9 @@ struct FrameResult {
   std::string reason;                       // why degraded or lost; empty when tracking
   MotionStatus motion = MotionStatus::kOk;  // whether the prediction bridged missing data
   bool field_rebuilt = false;               // the submap and its likelihood field were (re)built
-  int64_t candidates = 0;
-  int64_t points = 0;  // weighted points matched
+  int64_t candidates = 0;                   // in the window
+  int64_t search_nodes = 0;  // scored: the candidates, or branch and bound's nodes at all levels
+  int64_t points = 0;        // weighted points matched
   // Initialization: whether this frame ran the search, and its result.
   bool init_attempted = false;
   PoseInitResult init;
@@ -342,6 +362,8 @@ class Localizer {
   int fields_built_ = 0;
   int background_builds_ = 0;
   bool build_ahead_ = true;
+  bool bnb_tracking_ = false;  // kMl with TrackingSearch::kBranchAndBound
+  int pyramid_depth() const { return bnb_tracking_ ? options_.search_depth : 0; }
   IntegrityMonitor integrity_;
   double last_gps_fused_ = -INFINITY;
   double yaw_rate_bias_ = 0.0;  // rad/s, kFmt / kFused

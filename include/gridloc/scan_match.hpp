@@ -29,8 +29,25 @@ struct MotionPrior {
   double sigma_yaw = std::numeric_limits<double>::infinity();  // radians
 };
 
+// Engine::SearchCandidates: the window searched exactly by branch and bound over the field's
+// max pyramid (Hess et al. 2016) instead of scoring every candidate.
+struct WindowSearchOptions {
+  // Nodes expanded per launch. Small: each batch past the best leaf is wasted work (on the
+  // large simulated run's frames, +-1.5 m x +-3 deg at depth 3: 483 nodes at a batch of 4, 627 at
+  // 16, 1 203 at 64, 3 514 at 256).
+  int batch = 8;
+  // A bounded worst case: a search that has scored this many nodes (all levels) stops without
+  // a match (ScanMatchResult::budget_exceeded).
+  int64_t max_nodes = 60000;
+  // The second distinct peak is sought down to this fraction of the best's posterior; a lower
+  // one reads as none (second_peak 0, peak_ratio 0).
+  double second_floor = 0.5;
+};
+
 struct ScanMatchResult {
-  int64_t candidates = 0;  // num_angles * ny * nx, candidate c = (a * ny + jy) * nx + jx
+  int64_t candidates = 0;        // num_angles * ny * nx, candidate c = (a * ny + jy) * nx + jx
+  int64_t nodes_scored = 0;      // scored: every candidate, or the search's nodes at all levels
+  bool budget_exceeded = false;  // the search stopped at max_nodes (best_index -1)
   int num_angles = 0, nx = 0, ny = 0;
   int64_t best_index = -1;  // argmax of score (ties: lowest index)
   Pose2 best_pose;          // map frame, metres and radians (T_map_sensor in the plane)
@@ -38,7 +55,7 @@ struct ScanMatchResult {
   double best_measurement = 0.0;  // Guo eq. (10): sum w L / (sum w * L_max), in [0, 1]
   int64_t best_raw = 0;           // the exact integer sum of w_q * L of the best candidate
   // Score surface (posterior) statistics.
-  double mean_score = 0.0;
+  double mean_score = 0.0;    // over every candidate (0 from SearchCandidates: not computed)
   double max_score = 0.0;     // == best_score
   double second_peak = 0.0;   // highest local maximum at least 3 steps (any axis) from the best
   int64_t second_index = -1;  // -1 when the surface has no other peak

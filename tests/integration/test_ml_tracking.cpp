@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <functional>
 #include <numeric>
 #include <random>
 
@@ -92,6 +93,7 @@ struct TrackSummary {
   std::vector<double> sigma_xy_m;    // reported sqrt(max(var x, var y)) of the matched frames
   std::vector<double> lon_m, lat_m;  // |longitudinal|, |lateral| error of the frames with a pose
   std::vector<double> init_ms;       // initialization attempts
+  std::vector<double> search_share;  // nodes scored over the window's candidates, matched frames
   // The frames whose error exceeds 3 reported sigmas (matched frames).
   int outside_3_sigma = 0;
 };
@@ -146,6 +148,8 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
       s.score_ms.push_back(f.score_ms);
     }
     s.total_ms.push_back(f.total_ms);
+    if (f.status == TrackStatus::kTracking && f.candidates > 0)
+      s.search_share.push_back(static_cast<double>(f.search_nodes) / f.candidates);
     if (f.status == TrackStatus::kTracking) {
       s.sigma_xy_m.push_back(std::sqrt(std::max(f.covariance(0, 0), f.covariance(1, 1))));
       const Eigen::Vector2d d(f.pose.x - t.x, f.pose.y - t.y);
@@ -210,6 +214,33 @@ TEST(MlTracking, TracksTheTinyRunFromAPerturbedTruePose) {
       EXPECT_GT(s.fields_ahead, 0);
     else
       EXPECT_EQ(s.fields_ahead, 0);
+  }
+}
+
+// The fixed window, +-1.5 m x +-3 deg at 0.1 m and 0.25 deg (24 025 candidates), searched
+// exactly by branch and bound: a start 1.24 m and 2.5 deg off (outside the exhaustive search's
+// largest adaptive window, 1 m and 2 deg; the start's sigmas say so) is pulled in by the first
+// frame, and every frame scores a small share of the window.
+TEST(MlTracking, BranchAndBoundTracksTheTinyRunOverTheFullWindow) {
+  const SimRun& run = TinyRun(true);
+  const Pose2& t0 = run.truth[0];
+  const double c = std::cos(t0.yaw), s = std::sin(t0.yaw);
+  const Pose2 start{t0.x + 0.3 * c - 1.2 * s, t0.y + 0.3 * s + 1.2 * c, t0.yaw - 2.5 * kDeg};
+  for (TrackingSearch mode : {TrackingSearch::kExhaustive, TrackingSearch::kBranchAndBound}) {
+    LocalizerOptions o;
+    o.tracking_search = mode;
+    const TrackSummary r = Track(run, start, 1.5, 3.0 * kDeg, TrackingSearchName(mode), o);
+    if (mode == TrackingSearch::kExhaustive) {
+      EXPECT_GT(r.degraded + r.lost, 0) << "the truth lies outside its window at first";
+      continue;
+    }
+    EXPECT_EQ(r.lost, 0);
+    EXPECT_EQ(r.degraded, 0);
+    EXPECT_LT(*std::max_element(r.err_m.begin(), r.err_m.end()), 0.15) << "the first frame too";
+    EXPECT_LT(Mean(r.err_m), 0.05);
+    EXPECT_LT(Mean(r.err_deg), 0.2);
+    ASSERT_FALSE(r.search_share.empty());
+    EXPECT_LT(Median(r.search_share), 0.1) << "nodes scored over the 24 025 candidates";
   }
 }
 
@@ -329,6 +360,20 @@ TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   LocalizerOptions bad;
   bad.lost_after = 0;
   EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
+  LocalizerOptions bnb;
+  bnb.tracking_search = TrackingSearch::kBranchAndBound;
+  for (const auto& spoil : std::vector<std::function<void(LocalizerOptions*)>>{
+           [](LocalizerOptions* o) { o->linear_step_cells = 2; },
+           [](LocalizerOptions* o) { o->search_depth = 0; },
+           [](LocalizerOptions* o) { o->full_window_m = std::nan(""); },
+           [](LocalizerOptions* o) { o->full_window_rad = 4.0; },
+           [](LocalizerOptions* o) { o->max_search_nodes = 0; }}) {
+    LocalizerOptions o = bnb;
+    spoil(&o);
+    EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), o), Error);
+  }
+  EXPECT_THROW(ParseTrackingSearch("greedy"), Error);
+  EXPECT_EQ(ParseTrackingSearch("bnb"), TrackingSearch::kBranchAndBound);
 }
 
 // The frame pipeline on each backend, every stage on it (routing "device"; "opencl-copy" is the

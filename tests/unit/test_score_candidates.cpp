@@ -161,6 +161,96 @@ TEST_P(ScoreCandidates, CorridorIsUncertainAlongItself) {
   EXPECT_GT(r.peak_ratio, 0.0);
 }
 
+// Branch and bound over the field's max pyramid returns what scoring every candidate returns: the
+// same best candidate and posterior, the same second distinct peak (when above its floor), the
+// same refinement and covariance; on random scenes and a street scan, with and without a motion
+// prior, at several depths; a budget below the search's need stops it without a match.
+TEST_P(ScoreCandidates, BranchAndBoundEqualsScoringEveryCandidate) {
+  struct Case {
+    LikelihoodField field;
+    WeightedCloud cloud;
+    Pose2 prediction;
+  };
+  std::vector<Case> cases;
+  for (uint32_t seed = 1; seed <= 2; ++seed) {
+    std::mt19937 rng(seed);
+    const GridGeometry g = GridGeometry::Centered(50.0 * seed, 0.0, 12.0, kRes);
+    Grid grid(g);
+    std::uniform_int_distribution<int> cell(0, static_cast<int>(g.cells()) - 1), m(1, 255);
+    for (int i = 0; i < 3000; ++i) grid.value()[cell(rng)] = static_cast<uint8_t>(m(rng));
+    cases.push_back({MakeLikelihoodField(grid),
+                     testing::RandomWeightedCloud(seed, 400, 8.0f),
+                     {50.0 * seed + 0.33, -0.21, 0.1 * seed}});
+  }
+  const Scene scene = Scene::Street(5);
+  cases.push_back(
+      {MakeLikelihoodField(StreetMap(engine_, scene, 500)),
+       engine_.WeightPoints(SimulateScan(scene, LidarModel{}, testing::StreetPose(2.0), 79),
+                            testing::Vlp16Options()),
+       {2.0 + 0.83, -1.5 - 0.47, 1.2 * M_PI / 180.0}});
+  SearchParameters s = Window();
+  s.linear_window_cells = 15;  // +-1.5 m: not a multiple of any block size
+  MotionPrior prior;
+  prior.sigma_xy = 0.5;
+  prior.sigma_yaw = 0.02;
+  for (size_t i = 0; i < cases.size(); ++i)
+    for (const MotionPrior& p : {MotionPrior{}, prior})
+      for (const auto& [depth, floor] :
+           {std::pair{1, 0.5}, std::pair{3, 0.95}, std::pair{4, 0.5}}) {
+        const Case& c = cases[i];
+        SCOPED_TRACE("case " + std::to_string(i) + " depth " + std::to_string(depth) +
+                     (std::isinf(p.sigma_xy) ? " no prior" : " prior"));
+        const ScanMatchResult ex = engine_.ScoreCandidates(c.cloud, c.field, c.prediction, s, p);
+        const LikelihoodPyramid pyr = MakeLikelihoodPyramid(c.field, depth);
+        WindowSearchOptions o;
+        o.batch = 5 + depth;
+        o.second_floor = floor;
+        const ScanMatchResult bb = engine_.SearchCandidates(c.cloud, pyr, c.prediction, s, p, o);
+        ASSERT_FALSE(bb.budget_exceeded);
+        EXPECT_EQ(bb.candidates, ex.candidates);
+        EXPECT_EQ(bb.best_index, ex.best_index);
+        EXPECT_EQ(bb.best_raw, ex.best_raw);
+        EXPECT_EQ(bb.best_score, ex.best_score);
+        EXPECT_EQ(bb.best_measurement, ex.best_measurement);
+        if (ex.second_peak >= o.second_floor * ex.best_score) {
+          EXPECT_EQ(bb.second_index, ex.second_index);
+          EXPECT_EQ(bb.second_peak, ex.second_peak);
+          EXPECT_EQ(bb.peak_ratio, ex.peak_ratio);
+        } else {
+          EXPECT_EQ(bb.second_index, -1);
+          EXPECT_EQ(bb.peak_ratio, 0.0);
+        }
+        EXPECT_EQ(bb.best_pose.x, ex.best_pose.x);
+        EXPECT_EQ(bb.best_pose.y, ex.best_pose.y);
+        EXPECT_EQ(bb.best_pose.yaw, ex.best_pose.yaw);
+        EXPECT_EQ(bb.refined_pose.x, ex.refined_pose.x);
+        EXPECT_EQ(bb.refined_pose.y, ex.refined_pose.y);
+        EXPECT_EQ(bb.refined_pose.yaw, ex.refined_pose.yaw);
+        EXPECT_TRUE(bb.covariance == ex.covariance) << bb.covariance << "\n" << ex.covariance;
+        EXPECT_EQ(bb.effective_points, ex.effective_points);
+        if (i == 2) {
+          EXPECT_LT(bb.nodes_scored, ex.candidates / (floor > 0.9 ? 4 : 1)) << "street";
+        }
+        if (i == 2 && std::isinf(p.sigma_xy)) {
+          EXPECT_LE(std::fabs(bb.best_pose.x - 2.0), kRes + 1e-6) << "the true pose";
+          EXPECT_LE(std::fabs(bb.best_pose.y + 1.5), kRes + 1e-6);
+        }
+        o.max_nodes = bb.nodes_scored / 4;
+        const ScanMatchResult cut = engine_.SearchCandidates(c.cloud, pyr, c.prediction, s, p, o);
+        EXPECT_TRUE(cut.budget_exceeded);
+        EXPECT_EQ(cut.best_index, -1);
+      }
+  const Case& c = cases[2];
+  SearchParameters coarse = s;
+  coarse.linear_step_cells = 2;
+  EXPECT_THROW(
+      engine_.SearchCandidates(c.cloud, MakeLikelihoodPyramid(c.field, 2), c.prediction, coarse),
+      Error);
+  EXPECT_THROW(
+      engine_.SearchCandidates(c.cloud, MakeLikelihoodPyramid(c.field, 0), c.prediction, s), Error);
+  EXPECT_THROW(engine_.SearchCandidates(c.cloud, LikelihoodPyramid{}, c.prediction, s), Error);
+}
+
 TEST_P(ScoreCandidates, RefusesBadInput) {
   Grid grid(GridGeometry::Centered(0.0, 0.0, 5.0, kRes));
   grid.value()[grid.CellIndex(1.0, 0.0)] = 200;
