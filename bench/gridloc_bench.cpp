@@ -391,24 +391,43 @@ struct InitInput {
   gridloc::Pose2 truth;
 };
 
+// Runs call() once per iteration, timing each call on its own; false (the benchmark skipped with
+// the error) when it throws.
+template <typename Call>
+bool TimedCalls(benchmark::State& state, const Call& call, std::vector<double>* ms) {
+  try {
+    for (auto _ : state) {
+      const auto t0 = std::chrono::steady_clock::now();
+      call();
+      ms->push_back(
+          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
+    }
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return false;
+  }
+  return true;
+}
+
+// error_m and error_deg: `pose` against `truth`.
+void PoseErrorCounters(benchmark::State& state, const gridloc::Pose2& pose,
+                       const gridloc::Pose2& truth) {
+  state.counters["error_m"] = std::hypot(pose.x - truth.x, pose.y - truth.y);
+  state.counters["error_deg"] =
+      std::fabs(std::remainder(pose.yaw - truth.yaw, 2.0 * M_PI)) * 180.0 / M_PI;
+}
+
 // The branch-and-bound search (gridloc/pose_init.hpp) with the input's options; error_m and
 // error_deg: its pose against the truth.
 void BM_PoseInit(benchmark::State& state, std::shared_ptr<Engine> engine,
                  std::shared_ptr<const InitInput> in) {
   gridloc::PoseInitResult r;
   std::vector<double> ms;
-  try {
-    for (auto _ : state) {
-      const auto t0 = std::chrono::steady_clock::now();
-      r = gridloc::InitializePose(*engine, in->cloud, in->field, in->center, in->options);
-      benchmark::DoNotOptimize(r.score);
-      ms.push_back(
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    }
-  } catch (const std::exception& e) {
-    state.SkipWithError(e.what());
-    return;
-  }
+  const auto call = [&] {
+    r = gridloc::InitializePose(*engine, in->cloud, in->field, in->center, in->options);
+    benchmark::DoNotOptimize(r.score);
+  };
+  if (!TimedCalls(state, call, &ms)) return;
   state.SetItemsProcessed(state.iterations());
   LatencyCounters(state, std::move(ms));
   state.counters["nodes"] = static_cast<double>(r.nodes_scored);
@@ -416,9 +435,7 @@ void BM_PoseInit(benchmark::State& state, std::shared_ptr<Engine> engine,
   state.counters["accepted"] = r.accepted ? 1.0 : 0.0;
   state.counters["pyramid_ms"] = r.pyramid_ms;  // of the last call
   state.counters["search_ms"] = r.search_ms;
-  state.counters["error_m"] = std::hypot(r.pose.x - in->truth.x, r.pose.y - in->truth.y);
-  state.counters["error_deg"] =
-      std::fabs(std::remainder(r.pose.yaw - in->truth.yaw, 2.0 * M_PI)) * 180.0 / M_PI;
+  PoseErrorCounters(state, r.pose, in->truth);
 }
 
 // The tracker's full-window search (Engine::SearchCandidates): the window of the input searched
@@ -439,27 +456,18 @@ void BM_SearchCandidates(benchmark::State& state, std::shared_ptr<Engine> engine
                          std::shared_ptr<const WindowSearchInput> in) {
   gridloc::ScanMatchResult r;
   std::vector<double> ms;
-  try {
-    for (auto _ : state) {
-      const auto t0 = std::chrono::steady_clock::now();
-      r = engine->SearchCandidates(in->cloud, in->pyramid, in->prediction, in->search, in->prior,
-                                   in->options);
-      benchmark::DoNotOptimize(r.best_score);
-      ms.push_back(
-          std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - t0).count());
-    }
-  } catch (const std::exception& e) {
-    state.SkipWithError(e.what());
-    return;
-  }
+  const auto call = [&] {
+    r = engine->SearchCandidates(in->cloud, in->pyramid, in->prediction, in->search, in->prior,
+                                 in->options);
+    benchmark::DoNotOptimize(r.best_score);
+  };
+  if (!TimedCalls(state, call, &ms)) return;
   LatencyCounters(state, std::move(ms));
   state.SetItemsProcessed(state.iterations() * r.points * r.candidates);
   state.counters["points"] = static_cast<double>(r.points);
   state.counters["candidates"] = static_cast<double>(r.candidates);
   state.counters["nodes"] = static_cast<double>(r.nodes_scored);
-  state.counters["error_m"] = std::hypot(r.best_pose.x - in->truth.x, r.best_pose.y - in->truth.y);
-  state.counters["error_deg"] =
-      std::fabs(std::remainder(r.best_pose.yaw - in->truth.yaw, 2.0 * M_PI)) * 180.0 / M_PI;
+  PoseErrorCounters(state, r.best_pose, in->truth);
 }
 
 void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,

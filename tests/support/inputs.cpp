@@ -93,6 +93,16 @@ WeightedCloud RandomWeightedCloud(uint32_t seed, int n, float extent) {
   return c;
 }
 
+LikelihoodField RandomField(uint32_t seed, double cx, double half_m, double resolution) {
+  std::mt19937 rng(seed);
+  const GridGeometry g = GridGeometry::Centered(cx, 0.0, half_m, resolution);
+  Grid grid(g);
+  std::uniform_int_distribution<int> cell(0, static_cast<int>(g.cells()) - 1), m(1, 255);
+  for (int64_t i = 0; i < g.cells() / 19; ++i)
+    grid.value()[cell(rng)] = static_cast<uint8_t>(m(rng));
+  return MakeLikelihoodField(grid);
+}
+
 Eigen::Isometry3d PlanarPose(double x, double y, double yaw, double z) {
   Eigen::Isometry3d T = Eigen::Isometry3d::Identity();
   T.linear() = Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitZ()).toRotationMatrix();

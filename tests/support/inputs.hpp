@@ -40,6 +40,9 @@ Scan RandomScan(uint32_t seed, int n, const BeamTable& beams);
 
 // `n` weighted points uniform in [-extent, extent]^2 (z in [-2, 5] m, w in [0.01, 3]).
 WeightedCloud RandomWeightedCloud(uint32_t seed, int n, float extent);
+// The likelihood field of a grid centred at (cx, 0), half_m each side, with about one cell in 19
+// set to a random M in [1, 255] (the rest 0).
+LikelihoodField RandomField(uint32_t seed, double cx, double half_m, double resolution);
 // A planar pose: yaw about z at (x, y, z).
 Eigen::Isometry3d PlanarPose(double x, double y, double yaw, double z);
 // Distance in the plane from q to the polyline `path`.

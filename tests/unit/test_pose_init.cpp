@@ -70,12 +70,7 @@ TEST(LikelihoodPyramid, LevelsAreExactBlockMaxima) {
 // window search over the same headings and offsets (ties to the lowest index), at any depth.
 TEST_P(PoseInit, EqualsTheExhaustiveArgmaxOnRandomScenes) {
   for (uint32_t seed = 1; seed <= 3; ++seed) {
-    std::mt19937 rng(seed);
-    const GridGeometry g = GridGeometry::Centered(100.0 * seed, 0.0, 12.0, kRes);
-    Grid grid(g);
-    std::uniform_int_distribution<int> cell(0, static_cast<int>(g.cells()) - 1), m(1, 255);
-    for (int i = 0; i < 3000; ++i) grid.value()[cell(rng)] = static_cast<uint8_t>(m(rng));
-    const LikelihoodField field = MakeLikelihoodField(grid);
+    const LikelihoodField field = testing::RandomField(seed, 100.0 * seed, 12.0, kRes);
     const WeightedCloud cloud = testing::RandomWeightedCloud(seed, 400, 8.0f);
     const Pose2 center{100.0 * seed + 0.3, -0.2, 0.1 * seed};
     SearchParameters s;
@@ -107,12 +102,12 @@ TEST_P(PoseInit, EqualsTheExhaustiveArgmaxOnRandomScenes) {
 TEST_P(PoseInit, FindsTheStreetPoseFromAFixMetresOffWithAnyHeading) {
   const Scene scene = Scene::Street(5);
   const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, scene, 500));
-  for (const auto& [x, yaw, fx, fy] : {std::array<double, 4>{3.0, 0.0, 6.0, -4.0},
-                                      std::array<double, 4>{-5.0, M_PI, -7.5, 2.5}}) {
+  for (const auto& [x, yaw, fx, fy] :
+       {std::array<double, 4>{3.0, 0.0, 6.0, -4.0}, std::array<double, 4>{-5.0, M_PI, -7.5, 2.5}}) {
     // yaw = pi: driving the other way along the street.
     const Eigen::Isometry3d T = testing::PlanarPose(x, -1.5, yaw, 1.8);
-    const WeightedCloud cloud = engine_.WeightPoints(SimulateScan(scene, LidarModel{}, T, 91),
-                                                     testing::Vlp16Options());
+    const WeightedCloud cloud =
+        engine_.WeightPoints(SimulateScan(scene, LidarModel{}, T, 91), testing::Vlp16Options());
     PoseInitOptions o;
     o.linear_window_m = 10.0;
     const PoseInitResult r =
@@ -147,8 +142,8 @@ TEST_P(PoseInit, RefusesAnAmbiguousCorridorOfIdenticalFacades) {
   }
   const LikelihoodField field = MakeLikelihoodField(StreetMap(engine_, corridor, 800, -36, 36));
   const Eigen::Isometry3d T = testing::PlanarPose(1.0, 0.0, 0.0, 1.8);
-  const WeightedCloud cloud = engine_.WeightPoints(SimulateScan(corridor, LidarModel{}, T, 3),
-                                                   testing::Vlp16Options());
+  const WeightedCloud cloud =
+      engine_.WeightPoints(SimulateScan(corridor, LidarModel{}, T, 3), testing::Vlp16Options());
   PoseInitOptions o;
   o.linear_window_m = 15.0;
   const PoseInitResult r = InitializePose(engine_, cloud, field, {4.0, 2.0, 0.0}, o);
@@ -194,15 +189,14 @@ TEST_P(PoseInit, RefusesBadInput) {
               InitializePose(engine_, cloud, field, {std::nan(""), 0.0, 0.0}, o);
             }),
             ErrorCode::kInvalidArgument);
-  for (auto bad : {+[](PoseInitOptions* p) { p->depth = -1; },
-                   +[](PoseInitOptions* p) { p->min_score = 0.0; },
-                   +[](PoseInitOptions* p) { p->max_peak_ratio = 1.5; },
-                   +[](PoseInitOptions* p) { p->linear_window_m = -1.0; },
-                   +[](PoseInitOptions* p) { p->batch = 0; },
-                   +[](PoseInitOptions* p) { p->coarsen = 0; },
-                   +[](PoseInitOptions* p) { p->max_nodes = 0; },
-                   +[](PoseInitOptions* p) { p->min_points = 0; },
-                   +[](PoseInitOptions* p) { p->max_range_m = 0.0; }}) {
+  for (auto bad :
+       {+[](PoseInitOptions* p) { p->depth = -1; }, +[](PoseInitOptions* p) { p->min_score = 0.0; },
+        +[](PoseInitOptions* p) { p->max_peak_ratio = 1.5; },
+        +[](PoseInitOptions* p) { p->linear_window_m = -1.0; },
+        +[](PoseInitOptions* p) { p->batch = 0; }, +[](PoseInitOptions* p) { p->coarsen = 0; },
+        +[](PoseInitOptions* p) { p->max_nodes = 0; },
+        +[](PoseInitOptions* p) { p->min_points = 0; },
+        +[](PoseInitOptions* p) { p->max_range_m = 0.0; }}) {
     PoseInitOptions b = o;
     bad(&b);
     EXPECT_EQ(testing::ErrorCodeOf([&] { InitializePose(engine_, cloud, field, {}, b); }),

@@ -173,12 +173,7 @@ TEST_P(ScoreCandidates, BranchAndBoundEqualsScoringEveryCandidate) {
   };
   std::vector<Case> cases;
   for (uint32_t seed = 1; seed <= 2; ++seed) {
-    std::mt19937 rng(seed);
-    const GridGeometry g = GridGeometry::Centered(50.0 * seed, 0.0, 12.0, kRes);
-    Grid grid(g);
-    std::uniform_int_distribution<int> cell(0, static_cast<int>(g.cells()) - 1), m(1, 255);
-    for (int i = 0; i < 3000; ++i) grid.value()[cell(rng)] = static_cast<uint8_t>(m(rng));
-    cases.push_back({MakeLikelihoodField(grid),
+    cases.push_back({testing::RandomField(seed, 50.0 * seed, 12.0, kRes),
                      testing::RandomWeightedCloud(seed, 400, 8.0f),
                      {50.0 * seed + 0.33, -0.21, 0.1 * seed}});
   }
