@@ -244,6 +244,18 @@ TEST_P(ScoreCandidates, BranchAndBoundEqualsScoringEveryCandidate) {
   EXPECT_THROW(
       engine_.SearchCandidates(c.cloud, MakeLikelihoodPyramid(c.field, 0), c.prediction, s), Error);
   EXPECT_THROW(engine_.SearchCandidates(c.cloud, LikelihoodPyramid{}, c.prediction, s), Error);
+  const LikelihoodPyramid pyr = MakeLikelihoodPyramid(c.field, 2);
+  EXPECT_THROW(engine_.SearchCandidates(WeightedCloud{}, pyr, c.prediction, s), Error);
+  WeightedCloud nan = c.cloud;
+  nan.points[3].y = std::nanf("");
+  EXPECT_THROW(engine_.SearchCandidates(nan, pyr, c.prediction, s), Error);
+  EXPECT_THROW(engine_.SearchCandidates(c.cloud, pyr, {std::nan(""), 0.0, 0.0}, s), Error);
+  MotionPrior bad;
+  bad.sigma_yaw = std::nan("");
+  EXPECT_THROW(engine_.SearchCandidates(c.cloud, pyr, c.prediction, s, bad), Error);
+  WindowSearchOptions no_batch;
+  no_batch.batch = 0;
+  EXPECT_THROW(engine_.SearchCandidates(c.cloud, pyr, c.prediction, s, {}, no_batch), Error);
 }
 
 TEST_P(ScoreCandidates, RefusesBadInput) {
