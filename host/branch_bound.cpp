@@ -59,14 +59,31 @@ void BranchAndBound::ScoreTop() {
 }
 
 std::vector<int64_t> BranchAndBound::ScoreLeaves(const std::vector<int>& candidates) {
-  if (candidates.empty()) return {};
+  // Leaves scored before are looked up; the others are scored in one list and remembered.
+  std::vector<int64_t> scores(candidates.size() / 3, -1);
+  std::vector<size_t> unknown;
   list_.clear();
-  for (size_t i = 0; i + 2 < candidates.size(); i += 3)
-    list_.insert(list_.end(), {candidates[i], candidates[i + 1], candidates[i + 2], 0});
-  std::vector<int64_t> scores;
-  backend_.ScoreCandidateList(0, list_, &scores);
-  nodes_scored_ += static_cast<int64_t>(scores.size());
-  leaves_scored_ += static_cast<int64_t>(scores.size());
+  for (size_t i = 0; i < scores.size(); ++i) {
+    const int a = candidates[3 * i], x = candidates[3 * i + 1], y = candidates[3 * i + 2];
+    const auto known = leaf_raw_.find(LeafKey(a, x, y));
+    if (known != leaf_raw_.end()) {
+      scores[i] = known->second;
+    } else {
+      unknown.push_back(i);
+      list_.insert(list_.end(), {a, x, y, 0});
+    }
+  }
+  if (unknown.empty()) return scores;
+  std::vector<int64_t> scored;  // not scores_: Run may be walking it (LocalMax from offer_leaf)
+  backend_.ScoreCandidateList(0, list_, &scored);
+  for (size_t j = 0; j < unknown.size(); ++j) {
+    const size_t i = unknown[j];
+    scores[i] = scored[j];
+    leaf_raw_.emplace(LeafKey(candidates[3 * i], candidates[3 * i + 1], candidates[3 * i + 2]),
+                      scored[j]);
+  }
+  nodes_scored_ += static_cast<int64_t>(unknown.size());
+  leaves_scored_ += static_cast<int64_t>(unknown.size());
   return scores;
 }
 
@@ -98,13 +115,9 @@ bool BranchAndBound::LocalMax(const BnbNode& n) {
       }
   }
   const std::vector<int64_t> scores = ScoreLeaves(list);
-  bool peak = true;
-  for (size_t i = 0; i < scores.size(); ++i) {
-    const int a = list[3 * i], x = list[3 * i + 1], y = list[3 * i + 2];
-    leaf_raw_.emplace(LeafKey(a, x, y), scores[i]);
-    if (LeafValue(scores[i], a, x, y) > n.bound) peak = false;
-  }
-  return peak;
+  for (size_t i = 0; i < scores.size(); ++i)
+    if (LeafValue(scores[i], list[3 * i], list[3 * i + 1], list[3 * i + 2]) > n.bound) return false;
+  return true;
 }
 
 bool BranchAndBound::Run(double floor, const Excluded& excluded, bool local_max, int batch,

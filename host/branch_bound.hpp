@@ -53,7 +53,8 @@ class BranchAndBound {
   // window) exceeds. False when there is none or the node budget ran out (exceeded()).
   bool Run(double floor, const Excluded& excluded, bool local_max, int batch, BnbNode* best);
 
-  // Exact scores of the level-0 candidates (a, ox, oy) listed (3 ints each, inside the window).
+  // Exact scores of the level-0 candidates (a, ox, oy) listed (3 ints each, inside the window);
+  // only those not scored before are scored (and count as nodes).
   std::vector<int64_t> ScoreLeaves(const std::vector<int>& candidates);
 
   // A leaf's value from its raw score.
