@@ -331,60 +331,80 @@ inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
 // compiler vectorizes (every choice made outside). The plane's first pair writes Q_2j (kSecond
 // false), its second adds i Q_2j+1 (gl_cross_power_at's sums, in its order): one pair per loop,
 // as a loop over both pairs' 16 operand streams vectorized 3x worse.
+// Bins k0 .. k0 + count - 1 of row ky of a plane into q (from bin k0 on).
 template <int kSpomf, bool kSecond>
-void CrossPowerRow(const PairRow r, const int width, const float ly, const float* lx,
+void CrossPowerRow(const PairRow r, const int k0, const int count, const float ly, const float* lx,
                    float* __restrict q) {
-  for (int kx = 0; kx < width; ++kx) {
+  for (int i = 0; i < count; ++i) {
+    const int kx = k0 + i;
     float v[2];
     PairCrossPower<kSpomf>(r, kx, lx[kx] * ly, v);
     if (kSecond) {
-      q[2 * kx] -= v[1];
-      q[2 * kx + 1] += v[0];
+      q[2 * i] -= v[1];
+      q[2 * i + 1] += v[0];
     } else {
-      q[2 * kx] = v[0];
-      q[2 * kx + 1] = v[1];
+      q[2 * i] = v[0];
+      q[2 * i + 1] = v[1];
     }
   }
 }
 
 template <int kSpomf>
-void CrossPowerRow(const PairRow& a, const PairRow* b, int width, float ly, const float* lx,
+void CrossPowerRow(const PairRow& a, const PairRow* b, int k0, int count, float ly, const float* lx,
                    float* q) {
-  CrossPowerRow<kSpomf, false>(a, width, ly, lx, q);
-  if (b) CrossPowerRow<kSpomf, true>(*b, width, ly, lx, q);
+  CrossPowerRow<kSpomf, false>(a, k0, count, ly, lx, q);
+  if (b) CrossPowerRow<kSpomf, true>(*b, k0, count, ly, lx, q);
 }
 
 }  // namespace
 
-// Row by row: gl_cross_power_at's values, from its helpers, in loops the compiler vectorizes.
+// Row by row of the surface planes: gl_cross_power_at's values, from its helpers, in loops the
+// compiler vectorizes. Decimated, a row holds the band's bins 0 .. band_x and -band_x .. -1 of
+// spectrum row ky (gl_surface_bin), zeros between them, and rows outside the band are zero.
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* pair_f, const float* lx, const float* ly, float* q) {
-  const int64_t rows = static_cast<int64_t>(gl_correlation_planes(&p)) * p.height;
+  const int width = gl_surface_width(&p), log2_h = p.log2_height - p.decimate;
+  const int64_t rows = static_cast<int64_t>(gl_correlation_planes(&p)) << log2_h;
   const int spomf = p.mode == GL_SPOMF;
-#pragma omp parallel if (rows * p.width >= kParallelMin)
+  // The runs of a row: spectrum bins k0 .. k0 + count - 1 at entry x0.
+  struct Run {
+    int k0, count, x0;
+  };
+  std::vector<Run> runs;
+  if (p.decimate)
+    runs = {{0, p.band_x + 1, 0}, {p.width - p.band_x, p.band_x, width - p.band_x}};
+  else
+    runs = {{0, p.width, 0}};
+#pragma omp parallel if (rows * width >= kParallelMin)
   {
     std::vector<float> mirrored(8 * static_cast<size_t>(p.width));
 #pragma omp for schedule(static)
     for (int64_t r = 0; r < rows; ++r) {
-      const int j = static_cast<int>(r >> p.log2_height);
-      const int ky = static_cast<int>(r & (p.height - 1));
-      float* row = q + (2 * r << p.log2_width);
+      const int j = static_cast<int>(r >> log2_h);
+      const int ky =
+          gl_surface_bin(static_cast<int>(r & ((1 << log2_h) - 1)), p.height, p.decimate, p.band_y);
+      float* row = q + 2 * r * width;
+      if (p.decimate) std::fill(row, row + 2 * width, 0.0f);
+      if (ky < 0) continue;
       const PairRow a = MakePairRow(p, z, pairs, pair_f, 2 * j, ky, mirrored.data());
       PairRow b{};
       const bool two = 2 * j + 1 < p.num_pairs;
       if (two) b = MakePairRow(p, z, pairs, pair_f, 2 * j + 1, ky, mirrored.data() + 4 * p.width);
-      if (spomf)
-        CrossPowerRow<1>(a, two ? &b : nullptr, p.width, ly[ky], lx, row);
-      else
-        CrossPowerRow<0>(a, two ? &b : nullptr, p.width, ly[ky], lx, row);
+      for (const Run& run : runs) {
+        float* out = row + 2 * run.x0;
+        if (spomf)
+          CrossPowerRow<1>(a, two ? &b : nullptr, run.k0, run.count, ly[ky], lx, out);
+        else
+          CrossPowerRow<0>(a, two ? &b : nullptr, run.k0, run.count, ly[ky], lx, out);
+      }
     }
   }
 }
 
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats,
                   int32_t* row_arg) {
-  const int rows = p.num_pairs * p.height;
-#pragma omp parallel for schedule(static) if (int64_t{rows} * p.width >= kParallelMin)
+  const int rows = p.num_pairs * gl_surface_height(&p);
+#pragma omp parallel for schedule(static) if (int64_t{rows} * gl_surface_width(&p) >= kParallelMin)
   for (int r = 0; r < rows; ++r) gl_peak_row(&p, corr, r, row_stats, row_arg);
 }
 
@@ -405,8 +425,8 @@ template <int kSamples>
 void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* kx, int b, int lr,
                  float* __restrict t) {
   const int samples = kSamples > 0 ? kSamples : p.samples;
-  const int l = gl_band_bin(lr, p.band_y, p.count_y, p.height);
-  const float* row = q + 2 * ((static_cast<size_t>(b >> 1) * p.height + l) * p.width);
+  const int l = gl_band_bin(lr, p.band_y, p.count_y, p.plane_height);
+  const float* row = q + 2 * ((static_cast<size_t>(b >> 1) * p.plane_height + l) * p.plane_width);
   const float* e = kx + 2 * static_cast<size_t>(b) * p.count_x * samples;
   // Sums sized to a fixed count stay in vector registers. The sample loop must stay a loop:
   // unrolled, it leaves the column loop innermost, which -O3 vectorizes as in-order reductions
@@ -414,7 +434,7 @@ void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* kx, int
   constexpr int kSums = kSamples > 0 ? kSamples : kMaxRowSamples;
   float re[kSums] = {}, im[kSums] = {};
   for (int kr = 0; kr < p.count_x; ++kr) {
-    const int k = gl_band_bin(kr, p.band_x, p.count_x, p.width);
+    const int k = gl_band_bin(kr, p.band_x, p.count_x, p.plane_width);
     const float a = row[2 * k], c = row[2 * k + 1];
     const float* ek = e + 2 * static_cast<size_t>(kr) * samples;
 #pragma GCC unroll 1

@@ -76,19 +76,23 @@ struct SpectralInput {
   std::vector<float> twiddle_x, twiddle_y;  // e^{-2 pi i j / n}, j < n = width / height (re, im)
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
-  int sidelobe_radius = 5;     // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
-  int band_x = 0, band_y = 0;  // the upsampled DFT's band (GlUpsampleParams): where the low-pass
-                               // weight is above 1e-5 of its maximum, else every bin
+  int sidelobe_radius = 5;  // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
+  // The low-pass weight's support in bins (|f| <= band; 4.8 sigma or the cutoff), the upsampled
+  // DFT's band (GlUpsampleParams); without a low-pass every bin.
+  int band_x = 0, band_y = 0;
 };
 
 // The correlation peak of one pair.
 struct SpectralPeak {
-  int32_t x = 0, y = 0;         // integer peak in [0, width) x [0, height), lowest index on ties
-  float value = 0.0f;           // the correlation surface there
+  // Integer peak in [0, width) x [0, height), lowest index on ties; on decimated surfaces the
+  // pixel nearest the sub-pixel peak.
+  int32_t x = 0, y = 0;
+  float value = 0.0f;           // the correlation surface there (decimated: the Gaussian's height)
   double sub_x = 0, sub_y = 0;  // sub-pixel peak in pixels, within about one pixel of (x, y)
   double sub_value = 0;         // the (interpolated) surface at the sub-pixel peak
   double psr = 0;               // (value - sidelobe mean) / sidelobe standard deviation
-  // Second differences of the surface at the integer peak (per px^2): the peak's shape.
+  // Second differences of the surface at the integer peak (per px^2): the peak's shape
+  // (decimated: the Gaussian's second derivatives at its vertex).
   double hxx = 0, hxy = 0, hyy = 0;
 };
 
@@ -96,14 +100,16 @@ struct SpectralPeak {
 struct SpectralOutput {
   bool keep_stages = false;
   std::vector<SpectralPeak> peaks;  // one per pair
-  // Width x height complex values (re, im) per plane: gl_spectral_pack's z and its forward FFT
-  // (gl_spectrum_planes), gl_cross_power's Q_2j + i Q_2j+1 and its inverse FFT, whose real and
-  // imaginary parts are the correlation surfaces of pairs 2j and 2j+1 (gl_correlation_planes).
+  // Complex values (re, im) per plane: gl_spectral_pack's z and its forward FFT (width x
+  // height, gl_spectrum_planes), gl_cross_power's Q_2j + i Q_2j+1 and its inverse FFT, whose real
+  // and imaginary parts are the correlation surfaces of pairs 2j and 2j+1 (gl_surface_width x
+  // gl_surface_height, gl_correlation_planes).
   std::vector<float> packed, spectrum, cross_power, correlation;
   // gl_peak_rows' statistics (3 floats) and argmax per (pair, row), and gl_gather_peak's
-  // windows ((2 sidelobe_radius + 1)^2 per pair).
+  // windows ((2 window_radius + 1)^2 per pair) around the samples window_at (2 per pair).
   std::vector<float> row_stats, window;
-  std::vector<int32_t> row_arg;
+  std::vector<int32_t> row_arg, window_at;
+  int window_radius = 0;
   // The last upsampled-DFT level: its tables (GlUpsampleParams) and samples (samples^2 per pair).
   GlUpsampleParams upsample_params{};
   std::vector<float> upsample_kx, upsample_ky, upsampled;

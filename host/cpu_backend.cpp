@@ -39,14 +39,15 @@ class CpuSpectral final : public SpectralStages {
 
   void Correlate(const SpectralInput& in, SpectralOutput* out) override {
     const GlSpectralParams& p = in.params;
-    const size_t n = 2 * static_cast<size_t>(gl_correlation_planes(&p)) * p.width * p.height;
+    const int sw = gl_surface_width(&p), sh = gl_surface_height(&p);
+    const size_t n = 2 * static_cast<size_t>(gl_correlation_planes(&p)) * sw * sh;
     Forward(in, out->keep_stages);
     cross_.resize(n);
     corr_.resize(n);
     GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.pair_f.data(),
             in.lowpass_x.data(), in.lowpass_y.data(), cross_.data());
-    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_correlation_planes(&p), +1, p.scale,
-            cross_.data(), corr_.data());
+    GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross_.data(),
+            corr_.data());
     if (out->keep_stages) {
       out->packed = packed_;
       out->spectrum = spectrum_;
@@ -57,7 +58,7 @@ class CpuSpectral final : public SpectralStages {
 
   void PeakRows(const SpectralInput& in, std::vector<float>* stats,
                 std::vector<int32_t>* arg) override {
-    const size_t rows = static_cast<size_t>(in.params.num_pairs) * in.params.height;
+    const size_t rows = static_cast<size_t>(in.params.num_pairs) * gl_surface_height(&in.params);
     stats->resize(3 * rows);
     arg->resize(rows);
     GL_TWIN(*times_, gl_peak_rows, in.params, corr_.data(), stats->data(), arg->data());

@@ -533,14 +533,15 @@ class OpenClSpectral final : public internal::SpectralStages {
       const GlSpectralParams& p = in.params;
       const size_t plane = static_cast<size_t>(p.width) * p.height;
       const size_t spectra = plane * gl_spectrum_planes(&p);
-      const size_t surfaces = plane * gl_correlation_planes(&p);
+      const int sw = gl_surface_width(&p), sh = gl_surface_height(&p);
+      const size_t surfaces = static_cast<size_t>(sw) * sh * gl_correlation_planes(&p);
       Forward(in);
       cl::Buffer& q = q_.Get(c, 2 * surfaces * sizeof(float));
       cl::Buffer& corr = corr_.Get(c, 2 * surfaces * sizeof(float));
       SetArgs(cross_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), pair_f_.Get(c, 0), lx_.Get(c, 0),
               ly_.Get(c, 0), q);
       Launch(queue_, *profiler_, cross_, surfaces);
-      Fft2d(q, corr, p.width, p.height, gl_correlation_planes(&p), +1);
+      Fft2d(q, corr, sw, sh, gl_correlation_planes(&p), +1, 1 << p.decimate);
       if (out->keep_stages) {
         for (auto [buffer, host, size] : {std::make_tuple(&z_, &out->packed, spectra),
                                           std::make_tuple(&spectrum_, &out->spectrum, spectra),
@@ -561,7 +562,7 @@ class OpenClSpectral final : public internal::SpectralStages {
                 std::vector<int32_t>* arg) override {
     try {
       const auto& c = ctx_->context();
-      const size_t rows = static_cast<size_t>(in.params.num_pairs) * in.params.height;
+      const size_t rows = static_cast<size_t>(in.params.num_pairs) * gl_surface_height(&in.params);
       cl::Buffer& s = row_stats_.Get(c, 3 * rows * sizeof(float));
       cl::Buffer& a = row_arg_.Get(c, rows * sizeof(int32_t));
       SetArgs(peak_rows_, in.params, corr_.Get(c, 0), s, a);
@@ -684,9 +685,10 @@ class OpenClSpectral final : public internal::SpectralStages {
   // The 2D FFT of `images` width x height images from src to dst, sign -1 forward, +1 inverse
   // (normalized by 1 / (width height)): VkFFT in place on dst after a copy, or (GRIDLOC_FFT=
   // stockham, or built without VkFFT) two gl_fft_rows passes (rows, then the columns of the
-  // transposed result) through fft_tmp_; the twiddle tables of tw_x_ and tw_y_ must be current.
+  // transposed result) through fft_tmp_; the twiddle tables of tw_x_ and tw_y_ must be current,
+  // for sides `twiddle_step` times these (the batch's image sides).
   void Fft2d(const cl::Buffer& src, const cl::Buffer& dst, int width, int height, int images,
-             int sign) {
+             int sign, int twiddle_step = 1) {
     const auto& c = ctx_->context();
     const size_t total = static_cast<size_t>(width) * height * images;
 #ifdef GRIDLOC_HAVE_VKFFT
@@ -722,6 +724,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       fp.sign = sign;
       fp.transpose = 1;
       fp.scale = pass.scale;
+      fp.twiddle_step = twiddle_step;
       const size_t group = std::min<size_t>(fft_group_, pass.n / 4);
       SetArgs(fft_, fp, *pass.in, *pass.out, pass.twiddle->Get(c, 0), cl::Local(local));
       Launch(queue_, *profiler_, fft_, cl::NDRange(group * pass.rows * images), cl::NDRange(group));

@@ -28,15 +28,17 @@ std::vector<float> Window(int n, bool apodize, double offset = 0.0) {
   return w;
 }
 
-// The Gaussian frequency weight of sigma cycles per pixel over the n bins, of mean 1; or ones.
-std::vector<float> Lowpass(int n, double sigma) {
+// The Gaussian frequency weight of sigma cycles per pixel over the n bins, 0 beyond `band` bins
+// from 0 (|f| > band), of mean 1 over the n bins; or ones.
+std::vector<float> Lowpass(int n, double sigma, int band) {
   std::vector<float> w(static_cast<size_t>(n), 1.0f);
   if (sigma <= 0.0) return w;
   std::vector<double> v(n);
   double sum = 0.0;
   for (int k = 0; k < n; ++k) {
-    const double f = static_cast<double>(gl_signed_frequency(k, n)) / n;
-    v[k] = std::exp(-0.5 * f * f / (sigma * sigma));
+    const int f = gl_signed_frequency(k, n);
+    const double x = static_cast<double>(f) / n;
+    v[k] = std::abs(f) <= band ? std::exp(-0.5 * x * x / (sigma * sigma)) : 0.0;
     sum += v[k];
   }
   for (int k = 0; k < n; ++k) w[k] = static_cast<float>(v[k] * n / sum);
@@ -81,6 +83,14 @@ double SpectralRms(const float* img, int width, int height, const std::vector<fl
   if (!(sum > 0.0))
     throw Invalid(what + " is zero everywhere (under the window): nothing to match");
   return std::sqrt(sum);
+}
+
+// The sidelobe leaves out (2 r + 1)^2 surface samples around the best one: r = sidelobe_radius
+// on full surfaces; on decimated ones (samples 2 px apart) half of it, rounded down (at least 1),
+// so that the nearest samples it keeps lie where the full surface's nearest do (radius + 1 px
+// from the peak for an odd radius): the sidelobe statistics of a peak's own tail match.
+int SidelobeSamples(int sidelobe_radius, int decimate) {
+  return decimate ? std::max(1, sidelobe_radius / 2) : sidelobe_radius;
 }
 
 }  // namespace
@@ -133,16 +143,38 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   const std::vector<float> window_y = Window(height, options.apodize && apodize_y);
   if (!(options.lowpass_sigma >= 0.0) || !std::isfinite(options.lowpass_sigma))
     throw Invalid("lowpass_sigma must be finite and >= 0");
-  in.lowpass_x = Lowpass(width, options.lowpass_sigma);
-  in.lowpass_y = Lowpass(height, options.lowpass_sigma);
-  // exp(-f^2 / (2 sigma^2)) < 1e-5 beyond f = 4.8 sigma.
+  if (!(options.lowpass_cutoff >= 0.0) || !std::isfinite(options.lowpass_cutoff))
+    throw Invalid("lowpass_cutoff must be finite and >= 0");
+  // The band: exp(-f^2 / (2 sigma^2)) < 1e-5 beyond f = 4.8 sigma, or the cutoff's bins.
   auto band = [&options](int n) {
-    return options.lowpass_sigma > 0.0
-               ? std::min(n / 2, static_cast<int>(std::ceil(4.8 * options.lowpass_sigma * n)))
-               : n / 2;
+    if (!(options.lowpass_sigma > 0.0)) return n / 2;
+    const int b = options.lowpass_cutoff > 0.0
+                      ? static_cast<int>(std::floor(options.lowpass_cutoff * n))
+                      : static_cast<int>(std::ceil(4.8 * options.lowpass_sigma * n));
+    return std::clamp(b, 1, n / 2);
   };
   in.band_x = band(width);
   in.band_y = band(height);
+  in.lowpass_x = Lowpass(width, options.lowpass_sigma, in.band_x);
+  in.lowpass_y = Lowpass(height, options.lowpass_sigma, in.band_y);
+
+  // The surfaces at every other pixel (GlSpectralParams::decimate) where the band fits half the
+  // bins, the sub-pixel step takes them and a sidelobe is left. The cross power then carries a
+  // quarter of its weight, so that the quarter-size inverse FFT's 1 / (width height / 4) gives
+  // the surface's values.
+  const int sidelobe_half = SidelobeSamples(options.sidelobe_radius, 1);
+  const bool decimate =
+      options.decimate_surface && options.lowpass_sigma > 0.0 &&
+      options.subpixel != SubPixel::kNone && in.band_x < width / 4 && in.band_y < height / 4 &&
+      int64_t{2 * sidelobe_half + 1} * (2 * sidelobe_half + 1) < int64_t{width / 2} * (height / 2);
+  p.decimate = decimate ? 1 : 0;
+  p.band_x = in.band_x;
+  p.band_y = in.band_y;
+  if (p.decimate) {
+    p.scale = static_cast<float>(4.0 / (static_cast<double>(width) * height));
+    for (float& v : in.lowpass_x) v *= 0.5f;
+    for (float& v : in.lowpass_y) v *= 0.5f;
+  }
   in.twiddle_x = Twiddles(width);
   in.twiddle_y = Twiddles(height);
   in.subpixel = options.subpixel;
@@ -245,6 +277,8 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   p->band_y = in.band_y;
   p->count_x = std::min(2 * in.band_x + 1, w);
   p->count_y = std::min(2 * in.band_y + 1, hh);
+  p->plane_width = gl_surface_width(&in.params);
+  p->plane_height = gl_surface_height(&in.params);
   kx->resize(2 * static_cast<size_t>(n) * p->count_x * s);
   ky->resize(2 * static_cast<size_t>(n) * s * hh);
   // e^{2 pi i f pos_i / len} for the samples pos_i = centre + (i - (s - 1) / 2) h of a pair,
@@ -278,8 +312,16 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   }
 }
 
-void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {
-  // Least squares of z = a + b x + c y + d x^2 + e x y + f y^2 on x, y in {-1, 0, 1}.
+namespace {
+
+// The least-squares z = a + b x + c y + d x^2 + e x y + f y^2 through a 3 x 3 neighbourhood
+// (x, y in {-1, 0, 1}).
+struct Quadric {
+  double a, b, c, d, e, f;
+};
+
+template <typename T>
+Quadric FitQuadric(const T* z) {
   double sz = 0, sx = 0, sy = 0, sxy = 0, sx2 = 0, sy2 = 0;
   for (int j = -1; j <= 1; ++j) {
     for (int i = -1; i <= 1; ++i) {
@@ -292,78 +334,126 @@ void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {
       sy2 += j * j * v;
     }
   }
-  const double b = sx / 6.0, c = sy / 6.0, e = sxy / 4.0;
+  Quadric q;
+  q.b = sx / 6.0;
+  q.c = sy / 6.0;
+  q.e = sxy / 4.0;
   const double u = 0.5 * (sx2 + sy2 - 4.0 * sz / 3.0);  // d + f
-  const double d = 0.5 * (u + 0.5 * (sx2 - sy2));
-  const double f = 0.5 * (u - 0.5 * (sx2 - sy2));
-  const double a = (sz - 6.0 * u) / 9.0;
-  const double det = 4.0 * d * f - e * e;
+  q.d = 0.5 * (u + 0.5 * (sx2 - sy2));
+  q.f = 0.5 * (u - 0.5 * (sx2 - sy2));
+  q.a = (sz - 6.0 * u) / 9.0;
+  return q;
+}
+
+// The quadric's maximum within [-1, 1]^2, else a parabola along each axis through the centre row
+// and column of z: offset and value.
+template <typename T>
+void QuadricPeak(const Quadric& q, const T* z, double* ox, double* oy, double* value) {
+  const double det = 4.0 * q.d * q.f - q.e * q.e;
   double x = 0.0, y = 0.0;
   bool ok = false;
-  if (d < 0.0 && det > 0.0) {
-    x = (c * e - 2.0 * b * f) / det;
-    y = (b * e - 2.0 * c * d) / det;
+  if (q.d < 0.0 && det > 0.0) {
+    x = (q.c * q.e - 2.0 * q.b * q.f) / det;
+    y = (q.b * q.e - 2.0 * q.c * q.d) / det;
     ok = std::fabs(x) <= 1.0 && std::fabs(y) <= 1.0;
   }
-  if (!ok) {  // a parabola along each axis through the centre row and column
-    const double dx = z[3] - 2.0 * z[4] + z[5];
-    const double dy = z[1] - 2.0 * z[4] + z[7];
+  if (!ok) {
+    const double dx = static_cast<double>(z[3]) - 2.0 * z[4] + z[5];
+    const double dy = static_cast<double>(z[1]) - 2.0 * z[4] + z[7];
     x = dx < 0.0 ? std::clamp(0.5 * (z[3] - z[5]) / dx, -1.0, 1.0) : 0.0;
     y = dy < 0.0 ? std::clamp(0.5 * (z[1] - z[7]) / dy, -1.0, 1.0) : 0.0;
   }
   *ox = x;
   *oy = y;
-  *value = a + b * x + c * y + d * x * x + e * x * y + f * y * y;
+  *value = q.a + q.b * x + q.c * y + q.d * x * x + q.e * x * y + q.f * y * y;
+}
+
+// log z per sample; false unless every sample is positive.
+bool LogSamples(const float* z, double* logz) {
+  for (int i = 0; i < 9; ++i) {
+    if (!(z[i] > 0.0f)) return false;
+    logz[i] = std::log(static_cast<double>(z[i]));
+  }
+  return true;
+}
+
+}  // namespace
+
+void ParaboloidPeak(const float* z, double* ox, double* oy, double* value) {
+  QuadricPeak(FitQuadric(z), z, ox, oy, value);
 }
 
 bool GaussianPeak(const float* z, double* ox, double* oy, double* value) {
-  float logz[9];
-  for (int i = 0; i < 9; ++i) {
-    if (!(z[i] > 0.0f)) return false;
-    logz[i] = std::log(z[i]);
-  }
+  double logz[9];
+  if (!LogSamples(z, logz)) return false;
   double v = 0.0;
-  ParaboloidPeak(logz, ox, oy, &v);
+  QuadricPeak(FitQuadric(logz), logz, ox, oy, &v);
   *value = std::exp(v);
   return true;
+}
+
+PeakShape SampledPeak(const float* z, double spacing) {
+  PeakShape s;
+  double logz[9];
+  const bool positive = LogSamples(z, logz);
+  const double h2 = spacing * spacing;
+  if (positive) {
+    const Quadric q = FitQuadric(logz);
+    double v = 0.0;
+    QuadricPeak(q, logz, &s.x, &s.y, &v);
+    s.value = std::exp(v);
+    s.hxx = s.value * 2.0 * q.d / h2;
+    s.hxy = s.value * q.e / h2;
+    s.hyy = s.value * 2.0 * q.f / h2;
+  } else {
+    const Quadric q = FitQuadric(z);
+    QuadricPeak(q, z, &s.x, &s.y, &s.value);
+    s.hxx = 2.0 * q.d / h2;
+    s.hxy = q.e / h2;
+    s.hyy = 2.0 * q.f / h2;
+  }
+  s.x *= spacing;
+  s.y *= spacing;
+  return s;
 }
 
 void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, SpectralOutput* out) {
   const GlSpectralParams& p = in.params;
   const int n = p.num_pairs, w = p.width, h = p.height;
+  // The surfaces' samples: every pixel, or every other one (decimate), sw x sh of them.
+  const int dec = p.decimate, sw = gl_surface_width(&p), sh = gl_surface_height(&p);
   stages->Correlate(in, out);
 
   std::vector<float> stats;
   std::vector<int32_t> arg;
   stages->PeakRows(in, &stats, &arg);
   out->peaks.assign(n, SpectralPeak{});
-  std::vector<int32_t> peak_xy(2 * static_cast<size_t>(n));
+  std::vector<int32_t> peak_xy(2 * static_cast<size_t>(n));  // the best sample per pair
+  std::vector<float> best(n, -std::numeric_limits<float>::infinity());
   std::vector<double> sum(n, 0.0), sum2(n, 0.0);
   for (int b = 0; b < n; ++b) {
-    SpectralPeak& pk = out->peaks[b];
-    pk.value = -std::numeric_limits<float>::infinity();
-    for (int y = 0; y < h; ++y) {
-      const size_t r = static_cast<size_t>(b) * h + y;
-      const bool in_window = p.max_shift <= 0 || std::min(y, h - y) <= p.max_shift;
-      if (in_window && stats[3 * r] > pk.value) {  // the first (lowest) row wins ties
-        pk.value = stats[3 * r];
-        pk.x = arg[r];
-        pk.y = y;
+    for (int y = 0; y < sh; ++y) {
+      const size_t r = static_cast<size_t>(b) * sh + y;
+      const bool in_window = p.max_shift <= 0 || (std::min(y, sh - y) << dec) <= p.max_shift;
+      if (in_window && stats[3 * r] > best[b]) {  // the first (lowest) row wins ties
+        best[b] = stats[3 * r];
+        peak_xy[2 * b] = arg[r];
+        peak_xy[2 * b + 1] = y;
       }
       sum[b] += stats[3 * r + 1];
       sum2[b] += stats[3 * r + 2];
     }
-    peak_xy[2 * b] = pk.x;
-    peak_xy[2 * b + 1] = pk.y;
   }
 
-  const int radius = in.sidelobe_radius, side = 2 * radius + 1;
+  const int radius = SidelobeSamples(in.sidelobe_radius, dec), side = 2 * radius + 1;
   std::vector<float> window;
   stages->GatherPeaks(in, peak_xy, radius, &window);
   if (out->keep_stages) {
     out->row_stats = stats;
     out->row_arg = arg;
     out->window = window;
+    out->window_at = peak_xy;
+    out->window_radius = radius;
   }
   std::vector<double> cx(n), cy(n);
   for (int b = 0; b < n; ++b) {
@@ -374,29 +464,55 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
       ws += win[i];
       ws2 += static_cast<double>(win[i]) * win[i];
     }
-    const double count = static_cast<double>(w) * h - side * side;
+    const double count = static_cast<double>(sw) * sh - side * side;
     const double mean = (sum[b] - ws) / count;
     const double var = (sum2[b] - ws2) / count - mean * mean;
-    pk.psr = var > 0.0 ? (pk.value - mean) / std::sqrt(var) : 0.0;
     float z[9];
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 3; ++i) z[3 * j + i] = win[(radius - 1 + j) * side + radius - 1 + i];
-    pk.hxx = static_cast<double>(z[3]) - 2.0 * z[4] + z[5];
-    pk.hyy = static_cast<double>(z[1]) - 2.0 * z[4] + z[7];
-    pk.hxy = 0.25 * (static_cast<double>(z[8]) - z[6] - z[2] + z[0]);
-    double ox = 0.0, oy = 0.0, v = pk.value;
-    if (in.subpixel != SubPixel::kNone) ParaboloidPeak(z, &ox, &oy, &v);
-    pk.sub_x = pk.x + ox;
-    pk.sub_y = pk.y + oy;
-    pk.sub_value = v;
-    // The upsampled DFT starts from the Gaussian through the 3 x 3 where it exists: within
-    // 0.04 px of the interpolated peak on the FMT matches of the small run, where the
-    // paraboloid is up to 0.05 px off.
-    if (in.subpixel == SubPixel::kUpsampledDft) GaussianPeak(z, &ox, &oy, &v);
-    cx[b] = pk.x + ox;
-    cy[b] = pk.y + oy;
+    if (dec) {
+      // Samples 2 px apart: the peak's height, shape and the start of the sub-pixel step from the
+      // Gaussian through them (exact for the low-passed peak, a sampled Gaussian).
+      const PeakShape shape = SampledPeak(z, 2.0);
+      pk.value = static_cast<float>(shape.value);
+      pk.hxx = shape.hxx;
+      pk.hxy = shape.hxy;
+      pk.hyy = shape.hyy;
+      cx[b] = 2.0 * peak_xy[2 * b] + shape.x;
+      cy[b] = 2.0 * peak_xy[2 * b + 1] + shape.y;
+      pk.sub_x = cx[b];
+      pk.sub_y = cy[b];
+      pk.sub_value = shape.value;
+    } else {
+      pk.x = peak_xy[2 * b];
+      pk.y = peak_xy[2 * b + 1];
+      pk.value = best[b];
+      pk.hxx = static_cast<double>(z[3]) - 2.0 * z[4] + z[5];
+      pk.hyy = static_cast<double>(z[1]) - 2.0 * z[4] + z[7];
+      pk.hxy = 0.25 * (static_cast<double>(z[8]) - z[6] - z[2] + z[0]);
+      double ox = 0.0, oy = 0.0, v = pk.value;
+      if (in.subpixel != SubPixel::kNone) ParaboloidPeak(z, &ox, &oy, &v);
+      pk.sub_x = pk.x + ox;
+      pk.sub_y = pk.y + oy;
+      pk.sub_value = v;
+      // The upsampled DFT starts from the Gaussian through the 3 x 3 where it exists: within
+      // 0.04 px of the interpolated peak on the FMT matches of the small run, where the
+      // paraboloid is up to 0.05 px off.
+      if (in.subpixel == SubPixel::kUpsampledDft) GaussianPeak(z, &ox, &oy, &v);
+      cx[b] = pk.x + ox;
+      cy[b] = pk.y + oy;
+    }
+    pk.psr = var > 0.0 ? (pk.value - mean) / std::sqrt(var) : 0.0;
   }
-  if (in.subpixel != SubPixel::kUpsampledDft) return;
+  // On decimated surfaces the integer peak is the pixel nearest the sub-pixel one.
+  const auto nearest_pixels = [&] {
+    if (!dec) return;
+    for (SpectralPeak& pk : out->peaks) {
+      pk.x = static_cast<int32_t>(std::lround(pk.sub_x)) & (w - 1);
+      pk.y = static_cast<int32_t>(std::lround(pk.sub_y)) & (h - 1);
+    }
+  };
+  if (in.subpixel != SubPixel::kUpsampledDft) return nearest_pixels();
 
   // Guizar-Sicairos et al. (2008): the DFT-interpolated surface on a grid around the start, and
   // a paraboloid through the samples around its maximum (at 0.05 px spacing the paraboloid's
@@ -443,6 +559,7 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
     out->peaks[b].sub_x = fx[b];
     out->peaks[b].sub_y = fy[b];
   }
+  nearest_pixels();
   out->upsampled = samples;
 }
 

@@ -103,6 +103,16 @@ void ParaboloidPeak(const float* z, double* ox, double* oy, double* value);
 // outputs as they are, unless all nine values are positive.
 bool GaussianPeak(const float* z, double* ox, double* oy, double* value);
 
+// A peak from 3 x 3 samples `spacing` px apart (centre z[4]): the Gaussian through them
+// (GaussianPeak) where all are positive, else the paraboloid (ParaboloidPeak); its offset from
+// the centre (px) and height, and the fitted surface's second derivatives at its vertex (per
+// px^2; for the Gaussian its height times those of its logarithm, exact for a sampled Gaussian).
+struct PeakShape {
+  double x = 0.0, y = 0.0, value = 0.0;
+  double hxx = 0.0, hxy = 0.0, hyy = 0.0;
+};
+PeakShape SampledPeak(const float* z, double spacing);
+
 // The public result of a pair's peak (shift wrapped into [-n/2, n/2)).
 PhaseCorrelation ToPhaseCorrelation(const SpectralPeak& peak, int width, int height);
 

@@ -27,8 +27,9 @@ float2 gl_cmul(float2 a, float2 b) {
 /* One work-group per row (of every image): the row's DFT of length n = 2^log2n, sign p.sign,
  * as Stockham autosort stages ping-ponging between the two halves of `buf` (2 n values of local
  * memory): one radix-2 stage when log2n is odd, then radix-4 stages; each work-item handles
- * butterflies j = local id, local id + local size, ... `twiddle` holds e^{-2 pi i j / n}
- * (host-computed in double); the inverse uses its conjugate. The result, times p.scale, goes to
+ * butterflies j = local id, local id + local size, ... `twiddle` holds e^{-2 pi i j / m}, m =
+ * n twiddle_step (host-computed in double), read every twiddle_step entries; the inverse uses its
+ * conjugate. The result, times p.scale, goes to
  * `out` row-major or (p.transpose) as column y of an n x rows image. */
 __kernel void gl_fft_rows(const GlFftParams p, __global const float2* in, __global float2* out,
                           __global const float2* twiddle, __local float2* buf) {
@@ -61,9 +62,10 @@ __kernel void gl_fft_rows(const GlFftParams p, __global const float2* in, __glob
     const int stride = n / (4 * ns);
     for (int j = lid; j < n / 4; j += lsz) {
       const int k = j & (ns - 1);
-      float2 w1 = twiddle[k * stride];
-      float2 w2 = twiddle[2 * k * stride];
-      float2 w3 = twiddle[3 * k * stride];
+      const int tw = k * stride * p.twiddle_step;
+      float2 w1 = twiddle[tw];
+      float2 w2 = twiddle[2 * tw];
+      float2 w3 = twiddle[3 * tw];
       if (p.sign > 0) {
         w1.y = -w1.y;
         w2.y = -w2.y;
@@ -101,13 +103,14 @@ __kernel void gl_fft_rows(const GlFftParams p, __global const float2* in, __glob
   }
 }
 
-/* One work-item per (plane, frequency): the cross-power spectra of two pairs (Rohde eqs. 2-3). */
+/* One work-item per (plane, entry of a surface plane): the cross-power spectra of two pairs
+ * (Rohde eqs. 2-3). */
 __kernel void gl_cross_power(const GlSpectralParams p, __global const float* z,
                              __global const int* pairs, __global const float* pair_f,
                              __global const float* lx, __global const float* ly,
                              __global float* q) {
   const long g = get_global_id(0);
-  if (g >= (long)gl_correlation_planes(&p) * p.width * p.height) return;
+  if (g >= (long)gl_correlation_planes(&p) * gl_surface_width(&p) * gl_surface_height(&p)) return;
   gl_cross_power_at(&p, z, pairs, pair_f, lx, ly, g, q);
 }
 
@@ -115,7 +118,7 @@ __kernel void gl_cross_power(const GlSpectralParams p, __global const float* z,
 __kernel void gl_peak_rows(const GlSpectralParams p, __global const float* corr,
                            __global float* row_stats, __global int* row_arg) {
   const int r = get_global_id(0);
-  if (r >= p.num_pairs * p.height) return;
+  if (r >= p.num_pairs * gl_surface_height(&p)) return;
   gl_peak_row(&p, corr, r, row_stats, row_arg);
 }
 

@@ -44,6 +44,12 @@ struct FmtMatchOptions {
     f.correlation.apodize = false;
     f.correlation.cross_power = CrossPower::kPomf;
     f.correlation.lowpass_sigma = 0.1;
+    // The low-pass cut at 0.24 cycles per pixel (2.4 sigma) lets the correlation surfaces be
+    // decimated (PhaseCorrelationOptions::decimate_surface): on the first 2 000 frames of the
+    // large simulated run the FMT stage took 14.2 instead of 24.4 ms at the median, for a median
+    // error of 0.0102 m / 0.0165 deg against 0.0100 m / 0.0162 deg with the Gaussian's whole
+    // band (bench/RESULTS.md).
+    f.correlation.lowpass_cutoff = 0.24;
     f.angles = 1024;
     f.max_rotation = 1.0 * M_PI / 180.0;
     f.rotation_step = 0.25 * M_PI / 180.0;

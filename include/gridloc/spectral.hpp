@@ -74,10 +74,25 @@ struct PhaseCorrelationOptions {
   // quantize the points' positions, which scrambles the phase of the high frequencies: on KITTI
   // grids 0.05 cuts the worst sub-pixel error from 0.18 to 0.05 cell (tests/integration).
   double lowpass_sigma = 0.05;
+  // > 0: the weight is cut to 0 beyond |xi|, |eta| > lowpass_cutoff cycles per pixel (a square
+  // band; a cutoff below 0.25 lets the surface be decimated, decimate_surface) and rescaled to
+  // mean 1; 0: beyond 4.8 sigma, where it falls below 1e-5 of its peak.
+  double lowpass_cutoff = 0.0;
   int sidelobe_radius = 5;  // the sidelobe of the PSR is the surface outside (2r + 1)^2 pixels
   // > 0: the peak is sought only among shifts within +-max_shift pixels along each axis (a
   // motion prior bounds the shift; elsewhere a repeated facade can correlate better); 0: anywhere.
   int max_shift = 0;
+  // With a low-pass whose band (4.8 sigma rounded up to whole bins, or the cutoff) lies below a
+  // quarter of the sampling rate (the default sigma on sides of 128 px and more), the
+  // correlation surface is band-limited,
+  // so its samples at every other pixel are the inverse FFT of the band at a quarter of the
+  // size, exactly (the sampling theorem); the peak is then sought on those samples, and the
+  // sub-pixel step starts from the Gaussian through the 3 x 3 of them around it (the low-passed
+  // peak is the low-pass weight's transform, a Gaussian). The PSR is measured on the same
+  // samples, the peak's shape (hxx, hxy, hyy) is the Gaussian's curvature at its vertex, and
+  // peak_x, peak_y are the pixel nearest the sub-pixel peak. Needs sub-pixel estimation (not
+  // kNone). false: every pixel of the surface, always.
+  bool decimate_surface = true;
 };
 
 // The shift that best aligns `moving` to `reference`: moving(x, y) ~ reference(x - dx, y - dy),

@@ -44,13 +44,22 @@ typedef struct {
   gl_int log2_width; /* width = 2^log2_width, height = 2^log2_height: items index by shifts */
   gl_int log2_height;
   gl_int num_slots; /* real images, two per plane of the forward FFT */
+  /* 1: the correlation surfaces at every other pixel along both axes (a quarter-size inverse
+   * FFT), exact where the cross power vanishes outside the band |fx| <= band_x, |fy| <= band_y
+   * and the band fits the smaller planes (band < width / 4, height / 4): the sampling theorem
+   * (the low-pass weight's support, host/spectral_prep.cpp). 0: every pixel. */
+  gl_int decimate;
+  gl_int band_x; /* with decimate: the frequencies the cross power keeps, in bins */
+  gl_int band_y;
   gl_int pad0;
-  gl_int pad1;
 } GlSpectralParams;
 
 /* Complex planes of the forward FFT (two slots each) and of the inverse FFT (two pairs each). */
 GL_INLINE gl_int gl_spectrum_planes(const GlSpectralParams* p) { return (p->num_slots + 1) / 2; }
 GL_INLINE gl_int gl_correlation_planes(const GlSpectralParams* p) { return (p->num_pairs + 1) / 2; }
+/* The size of the cross-power and correlation planes: width x height, halved with decimate. */
+GL_INLINE gl_int gl_surface_width(const GlSpectralParams* p) { return p->width >> p->decimate; }
+GL_INLINE gl_int gl_surface_height(const GlSpectralParams* p) { return p->height >> p->decimate; }
 
 /* One pass of the row FFT over consecutive rows of n complex values, `rows` rows per image (one
  * work-group per row of every image); sign -1 forward, +1 inverse; transpose = 1 writes row y of
@@ -63,7 +72,8 @@ typedef struct {
   gl_int sign;
   gl_int transpose;
   float scale;
-  gl_int pad0;
+  gl_int twiddle_step; /* the table is for n twiddle_step points: its entry j twiddle_step is
+                        * e^{-2 pi i j / n} (the decimated inverse reuses the images' tables) */
   gl_int pad1;
 } GlFftParams;
 
@@ -90,9 +100,11 @@ typedef struct {
   gl_int band_y;
   gl_int count_x;
   gl_int count_y;
+  /* The planes holding Q (gl_surface_width x gl_surface_height): band entry r lies at
+   * gl_band_bin(r, band, count, plane side) in them. */
+  gl_int plane_width;
+  gl_int plane_height;
   gl_int pad0;
-  gl_int pad1;
-  gl_int pad2;
 } GlUpsampleParams;
 
 /* Polar resampling of magnitude spectra (Rohde §III-B): sample (angle j, radius i) of image m
@@ -112,16 +124,22 @@ typedef struct {
 /* The signed frequency of DFT bin k of n: k for k < n/2, k - n from n/2 on. */
 GL_INLINE gl_int gl_signed_frequency(gl_int k, gl_int n) { return k < n / 2 ? k : k - n; }
 
-/* Work-item g over consecutive width x height planes (of slots, pairs or pairs of pairs): plane
- * *b, index *i in it, and the pixel (or frequency) column *x and row *y (shifts and masks: both
- * sides are powers of two). */
-GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i, gl_int* x,
-                             gl_int* y) {
-  const gl_int log2_plane = p->log2_width + p->log2_height;
+/* Work-item g over consecutive 2^log2_w x 2^log2_h planes (of slots, pairs or pairs of pairs):
+ * plane *b, index *i in it, and the pixel (or frequency) column *x and row *y (shifts and masks:
+ * both sides are powers of two). */
+GL_INLINE void gl_item_in(gl_int log2_w, gl_int log2_h, gl_long g, gl_int* b, gl_long* i, gl_int* x,
+                          gl_int* y) {
+  const gl_int log2_plane = log2_w + log2_h;
   *b = (gl_int)(g >> log2_plane);
   *i = g & (((gl_long)1 << log2_plane) - 1);
-  *y = (gl_int)(*i >> p->log2_width);
-  *x = (gl_int)(*i & (p->width - 1));
+  *y = (gl_int)(*i >> log2_w);
+  *x = (gl_int)(*i & ((1 << log2_w) - 1));
+}
+
+/* The same over width x height planes (the images and their spectra). */
+GL_INLINE void gl_plane_item(const GlSpectralParams* p, gl_long g, gl_int* b, gl_long* i, gl_int* x,
+                             gl_int* y) {
+  gl_item_in(p->log2_width, p->log2_height, g, b, i, x, y);
 }
 
 /* The bilinear blend of the corners v00 (x0, y0), v10 (x0 + 1, y0), v01, v11 at fractions
@@ -262,44 +280,59 @@ GL_INLINE void gl_pair_cross_power(const GlSpectralParams* p, GL_GLOBAL const fl
                       lx[kx] * ly[ky], q);
 }
 
-/* Work-item g of gl_cross_power (plane j, frequency (kx, ky)): Q_2j + i Q_2j+1 (Q_2j alone past
- * the last pair). */
+/* The spectrum's bin of entry x of n = side >> decimate entries (the surface planes' layout):
+ * itself without decimation; else the signed frequency gl_signed_frequency(x, n) taken modulo
+ * side, or -1 outside +-band. */
+GL_INLINE gl_int gl_surface_bin(gl_int x, gl_int side, gl_int decimate, gl_int band) {
+  if (!decimate) return x;
+  const gl_int f = gl_signed_frequency(x, side >> decimate);
+  return (f > band || -f > band) ? -1 : (f < 0 ? f + side : f);
+}
+
+/* Work-item g of gl_cross_power (plane j, entry (x, y) of a surface plane: frequency (kx, ky),
+ * gl_surface_bin): Q_2j + i Q_2j+1 (Q_2j alone past the last pair; 0 outside the band). */
 GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
                                  GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* pair_f,
                                  GL_GLOBAL const float* lx, GL_GLOBAL const float* ly, gl_long g,
                                  GL_GLOBAL float* q) {
-  gl_int j, kx, ky;
+  gl_int j, x, y;
   gl_long i;
-  gl_plane_item(p, g, &j, &i, &kx, &ky);
-  float q0[2], q1[2] = {0.0f, 0.0f};
-  gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j, kx, ky, q0);
-  if (2 * j + 1 < p->num_pairs)
-    gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j + 1, kx, ky, q1);
+  gl_item_in(p->log2_width - p->decimate, p->log2_height - p->decimate, g, &j, &i, &x, &y);
+  const gl_int kx = gl_surface_bin(x, p->width, p->decimate, p->band_x);
+  const gl_int ky = gl_surface_bin(y, p->height, p->decimate, p->band_y);
+  float q0[2] = {0.0f, 0.0f}, q1[2] = {0.0f, 0.0f};
+  if (kx >= 0 && ky >= 0) {
+    gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j, kx, ky, q0);
+    if (2 * j + 1 < p->num_pairs)
+      gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j + 1, kx, ky, q1);
+  }
   q[2 * g] = q0[0] - q1[1];
   q[2 * g + 1] = q0[1] + q1[0];
 }
 
 /* Pair b's correlation surface: the real (b even) or imaginary (b odd) parts of plane b / 2 of
- * the inverse FFT, two floats apart. */
+ * the inverse FFT, two floats apart (gl_surface_width x gl_surface_height values). */
 GL_INLINE GL_GLOBAL const float* gl_surface(const GlSpectralParams* p, GL_GLOBAL const float* corr,
                                             gl_int b) {
-  return corr + 2 * (gl_long)(b >> 1) * p->width * p->height + (b & 1);
+  return corr + 2 * (gl_long)(b >> 1) * gl_surface_width(p) * gl_surface_height(p) + (b & 1);
 }
 
 /* Work-item r = (b, y) of gl_peak_rows: over row y of pair b's correlation surface, the maximum
- * and its column (the lowest on ties), the sum and the sum of squares (for the PSR). */
+ * and its column (the lowest on ties), the sum and the sum of squares (for the PSR); max_shift
+ * is in pixels of the images. */
 GL_INLINE void gl_peak_row(const GlSpectralParams* p, GL_GLOBAL const float* corr, gl_int r,
                            GL_GLOBAL float* row_stats, GL_GLOBAL gl_int* row_arg) {
-  const gl_int b = r >> p->log2_height;
-  GL_GLOBAL const float* row =
-      gl_surface(p, corr, b) + 2 * (gl_long)(r - (b << p->log2_height)) * p->width;
+  const gl_int log2_h = p->log2_height - p->decimate;
+  const gl_int w = gl_surface_width(p);
+  const gl_int b = r >> log2_h;
+  GL_GLOBAL const float* row = gl_surface(p, corr, b) + 2 * (gl_long)(r - (b << log2_h)) * w;
   float best = row[0];
   gl_int arg = 0;
   float sum = 0.0f;
   float sum2 = 0.0f;
-  for (gl_int x = 0; x < p->width; ++x) {
+  for (gl_int x = 0; x < w; ++x) {
     const float v = row[2 * x];
-    const gl_int shift = x <= p->width / 2 ? x : p->width - x;
+    const gl_int shift = (x <= w / 2 ? x : w - x) << p->decimate;
     if (v > best && (p->max_shift <= 0 || shift <= p->max_shift)) {
       best = v;
       arg = x;
@@ -323,11 +356,13 @@ GL_INLINE void gl_gather_at(const GlSpectralParams* p, GL_GLOBAL const float* co
   const gl_int r = g - b * side * side;
   const gl_int j = r / side;
   const gl_int i = r - j * side;
-  gl_int x = (peaks[2 * b] + i - radius) % p->width;
-  gl_int y = (peaks[2 * b + 1] + j - radius) % p->height;
-  x = x < 0 ? x + p->width : x;
-  y = y < 0 ? y + p->height : y;
-  window[g] = gl_surface(p, corr, b)[2 * ((gl_long)y * p->width + x)];
+  const gl_int w = gl_surface_width(p);
+  const gl_int h = gl_surface_height(p);
+  gl_int x = (peaks[2 * b] + i - radius) % w;
+  gl_int y = (peaks[2 * b + 1] + j - radius) % h;
+  x = x < 0 ? x + w : x;
+  y = y < 0 ? y + h : y;
+  window[g] = gl_surface(p, corr, b)[2 * ((gl_long)y * w + x)];
 }
 
 /* The bin of band entry r (of count) of n bins: 0 .. band, then n - band .. n - 1. */
@@ -347,14 +382,14 @@ GL_INLINE void gl_upsample_row_at(const GlUpsampleParams* p, GL_GLOBAL const flo
   const gl_int r = g - b * per_pair;
   const gl_int lr = r / p->samples;
   const gl_int s = r - lr * p->samples;
-  const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->height);
+  const gl_int l = gl_band_bin(lr, p->band_y, p->count_y, p->plane_height);
   GL_GLOBAL const float* row =
-      q + 2 * ((gl_long)(b >> 1) * p->width * p->height + (gl_long)l * p->width);
+      q + 2 * ((gl_long)(b >> 1) * p->plane_width * p->plane_height + (gl_long)l * p->plane_width);
   GL_GLOBAL const float* e = kx + 2 * ((gl_long)b * p->count_x * p->samples + s);
   float re = 0.0f;
   float im = 0.0f;
   for (gl_int kr = 0; kr < p->count_x; ++kr) {
-    const gl_int k = gl_band_bin(kr, p->band_x, p->count_x, p->width);
+    const gl_int k = gl_band_bin(kr, p->band_x, p->count_x, p->plane_width);
     GL_GLOBAL const float* ek = e + 2 * (gl_long)kr * p->samples;
     re += row[2 * k] * ek[0] - row[2 * k + 1] * ek[1];
     im += row[2 * k] * ek[1] + row[2 * k + 1] * ek[0];

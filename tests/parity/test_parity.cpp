@@ -471,6 +471,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
     const internal::SpectralInput in =
         internal::PrepareSpectral(w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
     const GlSpectralParams& p = in.params;
+    // The low-passed SPOMF runs on decimated surfaces, the unfiltered POMF on every pixel.
+    EXPECT_EQ(p.decimate, o.lowpass_sigma > 0.0 ? 1 : 0);
     internal::SpectralOutput a;
     a.keep_stages = true;
     cpu_->PhaseCorrelate(in, &a);
@@ -490,8 +492,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       cpu::gl_cross_power(p, b.spectrum.data(), in.pairs.data(), in.pair_f.data(),
                           in.lowpass_x.data(), in.lowpass_y.data(), twin.data());
       EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
-      cpu::gl_fft_2d(w, h, gl_correlation_planes(&p), +1, p.scale, b.cross_power.data(),
-                     twin.data());
+      cpu::gl_fft_2d(gl_surface_width(&p), gl_surface_height(&p), gl_correlation_planes(&p), +1,
+                     p.scale, b.cross_power.data(), twin.data());
       const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
       EXPECT_LE(inv, 2e-6) << "inverse FFT";
       std::printf(
@@ -499,12 +501,12 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
           "%.2e, inverse %.2e\n",
           device == ocl_.get() ? "device FFT" : "Stockham FFT", fwd, inv);
       std::vector<float> stats(b.row_stats.size()), window(b.window.size());
-      std::vector<int32_t> arg(b.row_arg.size()), peaks;
+      std::vector<int32_t> arg(b.row_arg.size());
       cpu::gl_peak_rows(p, b.correlation.data(), stats.data(), arg.data());
       EXPECT_EQ(stats, b.row_stats) << "gl_peak_rows statistics differ";
       EXPECT_EQ(arg, b.row_arg) << "gl_peak_rows argmax differs";
-      for (const internal::SpectralPeak& pk : b.peaks) peaks.insert(peaks.end(), {pk.x, pk.y});
-      cpu::gl_gather_peak(p, b.correlation.data(), peaks.data(), in.sidelobe_radius, window.data());
+      cpu::gl_gather_peak(p, b.correlation.data(), b.window_at.data(), b.window_radius,
+                          window.data());
       EXPECT_EQ(window, b.window) << "gl_gather_peak differs";
       if (o.subpixel == SubPixel::kUpsampledDft) {
         const GlUpsampleParams& up = b.upsample_params;

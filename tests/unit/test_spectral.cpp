@@ -284,84 +284,98 @@ TEST_P(Spectral, RecoversSubPixelShiftsEvenAcrossTheWrapAround) {
 // Four kinds of peak: the default low-pass (SPOMF), POMF with the FMT matcher's low-pass, no
 // low-pass (a sharp peak), and the scene seen twice, 1.3 px apart (a skewed peak, where the
 // Gaussian through the 3 x 3 pixels starts off by more than the fine level's +-0.175 px and the
-// coarse level runs first; the test checks that one of the cases does this).
+// coarse level runs first; the test checks that one of the cases does this). At 64 px every
+// surface has every pixel; at 128 px the default low-pass's is decimated (every other pixel).
 TEST_P(Spectral, UpsampledPeakIsTheMaximumOfTheInterpolatedSurface) {
-  const int n = 64;
-  const SyntheticScene scene = RandomScene(41, n, n, 1.0, 2.0);
-  const Image ref = Render(scene, n, n), mov = Render(scene, n, n, 0.0, 3.37, -2.81);
-  Image skewed = Render(scene, n, n, 0.0, -4.2, 1.6);
-  const Image second = Render(scene, n, n, 0.0, -3.0, 1.96);
-  for (size_t i = 0; i < skewed.data.size(); ++i) skewed.data[i] += 0.6f * second.data[i];
-  PhaseCorrelationOptions spomf, pomf, sharp;
-  pomf.cross_power = CrossPower::kPomf;
-  pomf.lowpass_sigma = 0.1;
-  sharp.lowpass_sigma = 0.0;
   double worst_start = 0.0;
-  for (auto [name, moving, o] : {std::tuple{"SPOMF", &mov, spomf}, std::tuple{"POMF", &mov, pomf},
-                                 std::tuple{"no low-pass", &mov, sharp},
-                                 std::tuple{"skewed", static_cast<const Image*>(&skewed), sharp}}) {
-    SCOPED_TRACE(name);
-    const internal::SpectralInput in = internal::PrepareSpectral(
-        n, n, ref.data.data(), 1, moving->data.data(), 1, {internal::PairSpec{}}, o, true, true);
-    internal::SpectralOutput out;
-    out.keep_stages = true;
-    engine_.backend().PhaseCorrelate(in, &out);
-    const internal::SpectralPeak& pk = out.peaks[0];
-    // q(x, y) = Re sum over the band of Q e^{2 pi i (fx x + fy y) / n} / n^2 (real factors at
-    // the Nyquist bins, as the kernels take them).
-    const auto bins = [&](int band) {
-      std::vector<int> k;
-      for (int f = -std::min(band, n / 2 - 1); f <= std::min(band, n / 2 - 1); ++f) k.push_back(f);
-      if (band >= n / 2) k.push_back(n / 2);
-      return k;
-    };
-    const std::vector<int> kx = bins(in.band_x), ky = bins(in.band_y);
-    const auto factor = [&](int f, double pos) {
-      const double a = 2.0 * M_PI * f * pos / n;
-      return 2 * f == n ? Cd(std::cos(a), 0.0) : std::polar(1.0, a);
-    };
-    const int steps = 50;
-    const double h = 0.005;
-    std::vector<std::vector<Cd>> t(2 * steps + 1, std::vector<Cd>(ky.size()));
-    for (int i = 0; i <= 2 * steps; ++i) {
-      const double x = pk.sub_x + (i - steps) * h;
-      for (size_t l = 0; l < ky.size(); ++l) {
-        const int row = (ky[l] + n) % n;
-        for (int f : kx) {
-          const size_t b = static_cast<size_t>(row) * n + (f + n) % n;
-          t[i][l] += Cd(out.cross_power[2 * b], out.cross_power[2 * b + 1]) * factor(f, x);
-        }
-      }
-    }
-    double best = -1e300, bx = 0.0, by = 0.0;
-    for (int j = 0; j <= 2 * steps; ++j) {
-      const double y = pk.sub_y + (j - steps) * h;
+  for (const int n : {64, 128}) {
+    SCOPED_TRACE(n);
+    const SyntheticScene scene = RandomScene(41, n, n, 1.0, 2.0);
+    const Image ref = Render(scene, n, n), mov = Render(scene, n, n, 0.0, 3.37, -2.81);
+    Image skewed = Render(scene, n, n, 0.0, -4.2, 1.6);
+    const Image second = Render(scene, n, n, 0.0, -3.0, 1.96);
+    for (size_t i = 0; i < skewed.data.size(); ++i) skewed.data[i] += 0.6f * second.data[i];
+    PhaseCorrelationOptions spomf, pomf, sharp;
+    pomf.cross_power = CrossPower::kPomf;
+    pomf.lowpass_sigma = 0.1;
+    sharp.lowpass_sigma = 0.0;
+    for (auto [name, moving, o] :
+         {std::tuple{"SPOMF", &mov, spomf}, std::tuple{"POMF", &mov, pomf},
+          std::tuple{"no low-pass", &mov, sharp},
+          std::tuple{"skewed", static_cast<const Image*>(&skewed), sharp}}) {
+      SCOPED_TRACE(name);
+      const internal::SpectralInput in = internal::PrepareSpectral(
+          n, n, ref.data.data(), 1, moving->data.data(), 1, {internal::PairSpec{}}, o, true, true);
+      internal::SpectralOutput out;
+      out.keep_stages = true;
+      engine_.backend().PhaseCorrelate(in, &out);
+      const internal::SpectralPeak& pk = out.peaks[0];
+      const int dec = in.params.decimate;
+      EXPECT_EQ(dec, n == 128 && std::string(name) == "SPOMF" ? 1 : 0);
+      // The kept cross power holds bin f at (f + m) % m of the m = n >> dec entries per side,
+      // weighted by (m / n)^2 (so that the inverse FFT of its size gives the surface).
+      const int m = n >> dec;
+      // q(x, y) = Re sum over the band of Q e^{2 pi i (fx x + fy y) / n} / n^2 (real factors at
+      // the Nyquist bins, as the kernels take them).
+      const auto bins = [&](int band) {
+        std::vector<int> k;
+        for (int f = -std::min(band, n / 2 - 1); f <= std::min(band, n / 2 - 1); ++f)
+          k.push_back(f);
+        if (band >= n / 2) k.push_back(n / 2);
+        return k;
+      };
+      const std::vector<int> kx = bins(in.band_x), ky = bins(in.band_y);
+      const auto factor = [&](int f, double pos) {
+        const double a = 2.0 * M_PI * f * pos / n;
+        return 2 * f == n ? Cd(std::cos(a), 0.0) : std::polar(1.0, a);
+      };
+      const int steps = 50;
+      const double h = 0.005;
+      std::vector<std::vector<Cd>> t(2 * steps + 1, std::vector<Cd>(ky.size()));
       for (int i = 0; i <= 2 * steps; ++i) {
-        Cd q = 0.0;
-        for (size_t l = 0; l < ky.size(); ++l) q += t[i][l] * factor(ky[l], y);
-        if (q.real() / (n * n) > best) {
-          best = q.real() / (n * n);
-          bx = pk.sub_x + (i - steps) * h;
-          by = pk.sub_y + (j - steps) * h;
+        const double x = pk.sub_x + (i - steps) * h;
+        for (size_t l = 0; l < ky.size(); ++l) {
+          const int row = (ky[l] + m) % m;
+          for (int f : kx) {
+            const size_t b = static_cast<size_t>(row) * m + (f + m) % m;
+            t[i][l] += Cd(out.cross_power[2 * b], out.cross_power[2 * b + 1]) * factor(f, x);
+          }
         }
       }
+      double best = -1e300, bx = 0.0, by = 0.0;
+      for (int j = 0; j <= 2 * steps; ++j) {
+        const double y = pk.sub_y + (j - steps) * h;
+        for (int i = 0; i <= 2 * steps; ++i) {
+          Cd q = 0.0;
+          for (size_t l = 0; l < ky.size(); ++l) q += t[i][l] * factor(ky[l], y);
+          if (q.real() / (m * m) > best) {
+            best = q.real() / (m * m);
+            bx = pk.sub_x + (i - steps) * h;
+            by = pk.sub_y + (j - steps) * h;
+          }
+        }
+      }
+      // Where the Gaussian through the 3 x 3 samples around the best one put the start.
+      const int r = out.window_radius, side = 2 * r + 1;
+      float z[9];
+      for (int j = 0; j < 3; ++j)
+        for (int i = 0; i < 3; ++i) z[3 * j + i] = out.window[(r - 1 + j) * side + r - 1 + i];
+      const internal::PeakShape shape = internal::SampledPeak(z, 1 << dec);
+      const double start = std::max(std::fabs((out.window_at[0] << dec) + shape.x - bx),
+                                    std::fabs((out.window_at[1] << dec) + shape.y - by));
+      worst_start = std::max(worst_start, start);
+      std::printf(
+          "%s %d px %s: upsampled peak (%.4f, %.4f), interpolated surface's maximum (%.4f, "
+          "%.4f), heights %.6f / %.6f; start %.3f px off\n",
+          GetParam().c_str(), n, name, pk.sub_x, pk.sub_y, bx, by, pk.sub_value, best, start);
+      EXPECT_LT(std::fabs(pk.sub_x - bx), h) << "the maximum is on the grid's border: " << steps;
+      EXPECT_LT(std::fabs(pk.sub_y - by), h);
+      EXPECT_NEAR(pk.sub_value, best, 1e-4 * std::fabs(best));
+      if (dec) {  // the integer peak: the pixel nearest the sub-pixel one
+        EXPECT_EQ(pk.x, static_cast<int>(std::lround(bx)) & (n - 1));
+        EXPECT_EQ(pk.y, static_cast<int>(std::lround(by)) & (n - 1));
+      }
     }
-    // Where the Gaussian through the 3 x 3 pixels around the integer peak put the start.
-    const int r = in.sidelobe_radius, side = 2 * r + 1;
-    float z[9];
-    for (int j = 0; j < 3; ++j)
-      for (int i = 0; i < 3; ++i) z[3 * j + i] = out.window[(r - 1 + j) * side + r - 1 + i];
-    double ox = 0.0, oy = 0.0, v = 0.0;
-    if (!internal::GaussianPeak(z, &ox, &oy, &v)) internal::ParaboloidPeak(z, &ox, &oy, &v);
-    const double start = std::max(std::fabs(pk.x + ox - bx), std::fabs(pk.y + oy - by));
-    worst_start = std::max(worst_start, start);
-    std::printf(
-        "%s %s: upsampled peak (%.4f, %.4f), interpolated surface's maximum (%.4f, %.4f), "
-        "heights %.6f / %.6f; start %.3f px off\n",
-        GetParam().c_str(), name, pk.sub_x, pk.sub_y, bx, by, pk.sub_value, best, start);
-    EXPECT_LT(std::fabs(pk.sub_x - bx), h) << "the maximum is on the grid's border: " << steps;
-    EXPECT_LT(std::fabs(pk.sub_y - by), h);
-    EXPECT_NEAR(pk.sub_value, best, 1e-4 * std::fabs(best));
   }
   EXPECT_GT(worst_start,
             internal::kUpsampleFineSpacing * 0.5 * (internal::kUpsampleFineSamples - 1))
@@ -410,6 +424,80 @@ TEST_P(Spectral, SpomfAndPomfBothFindTheShiftSpomfIsSharperOnCleanImages) {
       EXPECT_NEAR(r.dy, -4.5, 0.06);
     }
   }
+}
+
+// The decimated surface (every other pixel, from a quarter-size inverse FFT of the band) gives
+// the full surface's answer: the same sub-pixel shift and height (the upsampled DFT reads the
+// same band), the same integer peak, and PSR and curvature close to the full surface's (measured
+// on the samples, and by the Gaussian through them), on 256 px scenes, in a batch, with and
+// without a bounded search, through the wrap-around.
+TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
+  const int n = 256;
+  const SyntheticScene scene = RandomScene(12, n, n, 1.0, 2.0);
+  const Image ref = Render(scene, n, n);
+  std::vector<Image> movs;
+  for (auto [dx, dy] :
+       {std::pair{1.37, -2.61}, std::pair{-9.6, 7.25}, std::pair{0.5, 0.5}, std::pair{-126.7, 3.1}})
+    movs.push_back(Render(scene, n, n, 0.0, dx, dy));
+  for (const int max_shift : {0, 12}) {
+    SCOPED_TRACE("max_shift " + std::to_string(max_shift));
+    PhaseCorrelationOptions dec, full;
+    dec.max_shift = full.max_shift = max_shift;
+    full.decimate_surface = false;
+    std::vector<Image> moving = movs;
+    if (max_shift > 0) moving.pop_back();  // the wrap-around shift lies outside the window
+    const std::vector<PhaseCorrelation> a = PhaseCorrelate(engine_, ref, moving, dec);
+    const std::vector<PhaseCorrelation> b = PhaseCorrelate(engine_, ref, moving, full);
+    for (size_t k = 0; k < moving.size(); ++k) {
+      SCOPED_TRACE(k);
+      std::printf(
+          "%s decimated vs full, pair %zu: shift (%.5f, %.5f) vs (%.5f, %.5f), peak %.5f vs "
+          "%.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs %.5f\n",
+          GetParam().c_str(), k, a[k].dx, a[k].dy, b[k].dx, b[k].dy, a[k].peak, b[k].peak, a[k].psr,
+          b[k].psr, a[k].hxx, b[k].hxx, a[k].hyy, b[k].hyy);
+      EXPECT_NEAR(a[k].dx, b[k].dx, 1e-3);
+      EXPECT_NEAR(a[k].dy, b[k].dy, 1e-3);
+      EXPECT_NEAR(a[k].peak, b[k].peak, 1e-3 * b[k].peak);
+      EXPECT_EQ(a[k].peak_x, b[k].peak_x);
+      EXPECT_EQ(a[k].peak_y, b[k].peak_y);
+      // The sidelobe of a near-perfect match is the peak's own tail, which the samples weigh
+      // differently (the ring nearest the window holds twice the share of them); on a partial
+      // match the sidelobe is the images' own and both measure the same.
+      if (b[k].psr < 100.0)
+        EXPECT_NEAR(a[k].psr, b[k].psr, 0.05 * b[k].psr);
+      else
+        EXPECT_GT(a[k].psr, 0.7 * b[k].psr);
+      EXPECT_NEAR(a[k].hxx, b[k].hxx, 0.1 * std::fabs(b[k].hxx));
+      EXPECT_NEAR(a[k].hyy, b[k].hyy, 0.1 * std::fabs(b[k].hyy));
+      EXPECT_NEAR(a[k].hxy, b[k].hxy, 0.1 * std::fabs(b[k].hxx));
+    }
+  }
+  // It does decimate these, and not what it cannot.
+  PhaseCorrelationOptions o;
+  const auto decimates = [&](int w, int h, const PhaseCorrelationOptions& opt) {
+    return internal::PrepareSpectral(w, h, ref.data.data(), 1, ref.data.data(), 1,
+                                     {internal::PairSpec{}}, opt, true, true)
+        .params.decimate;
+  };
+  EXPECT_EQ(decimates(n, n, o), 1);
+  EXPECT_EQ(decimates(n, 64, o), 0) << "a 64 px side's band does not fit 32 bins";
+  o.subpixel = SubPixel::kNone;
+  EXPECT_EQ(decimates(n, n, o), 0) << "the integer peak needs every pixel";
+  o = {};
+  o.lowpass_sigma = 0.0;
+  EXPECT_EQ(decimates(n, n, o), 0) << "no low-pass: not band-limited";
+  o = {};
+  o.decimate_surface = false;
+  EXPECT_EQ(decimates(n, n, o), 0);
+  o = {};
+  o.lowpass_sigma = 0.1;  // the band, 0.48 cycles per pixel, needs every pixel
+  EXPECT_EQ(decimates(n, n, o), 0);
+  o.lowpass_cutoff = 0.24;  // cut below a quarter of the sampling rate
+  EXPECT_EQ(decimates(n, n, o), 1);
+  EXPECT_EQ(internal::PrepareSpectral(n, n, ref.data.data(), 1, ref.data.data(), 1,
+                                      {internal::PairSpec{}}, o, true, true)
+                .band_x,
+            static_cast<int>(0.24 * n));
 }
 
 TEST_P(Spectral, ABatchGivesWhatSeparateCallsGive) {
@@ -562,6 +650,11 @@ TEST_P(Spectral, RefusesBadInputWithAClearMessage) {
   bad = {};
   bad.sidelobe_radius = 0;
   EXPECT_NE(message(ok, ok, bad).find("sidelobe_radius"), std::string::npos);
+  for (double cutoff : {-0.1, static_cast<double>(NAN), static_cast<double>(INFINITY)}) {
+    bad = {};
+    bad.lowpass_cutoff = cutoff;
+    EXPECT_NE(message(ok, ok, bad).find("lowpass_cutoff"), std::string::npos);
+  }
   FmtOptions fo;
   fo.angles = 100;
   EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ok, ok, fo); }),
