@@ -437,7 +437,7 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
   const Image ref = Render(scene, n, n);
   std::vector<Image> movs;
   for (auto [dx, dy] :
-       {std::pair{1.37, -2.61}, std::pair{-9.6, 7.25}, std::pair{0.5, 0.5}, std::pair{-126.7, 3.1}})
+       {std::pair{1.37, -2.61}, std::pair{-9.6, 7.25}, std::pair{0.4, 0.6}, std::pair{-126.7, 3.1}})
     movs.push_back(Render(scene, n, n, 0.0, dx, dy));
   for (const int max_shift : {0, 12}) {
     SCOPED_TRACE("max_shift " + std::to_string(max_shift));
