@@ -39,6 +39,12 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
 // complex width x height images with FFTW (sign -1 forward, +1 inverse), times `scale`.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out);
+// gl_fft_2d in place where only the columns 0 .. band and width - band .. width - 1 are read
+// afterwards (the cross power of a decimated surface, GlSpectralParams::decimate; 1 <= band <
+// width / 2): the row DFTs, then the DFTs of those columns only (the others keep the row DFTs). The
+// strided column pass is the costlier half; a 512 x 512 plane with a band of 122 takes 0.55-0.63 ms
+// instead of 0.93-1.01 ms (one thread).
+void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z);
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* pair_f, const float* lx, const float* ly, float* q);
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats, int32_t* row_arg);

@@ -149,6 +149,38 @@ class FftwPlans {
   // forward, +1 inverse) on `threads` OpenMP threads (1: the calling one; more only where
   // FFTW's threads initialized, else 1), to be run with fftwf_execute_dft on arrays aligned like
   // these.
+  // The plan of `howmany` in-place 1D DFTs of n complex values `stride` apart, the transforms
+  // `dist` apart, on an array aligned like `z` (sign and threads as for Plan).
+  fftwf_plan PlanMany(int n, int howmany, int stride, int dist, int sign, const float* z,
+                      int threads = 1) {
+    const int align = fftwf_alignment_of(const_cast<float*>(z));
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!threaded_) threads = 1;
+    const ManyKey key{n, howmany, stride, dist, sign, align, threads};
+    auto it = many_.find(key);
+    if (it != many_.end()) return it->second;
+    const size_t count =
+        2 * (static_cast<size_t>(howmany - 1) * dist + static_cast<size_t>(n - 1) * stride + 1);
+    float* scratch = fftwf_alloc_real(count + 64);
+    if (!scratch) throw std::bad_alloc();
+    float* a = Aligned(scratch, align);
+    const bool matched = fftwf_alignment_of(a) == align;
+    if (threaded_) fftwf_plan_with_nthreads(threads);
+    int dims[1] = {n};
+    fftwf_complex* c = reinterpret_cast<fftwf_complex*>(a);
+    fftwf_plan plan = fftwf_plan_many_dft(1, dims, howmany, c, nullptr, stride, dist, c, nullptr,
+                                          stride, dist, sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD,
+                                          FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
+    if (threaded_) fftwf_plan_with_nthreads(1);
+    fftwf_free(scratch);
+    if (!plan)
+      throw std::runtime_error("gl_fft_2d_band: FFTW has no plan for " + std::to_string(howmany) +
+                               " DFTs of " + std::to_string(n));
+    many_.emplace(key, plan);
+    SaveWisdom();
+    return plan;
+  }
+
   fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out,
                   int threads = 1) {
     const int align_in = fftwf_alignment_of(const_cast<float*>(in));
@@ -183,6 +215,7 @@ class FftwPlans {
 
  private:
   using Key = std::tuple<int, int, int, bool, int, int, int>;
+  using ManyKey = std::tuple<int, int, int, int, int, int, int>;
 
   FftwPlans() : threaded_(fftwf_init_threads() != 0) {
     if (const char* env = std::getenv("GRIDLOC_FFTW_WISDOM")) {
@@ -206,6 +239,7 @@ class FftwPlans {
 
   ~FftwPlans() {
     for (auto& [key, plan] : plans_) fftwf_destroy_plan(plan);
+    for (auto& [key, plan] : many_) fftwf_destroy_plan(plan);
   }
 
   // The first pointer from p on whose FFTW alignment is `alignment`.
@@ -228,6 +262,7 @@ class FftwPlans {
   std::mutex mutex_;
   const bool threaded_;
   std::map<Key, fftwf_plan> plans_;
+  std::map<ManyKey, fftwf_plan> many_;
   std::string wisdom_;
 };
 
@@ -266,6 +301,41 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
     const int64_t n = static_cast<int64_t>(plane) * images;
 #pragma omp parallel for schedule(static) if (n >= kParallelMin)
     for (int64_t i = 0; i < n; ++i) out[i] *= scale;
+  }
+}
+
+void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z) {
+  const size_t plane = 2 * static_cast<size_t>(width) * height;
+  const int hi = width - band;  // the first column of the upper run
+  // As gl_fft_2d: a plane per thread, the planes left over each on all threads.
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const bool large = int64_t{width} * height >= kThreadedFftMin;
+  const int shared = threads > 1 && large ? images % threads : 0;
+  const int own = images - shared;
+  struct Plans {
+    fftwf_plan rows, low, high;
+  };
+  auto plans = [&](int t) {
+    FftwPlans& f = FftwPlans::Get();
+    return Plans{f.PlanMany(width, height, 1, width, sign, z, t),
+                 f.PlanMany(height, band + 1, width, 1, sign, z, t),
+                 f.PlanMany(height, band, width, 1, sign, z + 2 * hi, t)};
+  };
+  const auto run = [&](const Plans& pl, int m) {
+    float* p = z + plane * m;
+    auto c = [](float* v) { return reinterpret_cast<fftwf_complex*>(v); };
+    fftwf_execute_dft(pl.rows, c(p), c(p));
+    fftwf_execute_dft(pl.low, c(p), c(p));
+    fftwf_execute_dft(pl.high, c(p + 2 * hi), c(p + 2 * hi));
+  };
+  if (own > 0) {
+    const Plans pl = plans(1);
+#pragma omp parallel for schedule(static) if (own > 1)
+    for (int m = 0; m < own; ++m) run(pl, m);
+  }
+  if (shared > 0) {
+    const Plans pl = plans(threads);
+    for (int m = own; m < images; ++m) run(pl, m);
   }
 }
 

@@ -41,7 +41,9 @@ class CpuSpectral final : public SpectralStages {
     const GlSpectralParams& p = in.params;
     const int sw = gl_surface_width(&p), sh = gl_surface_height(&p);
     const size_t n = 2 * static_cast<size_t>(gl_correlation_planes(&p)) * sw * sh;
-    Forward(in, out->keep_stages);
+    // A decimated surface's cross power reads only the band's columns of the spectra; the kept
+    // stages are whole.
+    Forward(in, out->keep_stages, p.decimate && !out->keep_stages);
     cross_.resize(n);
     corr_.resize(n);
     GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.pair_f.data(),
@@ -81,7 +83,7 @@ class CpuSpectral final : public SpectralStages {
   void Polar(const SpectralInput& in, const PolarRequest& r, PolarOutput* out) {
     const GlSpectralParams& p = in.params;
     const size_t plane = static_cast<size_t>(p.width) * p.height;
-    Forward(in, false);
+    Forward(in, false, false);
     mag_.resize(2 * p.num_pairs * plane);
     GL_TWIN(*times_, gl_magnitude_spectra, p, spectrum_.data(), in.pairs.data(), r.hx.data(),
             r.hy.data(), mag_.data());
@@ -92,17 +94,24 @@ class CpuSpectral final : public SpectralStages {
 
  private:
   // gl_spectral_pack and the forward FFT into spectrum_, in place (the planes are larger than the
-  // caches: one array instead of two is 0.7 ms less per 512 x 512 plane); the packed planes are
-  // kept in packed_ only when asked for.
-  void Forward(const SpectralInput& in, bool keep_packed) {
+  // caches: one array instead of two is 0.7 ms less per 512 x 512 plane), of the band's columns
+  // only with band_columns (gl_fft_2d_band); the packed planes are kept in packed_ only when
+  // asked for.
+  void Forward(const SpectralInput& in, bool keep_packed, bool band_columns) {
     const GlSpectralParams& p = in.params;
     const size_t n = 2 * static_cast<size_t>(gl_spectrum_planes(&p)) * p.width * p.height;
     spectrum_.resize(n);
     GL_TWIN(*times_, gl_spectral_pack, p, in.references, in.moving, in.slot_wx.data(),
             in.slot_wy.data(), in.slots.data(), in.slot_f.data(), spectrum_.data());
     if (keep_packed) packed_ = spectrum_;
-    GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_spectrum_planes(&p), -1, 1.0f,
-            spectrum_.data(), spectrum_.data());
+    if (band_columns)  // timed as the FFT stage it stands for
+      times_->Run("gl_fft_2d", [&] {
+        cpu::gl_fft_2d_band(p.width, p.height, gl_spectrum_planes(&p), -1, p.band_x,
+                            spectrum_.data());
+      });
+    else
+      GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_spectrum_planes(&p), -1, 1.0f,
+              spectrum_.data(), spectrum_.data());
   }
 
   TwinTimes* times_;

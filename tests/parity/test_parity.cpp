@@ -473,9 +473,18 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
     const GlSpectralParams& p = in.params;
     // The low-passed SPOMF runs on decimated surfaces, the unfiltered POMF on every pixel.
     EXPECT_EQ(p.decimate, o.lowpass_sigma > 0.0 ? 1 : 0);
-    internal::SpectralOutput a;
+    internal::SpectralOutput a, a_fast;
     a.keep_stages = true;
     cpu_->PhaseCorrelate(in, &a);
+    // Without kept stages a decimated batch transforms only the band's columns on the CPU
+    // (gl_fft_2d_band): the same peaks to the FFT's rounding.
+    cpu_->PhaseCorrelate(in, &a_fast);
+    ASSERT_EQ(a_fast.peaks.size(), a.peaks.size());
+    for (size_t i = 0; i < a.peaks.size(); ++i) {
+      EXPECT_NEAR(a_fast.peaks[i].sub_x, a.peaks[i].sub_x, 1e-4);
+      EXPECT_NEAR(a_fast.peaks[i].sub_y, a.peaks[i].sub_y, 1e-4);
+      EXPECT_NEAR(a_fast.peaks[i].psr, a.peaks[i].psr, 1e-4 * a.peaks[i].psr);
+    }
     // The device FFT (VkFFT when built with it) and gridloc's own Stockham kernels.
     for (internal::Backend* device : {ocl_.get(), stockham.get()}) {
       SCOPED_TRACE(device == ocl_.get() ? "default device FFT" : "GRIDLOC_FFT=stockham");

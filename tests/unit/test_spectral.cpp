@@ -206,6 +206,25 @@ TEST(SpectralTwin, FftOfEveryLayoutMatchesADoublePrecisionDft) {
         EXPECT_LT(RelativeMaxError(inplace, want, scale), 2e-6) << "in place";
         EXPECT_TRUE(std::equal(in.begin(), in.end(), src.begin() + offset))
             << "the input of an out-of-place FFT was changed";
+        // Only the band's columns (0 .. band, w - band .. w - 1; an odd band puts the upper run
+        // at an odd offset): those equal the 2D DFT's.
+        for (int band : {1, w / 4 - 1}) {
+          SCOPED_TRACE("band " + std::to_string(band));
+          std::vector<float> z(n + offset);
+          std::copy(in.begin(), in.end(), z.begin() + offset);
+          cpu::gl_fft_2d_band(w, h, images, sign, band, z.data() + offset);
+          std::vector<float> got;
+          std::vector<Cd> ref_c;
+          for (int m = 0; m < images; ++m)
+            for (int y = 0; y < h; ++y)
+              for (int x = 0; x < w; ++x) {
+                if (x > band && x < w - band) continue;
+                const size_t i = (static_cast<size_t>(m) * h + y) * w + x;
+                got.insert(got.end(), {z[offset + 2 * i], z[offset + 2 * i + 1]});
+                ref_c.push_back(want[i]);
+              }
+          EXPECT_LT(RelativeMaxError(got, ref_c, 1.0), 2e-6);
+        }
       }
     }
   }
