@@ -149,6 +149,26 @@ class FftwPlans {
   // forward, +1 inverse) on `threads` OpenMP threads (1: the calling one; more only where
   // FFTW's threads initialized, else 1), to be run with fftwf_execute_dft on arrays aligned like
   // these.
+  fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out,
+                  int threads = 1) {
+    const int align_in = fftwf_alignment_of(const_cast<float*>(in));
+    const int align_out = fftwf_alignment_of(const_cast<float*>(out));
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!threaded_) threads = 1;
+    const Key key{width, height, sign, in == out, align_in, align_out, threads};
+    auto it = plans_.find(key);
+    if (it != plans_.end()) return it->second;
+    const fftwf_plan plan = Measure(
+        2 * static_cast<size_t>(width) * height, align_in, align_out, in == out, threads,
+        "gl_fft_2d: FFTW has no plan for " + std::to_string(width) + " x " + std::to_string(height),
+        [&](fftwf_complex* a, fftwf_complex* b, unsigned flags) {
+          return fftwf_plan_dft_2d(height, width, a, b, sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD,
+                                   flags);
+        });
+    plans_.emplace(key, plan);
+    return plan;
+  }
+
   // The plan of `howmany` in-place 1D DFTs of n complex values `stride` apart, the transforms
   // `dist` apart, on an array aligned like `z` (sign and threads as for Plan).
   fftwf_plan PlanMany(int n, int howmany, int stride, int dist, int sign, const float* z,
@@ -159,57 +179,17 @@ class FftwPlans {
     const ManyKey key{n, howmany, stride, dist, sign, align, threads};
     auto it = many_.find(key);
     if (it != many_.end()) return it->second;
-    const size_t count =
-        2 * (static_cast<size_t>(howmany - 1) * dist + static_cast<size_t>(n - 1) * stride + 1);
-    float* scratch = fftwf_alloc_real(count + 64);
-    if (!scratch) throw std::bad_alloc();
-    float* a = Aligned(scratch, align);
-    const bool matched = fftwf_alignment_of(a) == align;
-    if (threaded_) fftwf_plan_with_nthreads(threads);
-    int dims[1] = {n};
-    fftwf_complex* c = reinterpret_cast<fftwf_complex*>(a);
-    fftwf_plan plan = fftwf_plan_many_dft(1, dims, howmany, c, nullptr, stride, dist, c, nullptr,
-                                          stride, dist, sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD,
-                                          FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
-    if (threaded_) fftwf_plan_with_nthreads(1);
-    fftwf_free(scratch);
-    if (!plan)
-      throw std::runtime_error("gl_fft_2d_band: FFTW has no plan for " + std::to_string(howmany) +
-                               " DFTs of " + std::to_string(n));
+    const fftwf_plan plan = Measure(
+        2 * (static_cast<size_t>(howmany - 1) * dist + static_cast<size_t>(n - 1) * stride + 1),
+        align, align, true, threads,
+        "gl_fft_2d_band: FFTW has no plan for " + std::to_string(howmany) + " DFTs of " +
+            std::to_string(n),
+        [&](fftwf_complex* a, fftwf_complex*, unsigned flags) {
+          const int dims[1] = {n};
+          return fftwf_plan_many_dft(1, dims, howmany, a, nullptr, stride, dist, a, nullptr, stride,
+                                     dist, sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, flags);
+        });
     many_.emplace(key, plan);
-    SaveWisdom();
-    return plan;
-  }
-
-  fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out,
-                  int threads = 1) {
-    const int align_in = fftwf_alignment_of(const_cast<float*>(in));
-    const int align_out = fftwf_alignment_of(const_cast<float*>(out));
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!threaded_) threads = 1;
-    const Key key{width, height, sign, in == out, align_in, align_out, threads};
-    auto it = plans_.find(key);
-    if (it != plans_.end()) return it->second;
-    // FFTW_MEASURE overwrites the arrays it plans on: scratch ones, aligned like the caller's.
-    const size_t n = 2 * static_cast<size_t>(width) * height;
-    float* scratch = fftwf_alloc_real(2 * n + 64);
-    if (!scratch) throw std::bad_alloc();
-    float* a = Aligned(scratch, align_in);
-    float* b = in == out ? a : Aligned(a + n + 16, align_out);
-    // (Every float alignment is found within 4 floats; were one not, the plan must not rely on it.)
-    const bool matched = fftwf_alignment_of(a) == align_in && fftwf_alignment_of(b) == align_out;
-    if (threaded_) fftwf_plan_with_nthreads(threads);
-    fftwf_plan plan = fftwf_plan_dft_2d(
-        height, width, reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
-        sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
-    if (threaded_)
-      fftwf_plan_with_nthreads(1);  // FFTW's default, for other planners in the process
-    fftwf_free(scratch);
-    if (!plan)
-      throw std::runtime_error("gl_fft_2d: FFTW has no plan for " + std::to_string(width) + " x " +
-                               std::to_string(height));
-    plans_.emplace(key, plan);
-    SaveWisdom();
     return plan;
   }
 
@@ -240,6 +220,30 @@ class FftwPlans {
   ~FftwPlans() {
     for (auto& [key, plan] : plans_) fftwf_destroy_plan(plan);
     for (auto& [key, plan] : many_) fftwf_destroy_plan(plan);
+  }
+
+  // make(a, b, flags) measured (FFTW_MEASURE overwrites the arrays it plans on: scratch ones of
+  // `floats` floats, aligned like the caller's; b is a when in place) on `threads` threads; the
+  // wisdom is saved. Throws runtime_error(`failure`) without a plan. With mutex_ held.
+  template <typename Make>
+  fftwf_plan Measure(size_t floats, int align_in, int align_out, bool in_place, int threads,
+                     const std::string& failure, Make&& make) {
+    float* scratch = fftwf_alloc_real(2 * floats + 64);
+    if (!scratch) throw std::bad_alloc();
+    float* a = Aligned(scratch, align_in);
+    float* b = in_place ? a : Aligned(a + floats + 16, align_out);
+    // (Every float alignment is found within 4 floats; were one not, the plan must not rely on it.)
+    const bool matched = fftwf_alignment_of(a) == align_in && fftwf_alignment_of(b) == align_out;
+    if (threaded_) fftwf_plan_with_nthreads(threads);
+    const fftwf_plan plan =
+        make(reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
+             FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
+    if (threaded_)
+      fftwf_plan_with_nthreads(1);  // FFTW's default, for other planners in the process
+    fftwf_free(scratch);
+    if (!plan) throw std::runtime_error(failure);
+    SaveWisdom();
+    return plan;
   }
 
   // The first pointer from p on whose FFTW alignment is `alignment`.
@@ -397,11 +401,11 @@ inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
   gl_cross_power_bins(c, d, r.floor_c, r.floor_d, kSpomf, r.s_d, wl, q);
 }
 
-// Row ky of a plane of gl_cross_power: the kernel's helpers per frequency, in a loop the
-// compiler vectorizes (every choice made outside). The plane's first pair writes Q_2j (kSecond
-// false), its second adds i Q_2j+1 (gl_cross_power_at's sums, in its order): one pair per loop,
-// as a loop over both pairs' 16 operand streams vectorized 3x worse.
-// Bins k0 .. k0 + count - 1 of row ky of a plane into q (from bin k0 on).
+// Bins k0 .. k0 + count - 1 of row ky of a plane of gl_cross_power, into q from bin k0 on: the
+// kernel's helpers per frequency, in a loop the compiler vectorizes (every choice made outside).
+// The plane's first pair writes Q_2j (kSecond false), its second adds i Q_2j+1
+// (gl_cross_power_at's sums, in its order): one pair per loop, as a loop over both pairs' 16
+// operand streams vectorized 3x worse.
 template <int kSpomf, bool kSecond>
 void CrossPowerRow(const PairRow r, const int k0, const int count, const float ly, const float* lx,
                    float* __restrict q) {
