@@ -44,8 +44,13 @@ Pose2 PoseFromRegistration(const Registration& r, const Pose2& prediction, const
           std::remainder(prediction.yaw - r.rotation, 2.0 * M_PI)};
 }
 
-FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& submap,
-                  const Pose2& prediction, const FmtMatchOptions& o) {
+namespace {
+
+// MatchFmt on a submap of geometry sg whose cell c holds cell(c, weights): its weight sum
+// (weights) or its value M / 255; has_weights: whether it holds weight sums.
+template <typename Cell>
+FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeometry& sg,
+               bool has_weights, Cell&& cell, const Pose2& prediction, const FmtMatchOptions& o) {
   const int n = o.image_size;
   Require(n >= 8 && n <= 2048 && (n & (n - 1)) == 0,
           "image_size " + std::to_string(n) + " is not a power of two in [8, 2048]");
@@ -58,7 +63,6 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
   Require(
       std::isfinite(prediction.x) && std::isfinite(prediction.y) && std::isfinite(prediction.yaw),
       "non-finite prediction");
-  const GridGeometry& sg = submap.geometry();
   Require(sg.cells() > 0, "empty submap");
   const double res = sg.resolution;
   const GridGeometry win = FmtWindow(sg, prediction.x, prediction.y, n);
@@ -76,7 +80,7 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
   const int ox = static_cast<int>(std::lround((win.origin_x - sg.origin_x) / res));
   const int oy = static_cast<int>(std::lround((win.origin_y - sg.origin_y) / res));
   const bool weights = o.map_channel == GridChannel::kWeight;
-  Require(!weights || !submap.values_only(), "weight channel on a values-only map");
+  Require(!weights || has_weights, "weight channel on a values-only map");
   const double inner = o.max_range_m - o.taper_m;
   const double range2 = o.max_range_m * o.max_range_m, inner2 = inner * inner;
   // Per row only the columns of the submap and (to a cell's margin) of the disc.
@@ -93,8 +97,7 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
       const double wx = win.origin_x + (i + 0.5) * res - prediction.x;
       const double r2 = wx * wx + wy * wy;
       if (r2 >= range2) continue;
-      const int64_t cell = static_cast<int64_t>(sy) * sg.width + ox + i;
-      const double v = weights ? submap.WeightSum(cell) : submap.value()[cell] / 255.0;
+      const double v = cell(static_cast<int64_t>(sy) * sg.width + ox + i, weights);
       if (v <= 0.0) continue;
       const double taper =
           r2 <= inner2 ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (std::sqrt(r2) - inner) / o.taper_m));
@@ -131,6 +134,32 @@ FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& 
   m.covariance.topLeftCorner<2, 2>() = 0.5 * (pos + pos.transpose());
   m.covariance(2, 2) = var_yaw;
   return m;
+}
+
+}  // namespace
+
+FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& submap,
+                  const Pose2& prediction, const FmtMatchOptions& options) {
+  return Match(
+      engine, cloud, submap.geometry(), !submap.values_only(),
+      [&submap](int64_t c, bool weights) {
+        return weights ? submap.WeightSum(c) : submap.value()[c] / 255.0;
+      },
+      prediction, options);
+}
+
+FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const SubmapValues& submap,
+                  const Pose2& prediction, const FmtMatchOptions& options) {
+  Require(submap.value.size() == static_cast<size_t>(submap.geometry.cells()),
+          "the submap's values do not match its geometry");
+  const bool has_weights = submap.content == GridContent::kAccumulators &&
+                           submap.weight_sum.size() == submap.value.size();
+  return Match(
+      engine, cloud, submap.geometry, has_weights,
+      [&submap](int64_t c, bool weights) {
+        return weights ? static_cast<double>(submap.weight_sum[c]) : submap.value[c] / 255.0;
+      },
+      prediction, options);
 }
 
 }  // namespace gridloc

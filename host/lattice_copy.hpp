@@ -18,6 +18,10 @@ int64_t CopyOverlap(const Grid& src, int64_t sx0, int64_t sy0, Grid* dst, int64_
 int64_t CopyOverlapValues(const Grid& src, int64_t sx0, int64_t sy0, const GridGeometry& dg,
                           uint8_t* dst, int64_t dx0, int64_t dy0);
 
+// The same for the weight sums (Grid::WeightSum, as floats); `src` must hold accumulators.
+int64_t CopyOverlapWeightSums(const Grid& src, int64_t sx0, int64_t sy0, const GridGeometry& dg,
+                              float* dst, int64_t dx0, int64_t dy0);
+
 // The number of cells the rectangles [ax0, ax0 + aw) x [ay0, ay0 + ah) and
 // [bx0, bx0 + bw) x [by0, by0 + bh) (lattice cells) have in common.
 int64_t OverlapCells(int64_t ax0, int64_t ay0, int64_t aw, int64_t ah, int64_t bx0, int64_t by0,

@@ -84,7 +84,7 @@ namespace {
 struct SubmapField {
   double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
   double degraded_share = 0.0;
-  Grid grid;                  // the submap (kFmt, kFused)
+  SubmapValues cells;         // the submap's values and weight sums (kFmt, kFused)
   LikelihoodField field;      // its likelihood field (kMl, kFused)
   LikelihoodPyramid pyramid;  // the field's max pyramid (kMl with kBranchAndBound)
 };
@@ -94,17 +94,15 @@ SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
                              const LikelihoodOptions& likelihood, int pyramid_depth, double cx,
                              double cy, double radius) {
   SubmapField f;
-  if (method == LocalizerMethod::kMl) {  // the field alone: the cells' values suffice
-    const SubmapValues sub = maps.SubmapCellValues(cx, cy, radius);
+  // The field needs the cells' values; FMT their weight sums as well.
+  const bool spectral = method != LocalizerMethod::kMl;
+  SubmapValues sub = maps.SubmapCellValues(cx, cy, radius, spectral);
+  if (method != LocalizerMethod::kFmt) {
     f.field = MakeLikelihoodField(sub.geometry, sub.value, likelihood);
     if (pyramid_depth > 0) f.pyramid = MakeLikelihoodPyramid(f.field, pyramid_depth);
-    f.degraded_share = sub.degraded_share;
-  } else {
-    SubmapResult sub = maps.Submap(cx, cy, radius);
-    if (method != LocalizerMethod::kFmt) f.field = MakeLikelihoodField(sub.grid, likelihood);
-    f.grid = std::move(sub.grid);
-    f.degraded_share = sub.degraded_share;
   }
+  f.degraded_share = sub.degraded_share;
+  if (spectral) f.cells = std::move(sub);
   f.cx = cx;
   f.cy = cy;
   f.radius = radius;
@@ -401,10 +399,10 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
   fo.fmt.max_rotation = std::clamp(3.0 * std::sqrt(std::max(predicted_cov(2, 2), 0.0)),
                                    options_.min_fmt_rotation_rad, options_.max_fmt_rotation_rad);
   fo.fmt.rotation_step = fo.fmt.max_rotation / options_.fmt_rotation_steps;
-  if (fc.grid.values_only()) fo.map_channel = GridChannel::kValue;
+  if (fc.cells.content != GridContent::kAccumulators) fo.map_channel = GridChannel::kValue;
   Clock::time_point t = Clock::now();
   try {
-    r->fmt = MatchFmt(engine_, cloud, fc.grid, prediction, fo);
+    r->fmt = MatchFmt(engine_, cloud, fc.cells, prediction, fo);
   } catch (const Error& e) {
     if (e.code() != ErrorCode::kInvalidInput) throw;
     r->fmt_ms = MsSince(t);

@@ -291,22 +291,26 @@ SubmapResult MapManager::Submap(double x, double y, double radius_m) {
   return r;
 }
 
-SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m) {
+SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m, bool weight_sums) {
   struct Copy {
     SubmapValues* r;
+    bool weight_sums;
     void Begin(const GridGeometry& region) {
       CheckGridGeometry(region);  // as a Grid would
       r->geometry = region;
       r->value.assign(static_cast<size_t>(region.cells()), 0);
+      if (weight_sums) r->weight_sum.assign(static_cast<size_t>(region.cells()), 0.0f);
     }
     void Tile(const Grid& t, int64_t sx0, int64_t sy0, int64_t dx0, int64_t dy0) {
-      if (internal::CopyOverlapValues(t, sx0, sy0, r->geometry, r->value.data(), dx0, dy0) > 0 &&
-          t.content() > r->content)
-        r->content = t.content();
+      if (internal::CopyOverlapValues(t, sx0, sy0, r->geometry, r->value.data(), dx0, dy0) == 0)
+        return;
+      if (t.content() > r->content) r->content = t.content();
+      if (weight_sums && !t.values_only())
+        internal::CopyOverlapWeightSums(t, sx0, sy0, r->geometry, r->weight_sum.data(), dx0, dy0);
     }
   };
   SubmapValues r;
-  Assemble(x, y, radius_m, &r, Copy{&r});
+  Assemble(x, y, radius_m, &r, Copy{&r, weight_sums});
   return r;
 }
 

@@ -260,5 +260,15 @@ int64_t CopyOverlapValues(const Grid& src, int64_t sx0, int64_t sy0, const GridG
       [&](size_t s, size_t d, size_t run) { std::memcpy(dst + d, &src.value()[s], run); });
 }
 
+int64_t CopyOverlapWeightSums(const Grid& src, int64_t sx0, int64_t sy0, const GridGeometry& dg,
+                              float* dst, int64_t dx0, int64_t dy0) {
+  const int64_t* w = src.weight_q().data();
+  return ForOverlapRows(sx0, sy0, src.geometry().width, src.geometry().height, dx0, dy0, dg.width,
+                        dg.height, [&](size_t s, size_t d, size_t run) {
+                          for (size_t k = 0; k < run; ++k)
+                            dst[d + k] = static_cast<float>(w[s + k] / Grid::kWeightScale);
+                        });
+}
+
 }  // namespace internal
 }  // namespace gridloc

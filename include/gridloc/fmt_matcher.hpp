@@ -10,6 +10,7 @@
 
 #include "gridloc/dataset.hpp"
 #include "gridloc/grid.hpp"
+#include "gridloc/map_manager.hpp"
 #include "gridloc/spectral.hpp"
 
 namespace gridloc {
@@ -90,6 +91,11 @@ GridGeometry FmtWindow(const GridGeometry& lattice, double x, double y, int imag
 // when the cloud has no point within max_range_m or the masked map image is empty (nothing to
 // match: the caller reports a degraded frame).
 FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& submap,
+                  const Pose2& prediction, const FmtMatchOptions& options = {});
+// The same on a submap's cell values and weight sums (MapManager::SubmapCellValues with weight
+// sums: what the localizer keeps of a submap for fmt and fused, 5 bytes per cell instead of a
+// Grid's 21); the weight channel needs its weight sums.
+FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const SubmapValues& submap,
                   const Pose2& prediction, const FmtMatchOptions& options = {});
 
 }  // namespace gridloc

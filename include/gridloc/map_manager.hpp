@@ -66,6 +66,9 @@ struct SubmapValues : SubmapCoverage {
   GridGeometry geometry;                             // as SubmapResult::grid's
   GridArray<uint8_t> value;                          // M per cell, row-major
   GridContent content = GridContent::kAccumulators;  // the poorest of the tiles' (Grid::content)
+  // With SubmapCellValues' weight_sums: Grid::WeightSum per cell as a float, row-major (0 in the
+  // cells of values-only tiles, which make `content` values-only); else empty.
+  std::vector<float> weight_sum;
 };
 
 class MapManager {
@@ -93,8 +96,9 @@ class MapManager {
   // for a bad tile; throws Error(kInvalidArgument) for a non-finite centre, a negative radius or
   // a region too large for one Grid (2^31 cells).
   SubmapResult Submap(double x, double y, double radius_m);
-  // The same submap's cell values only; the same errors.
-  SubmapValues SubmapCellValues(double x, double y, double radius_m);
+  // The same submap's cell values only (and with weight_sums their weight sums: 5 of the 21
+  // bytes a Grid copies per cell); the same errors.
+  SubmapValues SubmapCellValues(double x, double y, double radius_m, bool weight_sums = false);
 
   // Queues for the background thread the mapped, not yet cached tiles that submaps of
   // `radius_m` will need along the straight path from `pose` over speed_mps * horizon_s metres

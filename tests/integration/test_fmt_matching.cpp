@@ -14,6 +14,7 @@
 #include "gridloc/localizer.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
+#include "tests/support/inputs.hpp"
 #include "tests/support/sim_run.hpp"
 
 namespace gridloc {
@@ -45,6 +46,34 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
     const WeightedCloud cloud = engine.WeightPoints(ds.ReadScan(k), ds.DefaultWeighting());
     const SubmapResult sub = maps.Submap(pred.x, pred.y, 0.5 * o.image_size * 0.1 + 1.0);
     const FmtMatch m = MatchFmt(engine, cloud, sub.grid, pred, o);
+    // The localizer's lighter submap (values and weight sums as floats) gives the same match:
+    // the weight sums round to floats, which moves the peak by float noise only.
+    if (t < 3) {
+      const SubmapValues cells =
+          maps.SubmapCellValues(pred.x, pred.y, 0.5 * o.image_size * 0.1 + 1.0, true);
+      const FmtMatch mc = MatchFmt(engine, cloud, cells, pred, o);
+      EXPECT_NEAR(mc.pose.x, m.pose.x, 1e-4);
+      EXPECT_NEAR(mc.pose.y, m.pose.y, 1e-4);
+      EXPECT_NEAR(mc.pose.yaw, m.pose.yaw, 1e-6);
+      EXPECT_NEAR(mc.registration.peak, m.registration.peak, 1e-4);
+      EXPECT_NEAR(mc.map_mass, m.map_mass, 1e-5 * m.map_mass);
+      if (t == 0) {  // without its weight sums only the value channel works
+        const SubmapValues values =
+            maps.SubmapCellValues(pred.x, pred.y, 0.5 * o.image_size * 0.1 + 1.0);
+        EXPECT_EQ(testing::ErrorCodeOf([&] { MatchFmt(engine, cloud, values, pred, o); }),
+                  ErrorCode::kInvalidArgument);
+        FmtMatchOptions by_value = o;
+        by_value.map_channel = GridChannel::kValue;
+        const FmtMatch mv = MatchFmt(engine, cloud, values, pred, by_value);
+        const FmtMatch gv = MatchFmt(engine, cloud, sub.grid, pred, by_value);
+        EXPECT_EQ(mv.pose.x, gv.pose.x) << "the same values, the same image";
+        EXPECT_EQ(mv.pose.y, gv.pose.y);
+        SubmapValues broken = values;
+        broken.value.pop_back();
+        EXPECT_EQ(testing::ErrorCodeOf([&] { MatchFmt(engine, cloud, broken, pred, by_value); }),
+                  ErrorCode::kInvalidArgument);
+      }
+    }
     const double ex = m.pose.x - truth.x, ey = m.pose.y - truth.y;
     const double eyaw = std::remainder(m.pose.yaw - truth.yaw, 2 * M_PI);
     err_m.push_back(std::hypot(ex, ey));

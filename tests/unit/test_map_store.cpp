@@ -386,6 +386,17 @@ TEST(MapStore, FlippedByteInATileIsDetected) {
   EXPECT_EQ(v.geometry.width, r.grid.geometry().width);
   EXPECT_EQ(v.geometry.origin_y, r.grid.geometry().origin_y);
   EXPECT_EQ(v.value, r.grid.value());
+  EXPECT_TRUE(v.weight_sum.empty()) << "weight sums only when asked for";
+  // With the weight sums: Grid::WeightSum per cell as floats (0 in the degraded tile).
+  const SubmapValues vw = mgr.SubmapCellValues(tg.origin_x, tg.origin_y, 1.0, true);
+  EXPECT_EQ(vw.value, v.value);
+  ASSERT_EQ(vw.weight_sum.size(), v.value.size());
+  int64_t weighted = 0;
+  for (int64_t c = 0; c < r.grid.cells(); ++c) {
+    ASSERT_EQ(vw.weight_sum[c], static_cast<float>(r.grid.WeightSum(c))) << c;
+    weighted += vw.weight_sum[c] > 0.0f;
+  }
+  EXPECT_GT(weighted, 0);
   EXPECT_THROW(mgr.Tile(bad), Error);
   EXPECT_EQ(mgr.counters().load_failures, 1u);  // remembered, not re-read
 }
@@ -1072,6 +1083,13 @@ TEST(MapStoreValues, ValuesOnlyGridsRefuseMergeRasterizeAndFinalize) {
   const SubmapValues v = mgr.SubmapCellValues(corner.origin_x, corner.origin_y, 0.5);
   EXPECT_EQ(v.content, GridContent::kValuesAndGaps);
   EXPECT_EQ(v.value, r.grid.value());
+  // Asked for weight sums, a values-only submap holds none (zeros) and says so.
+  const SubmapValues vw = mgr.SubmapCellValues(corner.origin_x, corner.origin_y, 0.5, true);
+  EXPECT_EQ(vw.content, GridContent::kValuesAndGaps);
+  EXPECT_EQ(vw.value, r.grid.value());
+  ASSERT_EQ(vw.weight_sum.size(), vw.value.size());
+  EXPECT_TRUE(
+      std::all_of(vw.weight_sum.begin(), vw.weight_sum.end(), [](float w) { return w == 0.0f; }));
   // Cleared, a grid holds accumulators again and takes points.
   t.Clear();
   EXPECT_EQ(t.content(), GridContent::kAccumulators);
