@@ -84,8 +84,10 @@ struct LocalizerOptions {
   // kOn: build the next submap (and field) on a worker thread ahead of the vehicle, once it is
   // half way through the current one's margin, so that a frame waits for a rebuild only when the
   // worker has not finished (or the vehicle went elsewhere than predicted). kOff: in the frame
-  // that leaves the current one. kAuto: fmt and fused keep the whole grid (25-40 ms to build on
-  // the 2-core VM), so they build ahead; ml's field comes from the cell values alone (5.5 ms),
+  // that leaves the current one. kAuto: fmt and fused build ahead (their submaps, the values and
+  // weight sums, take up to 7-10 ms in the frame on the 2-core VM; ahead or in the frame gave
+  // the same fmt latency p99, 33.5 against 33.6 ms, on frames 0:2000 of the large run); ml's
+  // field comes from the cell values alone (5.5 ms),
   // and on 2 cores a worker beside the frames costs them more than that: large run, 2026-12-16,
   // ahead 174-189 frames/s with a latency p99 of 14.6-16.0 ms, in the frame 207 frames/s and
   // 12.2 ms. With more cores ml builds ahead too.
