@@ -77,9 +77,6 @@ struct SpectralInput {
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
   int sidelobe_radius = 5;  // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
-  // The low-pass weight's support in bins (|f| <= band; 4.8 sigma or the cutoff), the upsampled
-  // DFT's band (GlUpsampleParams); without a low-pass every bin.
-  int band_x = 0, band_y = 0;
 };
 
 // The correlation peak of one pair.

@@ -153,10 +153,10 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
                       : static_cast<int>(std::ceil(4.8 * options.lowpass_sigma * n));
     return std::clamp(b, 1, n / 2);
   };
-  in.band_x = band(width);
-  in.band_y = band(height);
-  in.lowpass_x = Lowpass(width, options.lowpass_sigma, in.band_x);
-  in.lowpass_y = Lowpass(height, options.lowpass_sigma, in.band_y);
+  p.band_x = band(width);
+  p.band_y = band(height);
+  in.lowpass_x = Lowpass(width, options.lowpass_sigma, p.band_x);
+  in.lowpass_y = Lowpass(height, options.lowpass_sigma, p.band_y);
 
   // The surfaces at every other pixel (GlSpectralParams::decimate) where the band fits half the
   // bins, the sub-pixel step takes them and a sidelobe is left. The cross power then carries a
@@ -165,11 +165,9 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   const int sidelobe_half = SidelobeSamples(options.sidelobe_radius, 1);
   const bool decimate =
       options.decimate_surface && options.lowpass_sigma > 0.0 &&
-      options.subpixel != SubPixel::kNone && in.band_x < width / 4 && in.band_y < height / 4 &&
+      options.subpixel != SubPixel::kNone && p.band_x < width / 4 && p.band_y < height / 4 &&
       int64_t{2 * sidelobe_half + 1} * (2 * sidelobe_half + 1) < int64_t{width / 2} * (height / 2);
   p.decimate = decimate ? 1 : 0;
-  p.band_x = in.band_x;
-  p.band_y = in.band_y;
   if (p.decimate) {
     p.scale = static_cast<float>(4.0 / (static_cast<double>(width) * height));
     for (float& v : in.lowpass_x) v *= 0.5f;
@@ -273,10 +271,10 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   p->num_pairs = n;
   p->samples = s;
   p->scale = in.params.scale;
-  p->band_x = in.band_x;
-  p->band_y = in.band_y;
-  p->count_x = std::min(2 * in.band_x + 1, w);
-  p->count_y = std::min(2 * in.band_y + 1, hh);
+  p->band_x = in.params.band_x;
+  p->band_y = in.params.band_y;
+  p->count_x = std::min(2 * p->band_x + 1, w);
+  p->count_y = std::min(2 * p->band_y + 1, hh);
   p->plane_width = gl_surface_width(&in.params);
   p->plane_height = gl_surface_height(&in.params);
   kx->resize(2 * static_cast<size_t>(n) * p->count_x * s);

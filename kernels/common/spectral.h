@@ -49,7 +49,9 @@ typedef struct {
    * and the band fits the smaller planes (band < width / 4, height / 4): the sampling theorem
    * (the low-pass weight's support, host/spectral_prep.cpp). 0: every pixel. */
   gl_int decimate;
-  gl_int band_x; /* with decimate: the frequencies the cross power keeps, in bins */
+  /* The low-pass weight's support in bins, |f| <= band (4.8 sigma or the cutoff; without a
+   * low-pass every bin): the upsampled DFT's band, and with decimate what the cross power keeps. */
+  gl_int band_x;
   gl_int band_y;
   gl_int pad0;
 } GlSpectralParams;

@@ -343,7 +343,7 @@ TEST_P(Spectral, UpsampledPeakIsTheMaximumOfTheInterpolatedSurface) {
         if (band >= n / 2) k.push_back(n / 2);
         return k;
       };
-      const std::vector<int> kx = bins(in.band_x), ky = bins(in.band_y);
+      const std::vector<int> kx = bins(in.params.band_x), ky = bins(in.params.band_y);
       const auto factor = [&](int f, double pos) {
         const double a = 2.0 * M_PI * f * pos / n;
         return 2 * f == n ? Cd(std::cos(a), 0.0) : std::polar(1.0, a);
@@ -515,7 +515,7 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
   EXPECT_EQ(decimates(n, n, o), 1);
   EXPECT_EQ(internal::PrepareSpectral(n, n, ref.data.data(), 1, ref.data.data(), 1,
                                       {internal::PairSpec{}}, o, true, true)
-                .band_x,
+                .params.band_x,
             static_cast<int>(0.24 * n));
 }
 
