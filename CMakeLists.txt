@@ -77,9 +77,11 @@ option(GRIDLOC_NATIVE "Compile the CPU twins with -march=native" ON)
 include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native GRIDLOC_HAVE_MARCH_NATIVE)
 # The likelihood field's passes (host/likelihood.cpp) take the same flags: built for every submap
-# the tracker enters, beside the frames' matching.
+# the tracker enters, beside the frames' matching; so do the spectral host passes over whole
+# images (host/spectral*.cpp: every correlation's windowed energies and halved images).
 file(GLOB GRIDLOC_TWIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/*.cpp)
-list(APPEND GRIDLOC_TWIN_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/host/likelihood.cpp)
+list(APPEND GRIDLOC_TWIN_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/host/likelihood.cpp
+     ${CMAKE_CURRENT_SOURCE_DIR}/host/spectral.cpp ${CMAKE_CURRENT_SOURCE_DIR}/host/spectral_prep.cpp)
 set(GRIDLOC_TWIN_FLAGS -fno-math-errno -fno-trapping-math)
 if(GRIDLOC_NATIVE AND GRIDLOC_HAVE_MARCH_NATIVE)
   list(APPEND GRIDLOC_TWIN_FLAGS -march=native)

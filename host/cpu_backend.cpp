@@ -32,6 +32,19 @@ class TwinTimes {
 // GL_TWIN(times, fn, args...) runs cpu::fn(args...), timed under the name "fn".
 #define GL_TWIN(times, fn, ...) (times).Run(#fn, [&] { cpu::fn(__VA_ARGS__); })
 
+// At least n values in v: grown, never shrunk, so that a buffer shared by batches of different
+// sizes (the halved window-placing pass, then the full-size one) is not zero-filled again on
+// every call (4 % of a 512^2 phase correlation).
+float* Reserve(std::vector<float>* v, size_t n) {
+  if (v->size() < n) v->resize(n);
+  return v->data();
+}
+
+// The first n values of v.
+std::vector<float> Head(const std::vector<float>& v, size_t n) {
+  return std::vector<float>(v.begin(), v.begin() + static_cast<std::ptrdiff_t>(n));
+}
+
 // The spectral stages on host arrays: the CPU twins of kernels/spectral.cl, FFTW for the FFT.
 class CpuSpectral final : public SpectralStages {
  public:
@@ -43,18 +56,17 @@ class CpuSpectral final : public SpectralStages {
     const size_t n = 2 * static_cast<size_t>(gl_correlation_planes(&p)) * sw * sh;
     // A decimated surface's cross power reads only the band's columns of the spectra; the kept
     // stages are whole.
-    Forward(in, out->keep_stages, p.decimate && !out->keep_stages);
-    cross_.resize(n);
-    corr_.resize(n);
+    const size_t spectrum = Forward(in, out->keep_stages, p.decimate && !out->keep_stages);
+    float* cross = Reserve(&cross_, n);
+    float* corr = Reserve(&corr_, n);
     GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.pair_f.data(),
-            in.lowpass_x.data(), in.lowpass_y.data(), cross_.data());
-    GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross_.data(),
-            corr_.data());
+            in.lowpass_x.data(), in.lowpass_y.data(), cross);
+    GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross, corr);
     if (out->keep_stages) {
       out->packed = packed_;
-      out->spectrum = spectrum_;
-      out->cross_power = cross_;
-      out->correlation = corr_;
+      out->spectrum = Head(spectrum_, spectrum);
+      out->cross_power = Head(cross_, n);
+      out->correlation = Head(corr_, n);
     }
   }
 
@@ -74,36 +86,35 @@ class CpuSpectral final : public SpectralStages {
 
   void Upsample(const GlUpsampleParams& p, const std::vector<float>& kx,
                 const std::vector<float>& ky, std::vector<float>* samples) override {
-    t_.resize(2 * static_cast<size_t>(p.num_pairs) * p.count_y * p.samples);
+    float* t = Reserve(&t_, 2 * static_cast<size_t>(p.num_pairs) * p.count_y * p.samples);
     samples->resize(static_cast<size_t>(p.num_pairs) * p.samples * p.samples);
-    GL_TWIN(*times_, gl_dft_upsample_rows, p, cross_.data(), kx.data(), t_.data());
-    GL_TWIN(*times_, gl_dft_upsample_cols, p, t_.data(), ky.data(), samples->data());
+    GL_TWIN(*times_, gl_dft_upsample_rows, p, cross_.data(), kx.data(), t);
+    GL_TWIN(*times_, gl_dft_upsample_cols, p, t, ky.data(), samples->data());
   }
 
   void Polar(const SpectralInput& in, const PolarRequest& r, PolarOutput* out) {
     const GlSpectralParams& p = in.params;
     const size_t plane = static_cast<size_t>(p.width) * p.height;
     Forward(in, false, false);
-    mag_.resize(2 * p.num_pairs * plane);
+    const size_t mags = 2 * p.num_pairs * plane;
     GL_TWIN(*times_, gl_magnitude_spectra, p, spectrum_.data(), in.pairs.data(), r.hx.data(),
-            r.hy.data(), mag_.data());
+            r.hy.data(), Reserve(&mag_, mags));
     out->polar.resize(static_cast<size_t>(r.params.images) * r.params.angles * r.params.radii);
     GL_TWIN(*times_, gl_polar_resample, r.params, mag_.data(), r.trig.data(), out->polar.data());
-    if (out->keep_stages) out->magnitude = mag_;
+    if (out->keep_stages) out->magnitude = Head(mag_, mags);
   }
 
  private:
   // gl_spectral_pack and the forward FFT into spectrum_, in place (the planes are larger than the
   // caches: one array instead of two is 0.7 ms less per 512 x 512 plane), of the band's columns
   // only with band_columns (gl_fft_2d_band); the packed planes are kept in packed_ only when
-  // asked for.
-  void Forward(const SpectralInput& in, bool keep_packed, bool band_columns) {
+  // asked for. Returns the spectra's length (floats).
+  size_t Forward(const SpectralInput& in, bool keep_packed, bool band_columns) {
     const GlSpectralParams& p = in.params;
     const size_t n = 2 * static_cast<size_t>(gl_spectrum_planes(&p)) * p.width * p.height;
-    spectrum_.resize(n);
     GL_TWIN(*times_, gl_spectral_pack, p, in.references, in.moving, in.slot_wx.data(),
-            in.slot_wy.data(), in.slots.data(), in.slot_f.data(), spectrum_.data());
-    if (keep_packed) packed_ = spectrum_;
+            in.slot_wy.data(), in.slots.data(), in.slot_f.data(), Reserve(&spectrum_, n));
+    if (keep_packed) packed_ = Head(spectrum_, n);
     if (band_columns)  // timed as the FFT stage it stands for
       times_->Run("gl_fft_2d", [&] {
         cpu::gl_fft_2d_band(p.width, p.height, gl_spectrum_planes(&p), -1, p.band_x,
@@ -112,6 +123,7 @@ class CpuSpectral final : public SpectralStages {
     else
       GL_TWIN(*times_, gl_fft_2d, p.width, p.height, gl_spectrum_planes(&p), -1, 1.0f,
               spectrum_.data(), spectrum_.data());
+    return n;
   }
 
   TwinTimes* times_;

@@ -56,6 +56,28 @@ std::vector<float> Twiddles(int n) {
   return t;
 }
 
+// The sum of (wx v)^2 over n values, in double in 8 independent lanes (a loop the compiler
+// vectorizes without reassociating a reduction: a single accumulator's chain of additions took a
+// fifth of a 512^2 phase correlation), then across the lanes. A float's square is finite in
+// double: the sum is non-finite exactly where a value is (0 inf is NaN).
+double WindowedEnergy(const float* v, const float* wx, int n) {
+  constexpr int kLanes = 8;
+  double lane[kLanes] = {};
+  int x = 0;
+  for (; x + kLanes <= n; x += kLanes)
+    for (int j = 0; j < kLanes; ++j) {
+      const double t = static_cast<double>(wx[x + j]) * v[x + j];
+      lane[j] += t * t;
+    }
+  double sum = 0.0;
+  for (; x < n; ++x) {
+    const double t = static_cast<double>(wx[x]) * v[x];
+    sum += t * t;
+  }
+  for (const double l : lane) sum += l;
+  return sum;
+}
+
 // The RMS magnitude of the spectrum of the windowed image (Parseval: mean |X|^2 over the
 // frequencies = sum of the squared windowed pixels). Throws for non-finite pixels and for an
 // image that is zero under the window.
@@ -64,16 +86,8 @@ double SpectralRms(const float* img, int width, int height, const std::vector<fl
   double sum = 0.0;
   for (int y = 0; y < height; ++y) {
     const float* row = img + static_cast<size_t>(y) * width;
-    // Per row sum (wx v)^2, times wy^2; a SIMD reduction (v - v is 0 for finite v only).
-    double row_sum = 0.0;
-    int bad = 0;
-#pragma omp simd reduction(+ : row_sum) reduction(| : bad)
-    for (int x = 0; x < width; ++x) {
-      bad |= !(row[x] - row[x] == 0.0f);
-      const double w = static_cast<double>(wx[x]) * row[x];
-      row_sum += w * w;
-    }
-    if (bad)
+    const double row_sum = WindowedEnergy(row, wx.data(), width);
+    if (!std::isfinite(row_sum))
       for (int x = 0; x < width; ++x)
         if (!std::isfinite(row[x]))
           throw Invalid(what + " has a non-finite pixel at (" + std::to_string(x) + ", " +
@@ -188,12 +202,15 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   // The slots: each reference once (its window), each distinct windowed, rotated moving image.
   std::vector<int> ref_slot(num_references, -1);
   std::vector<std::pair<PairSpec, int>> moving_slots;  // what a moving image's slot holds, slot
+  // A slot's window carries 1 / (its image's spectral RMS) along x: every slot enters the FFT
+  // at unit spectral RMS, whatever the images' scale (|X|^2 of spectra of 1e21-valued pixels
+  // overflows a float, of 1e-24-valued ones underflows: the cross power was 0 or unnormalized).
   auto add_slot = [&](int source, int image, bool rotate, double rotation,
-                      const std::vector<float>& wx, const std::vector<float>& wy) {
+                      const std::vector<float>& wx, const std::vector<float>& wy, double rms) {
     in.slots.insert(in.slots.end(), {source, image, rotate ? 1 : 0, 0});
     in.slot_f.insert(in.slot_f.end(), {static_cast<float>(std::cos(rotation)),
                                        static_cast<float>(std::sin(rotation))});
-    in.slot_wx.insert(in.slot_wx.end(), wx.begin(), wx.end());
+    for (const float w : wx) in.slot_wx.push_back(static_cast<float>(w / rms));
     in.slot_wy.insert(in.slot_wy.end(), wy.begin(), wy.end());
     return static_cast<int>(in.slots.size() / 4) - 1;
   };
@@ -206,8 +223,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
       s_ref[s.reference] = SpectralRms(references + plane * s.reference, width, height, window_x,
                                        window_y, "the reference image");
     if (ref_slot[s.reference] < 0)
-      ref_slot[s.reference] =
-          add_slot(GL_SLOT_REFERENCE, s.reference, false, 0.0, window_x, window_y);
+      ref_slot[s.reference] = add_slot(GL_SLOT_REFERENCE, s.reference, false, 0.0, window_x,
+                                       window_y, s_ref[s.reference]);
     if (s_mov[s.moving] < 0.0)
       s_mov[s.moving] = SpectralRms(moving + plane * s.moving, width, height, window_x, window_y,
                                     "the moving image");
@@ -222,12 +239,11 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
     if (slot < 0) {
       slot = add_slot(GL_SLOT_MOVING, s.moving, s.rotate, s.rotation,
                       Window(width, options.apodize && apodize_x, wdx),
-                      Window(height, options.apodize && apodize_y, wdy));
+                      Window(height, options.apodize && apodize_y, wdy), s_mov[s.moving]);
       moving_slots.push_back({{s.reference, s.moving, s.rotate, s.rotation, wdx, wdy}, slot});
     }
     in.pairs.insert(in.pairs.end(), {ref_slot[s.reference], slot});
-    in.pair_f.insert(in.pair_f.end(),
-                     {static_cast<float>(s_ref[s.reference]), static_cast<float>(s_mov[s.moving])});
+    in.pair_f.insert(in.pair_f.end(), {1.0f, 1.0f});  // the slots' RMS, normalized (add_slot)
   }
   p.num_slots = static_cast<int32_t>(in.slots.size() / 4);
   return in;

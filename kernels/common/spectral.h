@@ -29,8 +29,9 @@
  * about pixel (width/2, height/2)) by the angle whose cosine and sine are slot_f[2s],
  * slot_f[2s + 1]. Pair b correlates slot pairs[2b] (reference C) with slot pairs[2b + 1] (moving
  * D); pair_f[2b] and pair_f[2b + 1] are the spectral RMS magnitudes s_C, s_D of the reference and
- * the moving image, both unrotated under the reference's window (the scale of the epsilon guard
- * and of POMF: exact for unrotated, unshifted pairs). */
+ * the moving slot, both unrotated under the reference's window (the scale of the epsilon guard
+ * and of POMF: exact for unrotated, unshifted pairs). The host's windows carry each image's
+ * 1 / RMS, so that both are 1 from it (host/spectral_prep.cpp). */
 #define GL_SLOT_REFERENCE 0
 #define GL_SLOT_MOVING 1
 typedef struct {

@@ -635,6 +635,27 @@ TEST_P(Spectral, ImagesThatVanishWhenHalvedAreCorrelatedAtFullSize) {
   EXPECT_GT(r.psr, 10.0);
 }
 
+// SPOMF is blind to the images' scale: both scaled by 1e21 (the windowed pixels' squares, of
+// which the spectral RMS is made, overflow a float) or by 1e-24 (they underflow one), the peak is
+// where it was, and nothing is refused.
+TEST_P(Spectral, ScalingBothImagesChangesNothing) {
+  const int n = 128;
+  const SyntheticScene scene = RandomScene(17, n, n);
+  const Image ref = Render(scene, n, n), mov = Render(scene, n, n, 0.0, 3.4, -7.7);
+  const PhaseCorrelation plain = PhaseCorrelate(engine_, ref, mov);
+  EXPECT_NEAR(plain.dx, 3.4, 0.01);
+  EXPECT_NEAR(plain.dy, -7.7, 0.01);
+  for (const float scale : {1e21f, 1e-24f}) {
+    Image a = ref, b = mov;
+    for (float& v : a.data) v *= scale;
+    for (float& v : b.data) v *= scale;
+    const PhaseCorrelation r = PhaseCorrelate(engine_, a, b);
+    EXPECT_NEAR(r.dx, plain.dx, 1e-4) << scale;
+    EXPECT_NEAR(r.dy, plain.dy, 1e-4) << scale;
+    EXPECT_NEAR(r.peak, plain.peak, 1e-4) << scale;
+  }
+}
+
 TEST_P(Spectral, RefusesBadInputWithAClearMessage) {
   const Image ok = Render(RandomScene(1, 64, 64), 64, 64);
   auto message = [&](const Image& a, const Image& b, const PhaseCorrelationOptions& o = {}) {
