@@ -174,6 +174,8 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   Require(o.lidar_odometry_sigma_m > 0.0 && o.lidar_odometry_sigma_rad > 0.0,
           "LiDAR odometry sigmas must be > 0");
   Require(o.gyro_bias_gain >= 0.0 && o.gyro_bias_gain < 1.0, "gyro_bias_gain must be in [0, 1)");
+  Require(o.odometry_scale_gain >= 0.0 && o.odometry_scale_gain < 1.0,
+          "odometry_scale_gain must be in [0, 1)");
   Require(o.faults.rate >= 0.0 && o.faults.rate <= 1.0 && o.faults.min_m >= 0.0 &&
               o.faults.min_m <= o.faults.max_m && std::isfinite(o.faults.max_m),
           "faults: need rate in [0, 1] and 0 <= min_m <= max_m");
@@ -464,9 +466,8 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
     Pose2 u;
     double su = 0.0, sr = 0.0;
     if (integrity_.has_reference()) {
-      const MotionIncrement since = motion_.Increment(integrity_.reference_stamp(), stamp);
-      u = Pose2{since.dx, since.dy,
-                since.dyaw - yaw_rate_bias_ * (stamp - integrity_.reference_stamp())};
+      const MotionIncrement since = CorrectedIncrement(integrity_.reference_stamp(), stamp);
+      u = Pose2{since.dx, since.dy, since.dyaw};
       su = std::sqrt(std::max(since.covariance(0, 0) + since.covariance(1, 1), 0.0));
       sr = std::sqrt(std::max(since.covariance(2, 2), 0.0));
     }
@@ -480,9 +481,7 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
   // Kalman update of the prediction with the match; the heading innovation tracks the gyro bias.
   PoseEstimate e{prediction, predicted_cov};
   KalmanUpdatePose(&e, z, R);
-  const double since_match = stamp - anchor_stamp_;  // the prediction's span
-  if (options_.gyro_bias_gain > 0.0 && since_match > 0.0 && since_match <= 1.0)
-    yaw_rate_bias_ -= options_.gyro_bias_gain * WrapAngle(z.yaw - prediction.yaw) / since_match;
+  TrackMotionErrors(z, prediction, stamp);
   pose_ = e.pose;
   covariance_ = e.covariance;
   covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
@@ -525,6 +524,28 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
   return true;
 }
 
+MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
+  MotionIncrement inc = motion_.Increment(t0, t1);
+  inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
+  inc.dx *= odometry_scale_;
+  inc.dy *= odometry_scale_;
+  inc.distance_m *= odometry_scale_;
+  return inc;
+}
+
+void Localizer::TrackMotionErrors(const Pose2& match, const Pose2& prediction, double stamp) {
+  const double since_match = stamp - anchor_stamp_;  // the prediction's span
+  if (!(since_match > 0.0 && since_match <= 1.0)) return;
+  yaw_rate_bias_ -= options_.gyro_bias_gain * WrapAngle(match.yaw - prediction.yaw) / since_match;
+  // Along the track: the innovation on the heading between the anchor and the prediction.
+  const double dx = prediction.x - anchor_pose_.x, dy = prediction.y - anchor_pose_.y;
+  const double driven = std::hypot(dx, dy);
+  if (options_.odometry_scale_gain > 0.0 && driven > 0.1) {
+    const double along = ((match.x - prediction.x) * dx + (match.y - prediction.y) * dy) / driven;
+    odometry_scale_ += options_.odometry_scale_gain * odometry_scale_ * along / driven;
+  }
+}
+
 void Localizer::FuseGps(double stamp, FrameResult* r) {
   if (options_.method == LocalizerMethod::kMl || !options_.fuse_gps) return;
   const GpsFix* fix = FixAt(stamp);
@@ -534,7 +555,7 @@ void Localizer::FuseGps(double stamp, FrameResult* r) {
   last_gps_fused_ = fix->stamp;
   // The fix, carried from its stamp to this one by the odometry increment (turned into the map
   // frame at the heading of the fix's time), with that increment's uncertainty added.
-  const MotionIncrement inc = motion_.Increment(fix->stamp, stamp);
+  const MotionIncrement inc = CorrectedIncrement(fix->stamp, stamp);
   const double yaw = pose_.yaw - inc.dyaw, c = std::cos(yaw), s = std::sin(yaw);
   Eigen::Matrix2d rot;
   rot << c, -s, s, c;
@@ -589,8 +610,7 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   }
 
   // Predict (Guo eqs. 6-8). Throws for time going backwards.
-  MotionIncrement inc = motion_.Increment(stamp_, scan.stamp);
-  if (options_.method != LocalizerMethod::kMl) inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
+  MotionIncrement inc = CorrectedIncrement(stamp_, scan.stamp);
   Pose2 prediction = ComposePose(pose_, inc);
   Eigen::Matrix3d predicted_cov = ComposeCovariance(pose_, covariance_, inc);
   const double previous_stamp = stamp_;
@@ -804,6 +824,7 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   }
   if (!why.str().empty()) return fall_back(why.str());
 
+  TrackMotionErrors(m.refined_pose, prediction, scan.stamp);
   Accept(m, scan.stamp);
   return tracked();
 }

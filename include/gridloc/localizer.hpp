@@ -194,14 +194,25 @@ struct LocalizerOptions {
   }();
   // GPS fixes are fused into kFmt / kFused estimates (position updates with the fix's sigma),
   // each once, when the innovation's squared Mahalanobis distance is below gps_gate (chi-square,
-  // 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left out.
+  // 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left out. kMl takes
+  // its matches as they are and dead-reckons between them: fused into its dead reckoning through
+  // the large simulated run's 27 s without structure, the 10 m fixes (their errors correlated
+  // over time) pulled it 8.8 m off, against 1.8 m without them.
   bool fuse_gps = true;
   double gps_gate = 13.8;
-  // kFmt / kFused: the gyro's yaw-rate bias is estimated from the heading innovations of fused
-  // matches, b <- b - gain * innovation / dt, and taken out of each prediction. Without it a
-  // constant bias makes the Kalman estimate lag behind the matches: on the small simulated run
-  // the heading error had a mean of -0.18 deg. 0: off.
+  // The gyro's yaw-rate bias is estimated from the heading innovations of accepted matches
+  // (against the prediction), b <- b - gain * innovation / dt, and taken out of each prediction.
+  // Without it a constant bias makes the Kalman estimate of kFmt / kFused lag behind the matches
+  // (on the small simulated run the heading error had a mean of -0.18 deg), and every method's
+  // dead reckoning through an outage turns the bias into a heading error growing with time. 0:
+  // off.
   double gyro_bias_gain = 0.05;
+  // Likewise the wheel odometry's distance scale, from the along-track innovations of accepted
+  // matches over the distance driven since the last: k <- k + gain * innovation / distance,
+  // each prediction's distance times k. Without it an outage's dead reckoning drifts along the
+  // track by the odometry's scale error (on the large simulated run, with the gyro bias tracked:
+  // 1.7 m after 27 s without structure). 0: off.
+  double odometry_scale_gain = 0.02;
   // kFmt / kFused: LiDAR odometry (Rohde §IV-B, gridloc/lidar_odometry.hpp) fused with the
   // wheel odometry and IMU increment into u_k by their information, a registration taken with
   // lidar_odometry_sigma_m per axis and lidar_odometry_sigma_rad (the 45 real KITTI pairs:
@@ -296,8 +307,10 @@ class Localizer {
 
   const LocalizerOptions& options() const { return options_; }
   const MotionModel& motion_model() const { return motion_; }
-  // kFmt / kFused: the estimated yaw-rate bias of the gyro (rad/s).
+  // The estimated yaw-rate bias of the gyro (rad/s; LocalizerOptions::gyro_bias_gain).
   double yaw_rate_bias() const { return yaw_rate_bias_; }
+  // The estimated scale of the odometry's distances (LocalizerOptions::odometry_scale_gain).
+  double odometry_scale() const { return odometry_scale_; }
   TrackStatus status() const { return status_; }
   const Pose2& pose() const { return pose_; }
   const Eigen::Matrix3d& covariance() const { return covariance_; }
@@ -336,6 +349,12 @@ class Localizer {
                          FrameResult* r);
   // kFmt / kFused: a Kalman update with the newest GPS fix not fused yet (gated).
   void FuseGps(double stamp, FrameResult* r);
+  // The odometry and IMU increment from t0 to t1 with the estimated gyro bias and distance scale
+  // taken out.
+  MotionIncrement CorrectedIncrement(double t0, double t1) const;
+  // The gyro bias and the distance scale from an accepted match's pose against a prediction made
+  // from the anchor (before SetAnchor moves it to the match).
+  void TrackMotionErrors(const Pose2& match, const Pose2& prediction, double stamp);
 
   const Engine& engine_;
   MapManager& maps_;
@@ -368,7 +387,8 @@ class Localizer {
   int pyramid_depth() const { return bnb_tracking_ ? options_.search_depth : 0; }
   IntegrityMonitor integrity_;
   double last_gps_fused_ = -INFINITY;
-  double yaw_rate_bias_ = 0.0;  // rad/s, kFmt / kFused
+  double yaw_rate_bias_ = 0.0;  // rad/s
+  double odometry_scale_ = 1.0;
   std::unique_ptr<LidarOdometry> lidar_odometry_;
   double lidar_stamp_ = -INFINITY;  // the stamp of its last scan
   std::mt19937_64 fault_rng_;

@@ -244,6 +244,61 @@ TEST(MlTracking, BranchAndBoundTracksTheTinyRunOverTheFullWindow) {
   }
 }
 
+// The gyro bias and the odometry's distance scale are tracked from the matches' innovations, so
+// an outage of the matches (the second part of the run fed as scans without a point) is
+// dead-reckoned with both taken out: its heading error grows far slower than the bias alone
+// makes it, its drift along the track far slower than the scale error alone makes it.
+TEST(MlTracking, AnOutageIsDeadReckonedWithoutTheGyroBiasAndScaleError) {
+  const SimRun& run = TinyRun(true);
+  const Dataset& ds = *run.localization;
+  const int n = ds.size(), outage = n * 3 / 5;
+  ASSERT_GT(n - outage, 30);
+  const double bias = run.summary.localization.imu_bias_deg_s * kDeg;
+  const double scale = run.summary.localization.odometry_scale;
+  ASSERT_GT(std::fabs(bias), 0.1 * kDeg) << "the run's gyro has a bias to track";
+  ASSERT_GT(std::fabs(scale - 1.0), 0.003) << "the run's odometry has a scale error to track";
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), LocalizerOptions{});
+  loc.Reset(run.truth[0], ds.stamp(0), 0.2, 0.5 * kDeg);
+  double bias_at_outage = 0.0, scale_at_outage = 1.0;
+  FrameResult f;
+  for (int k = 0; k < n; ++k) {
+    if (k < outage) {
+      Scan scan = ds.ReadScan(k);
+      scan.stamp = ds.stamp(k);
+      f = loc.Process(scan);
+      ASSERT_EQ(f.status, TrackStatus::kTracking) << "frame " << k;
+      bias_at_outage = loc.yaw_rate_bias();
+      scale_at_outage = loc.odometry_scale();
+    } else {
+      WeightedScan empty;
+      empty.stamp = ds.stamp(k);
+      f = loc.Process(empty);
+      EXPECT_NE(f.status, TrackStatus::kTracking) << "frame " << k;
+    }
+  }
+  const Pose2 &t0 = run.truth[outage - 1], &t1 = run.truth[n - 1];
+  const double span = ds.stamp(n - 1) - ds.stamp(outage - 1);
+  const double driven = std::hypot(t1.x - t0.x, t1.y - t0.y);
+  const double yaw_err = std::fabs(WrapAngle(f.pose.yaw - t1.yaw));
+  const double along =
+      std::fabs(std::cos(t1.yaw) * (f.pose.x - t1.x) + std::sin(t1.yaw) * (f.pose.y - t1.y));
+  // Measured: bias -0.3413 deg/s, estimated -0.3414; scale 1.00791, estimated 0.99385 (0.17 %
+  // left); after the 4.1 s, 31.2 m outage 0.091 deg (the bias's 1.4 deg) and 0.022 m along the
+  // track (the scale's 0.247 m).
+  std::printf(
+      "gyro bias %.4f deg/s, estimated %.4f deg/s; odometry scale %.5f, estimated %.5f (of "
+      "the distances; after %d matched frames); after a %.1f s, %.1f m outage: heading error "
+      "%.3f deg (the bias alone: %.3f deg), along the track %.3f m (the scale alone: %.3f m)\n",
+      bias / kDeg, bias_at_outage / kDeg, scale, scale_at_outage, outage, span, driven,
+      yaw_err / kDeg, std::fabs(bias) * span / kDeg, along, std::fabs(scale - 1.0) * driven);
+  EXPECT_NEAR(bias_at_outage, bias, 0.25 * std::fabs(bias));
+  EXPECT_NEAR(scale_at_outage * scale, 1.0, 0.3 * std::fabs(scale - 1.0));
+  EXPECT_LT(yaw_err, 0.35 * std::fabs(bias) * span);
+  EXPECT_LT(along, 0.5 * std::fabs(scale - 1.0) * driven);
+}
+
 TEST(MlTracking, AWrongInitialPoseIsNotReportedAsTracking) {
   const SimRun& run = TinyRun(true);
   const Pose2& t0 = run.truth[0];
@@ -360,6 +415,14 @@ TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   LocalizerOptions bad;
   bad.lost_after = 0;
   EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
+  for (const double gain : {-0.1, 1.0, static_cast<double>(NAN)}) {
+    bad = {};
+    bad.gyro_bias_gain = gain;
+    EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
+    bad = {};
+    bad.odometry_scale_gain = gain;
+    EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
+  }
   LocalizerOptions bnb;
   bnb.tracking_search = TrackingSearch::kBranchAndBound;
   for (const auto& spoil : std::vector<std::function<void(LocalizerOptions*)>>{
