@@ -133,6 +133,9 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
       integrity_(options.integrity),
       fault_rng_(options.faults.seed) {
   const LocalizerOptions& o = options_;
+  const MotionNoise& noise = motion_.options().noise;
+  yaw_rate_bias_var_ = noise.yaw_rate_bias_sigma * noise.yaw_rate_bias_sigma;
+  odometry_scale_var_ = noise.distance_scale_sigma * noise.distance_scale_sigma;
   bnb_tracking_ =
       o.method == LocalizerMethod::kMl && o.tracking_search == TrackingSearch::kBranchAndBound;
   build_ahead_ = o.background_submaps == BackgroundSubmaps::kOn ||
@@ -173,9 +176,9 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   Require(o.gps_gate > 0.0, "gps_gate must be > 0");
   Require(o.lidar_odometry_sigma_m > 0.0 && o.lidar_odometry_sigma_rad > 0.0,
           "LiDAR odometry sigmas must be > 0");
-  Require(o.gyro_bias_gain >= 0.0 && o.gyro_bias_gain < 1.0, "gyro_bias_gain must be in [0, 1)");
-  Require(o.odometry_scale_gain >= 0.0 && o.odometry_scale_gain < 1.0,
-          "odometry_scale_gain must be in [0, 1)");
+  Require(o.gyro_bias_walk >= 0.0 && std::isfinite(o.gyro_bias_walk) &&
+              o.odometry_scale_walk >= 0.0 && std::isfinite(o.odometry_scale_walk),
+          "gyro_bias_walk and odometry_scale_walk must be finite and >= 0");
   Require(o.faults.rate >= 0.0 && o.faults.rate <= 1.0 && o.faults.min_m >= 0.0 &&
               o.faults.min_m <= o.faults.max_m && std::isfinite(o.faults.max_m),
           "faults: need rate in [0, 1] and 0 <= min_m <= max_m");
@@ -235,12 +238,17 @@ WeightedCloud Localizer::MatchedPoints(const WeightedCloud& cloud) const {
   return internal::MergePoints(cloud, options_.match_cell_m, options_.sensor_range_m, "Localizer");
 }
 
+Eigen::Matrix3d Localizer::MatchCovariance(const ScanMatchResult& m) const {
+  Eigen::Matrix3d c = 0.5 * (m.covariance + m.covariance.transpose());
+  c(0, 0) = std::max(c(0, 0), options_.min_position_var);
+  c(1, 1) = std::max(c(1, 1), options_.min_position_var);
+  c(2, 2) = std::max(c(2, 2), options_.min_yaw_var);
+  return c;
+}
+
 void Localizer::Accept(const ScanMatchResult& m, double stamp) {
   pose_ = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
-  covariance_ = 0.5 * (m.covariance + m.covariance.transpose());
-  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
-  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
-  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  covariance_ = MatchCovariance(m);
   stamp_ = stamp;
   SetAnchor();
   consecutive_degraded_ = 0;
@@ -445,10 +453,7 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
       return false;
     }
     z = Pose2{m.refined_pose.x, m.refined_pose.y, WrapAngle(m.refined_pose.yaw)};
-    R = 0.5 * (m.covariance + m.covariance.transpose());
-    R(0, 0) = std::max(R(0, 0), options_.min_position_var);
-    R(1, 1) = std::max(R(1, 1), options_.min_position_var);
-    R(2, 2) = std::max(R(2, 2), options_.min_yaw_var);
+    R = MatchCovariance(m);
   }
 
   if (options_.faults.rate > 0.0 &&
@@ -481,7 +486,7 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
   // Kalman update of the prediction with the match; the heading innovation tracks the gyro bias.
   PoseEstimate e{prediction, predicted_cov};
   KalmanUpdatePose(&e, z, R);
-  TrackMotionErrors(z, prediction, stamp);
+  TrackMotionErrors(z, R, prediction, predicted_cov, stamp);
   pose_ = e.pose;
   covariance_ = e.covariance;
   covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
@@ -533,16 +538,40 @@ MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
   return inc;
 }
 
-void Localizer::TrackMotionErrors(const Pose2& match, const Pose2& prediction, double stamp) {
-  const double since_match = stamp - anchor_stamp_;  // the prediction's span
-  if (!(since_match > 0.0 && since_match <= 1.0)) return;
-  yaw_rate_bias_ -= options_.gyro_bias_gain * WrapAngle(match.yaw - prediction.yaw) / since_match;
-  // Along the track: the innovation on the heading between the anchor and the prediction.
-  const double dx = prediction.x - anchor_pose_.x, dy = prediction.y - anchor_pose_.y;
-  const double driven = std::hypot(dx, dy);
-  if (options_.odometry_scale_gain > 0.0 && driven > 0.1) {
-    const double along = ((match.x - prediction.x) * dx + (match.y - prediction.y) * dy) / driven;
-    odometry_scale_ += options_.odometry_scale_gain * odometry_scale_ * along / driven;
+void Localizer::TrackMotionErrors(const Pose2& match, const Eigen::Matrix3d& match_cov,
+                                  const Pose2& prediction, const Eigen::Matrix3d& predicted_cov,
+                                  double stamp) {
+  if (!options_.track_motion_errors) return;
+  if (std::isfinite(motion_errors_stamp_) && stamp > motion_errors_stamp_) {
+    const double dt = stamp - motion_errors_stamp_;
+    yaw_rate_bias_var_ += options_.gyro_bias_walk * options_.gyro_bias_walk * dt;
+    odometry_scale_var_ += options_.odometry_scale_walk * options_.odometry_scale_walk * dt;
+  }
+  motion_errors_stamp_ = stamp;
+  const double span = stamp - anchor_stamp_;  // the prediction's span
+  if (!(span > 0.0 && span <= 1.0)) return;
+  // The heading: nu = -(b_true - b) span + noise.
+  const double s_yaw = predicted_cov(2, 2) + match_cov(2, 2);
+  if (s_yaw > 0.0) {
+    const double nu = WrapAngle(match.yaw - prediction.yaw);
+    const double h = -span;  // d nu / d b_true
+    const double k = yaw_rate_bias_var_ * h / (h * h * yaw_rate_bias_var_ + s_yaw);
+    yaw_rate_bias_ += k * nu;
+    yaw_rate_bias_var_ *= 1.0 - k * h;
+  }
+  // Along the track (the direction from the anchor to the prediction): nu = (k_true - k) d + noise
+  // over the raw distance d.
+  const Eigen::Vector2d along(prediction.x - anchor_pose_.x, prediction.y - anchor_pose_.y);
+  const double driven = along.norm();
+  if (driven > 0.1 && odometry_scale_ > 0.0) {
+    const Eigen::Vector2d u = along / driven;
+    const double s_along =
+        u.dot((predicted_cov.topLeftCorner<2, 2>() + match_cov.topLeftCorner<2, 2>()) * u);
+    const double nu = u.dot(Eigen::Vector2d(match.x - prediction.x, match.y - prediction.y));
+    const double h = driven / odometry_scale_;
+    const double k = odometry_scale_var_ * h / (h * h * odometry_scale_var_ + s_along);
+    odometry_scale_ += k * nu;
+    odometry_scale_var_ *= 1.0 - k * h;
   }
 }
 
@@ -824,7 +853,7 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   }
   if (!why.str().empty()) return fall_back(why.str());
 
-  TrackMotionErrors(m.refined_pose, prediction, scan.stamp);
+  TrackMotionErrors(m.refined_pose, MatchCovariance(m), prediction, predicted_cov, scan.stamp);
   Accept(m, scan.stamp);
   return tracked();
 }

@@ -196,23 +196,27 @@ struct LocalizerOptions {
   // each once, when the innovation's squared Mahalanobis distance is below gps_gate (chi-square,
   // 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left out. kMl takes
   // its matches as they are and dead-reckons between them: fused into its dead reckoning through
-  // the large simulated run's 27 s without structure, the 10 m fixes (their errors correlated
-  // over time) pulled it 8.8 m off, against 1.8 m without them.
+  // the large simulated run's 27 s without structure (the gyro bias tracked), the 10 m fixes
+  // (their errors correlated over minutes) pulled it 8.8 m off, against 1.8 m without them.
   bool fuse_gps = true;
   double gps_gate = 13.8;
-  // The gyro's yaw-rate bias is estimated from the heading innovations of accepted matches
-  // (against the prediction), b <- b - gain * innovation / dt, and taken out of each prediction.
-  // Without it a constant bias makes the Kalman estimate of kFmt / kFused lag behind the matches
-  // (on the small simulated run the heading error had a mean of -0.18 deg), and every method's
-  // dead reckoning through an outage turns the bias into a heading error growing with time. 0:
-  // off.
-  double gyro_bias_gain = 0.05;
-  // Likewise the wheel odometry's distance scale, from the along-track innovations of accepted
-  // matches over the distance driven since the last: k <- k + gain * innovation / distance,
-  // each prediction's distance times k. Without it an outage's dead reckoning drifts along the
-  // track by the odometry's scale error (on the large simulated run, with the gyro bias tracked:
-  // 1.7 m after 27 s without structure). 0: off.
-  double odometry_scale_gain = 0.02;
+  // The gyro's yaw-rate bias b and the wheel odometry's distance scale k are estimated from the
+  // innovations of accepted matches against the prediction, each by a scalar Kalman filter, and
+  // taken out of every prediction: the heading innovation over the span dt since the last match
+  // observes -(b_true - b) dt, the innovation along the track over the raw distance d observes
+  // (k_true - k) d, each with the variance of the prediction plus the match's. The filters start
+  // from the motion model's yaw_rate_bias_sigma and distance_scale_sigma and let the values walk
+  // by gyro_bias_walk (rad/s per sqrt s) and odometry_scale_walk (per sqrt s). Without them the
+  // Kalman estimate of kFmt / kFused lags behind the matches (on the small simulated run the
+  // heading error had a mean of -0.18 deg), and every method's dead reckoning through an outage
+  // drifts: on the large simulated run, ml's 27 s without structure ended 18.5 m off (1.7 m with
+  // the bias alone). Weighted by their variances, a run of poor matches on the way into such an
+  // outage moves the estimates little (with a fixed gain of 0.05 kFmt's few-point matches there
+  // turned the bias about 0.8 deg/s off, and its outage ended 17 m off; now 4.7 m). false:
+  // neither.
+  bool track_motion_errors = true;
+  double gyro_bias_walk = 2e-4;
+  double odometry_scale_walk = 1e-4;
   // kFmt / kFused: LiDAR odometry (Rohde §IV-B, gridloc/lidar_odometry.hpp) fused with the
   // wheel odometry and IMU increment into u_k by their information, a registration taken with
   // lidar_odometry_sigma_m per axis and lidar_odometry_sigma_rad (the 45 real KITTI pairs:
@@ -307,9 +311,9 @@ class Localizer {
 
   const LocalizerOptions& options() const { return options_; }
   const MotionModel& motion_model() const { return motion_; }
-  // The estimated yaw-rate bias of the gyro (rad/s; LocalizerOptions::gyro_bias_gain).
+  // The estimated yaw-rate bias of the gyro (rad/s) and scale of the odometry's distances
+  // (LocalizerOptions::track_motion_errors).
   double yaw_rate_bias() const { return yaw_rate_bias_; }
-  // The estimated scale of the odometry's distances (LocalizerOptions::odometry_scale_gain).
   double odometry_scale() const { return odometry_scale_; }
   TrackStatus status() const { return status_; }
   const Pose2& pose() const { return pose_; }
@@ -332,6 +336,8 @@ class Localizer {
   FrameResult Initialize(const WeightedScan& scan, FrameResult r);
   // Takes the match's refined pose and floored covariance at `stamp`; status tracking.
   void Accept(const ScanMatchResult& m, double stamp);
+  // A match's covariance, symmetrized and floored (min_position_var, min_yaw_var).
+  Eigen::Matrix3d MatchCovariance(const ScanMatchResult& m) const;
   // The last matched (or given) pose, what dead reckoning's uncertainty is measured from.
   void SetAnchor();
   // The weighted points within sensor_range_m, merged per match_cell_m (empty when none).
@@ -352,9 +358,11 @@ class Localizer {
   // The odometry and IMU increment from t0 to t1 with the estimated gyro bias and distance scale
   // taken out.
   MotionIncrement CorrectedIncrement(double t0, double t1) const;
-  // The gyro bias and the distance scale from an accepted match's pose against a prediction made
-  // from the anchor (before SetAnchor moves it to the match).
-  void TrackMotionErrors(const Pose2& match, const Pose2& prediction, double stamp);
+  // The gyro bias and the distance scale from an accepted match (pose, covariance) against a
+  // prediction (pose, covariance) made from the anchor (before SetAnchor moves it to the match).
+  void TrackMotionErrors(const Pose2& match, const Eigen::Matrix3d& match_cov,
+                         const Pose2& prediction, const Eigen::Matrix3d& predicted_cov,
+                         double stamp);
 
   const Engine& engine_;
   MapManager& maps_;
@@ -389,6 +397,9 @@ class Localizer {
   double last_gps_fused_ = -INFINITY;
   double yaw_rate_bias_ = 0.0;  // rad/s
   double odometry_scale_ = 1.0;
+  double yaw_rate_bias_var_ = 0.0;  // set from the motion model at construction
+  double odometry_scale_var_ = 0.0;
+  double motion_errors_stamp_ = NAN;  // when the two variances last grew by their walks
   std::unique_ptr<LidarOdometry> lidar_odometry_;
   double lidar_stamp_ = -INFINITY;  // the stamp of its last scan
   std::mt19937_64 fault_rng_;

@@ -284,8 +284,8 @@ TEST(MlTracking, AnOutageIsDeadReckonedWithoutTheGyroBiasAndScaleError) {
   const double yaw_err = std::fabs(WrapAngle(f.pose.yaw - t1.yaw));
   const double along =
       std::fabs(std::cos(t1.yaw) * (f.pose.x - t1.x) + std::sin(t1.yaw) * (f.pose.y - t1.y));
-  // Measured: bias -0.3413 deg/s, estimated -0.3414; scale 1.00791, estimated 0.99385 (0.17 %
-  // left); after the 4.1 s, 31.2 m outage 0.091 deg (the bias's 1.4 deg) and 0.022 m along the
+  // Measured: bias -0.3413 deg/s, estimated -0.3323; scale 1.00791, estimated 0.99227 (0.01 %
+  // left); after the 4.1 s, 31.2 m outage 0.055 deg (the bias's 1.4 deg) and 0.029 m along the
   // track (the scale's 0.247 m).
   std::printf(
       "gyro bias %.4f deg/s, estimated %.4f deg/s; odometry scale %.5f, estimated %.5f (of "
@@ -415,12 +415,12 @@ TEST(MlTracking, RefusesUseBeforeResetAndTimeGoingBackwards) {
   LocalizerOptions bad;
   bad.lost_after = 0;
   EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
-  for (const double gain : {-0.1, 1.0, static_cast<double>(NAN)}) {
+  for (const double walk : {-0.1, static_cast<double>(INFINITY), static_cast<double>(NAN)}) {
     bad = {};
-    bad.gyro_bias_gain = gain;
+    bad.gyro_bias_walk = walk;
     EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
     bad = {};
-    bad.odometry_scale_gain = gain;
+    bad.odometry_scale_walk = walk;
     EXPECT_THROW(Localizer(engine, maps, ds.DefaultWeighting(), ModelOf(ds), bad), Error);
   }
   LocalizerOptions bnb;
