@@ -238,12 +238,15 @@ WeightedCloud Localizer::MatchedPoints(const WeightedCloud& cloud) const {
   return internal::MergePoints(cloud, options_.match_cell_m, options_.sensor_range_m, "Localizer");
 }
 
-Eigen::Matrix3d Localizer::MatchCovariance(const ScanMatchResult& m) const {
-  Eigen::Matrix3d c = 0.5 * (m.covariance + m.covariance.transpose());
+Eigen::Matrix3d Localizer::Floored(Eigen::Matrix3d c) const {
   c(0, 0) = std::max(c(0, 0), options_.min_position_var);
   c(1, 1) = std::max(c(1, 1), options_.min_position_var);
   c(2, 2) = std::max(c(2, 2), options_.min_yaw_var);
   return c;
+}
+
+Eigen::Matrix3d Localizer::MatchCovariance(const ScanMatchResult& m) const {
+  return Floored(0.5 * (m.covariance + m.covariance.transpose()));
 }
 
 void Localizer::Accept(const ScanMatchResult& m, double stamp) {
@@ -483,15 +486,13 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
     }
   }
 
-  // Kalman update of the prediction with the match; the heading innovation tracks the gyro bias.
+  // Kalman update of the prediction with the match; the innovations track the gyro bias and the
+  // distance scale.
   PoseEstimate e{prediction, predicted_cov};
   KalmanUpdatePose(&e, z, R);
   TrackMotionErrors(z, R, prediction, predicted_cov, stamp);
   pose_ = e.pose;
-  covariance_ = e.covariance;
-  covariance_(0, 0) = std::max(covariance_(0, 0), options_.min_position_var);
-  covariance_(1, 1) = std::max(covariance_(1, 1), options_.min_position_var);
-  covariance_(2, 2) = std::max(covariance_(2, 2), options_.min_yaw_var);
+  covariance_ = Floored(e.covariance);
   stamp_ = stamp;
   SetAnchor();
   consecutive_degraded_ = 0;

@@ -336,7 +336,9 @@ class Localizer {
   FrameResult Initialize(const WeightedScan& scan, FrameResult r);
   // Takes the match's refined pose and floored covariance at `stamp`; status tracking.
   void Accept(const ScanMatchResult& m, double stamp);
-  // A match's covariance, symmetrized and floored (min_position_var, min_yaw_var).
+  // A covariance with its variances floored (min_position_var, min_yaw_var).
+  Eigen::Matrix3d Floored(Eigen::Matrix3d c) const;
+  // A match's covariance, symmetrized and floored.
   Eigen::Matrix3d MatchCovariance(const ScanMatchResult& m) const;
   // The last matched (or given) pose, what dead reckoning's uncertainty is measured from.
   void SetAnchor();
