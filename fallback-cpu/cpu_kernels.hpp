@@ -46,7 +46,7 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
 // instead of 0.93-1.01 ms (one thread).
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z);
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
-                    const float* pair_f, const float* lx, const float* ly, float* q);
+                    const float* lx, const float* ly, float* q);
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats, int32_t* row_arg);
 void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t* peaks,
                     int32_t radius, float* window);

@@ -361,11 +361,11 @@ void MirroredRow(const float* mirror, int width, float* out) {
 // `buffer`) that gl_unpack_parts takes, and the pair's guards.
 struct PairRow {
   const float *c_re_k, *c_re_m, *c_im_k, *c_im_m, *d_re_k, *d_re_m, *d_im_k, *d_im_m;
-  float c_sign, d_sign, floor_c, floor_d, s_d;
+  float c_sign, d_sign, epsilon;
 };
 
-PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pairs,
-                    const float* pair_f, int b, int ky, float* buffer) {
+PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pairs, int b, int ky,
+                    float* buffer) {
   const size_t plane = static_cast<size_t>(p.width) * p.height;
   const int my = ky == 0 ? 0 : p.height - ky;
   const auto row = [&](int32_t s, int y) {
@@ -376,19 +376,8 @@ PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pa
   const float *ck = row(c, ky), *cm = buffer, *dk = row(d, ky), *dm = buffer + 2 * p.width;
   MirroredRow(row(c, my), p.width, buffer);
   MirroredRow(row(d, my), p.width, buffer + 2 * p.width);
-  return {ck + co,
-          cm + co,
-          ck + 1 - co,
-          cm + 1 - co,
-          dk + od,
-          dm + od,
-          dk + 1 - od,
-          dm + 1 - od,
-          co ? -0.5f : 0.5f,
-          od ? -0.5f : 0.5f,
-          p.epsilon * pair_f[2 * b],
-          p.epsilon * pair_f[2 * b + 1],
-          pair_f[2 * b + 1]};
+  return {ck + co,     cm + co,     ck + 1 - co,       cm + 1 - co,       dk + od,  dm + od,
+          dk + 1 - od, dm + 1 - od, co ? -0.5f : 0.5f, od ? -0.5f : 0.5f, p.epsilon};
 }
 
 // gl_pair_cross_power at (kx, ky) from the pair's rows.
@@ -398,7 +387,7 @@ inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
   float c[2], d[2];
   gl_unpack_parts(r.c_re_k[i], r.c_re_m[i], r.c_im_k[i], r.c_im_m[i], r.c_sign, c);
   gl_unpack_parts(r.d_re_k[i], r.d_re_m[i], r.d_im_k[i], r.d_im_m[i], r.d_sign, d);
-  gl_cross_power_bins(c, d, r.floor_c, r.floor_d, kSpomf, r.s_d, wl, q);
+  gl_cross_power_bins(c, d, r.epsilon, kSpomf, wl, q);
 }
 
 // Bins k0 .. k0 + count - 1 of row ky of a plane of gl_cross_power, into q from bin k0 on: the
@@ -436,7 +425,7 @@ void CrossPowerRow(const PairRow& a, const PairRow* b, int k0, int count, float 
 // compiler vectorizes. Decimated, a row holds the band's bins 0 .. band_x and -band_x .. -1 of
 // spectrum row ky (gl_surface_bin), zeros between them, and rows outside the band are zero.
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
-                    const float* pair_f, const float* lx, const float* ly, float* q) {
+                    const float* lx, const float* ly, float* q) {
   const int width = gl_surface_width(&p), log2_h = p.log2_height - p.decimate;
   const int64_t rows = static_cast<int64_t>(gl_correlation_planes(&p)) << log2_h;
   const int spomf = p.mode == GL_SPOMF;
@@ -460,10 +449,10 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
       float* row = q + 2 * r * width;
       if (p.decimate) std::fill(row, row + 2 * width, 0.0f);
       if (ky < 0) continue;
-      const PairRow a = MakePairRow(p, z, pairs, pair_f, 2 * j, ky, mirrored.data());
+      const PairRow a = MakePairRow(p, z, pairs, 2 * j, ky, mirrored.data());
       PairRow b{};
       const bool two = 2 * j + 1 < p.num_pairs;
-      if (two) b = MakePairRow(p, z, pairs, pair_f, 2 * j + 1, ky, mirrored.data() + 4 * p.width);
+      if (two) b = MakePairRow(p, z, pairs, 2 * j + 1, ky, mirrored.data() + 4 * p.width);
       for (const Run& run : runs) {
         float* out = row + 2 * run.x0;
         if (spomf)

@@ -72,7 +72,6 @@ struct SpectralInput {
   std::vector<float> slot_f;                // 2 per slot: cos, sin of its rotation
   std::vector<float> slot_wx, slot_wy;      // its window per column / row (slots x width, height)
   std::vector<int32_t> pairs;               // 2 per pair: reference slot, moving slot
-  std::vector<float> pair_f;                // 2 per pair: s_C, s_D
   std::vector<float> twiddle_x, twiddle_y;  // e^{-2 pi i j / n}, j < n = width / height (re, im)
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;

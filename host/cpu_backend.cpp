@@ -59,8 +59,8 @@ class CpuSpectral final : public SpectralStages {
     const size_t spectrum = Forward(in, out->keep_stages, p.decimate && !out->keep_stages);
     float* cross = Reserve(&cross_, n);
     float* corr = Reserve(&corr_, n);
-    GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.pair_f.data(),
-            in.lowpass_x.data(), in.lowpass_y.data(), cross);
+    GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.lowpass_x.data(),
+            in.lowpass_y.data(), cross);
     GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross, corr);
     if (out->keep_stages) {
       out->packed = packed_;

@@ -538,8 +538,7 @@ class OpenClSpectral final : public internal::SpectralStages {
       Forward(in);
       cl::Buffer& q = q_.Get(c, 2 * surfaces * sizeof(float));
       cl::Buffer& corr = corr_.Get(c, 2 * surfaces * sizeof(float));
-      SetArgs(cross_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), pair_f_.Get(c, 0), lx_.Get(c, 0),
-              ly_.Get(c, 0), q);
+      SetArgs(cross_, p, spectrum_.Get(c, 0), pairs_.Get(c, 0), lx_.Get(c, 0), ly_.Get(c, 0), q);
       Launch(queue_, *profiler_, cross_, surfaces);
       Fft2d(q, corr, sw, sh, gl_correlation_planes(&p), +1, 1 << p.decimate);
       if (out->keep_stages) {
@@ -670,7 +669,6 @@ class OpenClSpectral final : public internal::SpectralStages {
     cl::Buffer& slots = upload(slots_, in.slots.data(), in.slots.size() * sizeof(int32_t));
     cl::Buffer& slot_f = upload(slot_f_, in.slot_f.data(), in.slot_f.size() * sizeof(float));
     upload(pairs_, in.pairs.data(), in.pairs.size() * sizeof(int32_t));
-    upload(pair_f_, in.pair_f.data(), in.pair_f.size() * sizeof(float));
     upload(lx_, in.lowpass_x.data(), in.lowpass_x.size() * sizeof(float));
     upload(ly_, in.lowpass_y.data(), in.lowpass_y.size() * sizeof(float));
     upload(tw_x_, in.twiddle_x.data(), in.twiddle_x.size() * sizeof(float));
@@ -740,8 +738,8 @@ class OpenClSpectral final : public internal::SpectralStages {
 #ifdef GRIDLOC_HAVE_VKFFT
   std::unique_ptr<VkFftPlans> vkfft_;  // null: gl_fft_rows
 #endif
-  PooledBuffer refs_, movs_, wx_, wy_, slots_, slot_f_, pairs_, pair_f_, tw_x_, tw_y_, z_,
-      spectrum_, fft_tmp_;
+  PooledBuffer refs_, movs_, wx_, wy_, slots_, slot_f_, pairs_, tw_x_, tw_y_, z_, spectrum_,
+      fft_tmp_;
   PooledBuffer q_, corr_, row_stats_, row_arg_, peaks_, window_, up_kx_, up_ky_, up_t_, up_out_;
   PooledBuffer lx_, ly_, hx_, hy_, trig_, mag_, polar_out_;
 };

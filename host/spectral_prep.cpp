@@ -243,7 +243,6 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
       moving_slots.push_back({{s.reference, s.moving, s.rotate, s.rotation, wdx, wdy}, slot});
     }
     in.pairs.insert(in.pairs.end(), {ref_slot[s.reference], slot});
-    in.pair_f.insert(in.pair_f.end(), {1.0f, 1.0f});  // the slots' RMS, normalized (add_slot)
   }
   p.num_slots = static_cast<int32_t>(in.slots.size() / 4);
   return in;

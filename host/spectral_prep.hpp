@@ -43,7 +43,7 @@ bool IsSpectralSize(int n);
 // message.
 void CheckSpectralSize(int n, const char* what);
 
-// The spectral RMS of each image under its window (the s_C, s_D of GlSpectralParams), per
+// The spectral RMS of each image under its window (what its slots' windows divide by), per
 // reference and per moving image; negative: not computed yet.
 struct SpectralScales {
   std::vector<double> reference, moving;

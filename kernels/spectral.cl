@@ -106,12 +106,11 @@ __kernel void gl_fft_rows(const GlFftParams p, __global const float2* in, __glob
 /* One work-item per (plane, entry of a surface plane): the cross-power spectra of two pairs
  * (Rohde eqs. 2-3). */
 __kernel void gl_cross_power(const GlSpectralParams p, __global const float* z,
-                             __global const int* pairs, __global const float* pair_f,
-                             __global const float* lx, __global const float* ly,
-                             __global float* q) {
+                             __global const int* pairs, __global const float* lx,
+                             __global const float* ly, __global float* q) {
   const long g = get_global_id(0);
   if (g >= (long)gl_correlation_planes(&p) * gl_surface_width(&p) * gl_surface_height(&p)) return;
-  gl_cross_power_at(&p, z, pairs, pair_f, lx, ly, g, q);
+  gl_cross_power_at(&p, z, pairs, lx, ly, g, q);
 }
 
 /* One work-item per (pair, row) of the correlation surfaces: max, argmax, sum, sum of squares. */

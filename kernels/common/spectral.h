@@ -21,17 +21,16 @@
 
 /* Cross-power spectrum normalizations. */
 #define GL_SPOMF 0 /* Q = D C* / (|D| |C|) (Rohde eq. 2), both sides phase only */
-#define GL_POMF 1  /* Q = D C* / (|C| s_D), the reference side phase only */
+#define GL_POMF 1  /* Q = D C* / |C| (D at unit RMS), the reference side phase only */
 
 /* One batch of image pairs of width x height pixels (powers of two). Slot s is image slots[4s + 1]
  * of the references (slots[4s] = GL_SLOT_REFERENCE) or of the moving images (GL_SLOT_MOVING),
  * times its window slot_wx[s][x] slot_wy[s][y]; slots[4s + 2] = 1 samples it rotated (bilinear,
  * about pixel (width/2, height/2)) by the angle whose cosine and sine are slot_f[2s],
  * slot_f[2s + 1]. Pair b correlates slot pairs[2b] (reference C) with slot pairs[2b + 1] (moving
- * D); pair_f[2b] and pair_f[2b + 1] are the spectral RMS magnitudes s_C, s_D of the reference and
- * the moving slot, both unrotated under the reference's window (the scale of the epsilon guard
- * and of POMF: exact for unrotated, unshifted pairs). The host's windows carry each image's
- * 1 / RMS, so that both are 1 from it (host/spectral_prep.cpp). */
+ * D). The host's windows carry each image's 1 / (spectral RMS under the reference's window), so
+ * that every slot's spectrum has an RMS magnitude of 1 (exactly for unrotated, unshifted
+ * slots): the scale of the epsilon guard and of POMF (host/spectral_prep.cpp). */
 #define GL_SLOT_REFERENCE 0
 #define GL_SLOT_MOVING 1
 typedef struct {
@@ -254,13 +253,13 @@ GL_INLINE float gl_magnitude(const float* v) { return GL_SQRTF(v[0] * v[0] + v[1
 /* The epsilon guard of a magnitude: max(m, floor). */
 GL_INLINE float gl_guarded(float m, float floor) { return m > floor ? m : floor; }
 
-/* Rohde eqs. (2)-(3) at one frequency, from the reference's spectrum c and the moving image's d:
- * SPOMF Q = D C* / (|D| |C|), or POMF Q = D C* / (|C| s_D), with |X| guarded as
- * max(|X|, floor_X) (floor_X = eps s_X), times the frequency weight wl. */
-GL_INLINE void gl_cross_power_bins(const float* c, const float* d, float floor_c, float floor_d,
-                                   gl_int spomf, float s_d, float wl, float* q) {
-  const float mc = gl_guarded(gl_magnitude(c), floor_c);
-  const float nd = spomf ? gl_guarded(gl_magnitude(d), floor_d) : s_d;
+/* Rohde eqs. (2)-(3) at one frequency, from the reference's spectrum c and the moving image's d
+ * (both of unit RMS magnitude): SPOMF Q = D C* / (|D| |C|), or POMF Q = D C* / |C|, with |X|
+ * guarded as max(|X|, epsilon), times the frequency weight wl. */
+GL_INLINE void gl_cross_power_bins(const float* c, const float* d, float epsilon, gl_int spomf,
+                                   float wl, float* q) {
+  const float mc = gl_guarded(gl_magnitude(c), epsilon);
+  const float nd = spomf ? gl_guarded(gl_magnitude(d), epsilon) : 1.0f;
   const float cr = c[0] / mc;
   const float ci = c[1] / mc;
   const float dr = d[0] / nd;
@@ -272,15 +271,13 @@ GL_INLINE void gl_cross_power_bins(const float* c, const float* d, float floor_c
 /* The cross-power spectrum of pair b at frequency (kx, ky) (gl_cross_power_bins), weighted by the
  * separable lx[kx] ly[ky] (ones, or a low-pass of mean 1). */
 GL_INLINE void gl_pair_cross_power(const GlSpectralParams* p, GL_GLOBAL const float* z,
-                                   GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* pair_f,
-                                   GL_GLOBAL const float* lx, GL_GLOBAL const float* ly, gl_int b,
-                                   gl_int kx, gl_int ky, float* q) {
+                                   GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* lx,
+                                   GL_GLOBAL const float* ly, gl_int b, gl_int kx, gl_int ky,
+                                   float* q) {
   float c[2], d[2];
   gl_unpack_slot(p, z, pairs[2 * b], kx, ky, c);
   gl_unpack_slot(p, z, pairs[2 * b + 1], kx, ky, d);
-  const float s_d = pair_f[2 * b + 1];
-  gl_cross_power_bins(c, d, p->epsilon * pair_f[2 * b], p->epsilon * s_d, p->mode == GL_SPOMF, s_d,
-                      lx[kx] * ly[ky], q);
+  gl_cross_power_bins(c, d, p->epsilon, p->mode == GL_SPOMF, lx[kx] * ly[ky], q);
 }
 
 /* The spectrum's bin of entry x of n = side >> decimate entries (the surface planes' layout):
@@ -295,9 +292,8 @@ GL_INLINE gl_int gl_surface_bin(gl_int x, gl_int side, gl_int decimate, gl_int b
 /* Work-item g of gl_cross_power (plane j, entry (x, y) of a surface plane: frequency (kx, ky),
  * gl_surface_bin): Q_2j + i Q_2j+1 (Q_2j alone past the last pair; 0 outside the band). */
 GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const float* z,
-                                 GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* pair_f,
-                                 GL_GLOBAL const float* lx, GL_GLOBAL const float* ly, gl_long g,
-                                 GL_GLOBAL float* q) {
+                                 GL_GLOBAL const gl_int* pairs, GL_GLOBAL const float* lx,
+                                 GL_GLOBAL const float* ly, gl_long g, GL_GLOBAL float* q) {
   gl_int j, x, y;
   gl_long i;
   gl_item_in(p->log2_width - p->decimate, p->log2_height - p->decimate, g, &j, &i, &x, &y);
@@ -305,9 +301,8 @@ GL_INLINE void gl_cross_power_at(const GlSpectralParams* p, GL_GLOBAL const floa
   const gl_int ky = gl_surface_bin(y, p->height, p->decimate, p->band_y);
   float q0[2] = {0.0f, 0.0f}, q1[2] = {0.0f, 0.0f};
   if (kx >= 0 && ky >= 0) {
-    gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j, kx, ky, q0);
-    if (2 * j + 1 < p->num_pairs)
-      gl_pair_cross_power(p, z, pairs, pair_f, lx, ly, 2 * j + 1, kx, ky, q1);
+    gl_pair_cross_power(p, z, pairs, lx, ly, 2 * j, kx, ky, q0);
+    if (2 * j + 1 < p->num_pairs) gl_pair_cross_power(p, z, pairs, lx, ly, 2 * j + 1, kx, ky, q1);
   }
   q[2 * g] = q0[0] - q1[1];
   q[2 * g + 1] = q0[1] + q1[0];

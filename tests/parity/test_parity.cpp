@@ -498,8 +498,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       const double fwd = MaxAbsDiff(twin, b.spectrum) / MaxAbs(twin);
       EXPECT_LE(fwd, 2e-6) << "forward FFT";
       twin.resize(b.cross_power.size());
-      cpu::gl_cross_power(p, b.spectrum.data(), in.pairs.data(), in.pair_f.data(),
-                          in.lowpass_x.data(), in.lowpass_y.data(), twin.data());
+      cpu::gl_cross_power(p, b.spectrum.data(), in.pairs.data(), in.lowpass_x.data(),
+                          in.lowpass_y.data(), twin.data());
       EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
       cpu::gl_fft_2d(gl_surface_width(&p), gl_surface_height(&p), gl_correlation_planes(&p), +1,
                      p.scale, b.cross_power.data(), twin.data());
