@@ -42,6 +42,7 @@
 #include <mrpt/poses/CPosePDF.h>
 #include <mrpt/slam/CICP.h>
 #endif
+#include "fallback-cpu/cpu_kernels.hpp"
 #include "host/scan_match.hpp"
 #include "host/scan_prep.hpp"
 #include "tests/support/inputs.hpp"
@@ -579,8 +580,9 @@ void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const Spec
 
 // The textbook phase correlation on FFTW (what a user would write with it): Hann window,
 // real-input FFTs of both images, the normalized cross-power spectrum, the inverse FFT, the
-// integer peak and a parabola through it and its neighbours along each axis. Plans measured
-// (FFTW_MEASURE) before the timing, single-threaded as FFTW is by default.
+// integer peak and a parabola through it and its neighbours along each axis. Plans made before
+// the timing at the twins' rigor (FFTW_MEASURE, or GRIDLOC_FFTW_RIGOR's), single-threaded as FFTW
+// is by default.
 void BM_PhaseCorrelateFftw(benchmark::State& state, std::shared_ptr<const SpectralPair> in) {
   const int n = in->reference.width;
   const size_t pixels = static_cast<size_t>(n) * n, bins = static_cast<size_t>(n) * (n / 2 + 1);
@@ -588,9 +590,10 @@ void BM_PhaseCorrelateFftw(benchmark::State& state, std::shared_ptr<const Spectr
   float* b = fftwf_alloc_real(pixels);
   fftwf_complex* fa = fftwf_alloc_complex(bins);
   fftwf_complex* fb = fftwf_alloc_complex(bins);
-  const fftwf_plan plan_a = fftwf_plan_dft_r2c_2d(n, n, a, fa, FFTW_MEASURE);
-  const fftwf_plan plan_b = fftwf_plan_dft_r2c_2d(n, n, b, fb, FFTW_MEASURE);
-  const fftwf_plan plan_inv = fftwf_plan_dft_c2r_2d(n, n, fa, a, FFTW_MEASURE);
+  const unsigned rigor = gridloc::cpu::gl_fftw_rigor();
+  const fftwf_plan plan_a = fftwf_plan_dft_r2c_2d(n, n, a, fa, rigor);
+  const fftwf_plan plan_b = fftwf_plan_dft_r2c_2d(n, n, b, fb, rigor);
+  const fftwf_plan plan_inv = fftwf_plan_dft_c2r_2d(n, n, fa, a, rigor);
   std::vector<float> hann(n);
   for (int i = 0; i < n; ++i)
     hann[i] = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * i / n));

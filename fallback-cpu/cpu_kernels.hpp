@@ -45,6 +45,9 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
 // strided column pass is the costlier half; a 512 x 512 plane with a band of 122 takes 0.55-0.63 ms
 // instead of 0.93-1.01 ms (one thread).
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z);
+// The FFTW planner flag the twins plan with: FFTW_MEASURE, or what GRIDLOC_FFTW_RIGOR names
+// (estimate, measure, patient, exhaustive; runtime_error on any other value).
+unsigned gl_fftw_rigor();
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* lx, const float* ly, float* q);
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats, int32_t* row_arg);

@@ -138,12 +138,18 @@ namespace {
 // FFTW's wisdom persists in a file, so that a shape is measured once per machine:
 // GRIDLOC_FFTW_WISDOM names it (empty: none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else
 // ~/.cache/gridloc/fftwf.wisdom. A file that cannot be read or written only costs the measurement.
+// GRIDLOC_FFTW_RIGOR (estimate, measure: the default, patient, exhaustive) sets how hard FFTW
+// searches: `patient` takes seconds to a minute per shape and finds plans 10-40 % faster on the
+// 2-core VMs (MEASURE's timings there are noisy); what it finds goes into the wisdom, which later
+// plans at any lower rigor reuse (FFTW takes wisdom of equal or greater rigor).
 class FftwPlans {
  public:
   static FftwPlans& Get() {
     static FftwPlans plans;
     return plans;
   }
+
+  unsigned rigor() const { return rigor_; }
 
   // The plan of the 2D DFT of one width x height complex image from `in` to `out` (sign -1
   // forward, +1 inverse) on `threads` OpenMP threads (1: the calling one; more only where
@@ -197,7 +203,7 @@ class FftwPlans {
   using Key = std::tuple<int, int, int, bool, int, int, int>;
   using ManyKey = std::tuple<int, int, int, int, int, int, int>;
 
-  FftwPlans() : threaded_(fftwf_init_threads() != 0) {
+  FftwPlans() : threaded_(fftwf_init_threads() != 0), rigor_(RigorFromEnvironment()) {
     if (const char* env = std::getenv("GRIDLOC_FFTW_WISDOM")) {
       wisdom_ = env;
     } else {
@@ -222,8 +228,21 @@ class FftwPlans {
     for (auto& [key, plan] : many_) fftwf_destroy_plan(plan);
   }
 
-  // make(a, b, flags) measured (FFTW_MEASURE overwrites the arrays it plans on: scratch ones of
-  // `floats` floats, aligned like the caller's; b is a when in place) on `threads` threads; the
+  // The planner flag GRIDLOC_FFTW_RIGOR names (unset or empty: FFTW_MEASURE). Throws
+  // runtime_error on any other value.
+  static unsigned RigorFromEnvironment() {
+    const char* env = std::getenv("GRIDLOC_FFTW_RIGOR");
+    const std::string v = env ? env : "";
+    if (v.empty() || v == "measure") return FFTW_MEASURE;
+    if (v == "estimate") return FFTW_ESTIMATE;
+    if (v == "patient") return FFTW_PATIENT;
+    if (v == "exhaustive") return FFTW_EXHAUSTIVE;
+    throw std::runtime_error("GRIDLOC_FFTW_RIGOR is '" + v +
+                             "': it takes estimate, measure, patient or exhaustive");
+  }
+
+  // make(a, b, flags) planned at rigor_ (measuring overwrites the arrays it plans on: scratch ones
+  // of `floats` floats, aligned like the caller's; b is a when in place) on `threads` threads; the
   // wisdom is saved. Throws runtime_error(`failure`) without a plan. With mutex_ held.
   template <typename Make>
   fftwf_plan Measure(size_t floats, int align_in, int align_out, bool in_place, int threads,
@@ -237,7 +256,7 @@ class FftwPlans {
     if (threaded_) fftwf_plan_with_nthreads(threads);
     const fftwf_plan plan =
         make(reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
-             FFTW_MEASURE | (matched ? 0u : FFTW_UNALIGNED));
+             rigor_ | (matched ? 0u : FFTW_UNALIGNED));
     if (threaded_)
       fftwf_plan_with_nthreads(1);  // FFTW's default, for other planners in the process
     fftwf_free(scratch);
@@ -265,6 +284,7 @@ class FftwPlans {
 
   std::mutex mutex_;
   const bool threaded_;
+  const unsigned rigor_;  // the planner flag: FFTW_MEASURE unless GRIDLOC_FFTW_RIGOR says
   std::map<Key, fftwf_plan> plans_;
   std::map<ManyKey, fftwf_plan> many_;
   std::string wisdom_;
@@ -275,6 +295,8 @@ class FftwPlans {
 constexpr int64_t kThreadedFftMin = int64_t{1} << 16;
 
 }  // namespace
+
+unsigned gl_fftw_rigor() { return FftwPlans::Get().rigor(); }
 
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out) {

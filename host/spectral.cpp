@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <string>
 
 #include "gridloc/engine.hpp"
@@ -54,19 +55,34 @@ std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, i
   return out.peaks;
 }
 
-// The images 2 x 2 box-averaged: pixel (x, y) of the result is the mean of pixels 2x..2x+1,
-// 2y..2y+1 (count images of width x height, both even).
-std::vector<float> HalveImages(const float* images, int count, int width, int height) {
-  const int w = width / 2, h = height / 2;
+// The images f x f box-averaged: pixel (x, y) of the result is the mean of pixels f x .. f x +
+// f - 1, f y .. f y + f - 1 (count images of width x height, both multiples of f). Each output
+// row sums its f input rows first (a loop that vectorizes), then groups of f sums.
+std::vector<float> ShrinkImages(const float* images, int count, int width, int height, int f) {
+  const int w = width / f, h = height / f;
+  const float mean = 1.0f / static_cast<float>(f * f);
   std::vector<float> out(static_cast<size_t>(count) * w * h);
-  for (int m = 0; m < count; ++m) {
-    const float* in = images + static_cast<size_t>(m) * width * height;
-    float* o = out.data() + static_cast<size_t>(m) * w * h;
-    for (int y = 0; y < h; ++y)
-      for (int x = 0; x < w; ++x) {
-        const float* p = in + static_cast<size_t>(2 * y) * width + 2 * x;
-        o[static_cast<size_t>(y) * w + x] = 0.25f * ((p[0] + p[1]) + (p[width] + p[width + 1]));
+  const int64_t rows = int64_t{count} * h;
+#pragma omp parallel if (rows * width * f >= (int64_t{1} << 18))
+  {
+    std::vector<float> sum(width);
+#pragma omp for schedule(static)
+    for (int64_t r = 0; r < rows; ++r) {
+      const int m = static_cast<int>(r / h), y = static_cast<int>(r % h);
+      const float* in =
+          images + (static_cast<size_t>(m) * height + static_cast<size_t>(f) * y) * width;
+      std::copy(in, in + width, sum.begin());
+      for (int j = 1; j < f; ++j) {
+        const float* row = in + static_cast<size_t>(j) * width;
+        for (int x = 0; x < width; ++x) sum[x] += row[x];
       }
+      float* o = out.data() + static_cast<size_t>(r) * w;
+      for (int x = 0; x < w; ++x) {
+        float v = 0.0f;
+        for (int i = 0; i < f; ++i) v += sum[f * x + i];
+        o[x] = mean * v;
+      }
+    }
   }
   return out;
 }
@@ -83,38 +99,51 @@ std::vector<PhaseCorrelation> ToCorrelations(const std::vector<internal::Spectra
   return out;
 }
 
-// A coarse estimate of the pairs' peaks, in full-size pixels, with the paraboloid peak: on the
-// images halved (2 x 2 means; the low-pass, shift bound, sidelobe and window offsets scaled to
-// match; a quarter of the FFT work), or at full size where halving is not possible (a side that
-// is not a power of two of at least twice the smallest) or the halved images are refused (a
-// non-finite pixel, nothing under the window: the full-size correlation says what is wrong
-// with the images themselves, or works).
+// A coarse estimate of the pairs' peaks, in full-size pixels, with the paraboloid peak, on the
+// images shrunk by f (f x f means; the low-pass, shift bound, sidelobe and window offsets scaled
+// to match): f = 4 where the shrunk sides are still at least 64 (1/16 of the FFT work), else 2
+// where they are sides the kernels take, else at full size; and at full size where the shrunk
+// images are refused (a non-finite pixel, nothing under the window: the full-size correlation
+// says what is wrong with the images themselves, or works). The band is cut at 0.12 cycles per
+// full-size pixel (2.4 sigma of the default low-pass; a quarter of the halved images' bins), so
+// that the coarse surfaces are decimated too (their band's columns of the forward FFT, a
+// quarter-size inverse). This pass only places the window, which moves the answer by ~1e-4 px
+// per 0.1 px: halved, with the whole band, it took 0.7 of a 512 x 512 call's 1.8 ms.
 std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, int height,
                                               const float* reference, const float* moving,
                                               int num_moving,
                                               const std::vector<internal::PairSpec>& pairs,
                                               const PhaseCorrelationOptions& options,
                                               bool apodize_x, bool apodize_y) {
+  constexpr double kCoarseCutoff = 0.12;
   PhaseCorrelationOptions coarse = options;
   coarse.subpixel = SubPixel::kParaboloid;
-  const int w = width / 2, h = height / 2;
-  if (internal::IsSpectralSize(width) && internal::IsSpectralSize(height) &&
-      internal::IsSpectralSize(w) && internal::IsSpectralSize(h)) {
-    const std::vector<float> ref_half = HalveImages(reference, 1, width, height);
-    const std::vector<float> mov_half = HalveImages(moving, num_moving, width, height);
-    std::vector<internal::PairSpec> half = pairs;
-    for (internal::PairSpec& p : half) {
-      p.window_dx /= 2.0;
-      p.window_dy /= 2.0;
+  coarse.lowpass_cutoff = options.lowpass_cutoff > 0.0
+                              ? std::min(options.lowpass_cutoff, kCoarseCutoff)
+                              : kCoarseCutoff;
+  const auto shrinks = [&](int f) {
+    return width % f == 0 && height % f == 0 && internal::IsSpectralSize(width / f) &&
+           internal::IsSpectralSize(height / f) && (f < 4 || std::min(width, height) / f >= 64);
+  };
+  const int f = shrinks(4) ? 4 : shrinks(2) ? 2 : 1;
+  if (f > 1 && internal::IsSpectralSize(width) && internal::IsSpectralSize(height)) {
+    const int w = width / f, h = height / f;
+    const std::vector<float> ref_small = ShrinkImages(reference, 1, width, height, f);
+    const std::vector<float> mov_small = ShrinkImages(moving, num_moving, width, height, f);
+    std::vector<internal::PairSpec> small = pairs;
+    for (internal::PairSpec& p : small) {
+      p.window_dx /= f;
+      p.window_dy /= f;
     }
-    PhaseCorrelationOptions halved = coarse;
-    halved.lowpass_sigma = 2.0 * options.lowpass_sigma;  // cycles per (twice as wide) pixel
-    halved.max_shift = options.max_shift > 0 ? (options.max_shift + 1) / 2 + 1 : 0;
-    halved.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
+    PhaseCorrelationOptions shrunk = coarse;
+    shrunk.lowpass_sigma = f * options.lowpass_sigma;  // cycles per (f times as wide) pixel
+    shrunk.lowpass_cutoff = f * coarse.lowpass_cutoff;
+    shrunk.max_shift = options.max_shift > 0 ? (options.max_shift + f - 1) / f + 1 : 0;
+    shrunk.sidelobe_radius = std::max(1, options.sidelobe_radius / f);
     try {
-      return ToCorrelations(Correlate(engine, w, h, ref_half.data(), mov_half.data(), num_moving,
-                                      half, halved, apodize_x, apodize_y),
-                            w, h, 2.0);
+      return ToCorrelations(Correlate(engine, w, h, ref_small.data(), mov_small.data(), num_moving,
+                                      small, shrunk, apodize_x, apodize_y),
+                            w, h, f);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
@@ -220,13 +249,13 @@ std::vector<PhaseCorrelation> PhaseCorrelate(const Engine& engine, const Image& 
   if (moving.empty()) return {};
   for (const Image& m : moving) CheckSameSize(reference, m);
   const size_t plane = reference.data.size();
-  std::vector<float> stacked;
+  std::unique_ptr<float[]> stacked;  // (not zero-filled first: 3 % of a batch of eight at 512^2)
   const float* movs = moving[0].data.data();
   if (moving.size() > 1) {
-    stacked.resize(plane * moving.size());
+    stacked.reset(new float[plane * moving.size()]);
     for (size_t i = 0; i < moving.size(); ++i)
-      std::copy(moving[i].data.begin(), moving[i].data.end(), stacked.begin() + plane * i);
-    movs = stacked.data();
+      std::copy(moving[i].data.begin(), moving[i].data.end(), stacked.get() + plane * i);
+    movs = stacked.get();
   }
   std::vector<internal::PairSpec> pairs(moving.size());
   for (size_t i = 0; i < moving.size(); ++i) pairs[i].moving = static_cast<int>(i);

@@ -80,19 +80,25 @@ double WindowedEnergy(const float* v, const float* wx, int n) {
 
 // The RMS magnitude of the spectrum of the windowed image (Parseval: mean |X|^2 over the
 // frequencies = sum of the squared windowed pixels). Throws for non-finite pixels and for an
-// image that is zero under the window.
+// image that is zero under the window. The rows' energies on all threads (large images), summed
+// in row order: the same value on any number of threads.
 double SpectralRms(const float* img, int width, int height, const std::vector<float>& wx,
                    const std::vector<float>& wy, const std::string& what) {
+  std::vector<double> rows(height);
+#pragma omp parallel for schedule(static) if (int64_t{width} * height >= (int64_t{1} << 17))
+  for (int y = 0; y < height; ++y)
+    rows[y] = WindowedEnergy(img + static_cast<size_t>(y) * width, wx.data(), width) *
+              (static_cast<double>(wy[y]) * wy[y]);
   double sum = 0.0;
   for (int y = 0; y < height; ++y) {
-    const float* row = img + static_cast<size_t>(y) * width;
-    const double row_sum = WindowedEnergy(row, wx.data(), width);
-    if (!std::isfinite(row_sum))
+    if (!std::isfinite(rows[y])) {  // (inf times a zero weight is NaN: still caught)
+      const float* row = img + static_cast<size_t>(y) * width;
       for (int x = 0; x < width; ++x)
         if (!std::isfinite(row[x]))
           throw Invalid(what + " has a non-finite pixel at (" + std::to_string(x) + ", " +
                         std::to_string(y) + ")");
-    sum += row_sum * (static_cast<double>(wy[y]) * wy[y]);
+    }
+    sum += rows[y];
   }
   if (!(sum > 0.0))
     throw Invalid(what + " is zero everywhere (under the window): nothing to match");

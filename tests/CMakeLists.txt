@@ -27,3 +27,14 @@ gridloc_test(gridloc_integration_tests integration ${GRIDLOC_INTEGRATION_TESTS})
 add_test(NAME Parity.EveryKernelUnderExplicitWorkGroupsOf48 COMMAND gridloc_parity_tests)
 set_tests_properties(Parity.EveryKernelUnderExplicitWorkGroupsOf48 PROPERTIES LABELS parity
                      ENVIRONMENT "${GRIDLOC_TEST_ENV};GRIDLOC_WORK_GROUP=48")
+
+# The FFTW planner's rigor from GRIDLOC_FFTW_RIGOR: `patient` (into a wisdom file of its own, so
+# that the shared one keeps what the default finds) and a value it refuses.
+add_test(NAME SpectralTwin.FftwRigorPatient COMMAND gridloc_unit_tests
+         --gtest_filter=SpectralTwin.FftwRigorComesFromTheEnvironment)
+set_tests_properties(SpectralTwin.FftwRigorPatient PROPERTIES LABELS unit ENVIRONMENT
+  "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache;GRIDLOC_FFTW_WISDOM=${CMAKE_BINARY_DIR}/fftw-wisdom-patient;GRIDLOC_FFTW_RIGOR=patient")
+add_test(NAME SpectralTwin.FftwRigorUnknown COMMAND gridloc_unit_tests
+         --gtest_filter=SpectralTwin.FftwRigorComesFromTheEnvironment)
+set_tests_properties(SpectralTwin.FftwRigorUnknown PROPERTIES LABELS unit
+                     ENVIRONMENT "${GRIDLOC_TEST_ENV};GRIDLOC_FFTW_RIGOR=bogus")

@@ -4,6 +4,7 @@
 // theta / theta + pi test tells them apart), SPOMF against POMF, batching, and bad input.
 // The images are seeded random scenes of blobs and wall-like segments rendered analytically at
 // the imposed pose, so a sub-pixel shift is a real one, not an interpolation.
+#include <fftw3.h>
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -228,6 +229,35 @@ TEST(SpectralTwin, FftOfEveryLayoutMatchesADoublePrecisionDft) {
       }
     }
   }
+}
+
+// GRIDLOC_FFTW_RIGOR: FFTW_MEASURE by default. ctest runs this test again under `patient` (plans
+// searched harder, into a wisdom file of their own: the same shift) and under a value it does
+// not take (refused by name, with the values it takes, and no correlation): tests/CMakeLists.txt.
+TEST(SpectralTwin, FftwRigorComesFromTheEnvironment) {
+  const char* env = std::getenv("GRIDLOC_FFTW_RIGOR");
+  const std::string rigor = env ? env : "";
+  const int n = 128;
+  const SyntheticScene scene = RandomScene(23, n, n);
+  const Image ref = Render(scene, n, n), mov = Render(scene, n, n, 0.0, -5.3, 2.45);
+  const Engine cpu = testing::MakeEngine("cpu");
+  if (rigor == "bogus") {
+    const std::string want =
+        "GRIDLOC_FFTW_RIGOR is 'bogus': it takes estimate, measure, patient or exhaustive";
+    try {
+      cpu::gl_fftw_rigor();
+      ADD_FAILURE() << "an unknown rigor was taken";
+    } catch (const std::runtime_error& e) {
+      EXPECT_EQ(e.what(), want);
+    }
+    EXPECT_THROW(PhaseCorrelate(cpu, ref, mov), std::runtime_error);
+    return;
+  }
+  ASSERT_TRUE(rigor.empty() || rigor == "patient") << "run with an unexpected rigor: " << rigor;
+  EXPECT_EQ(cpu::gl_fftw_rigor(), rigor.empty() ? unsigned{FFTW_MEASURE} : unsigned{FFTW_PATIENT});
+  const PhaseCorrelation r = PhaseCorrelate(cpu, ref, mov);
+  EXPECT_NEAR(r.dx, -5.3, 0.01);
+  EXPECT_NEAR(r.dy, 2.45, 0.01);
 }
 
 TEST_P(Spectral, RecoversIntegerShiftsIncludingTheWrapAround) {
