@@ -1,6 +1,7 @@
 // `gridloc localize`: runs a whole log against a tiled map with the chosen localizer (Guo's ML
 // tracker, Rohde's FMT pipeline or both fused), writes the trajectory (TUM, optionally KITTI)
 // and the report of the contract.
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -57,7 +58,8 @@ const char* kLocalizeUsage =
     "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
     "  --kitti-out FILE     the same as KITTI poses\n"
-    "  --frame-log FILE.csv one line per frame: status, points, candidates and the stage times\n"
+    "  --frame-log FILE.csv one line per frame: status, points, candidates, the stage times and\n"
+    "                       the pose's reported 1-sigma (position major axis, heading)\n"
     "  --report R.json      report\n"
     "  --frames A:B         scans A <= k < B\n"
     "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); without it the\n"
@@ -233,7 +235,7 @@ int RunLocalize(int argc, char** argv) {
     std::fprintf(frame_log,
                  "frame,stamp,status,points,candidates,search_nodes,field_rebuilt,weight_ms,"
                  "submap_ms,score_ms,"
-                 "fmt_ms,total_ms,kernel_ms\n");
+                 "fmt_ms,total_ms,kernel_ms,sigma_m,sigma_deg\n");
   }
   for (int k = first; k < last; ++k) {
     if (rate > 0.0)
@@ -263,11 +265,21 @@ int RunLocalize(int argc, char** argv) {
     if (frame_log) {
       double kernel_ms = 0.0;
       for (const gridloc::KernelTime& t : r.kernels) kernel_ms += t.ms;
-      std::fprintf(frame_log, "%d,%.6f,%s,%lld,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f\n", k,
+      // The pose's reported 1-sigma: along the position covariance's major axis, and in heading.
+      const Eigen::Matrix2d pos = 0.5 * (r.covariance.topLeftCorner<2, 2>() +
+                                         r.covariance.topLeftCorner<2, 2>().transpose());
+      const double sigma_m = std::sqrt(
+          std::max(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(pos, Eigen::EigenvaluesOnly)
+                       .eigenvalues()
+                       .maxCoeff(),
+                   0.0));
+      const double sigma_deg = std::sqrt(std::max(r.covariance(2, 2), 0.0)) * 180.0 / M_PI;
+      std::fprintf(frame_log,
+                   "%d,%.6f,%s,%lld,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.4f,%.4f\n", k,
                    r.stamp, gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
                    static_cast<long long>(r.candidates), static_cast<long long>(r.search_nodes),
                    r.field_rebuilt ? 1 : 0, r.weight_ms, r.submap_ms, r.score_ms, r.fmt_ms,
-                   r.total_ms, kernel_ms);
+                   r.total_ms, kernel_ms, sigma_m, sigma_deg);
     }
     if (r.init_attempted) init_ms += r.total_ms;
     if (r.status == gridloc::TrackStatus::kInitializing) {

@@ -644,25 +644,27 @@ TEST_P(Spectral, BoundedSearchesStayInsideTheirWindow) {
   EXPECT_LT(r.hyy, 0.0);
 }
 
-// The re-centred pass places its window from a pass on the images halved (2 x 2 means); images
-// whose means vanish (content modulated by (-1)^(x + y) in constant 2 x 2 blocks) make that
-// pass refuse them, and the full-size pass takes its place.
-TEST_P(Spectral, ImagesThatVanishWhenHalvedAreCorrelatedAtFullSize) {
-  const int n = 64;
-  const Image smooth = Render(RandomScene(5, n, n), n, n);
-  auto modulated = [&](int sx, int sy) {
-    Image img(n, n);
-    for (int y = 0; y < n; ++y)
-      for (int x = 0; x < n; ++x) {
-        const int u = ((x - sx) % n + n) % n, v = ((y - sy) % n + n) % n;
-        img.at(x, y) = smooth.at(u & ~1, v & ~1) * (((u + v) & 1) ? -1.0f : 1.0f);
-      }
-    return img;
-  };
-  const PhaseCorrelation r = PhaseCorrelate(engine_, modulated(0, 0), modulated(4, -6));
-  EXPECT_NEAR(r.dx, 4.0, 0.05);
-  EXPECT_NEAR(r.dy, -6.0, 0.05);
-  EXPECT_GT(r.psr, 10.0);
+// The re-centred pass places its window from a pass on the images shrunk (2 x 2 means at 64 px,
+// 4 x 4 at 256 px); images whose means vanish (content modulated by (-1)^(x + y) in constant
+// 2 x 2 blocks) make that pass refuse them, and the full-size pass takes its place.
+TEST_P(Spectral, ImagesThatVanishWhenShrunkAreCorrelatedAtFullSize) {
+  for (const int n : {64, 256}) {
+    SCOPED_TRACE(n);
+    const Image smooth = Render(RandomScene(5, n, n), n, n);
+    auto modulated = [&](int sx, int sy) {
+      Image img(n, n);
+      for (int y = 0; y < n; ++y)
+        for (int x = 0; x < n; ++x) {
+          const int u = ((x - sx) % n + n) % n, v = ((y - sy) % n + n) % n;
+          img.at(x, y) = smooth.at(u & ~1, v & ~1) * (((u + v) & 1) ? -1.0f : 1.0f);
+        }
+      return img;
+    };
+    const PhaseCorrelation r = PhaseCorrelate(engine_, modulated(0, 0), modulated(4, -6));
+    EXPECT_NEAR(r.dx, 4.0, 0.05);
+    EXPECT_NEAR(r.dy, -6.0, 0.05);
+    EXPECT_GT(r.psr, 10.0);
+  }
 }
 
 // SPOMF is blind to the images' scale: both scaled by 1e21 (the windowed pixels' squares, of
