@@ -60,6 +60,9 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   Require(o.position_scale > 0.0 && o.heading_scale > 0.0 && o.min_curvature > 0.0 &&
               o.min_sigma_m > 0.0 && o.min_sigma_rad > 0.0,
           "covariance scales, min_curvature and sigma floors must be > 0");
+  Require(o.points_sigma_m >= 0.0 && o.points_sigma_rad >= 0.0 && std::isfinite(o.points_sigma_m) &&
+              std::isfinite(o.points_sigma_rad),
+          "points_sigma_m and points_sigma_rad must be finite and >= 0");
   Require(
       std::isfinite(prediction.x) && std::isfinite(prediction.y) && std::isfinite(prediction.yaw),
       "non-finite prediction");
@@ -124,12 +127,14 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   const Eigen::Vector2d lam = eig.eigenvalues().cwiseMax(o.min_curvature);
   Eigen::Matrix2d pos = eig.eigenvectors() * lam.cwiseInverse().asDiagonal() *
                         eig.eigenvectors().transpose() * (o.position_scale * res * res / psr2);
-  pos += Eigen::Matrix2d::Identity() * (o.min_sigma_m * o.min_sigma_m);
+  const double points_m = o.points_sigma_m * std::pow(m.points, -0.75);
+  pos += Eigen::Matrix2d::Identity() * (o.min_sigma_m * o.min_sigma_m + points_m * points_m);
   const double angle_step = M_PI / (o.fmt.angles > 0 ? o.fmt.angles : n);
   double var_yaw = reg.rotation_curvature < 0.0
                        ? o.heading_scale * peak / -reg.rotation_curvature / psr2
                        : angle_step * angle_step;
-  var_yaw += o.min_sigma_rad * o.min_sigma_rad;
+  const double points_rad = o.points_sigma_rad / m.points;
+  var_yaw += o.min_sigma_rad * o.min_sigma_rad + points_rad * points_rad;
   m.covariance.setZero();
   m.covariance.topLeftCorner<2, 2>() = 0.5 * (pos + pos.transpose());
   m.covariance(2, 2) = var_yaw;

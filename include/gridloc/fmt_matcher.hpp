@@ -62,12 +62,25 @@ struct FmtMatchOptions {
   // with H the translation peak's second differences (eigenvalues of -H / peak floored at
   // min_curvature per px^2), and the heading variance
   //   heading_scale * (-peak / rotation_curvature) / psr^2;
-  // both floored at min_sigma_m / min_sigma_rad. Calibrated in gridloc/localizer.hpp.
+  // plus min_sigma_m^2 / min_sigma_rad^2: a tenth of a 0.1 m cell and about a quarter of the
+  // rotation step of 1 024 angles (0.176 deg); at 0.005 m / 0.005 deg the small run's matches
+  // had heading errors of 0.11-0.18 deg at sigmas of 0.008-0.012 deg (NEES p90 142).
   double position_scale = 1.0;
   double heading_scale = 1.0;
   double min_curvature = 1e-3;
-  double min_sigma_m = 0.005;
-  double min_sigma_rad = 0.005 * M_PI / 180.0;
+  double min_sigma_m = 0.01;
+  double min_sigma_rad = 0.05 * M_PI / 180.0;
+  // The scan's structure: a match of N weighted points (FmtMatch::points) is no better than
+  // points_sigma_m / N^0.75 per axis and points_sigma_rad / N in heading, added in quadrature to
+  // the peak-shape terms above. The peak shape alone made the sparsest matches the most
+  // confident (a thin image has a sharp, lonely peak: its PSR rose from 46 at >= 1 600 points
+  // to 255 below 50). On the large simulated run 17 % of the matches were then off by more than
+  // 3 sigma, and 95 % of those below 50 points (median error 0.22 m / 0.72 deg at a sigma of
+  // 0.005 m / 0.006 deg). The median errors there follow 2.3 m / N^0.75 and 15 deg / N. With
+  // these values and the floors above, 0.7 % of the positions and 0.2 % of the headings lie
+  // beyond 3 sigma (a 2D Gaussian: 1.1 %; bench/RESULTS.md). 0 leaves the term out.
+  double points_sigma_m = 3.0;
+  double points_sigma_rad = 30.0 * M_PI / 180.0;
 };
 
 struct FmtMatch {

@@ -57,6 +57,25 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
       EXPECT_NEAR(mc.pose.yaw, m.pose.yaw, 1e-6);
       EXPECT_NEAR(mc.registration.peak, m.registration.peak, 1e-4);
       EXPECT_NEAR(mc.map_mass, m.map_mass, 1e-5 * m.map_mass);
+      if (t == 0) {
+        // The structure term's scales must be finite and >= 0; 0 leaves it out.
+        for (const double bad : {-1.0, std::nan("")}) {
+          FmtMatchOptions b = o;
+          b.points_sigma_m = bad;
+          EXPECT_EQ(testing::ErrorCodeOf([&] { MatchFmt(engine, cloud, sub.grid, pred, b); }),
+                    ErrorCode::kInvalidArgument);
+          b = o;
+          b.points_sigma_rad = bad;
+          EXPECT_EQ(testing::ErrorCodeOf([&] { MatchFmt(engine, cloud, sub.grid, pred, b); }),
+                    ErrorCode::kInvalidArgument);
+        }
+        FmtMatchOptions without = o;
+        without.points_sigma_m = without.points_sigma_rad = 0.0;
+        const FmtMatch w = MatchFmt(engine, cloud, sub.grid, pred, without);
+        EXPECT_EQ(w.pose.x, m.pose.x) << "the term changes the covariance only";
+        EXPECT_LT(w.covariance(0, 0), m.covariance(0, 0));
+        EXPECT_LT(w.covariance(2, 2), m.covariance(2, 2));
+      }
       if (t == 0) {  // without its weight sums only the value channel works
         const SubmapValues values =
             maps.SubmapCellValues(pred.x, pred.y, 0.5 * o.image_size * 0.1 + 1.0);
@@ -121,6 +140,11 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
   EXPECT_LT(Percentile(err_m, 0.5), 0.05);
   EXPECT_LT(Percentile(err_deg, 0.5), 0.05);
   EXPECT_LT(Percentile(err_m, 0.9), 0.15);
+  // Not overconfident: at most a tenth of the matches beyond the 99 % quantile of the NEES of a
+  // consistent 3-dof estimate (chi-square, 11.34). With the heading floored at 0.005 deg, 6 of
+  // these 20 were (NEES up to 434: errors of 0.11-0.18 deg at sigmas of 0.008-0.012 deg).
+  const auto beyond = std::count_if(nees.begin(), nees.end(), [](double v) { return v > 11.34; });
+  EXPECT_LE(beyond, frames / 10) << "of " << frames << " matches beyond the NEES 99 % quantile";
 }
 
 }  // namespace
