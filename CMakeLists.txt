@@ -78,7 +78,7 @@ include(CheckCXXCompilerFlag)
 check_cxx_compiler_flag(-march=native GRIDLOC_HAVE_MARCH_NATIVE)
 # The likelihood field's passes (host/likelihood.cpp) take the same flags: built for every submap
 # the tracker enters, beside the frames' matching; so do the spectral host passes over whole
-# images (host/spectral*.cpp: every correlation's windowed energies and halved images).
+# images (host/spectral*.cpp: every correlation's windowed energies and shrunk images).
 file(GLOB GRIDLOC_TWIN_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/*.cpp)
 list(APPEND GRIDLOC_TWIN_SOURCES ${CMAKE_CURRENT_SOURCE_DIR}/host/likelihood.cpp
      ${CMAKE_CURRENT_SOURCE_DIR}/host/spectral.cpp ${CMAKE_CURRENT_SOURCE_DIR}/host/spectral_prep.cpp)

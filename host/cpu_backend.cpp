@@ -33,7 +33,7 @@ class TwinTimes {
 #define GL_TWIN(times, fn, ...) (times).Run(#fn, [&] { cpu::fn(__VA_ARGS__); })
 
 // At least n values in v: grown, never shrunk, so that a buffer shared by batches of different
-// sizes (the halved window-placing pass, then the full-size one) is not zero-filled again on
+// sizes (the shrunk window-placing pass, then the full-size one) is not zero-filled again on
 // every call (4 % of a 512^2 phase correlation).
 float* Reserve(std::vector<float>* v, size_t n) {
   if (v->size() < n) v->resize(n);

@@ -33,7 +33,7 @@ set_tests_properties(Parity.EveryKernelUnderExplicitWorkGroupsOf48 PROPERTIES LA
 add_test(NAME SpectralTwin.FftwRigorPatient COMMAND gridloc_unit_tests
          --gtest_filter=SpectralTwin.FftwRigorComesFromTheEnvironment)
 set_tests_properties(SpectralTwin.FftwRigorPatient PROPERTIES LABELS unit ENVIRONMENT
-  "POCL_CACHE_DIR=${CMAKE_BINARY_DIR}/pocl-cache;GRIDLOC_FFTW_WISDOM=${CMAKE_BINARY_DIR}/fftw-wisdom-patient;GRIDLOC_FFTW_RIGOR=patient")
+  "${GRIDLOC_TEST_ENV};GRIDLOC_FFTW_WISDOM=${CMAKE_BINARY_DIR}/fftw-wisdom-patient;GRIDLOC_FFTW_RIGOR=patient")
 add_test(NAME SpectralTwin.FftwRigorUnknown COMMAND gridloc_unit_tests
          --gtest_filter=SpectralTwin.FftwRigorComesFromTheEnvironment)
 set_tests_properties(SpectralTwin.FftwRigorUnknown PROPERTIES LABELS unit

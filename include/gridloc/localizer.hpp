@@ -212,8 +212,9 @@ struct LocalizerOptions {
   // drifts: on the large simulated run, ml's 27 s without structure ended 18.5 m off (1.7 m with
   // the bias alone). Weighted by their variances, a run of poor matches on the way into such an
   // outage moves the estimates little (with a fixed gain of 0.05 kFmt's few-point matches there
-  // turned the bias about 0.8 deg/s off, and its outage ended 17 m off; now 4.7 m). false:
-  // neither.
+  // turned the bias about 0.8 deg/s off, and its outage ended 17 m off; 4.7 m with these
+  // filters, 1.34 m once the FMT covariance also counted the scan's points,
+  // FmtMatchOptions::points_sigma_m). false: neither.
   bool track_motion_errors = true;
   double gyro_bias_walk = 2e-4;
   double odometry_scale_walk = 1e-4;
