@@ -59,7 +59,9 @@ const char* kLocalizeUsage =
     "  --out TRAJ           estimated trajectory, TUM format\n"
     "  --kitti-out FILE     the same as KITTI poses\n"
     "  --frame-log FILE.csv one line per frame: status, points, candidates, the stage times and\n"
-    "                       the pose's reported 1-sigma (position major axis, heading)\n"
+    "                       the pose's reported 1-sigma (position major axis, heading); fmt,\n"
+    "                       fused: the map match (pose, points, refused), its integrity\n"
+    "                       residual and CUSUM statistic (m)\n"
     "  --report R.json      report\n"
     "  --frames A:B         scans A <= k < B\n"
     "  --init \"x y yaw\"     initial pose in the map frame (m, m, rad); without it the\n"
@@ -232,10 +234,12 @@ int RunLocalize(int argc, char** argv) {
   if (args.count("frame-log")) {
     frame_log = std::fopen(args["frame-log"].c_str(), "w");
     if (frame_log == nullptr) Fail("localize: cannot write " + args["frame-log"]);
-    std::fprintf(frame_log,
-                 "frame,stamp,status,points,candidates,search_nodes,field_rebuilt,weight_ms,"
-                 "submap_ms,score_ms,"
-                 "fmt_ms,total_ms,kernel_ms,sigma_m,sigma_deg\n");
+    std::fprintf(
+        frame_log,
+        "frame,stamp,status,points,candidates,search_nodes,field_rebuilt,weight_ms,"
+        "submap_ms,score_ms,"
+        "fmt_ms,total_ms,kernel_ms,sigma_m,sigma_deg,match_x,match_y,match_yaw,match_points,"
+        "match_refused,residual_m,cusum_m,gyro_bias_deg_s,odometry_scale\n");
   }
   for (int k = first; k < last; ++k) {
     if (rate > 0.0)
@@ -275,11 +279,19 @@ int RunLocalize(int argc, char** argv) {
                    0.0));
       const double sigma_deg = std::sqrt(std::max(r.covariance(2, 2), 0.0)) * 180.0 / M_PI;
       std::fprintf(frame_log,
-                   "%d,%.6f,%s,%lld,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.4f,%.4f\n", k,
+                   "%d,%.6f,%s,%lld,%lld,%lld,%d,%.3f,%.3f,%.3f,%.3f,%.3f,%.3f,%.4f,%.4f,", k,
                    r.stamp, gridloc::TrackStatusName(r.status), static_cast<long long>(r.points),
                    static_cast<long long>(r.candidates), static_cast<long long>(r.search_nodes),
                    r.field_rebuilt ? 1 : 0, r.weight_ms, r.submap_ms, r.score_ms, r.fmt_ms,
                    r.total_ms, kernel_ms, sigma_m, sigma_deg);
+      if (r.fmt.points > 0)  // the map match of fmt or fused, and its integrity check
+        std::fprintf(frame_log, "%.4f,%.4f,%.6f,%d,%d,%.4f,%.4f,", r.fmt.pose.x, r.fmt.pose.y,
+                     r.fmt.pose.yaw, r.fmt.points, r.match_rejected ? 1 : 0, r.integrity.residual_m,
+                     r.integrity.g_m);
+      else
+        std::fprintf(frame_log, ",,,0,,,,");
+      std::fprintf(frame_log, "%.5f,%.6f\n", loc.yaw_rate_bias() * 180.0 / M_PI,
+                   loc.odometry_scale());
     }
     if (r.init_attempted) init_ms += r.total_ms;
     if (r.status == gridloc::TrackStatus::kInitializing) {

@@ -57,6 +57,7 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   Require(o.max_range_m > 0.0 && std::isfinite(o.max_range_m), "max_range_m must be > 0");
   Require(o.max_shift_m >= 0.0 && std::isfinite(o.max_shift_m), "max_shift_m must be >= 0");
   Require(o.taper_m >= 0.0 && o.taper_m < o.max_range_m, "taper_m must be in [0, max_range_m)");
+  Require(o.splat_sigma >= 0.0 && o.splat_sigma <= 4.0, "splat_sigma must be in [0, 4] cells");
   Require(o.position_scale > 0.0 && o.heading_scale > 0.0 && o.min_curvature > 0.0 &&
               o.min_sigma_m > 0.0 && o.min_sigma_rad > 0.0,
           "covariance scales, min_curvature and sigma floors must be > 0");
@@ -76,7 +77,17 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   m.points = static_cast<int>(near.points.size());
   if (near.points.empty())
     throw Error(ErrorCode::kInvalidInput, "fmt matcher: no weighted point within range");
-  const Image moving = ImageFromCloud(near, prediction, win);
+  // The scan unrotated by theta about the window's centre pixel c (what FmtRegister would
+  // sample from its image, drawn from the points instead): rendered at the prediction turned
+  // by -theta about c.
+  const double cx = win.origin_x + (win.width / 2 + 0.5) * res;
+  const double cy = win.origin_y + (win.height / 2 + 0.5) * res;
+  const RotatedImageFn moving = [&](double theta, float* pixels) {
+    const double c = std::cos(theta), s = std::sin(theta);
+    const double px = prediction.x - cx, py = prediction.y - cy;
+    DrawCloud(near, Pose2{cx + c * px + s * py, cy - s * px + c * py, prediction.yaw - theta}, win,
+              o.splat_sigma, pixels);
+  };
 
   // The map: the window's cells of the submap, masked to the scan's disc.
   Image reference(n, n);

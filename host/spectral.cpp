@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <exception>
 #include <memory>
 #include <string>
 
@@ -202,12 +203,54 @@ Image ImageFromGrid(const Grid& grid, GridChannel channel) {
   return img;
 }
 
-Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry) {
+namespace {
+
+// The weights of a splat along one axis at position u (cells, 0 at the centre of cell 0): into
+// w[0 .. taps - 1] for the cells first .. first + taps - 1; taps: 2 (bilinear, sigma 0) or
+// 2 ceil(3 sigma) (a Gaussian of sigma cells, its weights normalized to sum 1, by the recurrence
+// g(k + 1) = g(k) r(k), r(k + 1) = r(k) exp(-1 / sigma^2): two exponentials per axis).
+struct Splat {
+  explicit Splat(double sigma)
+      : sigma(sigma),
+        taps(sigma > 0.0 ? 2 * static_cast<int>(std::ceil(3.0 * sigma)) : 2),
+        c(sigma > 0.0 ? 0.5 / (sigma * sigma) : 0.0),
+        q(std::exp(-2.0 * c)) {}
+  static constexpr int kMaxTaps = 24;  // sigma <= 4
+  // Fills w and returns the first cell.
+  int Weights(double u, double* w) const {
+    const double fu = std::floor(u), d = u - fu;
+    if (sigma <= 0.0) {
+      w[0] = 1.0 - d;
+      w[1] = d;
+      return static_cast<int>(fu);
+    }
+    const int k0 = 1 - taps / 2;
+    double g = std::exp(-c * (k0 - d) * (k0 - d)), r = std::exp(-c * (2.0 * (k0 - d) + 1.0));
+    double sum = 0.0;
+    for (int k = 0; k < taps; ++k, g *= r, r *= q) sum += w[k] = g;
+    const double inv = 1.0 / sum;
+    for (int k = 0; k < taps; ++k) w[k] *= inv;
+    return static_cast<int>(fu) + k0;
+  }
+  double sigma;
+  int taps;
+  double c, q;
+};
+
+}  // namespace
+
+void DrawCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry,
+               double splat_sigma, float* pixels) {
   if (geometry.cells() == 0 || !(geometry.resolution > 0.0))
     throw Error(ErrorCode::kInvalidArgument, "image from cloud: empty geometry");
   if (!std::isfinite(pose.x) || !std::isfinite(pose.y) || !std::isfinite(pose.yaw))
     throw Error(ErrorCode::kInvalidArgument, "image from cloud: non-finite pose");
-  Image img(geometry.width, geometry.height);
+  if (!(splat_sigma >= 0.0 && splat_sigma <= 4.0))
+    throw Error(ErrorCode::kInvalidArgument,
+                "image from cloud: splat_sigma must be in [0, 4] cells");
+  const Splat splat(splat_sigma);
+  double wx[Splat::kMaxTaps], wy[Splat::kMaxTaps];
+  const int width = geometry.width, height = geometry.height;
   const double c = std::cos(pose.yaw), s = std::sin(pose.yaw);
   for (size_t i = 0; i < cloud.points.size(); ++i) {
     const WeightedPoint& q = cloud.points[i];
@@ -218,17 +261,22 @@ Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGe
     // Position in cells, relative to the centre of cell (0, 0).
     const double u = (pose.x + c * q.x - s * q.y - geometry.origin_x) / geometry.resolution - 0.5;
     const double v = (pose.y + s * q.x + c * q.y - geometry.origin_y) / geometry.resolution - 0.5;
-    const double fu = std::floor(u), fv = std::floor(v);
-    const double tu = u - fu, tv = v - fv;
-    for (int j = 0; j < 2; ++j) {
-      for (int i2 = 0; i2 < 2; ++i2) {
-        const double x = fu + i2, y = fv + j;
-        if (x < 0 || y < 0 || x >= geometry.width || y >= geometry.height) continue;
-        const double wgt = (i2 ? tu : 1.0 - tu) * (j ? tv : 1.0 - tv);
-        img.at(static_cast<int>(x), static_cast<int>(y)) += static_cast<float>(q.w * wgt);
-      }
+    if (!(u > -splat.taps && v > -splat.taps && u < width + splat.taps && v < height + splat.taps))
+      continue;  // no tap in the image (and no overflow converting to int)
+    const int x0 = splat.Weights(u, wx), y0 = splat.Weights(v, wy);
+    const int i_lo = std::max(0, -x0), i_hi = std::min(splat.taps, width - x0);
+    for (int j = std::max(0, -y0); j < std::min(splat.taps, height - y0); ++j) {
+      float* row = pixels + static_cast<size_t>(y0 + j) * width + x0;
+      const double wj = q.w * wy[j];
+      for (int k = i_lo; k < i_hi; ++k) row[k] += static_cast<float>(wj * wx[k]);
     }
   }
+}
+
+Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry,
+                     double splat_sigma) {
+  Image img(geometry.width, geometry.height);
+  DrawCloud(cloud, pose, geometry, splat_sigma, img.data.data());
   return img;
 }
 
@@ -270,9 +318,64 @@ PhaseCorrelation PhaseCorrelate(const Engine& engine, const Image& reference, co
                             moving.data.data(), 1, {internal::PairSpec{}}, options, true, true)[0];
 }
 
-Registration FmtRegister(const Engine& engine, const Image& reference, const Image& moving,
-                         const FmtOptions& options) {
-  CheckSameSize(reference, moving);
+namespace {
+
+// The moving side of FmtRegister's correlations at a set of rotations: the one raster image,
+// sampled rotated by each in the kernels (gl_spectral_pack), or an image drawn per rotation.
+class MovingImages {
+ public:
+  // plane: the pixels of an image.
+  MovingImages(size_t plane, const Image* raster, const RotatedImageFn* drawn)
+      : plane_(plane), raster_(raster), drawn_(drawn) {}
+
+  // Pairs (and, drawn, their images) for these rotations, the moving windows offset by (wdx,
+  // wdy); every call replaces the last one's images.
+  const std::vector<internal::PairSpec>& At(const std::vector<double>& rotations, double wdx = 0.0,
+                                            double wdy = 0.0) {
+    pairs_.clear();
+    if (raster_ != nullptr) {
+      for (const double a : rotations) pairs_.push_back({0, 0, true, a, wdx, wdy});
+      return pairs_;
+    }
+    // Each image zeroed and drawn on its own thread (a serial 9 MB zero fill and nine drawings
+    // of a scan were a tenth of the localizer's FMT stage); the first error is rethrown.
+    if (stack_.size() < plane_ * rotations.size()) stack_.resize(plane_ * rotations.size());
+    const int count = static_cast<int>(rotations.size());
+    std::exception_ptr error;
+#pragma omp parallel for schedule(dynamic) if (count > 1)
+    for (int i = 0; i < count; ++i) {
+      float* pixels = stack_.data() + plane_ * i;
+      std::fill(pixels, pixels + plane_, 0.0f);
+      try {
+        (*drawn_)(rotations[i], pixels);
+      } catch (...) {
+#pragma omp critical(gridloc_drawn_error)
+        if (!error) error = std::current_exception();
+      }
+    }
+    if (error) std::rethrow_exception(error);
+    for (int i = 0; i < count; ++i) pairs_.push_back({0, i, false, 0.0, wdx, wdy});
+    scales_.moving.clear();  // new images: their RMS anew (the reference's is kept)
+    return pairs_;
+  }
+  const float* images() const { return raster_ ? raster_->data.data() : stack_.data(); }
+  int count() const { return raster_ ? 1 : static_cast<int>(pairs_.size()); }
+  // The images' spectral RMS: the reference's and the raster's computed once for all the
+  // full-size correlations.
+  internal::SpectralScales* scales() { return &scales_; }
+
+ private:
+  size_t plane_;
+  const Image* raster_;
+  const RotatedImageFn* drawn_;
+  std::vector<internal::PairSpec> pairs_;
+  std::vector<float> stack_;
+  internal::SpectralScales scales_;
+};
+
+// FmtRegister on `raster` (sampled rotated) or on images `drawn` per rotation.
+Registration Register(const Engine& engine, const Image& reference, const Image* raster,
+                      const RotatedImageFn* drawn, const FmtOptions& options) {
   const int w = reference.width, h = reference.height;
   const int angles = options.angles > 0 ? options.angles : std::max(w, h);
   const int radii = options.radii > 0 ? options.radii : std::min(w, h) / 2;
@@ -284,9 +387,12 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
                 "fmt: max_rotation must be in [0, pi], rotation_step >= 0");
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
-  const float* mov = moving.data.data();
-  // The two images' spectral RMS, computed once for all the full-size correlations below.
-  internal::SpectralScales scales;
+  MovingImages moving(reference.data.size(), raster, drawn);
+  const auto correlate = [&](const std::vector<internal::PairSpec>& pairs,
+                             const PhaseCorrelationOptions& o) {
+    return Correlate(engine, w, h, ref, moving.images(), moving.count(), pairs, o, true, true,
+                     moving.scales());
+  };
 
   double theta = 0.0;
   bool flipped = false;
@@ -299,23 +405,29 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     const double step =
         options.rotation_step > 0.0 ? options.rotation_step : options.max_rotation / 3.0;
     const int k_max = static_cast<int>(std::ceil(options.max_rotation / step - 1e-9));
-    std::vector<internal::PairSpec> pairs;
-    for (int k = -k_max; k <= k_max; ++k) pairs.push_back({0, 0, true, k * step});
+    std::vector<double> rotations;
+    for (int k = -k_max; k <= k_max; ++k) rotations.push_back(k * step);
     PhaseCorrelationOptions coarse = co;  // only the best of the batch matters here
     if (coarse.subpixel == SubPixel::kUpsampledDft) coarse.subpixel = SubPixel::kParaboloid;
-    const std::vector<internal::SpectralPeak> tried =
-        Correlate(engine, w, h, ref, mov, 1, pairs, coarse, true, true, &scales);
+    const std::vector<internal::SpectralPeak> tried = correlate(moving.At(rotations), coarse);
     size_t best = 0;
     for (size_t i = 1; i < tried.size(); ++i)
       if (tried[i].sub_value > tried[best].sub_value) best = i;
-    theta = pairs[best].rotation;
+    theta = rotations[best];
     t = internal::ToPhaseCorrelation(tried[best], w, h);
     angle_step = step;
   } else {
     // Rotation modulo pi: the polar magnitude spectra, correlated along the angle (rows,
     // periodic: no window) and the radius (columns, apodized).
-    const internal::SpectralInput spectra = internal::PrepareSpectral(
-        w, h, ref, 1, mov, 1, {internal::PairSpec{}}, co, true, true, &scales);
+    Image drawn_at_zero;
+    if (!raster) {
+      drawn_at_zero = Image(w, h);
+      (*drawn)(0.0, drawn_at_zero.data.data());
+    }
+    const Image& unrotated = raster ? *raster : drawn_at_zero;
+    const internal::SpectralInput spectra =
+        internal::PrepareSpectral(w, h, ref, 1, unrotated.data.data(), 1, {internal::PairSpec{}},
+                                  co, true, true, moving.scales());
     const internal::PolarRequest request =
         internal::PreparePolar(spectra, angles, radii, options.min_radius);
     internal::PolarOutput polar;
@@ -331,11 +443,10 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
     r.rotation_psr = rot.psr;
     const double theta0 = rot.dy * angle_step;
 
-    // theta0 or theta0 + pi: the moving image sampled unrotated by each, against the reference;
-    // the higher peak wins.
+    // theta0 or theta0 + pi: the moving image unrotated by each, against the reference; the
+    // higher peak wins.
     const std::vector<internal::SpectralPeak> branches =
-        Correlate(engine, w, h, ref, mov, 1, {{0, 0, true, theta0}, {0, 0, true, theta0 + M_PI}},
-                  co, true, true, &scales);
+        correlate(moving.At({theta0, theta0 + M_PI}), co);
     flipped = branches[1].sub_value > branches[0].sub_value;
     theta = theta0 + (flipped ? M_PI : 0.0);
     t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
@@ -348,11 +459,10 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   double rotation_curvature = 0.0;
   if (k_steps > 0) {
     const double step = options.refine_step > 0.0 ? options.refine_step : angle_step / 4.0;
-    std::vector<internal::PairSpec> pairs;
-    for (int k = -k_steps; k <= k_steps; ++k)
-      pairs.push_back({0, 0, true, theta + k * step, t.dx, t.dy});
+    std::vector<double> rotations;
+    for (int k = -k_steps; k <= k_steps; ++k) rotations.push_back(theta + k * step);
     const std::vector<internal::SpectralPeak> tried =
-        Correlate(engine, w, h, ref, mov, 1, pairs, co, true, true, &scales);
+        correlate(moving.At(rotations, t.dx, t.dy), co);
     // v(k) = a + b k + c k^2 over k = -K..K: sum k = sum k^3 = 0 decouples b.
     double s0 = 0, s2 = 0, s4 = 0, sv = 0, skv = 0, sk2v = 0;
     size_t best = 0;
@@ -374,8 +484,9 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
              step;
   }
   // The translation of the moving image unrotated by theta (window centred on the estimate).
-  t = CorrelateRecentred(engine, w, h, ref, mov, 1, {{0, 0, true, theta, t.dx, t.dy}}, co, true,
-                         true, &scales)[0];
+  const std::vector<internal::PairSpec>& last = moving.At({theta}, t.dx, t.dy);
+  t = CorrelateRecentred(engine, w, h, ref, moving.images(), moving.count(), last, co, true, true,
+                         moving.scales())[0];
 
   r.rotation = WrapAngle(theta);
   const double c = std::cos(theta), s = std::sin(theta);
@@ -389,6 +500,21 @@ Registration FmtRegister(const Engine& engine, const Image& reference, const Ima
   r.hyy = t.hyy;
   r.rotation_curvature = rotation_curvature;
   return r;
+}
+
+}  // namespace
+
+Registration FmtRegister(const Engine& engine, const Image& reference, const Image& moving,
+                         const FmtOptions& options) {
+  CheckSameSize(reference, moving);
+  return Register(engine, reference, &moving, nullptr, options);
+}
+
+Registration FmtRegister(const Engine& engine, const Image& reference, const RotatedImageFn& moving,
+                         const FmtOptions& options) {
+  CheckImage(reference, "reference");
+  if (!moving) throw Error(ErrorCode::kInvalidArgument, "fmt: no moving image to draw");
+  return Register(engine, reference, nullptr, &moving, options);
 }
 
 }  // namespace gridloc

@@ -38,3 +38,9 @@ add_test(NAME SpectralTwin.FftwRigorUnknown COMMAND gridloc_unit_tests
          --gtest_filter=SpectralTwin.FftwRigorComesFromTheEnvironment)
 set_tests_properties(SpectralTwin.FftwRigorUnknown PROPERTIES LABELS unit
                      ENVIRONMENT "${GRIDLOC_TEST_ENV};GRIDLOC_FFTW_RIGOR=bogus")
+
+# The command line's frame log (tests/cli/frame_log.sh) on the tiny simulated run.
+add_test(NAME Cli.LocalizeFrameLogCarriesTheMapMatch
+         COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/cli/frame_log.sh $<TARGET_FILE:gridloc_cli>)
+set_tests_properties(Cli.LocalizeFrameLogCarriesTheMapMatch PROPERTIES LABELS integration
+                     ENVIRONMENT "${GRIDLOC_TEST_ENV}")

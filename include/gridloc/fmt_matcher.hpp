@@ -32,6 +32,15 @@ struct FmtMatchOptions {
   // rotation peak).
   GridChannel map_channel = GridChannel::kWeight;
   double taper_m = 3.0;
+  // The scan is drawn (DrawCloud) at every rotation the registration tries, with a Gaussian
+  // splat of splat_sigma cells (FmtRegister's RotatedImageFn): resampled from one image, the
+  // rotation stayed near the prediction's (on the large simulated run, from predictions 0.3 deg
+  // off in heading, the matches corrected 0.13 deg of it), and in a field with 20-180 points per
+  // scan its heading drifted 2.4 deg off with the prediction, reported as tracking at 0.5-0.76 m
+  // off. Drawn bilinearly instead, each rotation's image differs by its points' sub-cell
+  // positions and the translation peak's height is noisy across rotations: the small run's
+  // heading median was 0.025 deg against 0.018 deg with 0.7 (0.020 deg at 0.4, 0.019 at 1.0).
+  double splat_sigma = 0.7;
   // The registration (see gridloc/spectral.hpp). No Hann window: both images are discs already
   // (the window's fixed, axis-aligned spectrum would pull the rotation towards 0). Measured on
   // the small simulated run (tests/integration/test_fmt_matching.cpp, 30 frames, predictions up

@@ -4,6 +4,7 @@
 // translation). Grids become images with ImageFromGrid or ImageFromCloud.
 #pragma once
 
+#include <functional>
 #include <vector>
 
 #include "gridloc/dataset.hpp"
@@ -36,9 +37,18 @@ enum class GridChannel {
 // kWeight on a values-only grid (it has no weights).
 Image ImageFromGrid(const Grid& grid, GridChannel channel = GridChannel::kValue);
 // The weights of a cloud (sensor frame) placed at `pose` (sensor in the frame of `geometry`,
-// metres and radians, z ignored), splatted bilinearly onto the cell centres of `geometry`
-// (pixel (x, y) = cell (x, y)). Throws Error for an empty geometry or non-finite points or pose.
-Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry);
+// metres and radians, z ignored), splatted onto the cell centres of `geometry` (pixel (x, y) =
+// cell (x, y)): bilinearly (splat_sigma 0), or by a Gaussian of splat_sigma cells over the
+// 2 ceil(3 splat_sigma) cells per axis around the point, normalized to the point's weight.
+// Along an axis, a bilinear splat's response to a point varies with its sub-cell position by up
+// to 27 % in magnitude at 0.24 cycles per cell (5 % at 0.1), a Gaussian's of 0.7 cells by 1.3 %
+// (0.07 %): images of a cloud drawn at nearby poses then differ by the motion alone. Throws Error
+// for an empty geometry, non-finite points or pose, and a splat_sigma outside [0, 4].
+Image ImageFromCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry,
+                     double splat_sigma = 0.0);
+// The same added into `pixels` (geometry.width x geometry.height, row-major).
+void DrawCloud(const WeightedCloud& cloud, const Pose2& pose, const GridGeometry& geometry,
+               double splat_sigma, float* pixels);
 // The points of `cloud` with a positive weight within range_m of the sensor in the plane (what a
 // scan image is made of: LiDAR odometry and FMT map matching); the stamp is kept.
 WeightedCloud PointsWithin(const WeightedCloud& cloud, double range_m);
@@ -166,6 +176,22 @@ struct Registration {
 // (FmtOptions::refine_steps), then the translation of the unrotated moving image. Both images
 // must have the same power-of-two size; throws Error like PhaseCorrelate.
 Registration FmtRegister(const Engine& engine, const Image& reference, const Image& moving,
+                         const FmtOptions& options = {});
+
+// Draws the moving image unrotated by `rotation` radians into `pixels` (the reference's size,
+// row-major, zero on entry): what FmtRegister samples from a raster moving image m at pixel p,
+// m(R(rotation) (p - c) + c), drawn from the content itself instead (e.g. a scan by DrawCloud at
+// its pose turned by -rotation about the centre of pixel c). Called for several rotations at
+// once from different threads.
+using RotatedImageFn = std::function<void(double rotation, float* pixels)>;
+// FmtRegister with every rotation the correlations try drawn by `moving` instead of resampled.
+// Bilinear resampling attenuates fine structure by an amount that varies across the image at any
+// rotation but 0, so that rotations near 0 correlate better than they should: on the large
+// simulated run, map matches from predictions 0.3 deg off in heading corrected about half of
+// it. Drawn (with a Gaussian splat, ImageFromCloud), their headings from predictions 0.3 deg
+// either side of the truth lie within 0.03 deg of each other (tests/integration/
+// test_fmt_matching.cpp). Throws Error like the raster form.
+Registration FmtRegister(const Engine& engine, const Image& reference, const RotatedImageFn& moving,
                          const FmtOptions& options = {});
 
 }  // namespace gridloc

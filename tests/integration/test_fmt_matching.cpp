@@ -1,6 +1,7 @@
 // FMT map matching (Rohde §IV-A) on the small simulated run (map changes included) against the
 // map of its mapping run: from predictions up to 0.5 m and 1 deg off, the match recovers the
-// true pose within centimetres, and its reported covariance is not overconfident.
+// true pose within centimetres, its reported covariance is not overconfident, and its heading
+// does not follow the prediction's.
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -66,6 +67,12 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
                     ErrorCode::kInvalidArgument);
           b = o;
           b.points_sigma_rad = bad;
+          EXPECT_EQ(testing::ErrorCodeOf([&] { MatchFmt(engine, cloud, sub.grid, pred, b); }),
+                    ErrorCode::kInvalidArgument);
+        }
+        for (const double bad : {-0.1, 4.5, std::nan("")}) {  // the scan's splat, cells
+          FmtMatchOptions b = o;
+          b.splat_sigma = bad;
           EXPECT_EQ(testing::ErrorCodeOf([&] { MatchFmt(engine, cloud, sub.grid, pred, b); }),
                     ErrorCode::kInvalidArgument);
         }
@@ -145,6 +152,49 @@ TEST(FmtMatching, RecoversTheTruePoseOnTheSmallRun) {
   // these 20 were (NEES up to 434: errors of 0.11-0.18 deg at sigmas of 0.008-0.012 deg).
   const auto beyond = std::count_if(nees.begin(), nees.end(), [](double v) { return v > 11.34; });
   EXPECT_LE(beyond, frames / 10) << "of " << frames << " matches beyond the NEES 99 % quantile";
+}
+
+// The localizer's narrowest rotation window (+-0.5 deg, one step each side), from predictions at
+// the true position turned by -0.3, 0 and +0.3 deg: the matched heading is the same from all
+// three. With the scan's image resampled for each rotation tried, the rotations near the
+// prediction's correlated best (resampling attenuates fine structure at any rotation but 0)
+// and the match corrected about half of a 0.3 deg error: headings 0.3 deg apart.
+TEST(FmtMatching, TheHeadingDoesNotFollowThePrediction) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  FmtMatchOptions o;
+  o.fmt.max_rotation = o.fmt.rotation_step = 0.5 * kDeg;
+  o.max_shift_m = 0.5;
+  constexpr int kFrames = 12;
+  std::vector<double> spread_deg, err_deg;
+  for (int t = 0; t < kFrames; ++t) {
+    const int k = static_cast<int>((t + 0.5) * ds.size() / kFrames);
+    const Pose2& truth = run.truth[k];
+    const WeightedCloud cloud = engine.WeightPoints(ds.ReadScan(k), ds.DefaultWeighting());
+    const SubmapValues cells =
+        maps.SubmapCellValues(truth.x, truth.y, 0.5 * o.image_size * 0.1 + 1.0, true);
+    double lo = 1e9, hi = -1e9;
+    for (const double turn : {-0.3, 0.0, 0.3}) {
+      const Pose2 pred{truth.x, truth.y, truth.yaw + turn * kDeg};
+      const double e =
+          std::remainder(MatchFmt(engine, cloud, cells, pred, o).pose.yaw - truth.yaw, 2 * M_PI) /
+          kDeg;
+      lo = std::min(lo, e);
+      hi = std::max(hi, e);
+      err_deg.push_back(std::fabs(e));
+    }
+    spread_deg.push_back(hi - lo);
+  }
+  std::printf(
+      "heading from predictions 0.3 deg either side: spread median %.4f max %.4f deg; error "
+      "median %.4f p90 %.4f deg\n",
+      Percentile(spread_deg, 0.5), Percentile(spread_deg, 1.0), Percentile(err_deg, 0.5),
+      Percentile(err_deg, 0.9));
+  EXPECT_LT(Percentile(spread_deg, 0.5), 0.05);
+  EXPECT_LT(Percentile(spread_deg, 1.0), 0.1);
+  EXPECT_LT(Percentile(err_deg, 0.5), 0.03);
 }
 
 }  // namespace

@@ -644,6 +644,50 @@ TEST_P(Spectral, BoundedSearchesStayInsideTheirWindow) {
   EXPECT_LT(r.hyy, 0.0);
 }
 
+// FmtRegister with the moving image drawn at every rotation tried (here rendered from the scene
+// itself) registers like the raster form: in a bounded window and by the polar step. A drawing
+// function that is empty, or draws a non-finite pixel, is refused.
+TEST_P(Spectral, DrawnRotationsRegisterLikeTheRaster) {
+  const int n = 256;
+  const SyntheticScene scene = RandomScene(43, n, n);
+  const Image ref = Render(scene, n, n);
+  for (const auto& [deg, tx, ty, bounded] :
+       {std::tuple{0.6, 2.5, -1.25, true}, std::tuple{-12.3, -4.4, 2.7, false}}) {
+    const double th = deg * M_PI / 180.0;
+    // The moving image unrotated by r: the scene turned by th - r, shifted by R(-r) (tx, ty).
+    const RotatedImageFn drawn = [&, th = th, tx = tx, ty = ty](double r, float* pixels) {
+      const Image img = Render(scene, n, n, th - r, std::cos(r) * tx + std::sin(r) * ty,
+                               -std::sin(r) * tx + std::cos(r) * ty);
+      std::copy(img.data.begin(), img.data.end(), pixels);
+    };
+    FmtOptions f;
+    if (bounded) {
+      f.max_rotation = 1.0 * M_PI / 180.0;
+      f.rotation_step = 0.25 * M_PI / 180.0;
+      f.correlation.max_shift = 10;
+    }
+    const Registration d = FmtRegister(engine_, ref, drawn, f);
+    const Registration r = FmtRegister(engine_, ref, Render(scene, n, n, th, tx, ty), f);
+    SCOPED_TRACE("rotation " + std::to_string(deg));
+    EXPECT_NEAR(d.rotation, th, 0.03 * M_PI / 180.0);
+    EXPECT_NEAR(d.dx, tx, 0.1);
+    EXPECT_NEAR(d.dy, ty, 0.1);
+    EXPECT_NEAR(d.rotation, r.rotation, 0.03 * M_PI / 180.0);
+    EXPECT_NEAR(d.dx, r.dx, 0.1);
+    EXPECT_NEAR(d.dy, r.dy, 0.1);
+    EXPECT_GT(d.psr, 10.0);
+    EXPECT_EQ(d.rotation_peak == 0.0, bounded) << "the polar step runs unbounded only";
+  }
+  EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ref, RotatedImageFn{}); }),
+            ErrorCode::kInvalidArgument);
+  const RotatedImageFn broken = [&](double, float* pixels) {
+    std::copy(ref.data.begin(), ref.data.end(), pixels);
+    pixels[17] = std::nanf("");
+  };
+  EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ref, broken); }),
+            ErrorCode::kInvalidArgument);
+}
+
 // The re-centred pass places its window from a pass on the images shrunk (2 x 2 means at 64 px,
 // 4 x 4 at 256 px); images whose means vanish (content modulated by (-1)^(x + y) in constant
 // 2 x 2 blocks) make that pass refuse them, and the full-size pass takes its place.
@@ -745,27 +789,65 @@ TEST(SpectralImages, CloudSplatKeepsTheWeightAndItsCentroid) {
       {1.03f, 0.51f, 0.0f, 2.0f}, {-0.77f, 0.12f, 1.0f, 1.0f}, {0.0f, 0.0f, 0.0f, 0.0f}};
   const GridGeometry g = GridGeometry::Centered(0.0, 0.0, 3.2, 0.1);
   const Pose2 pose{0.2, -0.1, 0.3};
-  const Image img = ImageFromCloud(cloud, pose, g);
-  double total = 0.0, mx = 0.0, my = 0.0;
-  for (int y = 0; y < img.height; ++y)
-    for (int x = 0; x < img.width; ++x) {
-      total += img.at(x, y);
-      mx += img.at(x, y) * (g.origin_x + (x + 0.5) * g.resolution);
-      my += img.at(x, y) * (g.origin_y + (y + 0.5) * g.resolution);
-    }
   double ex = 0.0, ey = 0.0;
   for (const WeightedPoint& q : cloud.points) {
     ex += q.w * (pose.x + std::cos(pose.yaw) * q.x - std::sin(pose.yaw) * q.y);
     ey += q.w * (pose.y + std::sin(pose.yaw) * q.x + std::cos(pose.yaw) * q.y);
   }
-  EXPECT_NEAR(total, 3.0, 1e-5);
-  EXPECT_NEAR(mx / total, ex / 3.0, 1e-5) << "bilinear splatting keeps the weighted centroid";
-  EXPECT_NEAR(my / total, ey / 3.0, 1e-5);
+  // Bilinear (0) and Gaussian splats keep the weight and its centroid: exactly, and for a
+  // Gaussian of 0.7 cells within 5e-4 cell (its truncation to 6 cells per axis, asymmetric about
+  // the point, moves it by up to 3e-4 cell).
+  for (const double sigma : {0.0, 0.7}) {
+    const double tol = sigma > 0.0 ? 5e-4 * g.resolution : 1e-5;
+    const Image img = ImageFromCloud(cloud, pose, g, sigma);
+    double total = 0.0, mx = 0.0, my = 0.0;
+    for (int y = 0; y < img.height; ++y)
+      for (int x = 0; x < img.width; ++x) {
+        total += img.at(x, y);
+        mx += img.at(x, y) * (g.origin_x + (x + 0.5) * g.resolution);
+        my += img.at(x, y) * (g.origin_y + (y + 0.5) * g.resolution);
+      }
+    EXPECT_NEAR(total, 3.0, 1e-5) << sigma;
+    EXPECT_NEAR(mx / total, ex / 3.0, tol) << sigma;
+    EXPECT_NEAR(my / total, ey / 3.0, tol) << sigma;
+    // DrawCloud adds into what is there.
+    Image twice = img;
+    DrawCloud(cloud, pose, g, sigma, twice.data.data());
+    for (size_t i = 0; i < img.data.size(); ++i) ASSERT_EQ(twice.data[i], 2.0f * img.data[i]);
+  }
+  // What a splat is for: the image of one point, at 0.24 cycles per cell, is the same up to its
+  // phase wherever within a cell the point lies (the Gaussian's magnitude within 1.3 %, the
+  // bilinear splat's within 27 %).
+  const auto magnitude = [&](double sigma, double sub_cell) {
+    WeightedCloud one;
+    one.points = {{static_cast<float>(sub_cell * g.resolution), 0.0f, 0.0f, 1.0f}};
+    const Image img = ImageFromCloud(one, Pose2{}, g, sigma);
+    std::complex<double> sum = 0.0;
+    for (int y = 0; y < img.height; ++y)
+      for (int x = 0; x < img.width; ++x)
+        sum += static_cast<double>(img.at(x, y)) * std::polar(1.0, -2.0 * M_PI * 0.24 * x);
+    return std::abs(sum);
+  };
+  for (const auto& [sigma, spread] : {std::pair{0.0, 0.30}, std::pair{0.7, 0.014}}) {
+    double lo = 1e9, hi = 0.0;
+    for (double d = 0.0; d < 1.0; d += 0.05) {
+      lo = std::min(lo, magnitude(sigma, d));
+      hi = std::max(hi, magnitude(sigma, d));
+    }
+    EXPECT_LT((hi - lo) / hi, spread) << sigma;
+    if (sigma == 0.0) {
+      EXPECT_GT((hi - lo) / hi, 0.2) << "the bilinear splat's varies";
+    }
+  }
   WeightedCloud nan = cloud;
   nan.points[0].y = std::nanf("");
   EXPECT_THROW(ImageFromCloud(nan, pose, g), Error);
   EXPECT_THROW(ImageFromCloud(cloud, {std::nan(""), 0.0, 0.0}, g), Error);
   EXPECT_THROW(ImageFromCloud(cloud, pose, GridGeometry{}), Error);
+  for (const double bad : {-0.1, 4.5, std::nan("")})
+    EXPECT_EQ(testing::ErrorCodeOf([&] { ImageFromCloud(cloud, pose, g, bad); }),
+              ErrorCode::kInvalidArgument)
+        << bad;
   Grid grid(GridGeometry::Centered(0.0, 0.0, 1.6, 0.1));
   grid.value()[grid.CellIndex(0.35, -0.25)] = 77;
   const Image from_grid = ImageFromGrid(grid);

@@ -1,0 +1,53 @@
+#!/usr/bin/env bash
+# `gridloc localize --frame-log` on the tiny simulated run: every row has the header's columns;
+# a frame that ran FMT matching carries its match (pose, points, refused flag, integrity
+# residual, CUSUM statistic) within 0.3 m of the estimate when tracking; ml frames leave the
+# match columns empty; the motion errors' columns are on every row. Usage: frame_log.sh GRIDLOC
+set -euo pipefail
+bin=$1
+dir=$(mktemp -d)
+trap 'rm -rf "$dir"' EXIT
+"$bin" simulate --scenario tiny --seed 1 --out "$dir/run" > /dev/null 2>&1
+"$bin" map build --dataset "$dir/run/mapping" --out "$dir/map" > /dev/null 2>&1
+for method in fmt ml; do
+  "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --method "$method" \
+    --frames 0:60 --out "$dir/$method.txt" --report "$dir/$method.json" \
+    --frame-log "$dir/$method.csv" > /dev/null 2>&1
+  # The estimate per stamp, then the log.
+  awk -F, -v method="$method" '
+    FNR == NR { if ($1 !~ /^#/) { split($0, f, " "); ex[f[1] + 0] = f[2]; ey[f[1] + 0] = f[3] }; next }
+    FNR == 1 {
+      n = NF
+      for (i = 1; i <= NF; ++i) col[$i] = i
+      split("stamp status fmt_ms match_x match_y match_yaw match_points match_refused " \
+            "residual_m cusum_m gyro_bias_deg_s odometry_scale", want, " ")
+      for (w in want) if (!(want[w] in col)) { print "no column " want[w]; bad = 1; exit 1 }
+      next
+    }
+    NF != n { print "row " FNR " has " NF " fields, the header " n; bad = 1; exit 1 }
+    $col["odometry_scale"] == "" { print "no odometry scale: " $0; bad = 1; exit 1 }
+    method == "ml" && ($col["match_points"] != 0 || $col["match_x"] != "") {
+      print "ml frame with a map match: " $0; bad = 1; exit 1
+    }
+    method == "fmt" && $col["fmt_ms"] > 0 {
+      if ($col["match_points"] <= 0 || $col["match_x"] == "" || $col["cusum_m"] == "") {
+        print "FMT frame without its match: " $0; bad = 1; exit 1
+      }
+      ++matched
+      s = $col["stamp"] + 0
+      if ($col["status"] == "tracking" && s in ex) {
+        d = sqrt(($col["match_x"] - ex[s]) ^ 2 + ($col["match_y"] - ey[s]) ^ 2)
+        if (d > worst) worst = d
+        ++near
+      }
+    }
+    END {
+      if (bad) exit 1
+      if (FNR < 50 || (method == "fmt" && (near < 30 || worst > 0.3))) {
+        print method ": " FNR - 1 " rows, " near + 0 " tracking matches, the farthest " worst " m"
+        exit 1
+      }
+      print method ": " FNR - 1 " rows; " matched + 0 " FMT matches, the farthest of " near + 0 \
+            " tracking ones " worst + 0 " m from the estimate"
+    }' "$dir/$method.txt" "$dir/$method.csv"
+done
