@@ -28,14 +28,25 @@ GridGeometry FmtWindow(const GridGeometry& lattice, double x, double y, int imag
   return g;
 }
 
+namespace {
+
+// The position (metres) of the centre of pixel (width / 2, height / 2) of g: FmtRegister's
+// rotation centre c.
+Eigen::Vector2d RotationCentre(const GridGeometry& g) {
+  return {g.origin_x + (g.width / 2 + 0.5) * g.resolution,
+          g.origin_y + (g.height / 2 + 0.5) * g.resolution};
+}
+
+}  // namespace
+
 // FmtRegister: moving(R(rot) (p - c) + c + d) ~ reference(p) in pixels. The moving image is the
 // scan rendered at the prediction P^, the reference the map, so in metres the map A = P^ P^-1
 // (P the true pose) is q -> R(rot) (q - c) + c + res d, with c the centre pixel's position:
 // P = A^-1 P^.
 Pose2 PoseFromRegistration(const Registration& r, const Pose2& prediction, const GridGeometry& g) {
   const double res = g.resolution;
-  const double cx = g.origin_x + (g.width / 2 + 0.5) * res;
-  const double cy = g.origin_y + (g.height / 2 + 0.5) * res;
+  const Eigen::Vector2d centre = RotationCentre(g);
+  const double cx = centre.x(), cy = centre.y();
   const double c = std::cos(r.rotation), s = std::sin(r.rotation);
   const double tx = cx + res * r.dx - (c * cx - s * cy);
   const double ty = cy + res * r.dy - (s * cx + c * cy);
@@ -80,8 +91,8 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   // The scan unrotated by theta about the window's centre pixel c (what FmtRegister would
   // sample from its image, drawn from the points instead): rendered at the prediction turned
   // by -theta about c.
-  const double cx = win.origin_x + (win.width / 2 + 0.5) * res;
-  const double cy = win.origin_y + (win.height / 2 + 0.5) * res;
+  const Eigen::Vector2d centre = RotationCentre(win);
+  const double cx = centre.x(), cy = centre.y();
   const RotatedImageFn moving = [&](double theta, float* pixels) {
     const double c = std::cos(theta), s = std::sin(theta);
     const double px = prediction.x - cx, py = prediction.y - cy;

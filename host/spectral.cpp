@@ -337,8 +337,9 @@ class MovingImages {
       for (const double a : rotations) pairs_.push_back({0, 0, true, a, wdx, wdy});
       return pairs_;
     }
-    // Each image zeroed and drawn on its own thread (a serial 9 MB zero fill and nine drawings
-    // of a scan were a tenth of the localizer's FMT stage); the first error is rethrown.
+    // Each image zeroed and drawn on its own thread (zeroed and drawn one after another, the
+    // tiny run's fmt took 9 % longer than with the raster, on all threads 3 %); the first
+    // error is rethrown.
     if (stack_.size() < plane_ * rotations.size()) stack_.resize(plane_ * rotations.size());
     const int count = static_cast<int>(rotations.size());
     std::exception_ptr error;
