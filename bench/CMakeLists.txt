@@ -4,8 +4,10 @@
 find_package(benchmark REQUIRED)
 
 add_executable(gridloc_bench gridloc_bench.cpp)
-# FFTW (found by the library's CMakeLists) for the textbook FFTW phase correlation peer.
-target_link_libraries(gridloc_bench PRIVATE gridloc_test_support benchmark::benchmark PkgConfig::FFTW3F)
+# FFTW (found by the library's CMakeLists) for the textbook FFTW phase correlation peer; OpenMP
+# to run the OpenCV peer's batch on every core.
+target_link_libraries(gridloc_bench PRIVATE gridloc_test_support benchmark::benchmark PkgConfig::FFTW3F
+                      OpenMP::OpenMP_CXX)
 target_compile_options(gridloc_bench PRIVATE ${GRIDLOC_WARNINGS})
 
 # The peer library of Guo's implementation (Debian libmrpt-dev, installed by scripts/setup.sh):

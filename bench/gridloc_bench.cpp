@@ -12,6 +12,7 @@
 // grow-only device buffers are allocated before timing starts.
 #include <benchmark/benchmark.h>
 #include <fftw3.h>
+#include <omp.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -576,6 +577,39 @@ void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const Spec
   }
   state.SetItemsProcessed(state.iterations());
   state.counters["error_px"] = ShiftError(*in, shift.x, shift.y);
+}
+
+// The batch's registrations (BM_PhaseCorrelateBatch's inputs) on cv::phaseCorrelate, spread over
+// every OpenMP thread: the throughput OpenCV reaches on the whole machine, one call per thread
+// (a call runs on one core: two concurrent calls take about as long as one on the 2-core VM).
+// Each call windows fresh copies, as in BM_PhaseCorrelateOpenCv. error_px: the batch's largest.
+void BM_PhaseCorrelateOpenCvBatch(benchmark::State& state,
+                                  std::shared_ptr<const SpectralBatch> in) {
+  const int n = in->reference.width, count = static_cast<int>(in->moving.size());
+  const cv::Mat a(n, n, CV_32F, const_cast<float*>(in->reference.data.data()));
+  cv::Mat window;
+  cv::createHanningWindow(window, a.size(), CV_32F);
+  std::vector<cv::Point2d> shifts(count);
+  for (auto _ : state) {
+#pragma omp parallel
+    {
+      cv::Mat ac(n, n, CV_32F), bc(n, n, CV_32F);
+#pragma omp for schedule(dynamic)
+      for (int i = 0; i < count; ++i) {
+        const cv::Mat b(n, n, CV_32F, const_cast<float*>(in->moving[i].data.data()));
+        a.copyTo(ac);
+        b.copyTo(bc);
+        shifts[i] = cv::phaseCorrelate(ac, bc, window);
+      }
+    }
+  }
+  double worst = 0.0;
+  for (int i = 0; i < count; ++i)
+    worst = std::max(
+        worst, std::hypot(shifts[i].x - in->shifts[i].first, shifts[i].y - in->shifts[i].second));
+  state.counters["error_px"] = worst;
+  state.counters["threads"] = omp_get_max_threads();
+  state.SetItemsProcessed(state.iterations() * count);
 }
 
 // The textbook phase correlation on FFTW (what a user would write with it): Hann window,
@@ -1202,6 +1236,9 @@ int main(int argc, char** argv) {
         for (const auto& [impl, engine] : engines)
           Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", impl, "512_batch8").c_str(),
                                                  BM_PhaseCorrelateBatch, engine, batch));
+        Configure(
+            benchmark::RegisterBenchmark(Name("PhaseCorrelate", "opencv", "512_batch8").c_str(),
+                                         BM_PhaseCorrelateOpenCvBatch, batch));
         // Map matching's configuration (gridloc/fmt_matcher.hpp, the localizer's windows at their
         // minimum: +-0.5 deg in 3 rotations, refined by 5, shift within +-0.5 m).
         gridloc::FmtOptions tracking = gridloc::FmtMatchOptions{}.fmt;

@@ -174,6 +174,10 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   Require(o.fmt_rotation_steps >= 1, "fmt_rotation_steps must be >= 1");
   Require(o.fused_window_m > 0.0 && o.fused_window_rad > 0.0, "fused windows must be > 0");
   Require(o.gps_gate > 0.0, "gps_gate must be > 0");
+  Require(o.gps_correlation_s > 0.0 && std::isfinite(o.gps_correlation_s),
+          "gps_correlation_s must be > 0 and finite");
+  Require(o.fmt_match_correlation_m >= 0.0 && std::isfinite(o.fmt_match_correlation_m),
+          "fmt_match_correlation_m must be >= 0 and finite");
   Require(o.lidar_odometry_sigma_m > 0.0 && o.lidar_odometry_sigma_rad > 0.0,
           "LiDAR odometry sigmas must be > 0");
   Require(o.gyro_bias_walk >= 0.0 && std::isfinite(o.gyro_bias_walk) &&
@@ -207,6 +211,7 @@ void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double s
   initialized_ = true;
   integrity_.Reset();
   field_->valid = false;
+  last_gps_update_ = -INFINITY;
 }
 
 void Localizer::UseGps(std::vector<GpsFix> gps) {
@@ -232,6 +237,8 @@ void Localizer::StartFromGps(std::vector<GpsFix> gps) {
   initialized_ = true;
   field_->valid = false;
   integrity_.Reset();
+  last_gps_update_ = -INFINITY;
+  dead_reckoning_active_ = false;
 }
 
 WeightedCloud Localizer::MatchedPoints(const WeightedCloud& cloud) const {
@@ -259,6 +266,7 @@ void Localizer::Accept(const ScanMatchResult& m, double stamp) {
 }
 
 void Localizer::SetAnchor() {
+  dead_reckoning_active_ = false;
   anchor_pose_ = pose_;
   anchor_covariance_ = covariance_;
   anchor_stamp_ = stamp_;
@@ -426,6 +434,18 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
   const double quality = r->fmt.registration.peak;
   Pose2 z = r->fmt.pose;
   Eigen::Matrix3d R = r->fmt.covariance;
+  if (options_.method == LocalizerMethod::kFmt && options_.fmt_match_correlation_m > 0.0 &&
+      r->fmt.points > 0) {
+    // The structure term, correlated along the path (LocalizerOptions::fmt_match_correlation_m).
+    const double n = static_cast<double>(r->fmt.points);
+    const double pm = fo.points_sigma_m * std::pow(n, -0.75), pr = fo.points_sigma_rad / n;
+    const double ds = std::fabs(motion_.DistanceAt(stamp) - motion_.DistanceAt(anchor_stamp_));
+    const double phi = std::exp(-ds / options_.fmt_match_correlation_m);
+    const double extra = std::min((1.0 + phi) / std::max(1.0 - phi, 1e-12), 1e6) - 1.0;
+    R(0, 0) += pm * pm * extra;
+    R(1, 1) += pm * pm * extra;
+    R(2, 2) += pr * pr * extra;
+  }
 
   if (options_.method == LocalizerMethod::kFused) {
     // ML candidate scoring around the FMT match (Guo eqs. 9-10): the sub-cell pose and the
@@ -530,13 +550,60 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
   return true;
 }
 
-MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
-  MotionIncrement inc = motion_.Increment(t0, t1);
-  inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
-  inc.dx *= odometry_scale_;
-  inc.dy *= odometry_scale_;
-  inc.distance_m *= odometry_scale_;
+namespace {
+
+// `inc` with the gyro bias (rad/s) and the distance scale taken out.
+MotionIncrement Corrected(MotionIncrement inc, double yaw_rate_bias, double odometry_scale) {
+  inc.dyaw -= yaw_rate_bias * (inc.t1 - inc.t0);
+  inc.dx *= odometry_scale;
+  inc.dy *= odometry_scale;
+  inc.distance_m *= odometry_scale;
   return inc;
+}
+
+}  // namespace
+
+MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
+  return Corrected(motion_.Increment(t0, t1), yaw_rate_bias_, odometry_scale_);
+}
+
+void Localizer::PropagateDeadReckoning(const Pose2& from, const MotionIncrement& inc) {
+  using Matrix5d = Eigen::Matrix<double, 5, 5>;
+  if (!dead_reckoning_active_) {
+    dead_reckoning_.setZero();
+    dead_reckoning_.topLeftCorner<3, 3>() = covariance_;
+    dead_reckoning_(3, 3) = yaw_rate_bias_var_;
+    dead_reckoning_(4, 4) = odometry_scale_var_;
+    dead_reckoning_active_ = true;
+  }
+  // The increment's own noise: the model's without its bias and scale terms, which the states
+  // carry.
+  MotionNoise noise = motion_.options().noise;
+  noise.yaw_rate_bias_sigma = 0.0;
+  noise.distance_scale_sigma = 0.0;
+  const double dt = inc.t1 - inc.t0;
+  const Eigen::Matrix3d q = motion_.Increment(inc.t0, inc.t1, noise).covariance;
+  const double c = std::cos(from.yaw), s = std::sin(from.yaw);
+  Eigen::Matrix3d rot = Eigen::Matrix3d::Identity();
+  rot.topLeftCorner<2, 2>() << c, -s, s, c;
+  // x' = x + R(yaw) d, yaw' = yaw + dyaw with d = k d_raw and dyaw = dyaw_raw - b dt.
+  Matrix5d F = Matrix5d::Identity();
+  F(0, 2) = -s * inc.dx - c * inc.dy;
+  F(1, 2) = c * inc.dx - s * inc.dy;
+  F(2, 3) = -dt;
+  const double k = odometry_scale_ > 0.0 ? odometry_scale_ : 1.0;
+  F(0, 4) = (c * inc.dx - s * inc.dy) / k;
+  F(1, 4) = (s * inc.dx + c * inc.dy) / k;
+  Matrix5d Q = Matrix5d::Zero();
+  Q.topLeftCorner<3, 3>() = rot * q * rot.transpose();
+  Q(3, 3) =
+      options_.track_motion_errors ? options_.gyro_bias_walk * options_.gyro_bias_walk * dt : 0.0;
+  Q(4, 4) = options_.track_motion_errors
+                ? options_.odometry_scale_walk * options_.odometry_scale_walk * dt
+                : 0.0;
+  const Matrix5d P = F * dead_reckoning_ * F.transpose() + Q;
+  dead_reckoning_ = 0.5 * (P + P.transpose());
+  covariance_ = dead_reckoning_.topLeftCorner<3, 3>();
 }
 
 void Localizer::TrackMotionErrors(const Pose2& match, const Eigen::Matrix3d& match_cov,
@@ -590,13 +657,39 @@ void Localizer::FuseGps(double stamp, FrameResult* r) {
   Eigen::Matrix2d rot;
   rot << c, -s, s, c;
   const double x = fix->x + c * inc.dx - s * inc.dy, y = fix->y + s * inc.dx + c * inc.dy;
-  const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * (fix->sigma_m * fix->sigma_m) +
-                            rot * inc.covariance.topLeftCorner<2, 2>() * rot.transpose();
+  const Eigen::Matrix2d carry = rot * inc.covariance.topLeftCorner<2, 2>() * rot.transpose();
+  const double fix_var = fix->sigma_m * fix->sigma_m;
   PoseEstimate e{pose_, covariance_};
-  if (PositionInnovation(e, x, y, R) > options_.gps_gate) return;
-  KalmanUpdatePosition(&e, x, y, R);
+  // The gate takes the fix at its stated error: a jump is far outside it whatever came before.
+  if (PositionInnovation(e, x, y, Eigen::Matrix2d::Identity() * fix_var + carry) >
+      options_.gps_gate)
+    return;
+  // The update takes the fix's error as what it is, a first-order Gauss-Markov process with
+  // time constant gps_correlation_s: after a fix fused dt earlier (correlation phi = e^{-dt /
+  // tau}) it brings (1 - phi) / (1 + phi) of an independent fix's information, as N such fixes
+  // in a row bring N (1 - phi) / (1 + phi) (an AR(1) sequence's effective sample size).
+  const double phi = std::exp(-(fix->stamp - last_gps_update_) / options_.gps_correlation_s);
+  const double inflation = (1.0 + phi) / std::max(1.0 - phi, 1e-12);
+  // The heading is kept: a 10 m fix says next to nothing about it, but through the estimate's
+  // heading-position covariance the fixes' wander would turn it.
+  const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * (fix_var * inflation) + carry;
+  KalmanUpdatePositionKeepingHeading(&e, x, y, R);
+  last_gps_update_ = fix->stamp;
   pose_ = e.pose;
   covariance_ = e.covariance;
+  if (dead_reckoning_active_) {
+    // The same gain on the dead reckoning's states (the heading, bias and scale kept), in Joseph
+    // form: its pose block is e.covariance.
+    using Matrix5d = Eigen::Matrix<double, 5, 5>;
+    const Eigen::Matrix2d S = dead_reckoning_.topLeftCorner<2, 2>() + R;
+    Eigen::Matrix<double, 5, 2> K = Eigen::Matrix<double, 5, 2>::Zero();
+    K.topRows<2>() = dead_reckoning_.topLeftCorner<2, 2>() * S.inverse();
+    Matrix5d IK = Matrix5d::Identity();
+    IK.leftCols<2>() -= K;
+    const Matrix5d P = IK * dead_reckoning_ * IK.transpose() + K * R * K.transpose();
+    dead_reckoning_ = 0.5 * (P + P.transpose());
+    covariance_ = dead_reckoning_.topLeftCorner<3, 3>();
+  }
   r->gps_fused = true;
 }
 
@@ -649,11 +742,21 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   r.motion = inc.status;
 
   auto fall_back = [&](const std::string& why) {
-    pose_ = prediction;
-    covariance_ = predicted_cov;
     ++consecutive_degraded_;
     status_ =
         consecutive_degraded_ >= options_.lost_after ? TrackStatus::kLost : TrackStatus::kDegraded;
+    // Lost, the estimate is the dead reckoning, and its covariance carries the gyro bias and
+    // distance scale errors as states. Chained per increment with the model's sigmas, a bias
+    // error added as white noise, where its heading error grows linearly: on the small simulated
+    // run dead-reckoned from the start, 2.4 deg and 7.8 m were reported after 60 s, 16.9 deg and
+    // 45 m off (now 36 deg and 96 m, from the model's 0.6 deg/s). A tracked bias's variance and
+    // its walk (gyro_bias_walk) grow it more slowly: the large run's 27 s without structure end
+    // at 3.0 deg reported, 0.16 deg off.
+    if (status_ == TrackStatus::kLost)
+      PropagateDeadReckoning(pose_, inc);
+    else
+      covariance_ = predicted_cov;
+    pose_ = prediction;
     r.status = status_;
     r.reason = why;
     if (inc.status != MotionStatus::kOk) r.reason += "; prediction: " + inc.reason;

@@ -107,6 +107,10 @@ double MotionModel::YawRateAt(double t) const {
 }
 
 MotionIncrement MotionModel::Increment(double t0, double t1) const {
+  return Increment(t0, t1, options_.noise);
+}
+
+MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& n) const {
   Require(std::isfinite(t0) && std::isfinite(t1), "non-finite time");
   if (t1 < t0) {
     std::ostringstream m;
@@ -159,7 +163,6 @@ MotionIncrement MotionModel::Increment(double t0, double t1) const {
   inc.dy = y;
 
   // Covariance as one step of the totals (ds, dtheta, lateral) along the mid-heading.
-  const MotionNoise& n = options_.noise;
   const double ds = inc.distance_m, dt = t1 - t0, ads = std::fabs(ds);
   double var_s = std::pow(n.distance_scale_sigma * ds, 2) + n.distance_noise_var_per_m * ads +
                  std::pow(options_.missing_speed_sigma_mps * inc.missing_odometry_s, 2);

@@ -24,16 +24,18 @@ void RequireCovariance(const Eigen::Matrix<double, N, N>& P, const char* what) {
           std::string(what) + " is not positive definite");
 }
 
-// x <- x + K nu with H a selection of the state's first M components (M = 2: position, 3: pose).
+// x <- x + K nu with H a selection of the state's first M components (M = 2: position, 3: pose);
+// keep_heading: the heading's row of K zeroed (a Schmidt consider state).
 template <int M>
 double Update(PoseEstimate* e, const Eigen::Matrix<double, M, 1>& nu,
-              const Eigen::Matrix<double, M, M>& R) {
+              const Eigen::Matrix<double, M, M>& R, bool keep_heading = false) {
   RequireCovariance<3>(e->covariance, "the estimate's covariance");
   RequireCovariance<M>(R, "the measurement covariance");
   const Eigen::Matrix<double, M, 3> H = Eigen::Matrix<double, M, 3>::Identity();
   const Eigen::Matrix3d& P = e->covariance;
   const Eigen::Matrix<double, M, M> S = H * P * H.transpose() + R;
-  const Eigen::Matrix<double, 3, M> K = P * H.transpose() * S.inverse();
+  Eigen::Matrix<double, 3, M> K = P * H.transpose() * S.inverse();
+  if (keep_heading) K.row(2).setZero();
   const Eigen::Vector3d dx = K * nu;
   e->pose = {e->pose.x + dx(0), e->pose.y + dx(1), std::remainder(e->pose.yaw + dx(2), 2 * M_PI)};
   const Eigen::Matrix3d IK = Eigen::Matrix3d::Identity() - K * H;  // Joseph form
@@ -55,6 +57,12 @@ double KalmanUpdatePose(PoseEstimate* e, const Pose2& z, const Eigen::Matrix3d& 
 double KalmanUpdatePosition(PoseEstimate* e, double x, double y, const Eigen::Matrix2d& R) {
   Require(std::isfinite(x) && std::isfinite(y), "non-finite position measurement");
   return Update<2>(e, Eigen::Vector2d(x - e->pose.x, y - e->pose.y), R);
+}
+
+double KalmanUpdatePositionKeepingHeading(PoseEstimate* e, double x, double y,
+                                          const Eigen::Matrix2d& R) {
+  Require(std::isfinite(x) && std::isfinite(y), "non-finite position measurement");
+  return Update<2>(e, Eigen::Vector2d(x - e->pose.x, y - e->pose.y), R, true);
 }
 
 double PositionInnovation(const PoseEstimate& e, double x, double y, const Eigen::Matrix2d& R) {

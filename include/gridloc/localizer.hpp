@@ -174,6 +174,17 @@ struct LocalizerOptions {
   // refinement (fmt.fmt.refine_steps) then refines. Small run, first 250 frames: 3 steps gave a
   // mean heading error of 0.043 deg at 192 ms per frame, 1 step 0.022 deg at 168 ms.
   int fmt_rotation_steps = 1;
+  // kFmt: what a match's scan structure costs it (FmtMatchOptions::points_sigma_m / N^0.75 and
+  // points_sigma_rad / N) is the same from one frame to the next while the scene is (a fence in
+  // a field keeps its ambiguity): that part of the match covariance is taken as a first-order
+  // Gauss-Markov error along the path, correlated over fmt_match_correlation_m, and inflated by
+  // (1 + phi) / (1 - phi), phi = e^{-ds / L}, ds the distance driven since the last accepted
+  // match (the peak-shape part stays independent). 0: every match's error taken as new. On the
+  // large simulated run, consecutive 35-40-point matches in the fields had otherwise brought the
+  // filter's sigma to 0.06 m while 0.59 m off; with 5 m, the mean error went from 0.076 to
+  // 0.054 m, the tracking frames beyond 3 sigma from 2.5 % to 0.2 %, and the largest error while
+  // tracking from 0.59 to 0.29 m (the small run's median from 0.0086 to 0.0077 m).
+  double fmt_match_correlation_m = 5.0;
   // kFused: the ML refinement window around the FMT match (half-extents).
   double fused_window_m = 0.3;
   double fused_window_rad = 0.5 * M_PI / 180.0;
@@ -192,14 +203,21 @@ struct LocalizerOptions {
     i.full_quality = 0.6;
     return i;
   }();
-  // GPS fixes are fused into kFmt / kFused estimates (position updates with the fix's sigma),
-  // each once, when the innovation's squared Mahalanobis distance is below gps_gate (chi-square,
-  // 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left out. kMl takes
-  // its matches as they are and dead-reckons between them: fused into its dead reckoning through
-  // the large simulated run's 27 s without structure (the gyro bias tracked), the 10 m fixes
-  // (their errors correlated over minutes) pulled it 8.8 m off, against 1.8 m without them.
+  // GPS fixes are fused into kFmt / kFused estimates (position updates), each once, when the
+  // innovation's squared Mahalanobis distance at the fix's stated sigma is below gps_gate
+  // (chi-square, 2 dof, 99.9 %: 13.8): a fix far outside its stated error (multipath) is left
+  // out. A cheap receiver's error wanders slowly (multipath, the atmosphere): it is taken as a
+  // first-order Gauss-Markov process with time constant gps_correlation_s, so that a fix dt after
+  // the last one fused has its variance inflated by (1 + phi) / (1 - phi), phi = e^{-dt / tau}
+  // (about 2 tau / dt: 1 Hz fixes over tau bring the information of one independent fix, not of
+  // tau), and the update leaves the heading as it is (KalmanUpdatePositionKeepingHeading). Taken
+  // as independent, the 1 Hz fixes of the large simulated run (10 m, correlated over 120 s)
+  // turned kFused's heading 3.0 deg through its 27 s without structure, which then ended 8.6 m
+  // off (0.44 m now; kMl's dead reckoning, without the fixes, 0.23 m). kMl takes its matches as
+  // they are and dead-reckons between them.
   bool fuse_gps = true;
   double gps_gate = 13.8;
+  double gps_correlation_s = 60.0;
   // The gyro's yaw-rate bias b and the wheel odometry's distance scale k are estimated from the
   // innovations of accepted matches against the prediction, each by a scalar Kalman filter, and
   // taken out of every prediction: the heading innovation over the span dt since the last match
@@ -361,6 +379,10 @@ class Localizer {
   // The odometry and IMU increment from t0 to t1 with the estimated gyro bias and distance scale
   // taken out.
   MotionIncrement CorrectedIncrement(double t0, double t1) const;
+  // Lost: the dead reckoning's covariance (dead_reckoning_) carried over the corrected increment
+  // `inc` applied at `from`, and covariance_ set to its pose block (the first lost frame starts it
+  // from covariance_ and the two estimates' variances).
+  void PropagateDeadReckoning(const Pose2& from, const MotionIncrement& inc);
   // The gyro bias and the distance scale from an accepted match (pose, covariance) against a
   // prediction (pose, covariance) made from the anchor (before SetAnchor moves it to the match).
   void TrackMotionErrors(const Pose2& match, const Eigen::Matrix3d& match_cov,
@@ -397,8 +419,14 @@ class Localizer {
   bool bnb_tracking_ = false;  // kMl with TrackingSearch::kBranchAndBound
   int pyramid_depth() const { return bnb_tracking_ ? options_.search_depth : 0; }
   IntegrityMonitor integrity_;
-  double last_gps_fused_ = -INFINITY;
-  double yaw_rate_bias_ = 0.0;  // rad/s
+  // While lost: the covariance of (x, y, yaw, gyro bias, distance scale) errors of the dead
+  // reckoning, the two motion errors as states of their own, so that a bias error turns the
+  // heading linearly and the position along the path as driven (PropagateDeadReckoning).
+  Eigen::Matrix<double, 5, 5> dead_reckoning_ = Eigen::Matrix<double, 5, 5>::Zero();
+  bool dead_reckoning_active_ = false;  // false from every SetAnchor on
+  double last_gps_fused_ = -INFINITY;   // the last fix considered (fused or gated out)
+  double last_gps_update_ = -INFINITY;  // the last fix fused (FuseGps: its correlation)
+  double yaw_rate_bias_ = 0.0;          // rad/s
   double odometry_scale_ = 1.0;
   double yaw_rate_bias_var_ = 0.0;  // set from the motion model at construction
   double odometry_scale_var_ = 0.0;

@@ -80,6 +80,9 @@ class MotionModel {
   // curvature, Guo's ds for small dtheta). Throws Error(kInvalidArgument) when t1 < t0 (time
   // going backwards) or a time is not finite; missing data gives a kDegraded increment.
   MotionIncrement Increment(double t0, double t1) const;
+  // The same increment with its covariance from `noise` in place of options().noise (a caller
+  // that has estimated the gyro bias or the distance scale knows them better than the model).
+  MotionIncrement Increment(double t0, double t1, const MotionNoise& noise) const;
 
  private:
   double YawRateAt(double t) const;

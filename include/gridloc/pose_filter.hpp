@@ -21,6 +21,12 @@ struct PoseEstimate {
 double KalmanUpdatePose(PoseEstimate* estimate, const Pose2& z, const Eigen::Matrix3d& R);
 // A measurement of the position alone (a GPS fix) with covariance R, like KalmanUpdatePose.
 double KalmanUpdatePosition(PoseEstimate* estimate, double x, double y, const Eigen::Matrix2d& R);
+// The same measurement with the heading as a consider state (Schmidt): the position moves by the
+// optimal gain, the heading and its variance stay as they are, their covariance with the position
+// follows (Joseph form with that gain). For fixes whose errors are not independent of one
+// another, through which the heading would follow the fixes' wander.
+double KalmanUpdatePositionKeepingHeading(PoseEstimate* estimate, double x, double y,
+                                          const Eigen::Matrix2d& R);
 // The squared Mahalanobis distance that KalmanUpdatePosition would see, without updating.
 double PositionInnovation(const PoseEstimate& estimate, double x, double y,
                           const Eigen::Matrix2d& R);

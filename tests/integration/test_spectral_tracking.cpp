@@ -1,12 +1,15 @@
 // Rohde's pipeline (FMT map matching, CUSUM integrity, Kalman fusion) and the fused method on the
 // small simulated run (30 % of the parked cars changed since mapping), started from GPS alone:
-// the accuracy targets of the spectral issue, and the integrity monitor against injected faults.
+// the accuracy targets of the spectral issue, the integrity monitor against injected faults, and
+// GPS fixes whose errors are correlated through an outage of the matches.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
 
+#include "gridloc/error.hpp"
 #include "gridloc/localizer.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
@@ -107,6 +110,104 @@ TEST(FusedTracking, RefusesInjectedFaultsAndNeverJumps) {
   EXPECT_EQ(s.lost, 0);
   EXPECT_LE(Median(s.err_m), 0.03);
   EXPECT_LE(Median(s.err_deg), 0.05);
+}
+
+// A cheap receiver's error wanders slowly: here it is a constant 8.5 m, the worst case of that, on
+// 1 Hz fixes stating 10 m. Through an outage of the matches (scans without a point) the dead
+// reckoning is pulled towards the fixes by what they are worth together, about one fix per 2
+// gps_correlation_s, not by each as if its error were new, and its reported covariance covers
+// its error: after the run's first third matched (the gyro bias and distance scale tracked)
+// the fixes leave it where the odometry puts it; dead-reckoned from the start, they bound it.
+TEST(FmtTracking, CorrelatedGpsErrorsDoNotPullTheDeadReckoning) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  const int n = ds.size();
+  std::vector<GpsFix> fixes;
+  for (int k = 0; k < n; ++k)
+    if (fixes.empty() || ds.stamp(k) - fixes.back().stamp >= 1.0)
+      fixes.push_back({ds.stamp(k), run.truth[k].x + 6.0, run.truth[k].y - 6.0, 10.0});
+  ASSERT_GT(fixes.size(), 30u);
+  struct End {
+    double err_m, sigma_m;  // at the last frame; sigma along the covariance's major axis
+  };
+  // Frames 0 .. matched - 1 with their scans, the rest without a point.
+  const auto outage = [&](int matched, bool fuse_gps, double correlation_s) {
+    LocalizerOptions o;
+    o.method = LocalizerMethod::kFmt;
+    o.relocalize_when_lost = false;
+    o.fuse_gps = fuse_gps;
+    o.gps_correlation_s = correlation_s;
+    Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu()), o);
+    loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
+    loc.UseGps(fixes);
+    FrameResult f;
+    for (int k = 0; k < n; ++k) {
+      if (k < matched) {
+        Scan scan = ds.ReadScan(k);
+        scan.stamp = ds.stamp(k);
+        f = loc.Process(scan);
+        EXPECT_EQ(f.status, TrackStatus::kTracking) << "frame " << k;
+      } else {
+        WeightedScan empty;
+        empty.stamp = ds.stamp(k);
+        f = loc.Process(empty);
+        EXPECT_NE(f.status, TrackStatus::kTracking) << "frame " << k;
+      }
+    }
+    const Pose2& t = run.truth[n - 1];
+    const End e{
+        std::hypot(f.pose.x - t.x, f.pose.y - t.y),
+        std::sqrt(Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d>(f.covariance.topLeftCorner<2, 2>())
+                      .eigenvalues()
+                      .maxCoeff())};
+    std::printf(
+        "%d frames matched, then %.1f s without; fuse_gps %d, gps_correlation_s %g: final error "
+        "%.3f m, reported sigma %.3f m\n",
+        matched, ds.stamp(n - 1) - ds.stamp(std::max(matched - 1, 0)), fuse_gps, correlation_s,
+        e.err_m, e.sigma_m);
+    return e;
+  };
+  const double kIndependent = 1e-3;  // phi ~ 0: every fix taken as new
+  {
+    SCOPED_TRACE("tracked, then lost");
+    const End alone = outage(n / 3, false, 60.0), correlated = outage(n / 3, true, 60.0),
+              independent = outage(n / 3, true, kIndependent);
+    EXPECT_LT(correlated.err_m, alone.err_m + 0.1);
+    EXPECT_LT(correlated.err_m, 3.0 * correlated.sigma_m);
+    EXPECT_GT(independent.err_m, alone.err_m + 0.5)
+        << "the fixes pull an estimate that trusts them";
+  }
+  {
+    SCOPED_TRACE("dead-reckoned from the start");
+    const End alone = outage(0, false, 60.0), correlated = outage(0, true, 60.0);
+    EXPECT_LT(alone.err_m, 3.0 * alone.sigma_m) << "the bias error's heading grows linearly";
+    EXPECT_LT(correlated.err_m, 0.5 * alone.err_m) << "the fixes bound the dead reckoning";
+    EXPECT_LT(correlated.err_m, 3.0 * correlated.sigma_m);
+  }
+}
+
+TEST(FmtTracking, RefusesBadCorrelationLengths) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  const auto make = [&](const LocalizerOptions& o) {
+    Localizer(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu()), o);
+  };
+  for (double bad : {0.0, -1.0, double{INFINITY}, double{NAN}}) {
+    LocalizerOptions o;
+    o.gps_correlation_s = bad;
+    EXPECT_THROW(make(o), Error) << "gps_correlation_s " << bad;
+    if (bad == 0.0) continue;  // fmt_match_correlation_m 0: independent matches
+    o = LocalizerOptions{};
+    o.fmt_match_correlation_m = bad;
+    EXPECT_THROW(make(o), Error) << "fmt_match_correlation_m " << bad;
+  }
+  LocalizerOptions independent;
+  independent.fmt_match_correlation_m = 0.0;
+  EXPECT_NO_THROW(make(independent));
 }
 
 }  // namespace

@@ -120,6 +120,31 @@ TEST(KalmanUpdate, FusesLikeTheInformationFormAndWrapsTheHeading) {
             ErrorCode::kInvalidArgument);
 }
 
+// The heading as a consider state: the position takes the optimal gain, the heading and its
+// variance stay, their covariance shrinks with the position's (Joseph form with that gain).
+TEST(KalmanUpdate, APositionFixCanKeepTheHeading) {
+  Eigen::Matrix3d P;
+  P << 0.04, 0.0, 0.002,  //
+      0.0, 0.09, 0.0,     //
+      0.002, 0.0, 0.001;
+  PoseEstimate full{{1.0, 2.0, 0.3}, P}, kept{{1.0, 2.0, 0.3}, P};
+  const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * 0.04;
+  const double d_full = KalmanUpdatePosition(&full, 1.2, 2.0, R);
+  const double d_kept = KalmanUpdatePositionKeepingHeading(&kept, 1.2, 2.0, R);
+  EXPECT_NEAR(d_kept, d_full, 1e-12);
+  EXPECT_NEAR(kept.pose.x, 1.1, 1e-12);  // equal variances: the midpoint, as the full update
+  EXPECT_NEAR(kept.pose.x, full.pose.x, 1e-12);
+  EXPECT_NEAR(kept.pose.y, 2.0, 1e-12);
+  EXPECT_NE(full.pose.yaw, 0.3) << "the full update turns the heading through the covariance";
+  EXPECT_EQ(kept.pose.yaw, 0.3);
+  EXPECT_NEAR(kept.covariance(2, 2), 0.001, 1e-15);
+  EXPECT_LT(full.covariance(2, 2), 0.001);
+  EXPECT_NEAR(kept.covariance(0, 0), 0.02, 1e-12);
+  EXPECT_NEAR(kept.covariance(0, 2), 0.5 * 0.002, 1e-12);  // (1 - K) P_x,yaw with K = 1/2
+  EXPECT_EQ(ErrorCodeOf([&] { KalmanUpdatePositionKeepingHeading(&kept, NAN, 0.0, R); }),
+            ErrorCode::kInvalidArgument);
+}
+
 TEST(KalmanUpdate, FusedIncrementsWeighByInformation) {
   const Eigen::Matrix3d ca = Eigen::Vector3d(0.01, 0.04, 0.001).asDiagonal();
   const Eigen::Matrix3d cb = Eigen::Vector3d(0.03, 0.04, 0.003).asDiagonal();

@@ -104,6 +104,27 @@ TEST(MotionModel, CovarianceGrowsWithDistanceAndYaw) {
   EXPECT_NEAR(p1(1, 1), a.covariance(1, 1) + 1e-4 * 100.0, 1e-9);
 }
 
+// A caller's noise in place of the model's changes the covariance alone: without the bias and
+// scale terms, the heading variance of a straight second is the model's less (bias sigma dt)^2
+// and the distance variance less (scale sigma ds)^2.
+TEST(MotionModel, TheCovarianceCanComeFromTheCallersNoise) {
+  const MotionModel m = Constant(10.0, 0.0);
+  const MotionIncrement own = m.Increment(0.0, 1.0),
+                        same = m.Increment(0.0, 1.0, m.options().noise);
+  EXPECT_EQ(same.covariance, own.covariance);
+  MotionNoise noise = m.options().noise;
+  noise.yaw_rate_bias_sigma = 0.0;
+  noise.distance_scale_sigma = 0.0;
+  const MotionIncrement bare = m.Increment(0.0, 1.0, noise);
+  EXPECT_EQ(bare.dx, own.dx);
+  EXPECT_EQ(bare.dyaw, own.dyaw);
+  const MotionNoise& n = m.options().noise;
+  EXPECT_NEAR(own.covariance(2, 2) - bare.covariance(2, 2), std::pow(n.yaw_rate_bias_sigma, 2),
+              1e-15);
+  EXPECT_NEAR(own.covariance(0, 0) - bare.covariance(0, 0),
+              std::pow(n.distance_scale_sigma * 10.0, 2), 1e-9);
+}
+
 TEST(MotionModel, MissingDataIsReportedNotHidden) {
   const MotionModel m = Constant(10.0, 0.1, 2.0);
   const MotionIncrement ok = m.Increment(1.0, 1.5);
