@@ -673,23 +673,19 @@ void Localizer::FuseGps(double stamp, FrameResult* r) {
   // The heading is kept: a 10 m fix says next to nothing about it, but through the estimate's
   // heading-position covariance the fixes' wander would turn it.
   const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * (fix_var * inflation) + carry;
-  KalmanUpdatePositionKeepingHeading(&e, x, y, R);
-  last_gps_update_ = fix->stamp;
-  pose_ = e.pose;
-  covariance_ = e.covariance;
   if (dead_reckoning_active_) {
-    // The same gain on the dead reckoning's states (the heading, bias and scale kept), in Joseph
-    // form: its pose block is e.covariance.
-    using Matrix5d = Eigen::Matrix<double, 5, 5>;
-    const Eigen::Matrix2d S = dead_reckoning_.topLeftCorner<2, 2>() + R;
-    Eigen::Matrix<double, 5, 2> K = Eigen::Matrix<double, 5, 2>::Zero();
-    K.topRows<2>() = dead_reckoning_.topLeftCorner<2, 2>() * S.inverse();
-    Matrix5d IK = Matrix5d::Identity();
-    IK.leftCols<2>() -= K;
-    const Matrix5d P = IK * dead_reckoning_ * IK.transpose() + K * R * K.transpose();
-    dead_reckoning_ = 0.5 * (P + P.transpose());
+    // Lost: covariance_ is the dead reckoning's pose block; its bias and scale are kept too.
+    const Eigen::Vector2d dx = KalmanUpdatePositionKeepingTheRest(
+        &dead_reckoning_, Eigen::Vector2d(x - pose_.x, y - pose_.y), R);
+    pose_.x += dx(0);
+    pose_.y += dx(1);
     covariance_ = dead_reckoning_.topLeftCorner<3, 3>();
+  } else {
+    KalmanUpdatePositionKeepingHeading(&e, x, y, R);
+    pose_ = e.pose;
+    covariance_ = e.covariance;
   }
+  last_gps_update_ = fix->stamp;
   r->gps_fused = true;
 }
 

@@ -27,6 +27,12 @@ double KalmanUpdatePosition(PoseEstimate* estimate, double x, double y, const Ei
 // another, through which the heading would follow the fixes' wander.
 double KalmanUpdatePositionKeepingHeading(PoseEstimate* estimate, double x, double y,
                                           const Eigen::Matrix2d& R);
+// The same update on the covariance of a state of five, the pose and two more components kept
+// (the Localizer's dead reckoning carries the gyro bias and distance scale errors), from the
+// position's innovation (measurement minus estimate); returns the position's correction.
+Eigen::Vector2d KalmanUpdatePositionKeepingTheRest(Eigen::Matrix<double, 5, 5>* covariance,
+                                                   const Eigen::Vector2d& innovation,
+                                                   const Eigen::Matrix2d& R);
 // The squared Mahalanobis distance that KalmanUpdatePosition would see, without updating.
 double PositionInnovation(const PoseEstimate& estimate, double x, double y,
                           const Eigen::Matrix2d& R);
