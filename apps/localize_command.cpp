@@ -56,6 +56,9 @@ const char* kLocalizeUsage =
     "                       gaps); default 0: every scan as soon as the last is done\n"
     "  --inject-faults \"RATE MIN_M MAX_M [SEED]\"  fmt, fused: replace this share of the map\n"
     "                       matches by wrong poses MIN_M..MAX_M off (tests the integrity check)\n"
+    "  --outages \"EVERY LENGTH\"  feed LENGTH scans of every EVERY (from frame A + EVERY on)\n"
+    "                       without a point: outages of the map matches, dead-reckoned (the\n"
+    "                       frame log's sigma against the truth says how well); the pipeline off\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
     "  --kitti-out FILE     the same as KITTI poses\n"
     "  --frame-log FILE.csv one line per frame: status, points, candidates, the stage times and\n"
@@ -125,6 +128,7 @@ int RunLocalize(int argc, char** argv) {
                          "integrity",
                          "lidar-odometry",
                          "inject-faults",
+                         "outages",
                          "background-submaps",
                          "tracking-search",
                          "routing",
@@ -173,6 +177,15 @@ int RunLocalize(int argc, char** argv) {
       Fail("--rate must be a number >= 0 (0: as fast as possible)");
   }
 
+  int outage_every = 0, outage_length = 0;
+  if (args.count("outages")) {
+    char tail = 0;
+    if (std::sscanf(args["outages"].c_str(), "%d %d %c", &outage_every, &outage_length, &tail) !=
+            2 ||
+        !(outage_length > 0 && outage_length < outage_every))
+      Fail("--outages must be \"EVERY LENGTH\" with 0 < LENGTH < EVERY (frames)");
+  }
+
   const auto ds = gridloc::OpenDataset(args["dataset"]);
   if (last < 0 || last > ds->size()) last = ds->size();
   if (first >= last) Fail("--frames: the dataset has " + std::to_string(ds->size()) + " scans");
@@ -194,7 +207,8 @@ int RunLocalize(int argc, char** argv) {
   }
   if (args.count("tracking-search"))
     options.tracking_search = gridloc::ParseTrackingSearch(args["tracking-search"]);
-  const bool pipelined = OnOff(args, "pipeline", true);
+  // The pipeline reads and weighs every scan ahead; an outage's scans are not to be matched.
+  const bool pipelined = OnOff(args, "pipeline", true) && outage_every == 0;
   options.faults = faults;
   gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
   if (args.count("init")) {
@@ -247,7 +261,12 @@ int RunLocalize(int argc, char** argv) {
           start + std::chrono::duration_cast<std::chrono::steady_clock::duration>(
                       std::chrono::duration<double>((ds->stamp(k) - ds->stamp(first)) / rate)));
     gridloc::FrameResult r;
-    if (pipeline) {
+    const int since = k - first - outage_every;
+    if (outage_every > 0 && since >= 0 && since % outage_every < outage_length) {
+      gridloc::WeightedScan none;
+      none.stamp = ds->stamp(k);
+      r = loc.Process(none);
+    } else if (pipeline) {
       pipeline->Next(&r);
     } else {
       gridloc::Scan scan = ds->ReadScan(k);

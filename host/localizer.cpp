@@ -134,7 +134,8 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
       fault_rng_(options.faults.seed) {
   const LocalizerOptions& o = options_;
   const MotionNoise& noise = motion_.options().noise;
-  yaw_rate_bias_var_ = noise.yaw_rate_bias_sigma * noise.yaw_rate_bias_sigma;
+  gyro_cov_ =
+      Eigen::Vector2d(0.0, noise.yaw_rate_bias_sigma * noise.yaw_rate_bias_sigma).asDiagonal();
   odometry_scale_var_ = noise.distance_scale_sigma * noise.distance_scale_sigma;
   bnb_tracking_ =
       o.method == LocalizerMethod::kMl && o.tracking_search == TrackingSearch::kBranchAndBound;
@@ -178,6 +179,8 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
           "gps_correlation_s must be > 0 and finite");
   Require(o.fmt_match_correlation_m >= 0.0 && std::isfinite(o.fmt_match_correlation_m),
           "fmt_match_correlation_m must be >= 0 and finite");
+  Require(o.fmt_match_correlation_s > 0.0 && !std::isnan(o.fmt_match_correlation_s),
+          "fmt_match_correlation_s must be > 0 (infinite: correlated along the path only)");
   Require(o.lidar_odometry_sigma_m > 0.0 && o.lidar_odometry_sigma_rad > 0.0,
           "LiDAR odometry sigmas must be > 0");
   Require(o.gyro_bias_walk >= 0.0 && std::isfinite(o.gyro_bias_walk) &&
@@ -212,6 +215,7 @@ void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double s
   integrity_.Reset();
   field_->valid = false;
   last_gps_update_ = -INFINITY;
+  gyro_heading_valid_ = false;
 }
 
 void Localizer::UseGps(std::vector<GpsFix> gps) {
@@ -238,6 +242,7 @@ void Localizer::StartFromGps(std::vector<GpsFix> gps) {
   field_->valid = false;
   integrity_.Reset();
   last_gps_update_ = -INFINITY;
+  gyro_heading_valid_ = false;
   dead_reckoning_active_ = false;
 }
 
@@ -436,12 +441,14 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
   Eigen::Matrix3d R = r->fmt.covariance;
   if (options_.method == LocalizerMethod::kFmt && options_.fmt_match_correlation_m > 0.0 &&
       r->fmt.points > 0) {
-    // The structure term, correlated along the path (LocalizerOptions::fmt_match_correlation_m).
+    // The structure term, correlated along the path and in time
+    // (LocalizerOptions::fmt_match_correlation_m and fmt_match_correlation_s).
     const double n = static_cast<double>(r->fmt.points);
     const double pm = fo.points_sigma_m * std::pow(n, -0.75), pr = fo.points_sigma_rad / n;
     const double ds = std::fabs(motion_.DistanceAt(stamp) - motion_.DistanceAt(anchor_stamp_));
-    const double phi = std::exp(-ds / options_.fmt_match_correlation_m);
-    const double extra = std::min((1.0 + phi) / std::max(1.0 - phi, 1e-12), 1e6) - 1.0;
+    const double phi = std::exp(-ds / options_.fmt_match_correlation_m -
+                                (stamp - anchor_stamp_) / options_.fmt_match_correlation_s);
+    const double extra = (1.0 + phi) / std::max(1.0 - phi, 1e-12) - 1.0;
     R(0, 0) += pm * pm * extra;
     R(1, 1) += pm * pm * extra;
     R(2, 2) += pr * pr * extra;
@@ -552,6 +559,9 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
 
 namespace {
 
+// A match's heading innovation against the gyro's heading beyond 4 sigma starts the heading again.
+constexpr double kGyroHeadingGate = 16.0;
+
 // `inc` with the gyro bias (rad/s) and the distance scale taken out.
 MotionIncrement Corrected(MotionIncrement inc, double yaw_rate_bias, double odometry_scale) {
   inc.dyaw -= yaw_rate_bias * (inc.t1 - inc.t0);
@@ -567,22 +577,24 @@ MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
   return Corrected(motion_.Increment(t0, t1), yaw_rate_bias_, odometry_scale_);
 }
 
+MotionIncrement Localizer::UntrackedIncrement(double t0, double t1) const {
+  MotionNoise noise = motion_.options().noise;
+  noise.yaw_rate_bias_sigma = 0.0;
+  noise.distance_scale_sigma = 0.0;
+  return motion_.Increment(t0, t1, noise);
+}
+
 void Localizer::PropagateDeadReckoning(const Pose2& from, const MotionIncrement& inc) {
   using Matrix5d = Eigen::Matrix<double, 5, 5>;
   if (!dead_reckoning_active_) {
     dead_reckoning_.setZero();
     dead_reckoning_.topLeftCorner<3, 3>() = covariance_;
-    dead_reckoning_(3, 3) = yaw_rate_bias_var_;
+    dead_reckoning_(3, 3) = gyro_cov_(1, 1);
     dead_reckoning_(4, 4) = odometry_scale_var_;
     dead_reckoning_active_ = true;
   }
-  // The increment's own noise: the model's without its bias and scale terms, which the states
-  // carry.
-  MotionNoise noise = motion_.options().noise;
-  noise.yaw_rate_bias_sigma = 0.0;
-  noise.distance_scale_sigma = 0.0;
   const double dt = inc.t1 - inc.t0;
-  const Eigen::Matrix3d q = motion_.Increment(inc.t0, inc.t1, noise).covariance;
+  const Eigen::Matrix3d q = UntrackedIncrement(inc.t0, inc.t1).covariance;
   const double c = std::cos(from.yaw), s = std::sin(from.yaw);
   Eigen::Matrix3d rot = Eigen::Matrix3d::Identity();
   rot.topLeftCorner<2, 2>() << c, -s, s, c;
@@ -610,23 +622,44 @@ void Localizer::TrackMotionErrors(const Pose2& match, const Eigen::Matrix3d& mat
                                   const Pose2& prediction, const Eigen::Matrix3d& predicted_cov,
                                   double stamp) {
   if (!options_.track_motion_errors) return;
-  if (std::isfinite(motion_errors_stamp_) && stamp > motion_errors_stamp_) {
-    const double dt = stamp - motion_errors_stamp_;
-    yaw_rate_bias_var_ += options_.gyro_bias_walk * options_.gyro_bias_walk * dt;
-    odometry_scale_var_ += options_.odometry_scale_walk * options_.odometry_scale_walk * dt;
+  const double walk2 = options_.gyro_bias_walk * options_.gyro_bias_walk;
+  const double since = std::isfinite(motion_errors_stamp_) ? stamp - motion_errors_stamp_ : 0.0;
+  if (since > 0.0)
+    odometry_scale_var_ += options_.odometry_scale_walk * options_.odometry_scale_walk * since;
+  // The heading: the gyro's heading theta carried from the last match by the raw yaw increment
+  // less b dt (the increment's own noise, without the model's bias term, which b carries; b
+  // walks by gyro_bias_walk), then updated with the match's heading.
+  if (gyro_heading_valid_ && since > 0.0) {
+    const MotionIncrement inc = UntrackedIncrement(motion_errors_stamp_, stamp);
+    gyro_heading_ = WrapAngle(gyro_heading_ + inc.dyaw - yaw_rate_bias_ * since);
+    Eigen::Matrix2d F;
+    F << 1.0, -since, 0.0, 1.0;
+    Eigen::Matrix2d Q;
+    Q << inc.covariance(2, 2) + walk2 * since * since * since / 3.0, -walk2 * since * since / 2.0,
+        -walk2 * since * since / 2.0, walk2 * since;
+    gyro_cov_ = F * gyro_cov_ * F.transpose() + Q;
+  } else if (since > 0.0) {
+    gyro_cov_(1, 1) += walk2 * since;
   }
   motion_errors_stamp_ = stamp;
+  const double nu = WrapAngle(match.yaw - gyro_heading_);
+  const double s_yaw = gyro_cov_(0, 0) + match_cov(2, 2);
+  if (gyro_heading_valid_ && s_yaw > 0.0 && nu * nu <= kGyroHeadingGate * s_yaw) {
+    const Eigen::Vector2d k = gyro_cov_.col(0) / s_yaw;
+    gyro_heading_ = WrapAngle(gyro_heading_ + k(0) * nu);
+    yaw_rate_bias_ += k(1) * nu;
+    gyro_cov_ -= k * s_yaw * k.transpose();
+    gyro_cov_ = 0.5 * (gyro_cov_ + gyro_cov_.transpose());
+  } else {
+    // The first match, or one the gyro's heading cannot explain (a relocalization): the heading
+    // starts again from it, the bias as it was.
+    gyro_heading_ = match.yaw;
+    gyro_cov_(0, 0) = match_cov(2, 2);
+    gyro_cov_(0, 1) = gyro_cov_(1, 0) = 0.0;
+    gyro_heading_valid_ = true;
+  }
   const double span = stamp - anchor_stamp_;  // the prediction's span
   if (!(span > 0.0 && span <= 1.0)) return;
-  // The heading: nu = -(b_true - b) span + noise.
-  const double s_yaw = predicted_cov(2, 2) + match_cov(2, 2);
-  if (s_yaw > 0.0) {
-    const double nu = WrapAngle(match.yaw - prediction.yaw);
-    const double h = -span;  // d nu / d b_true
-    const double k = yaw_rate_bias_var_ * h / (h * h * yaw_rate_bias_var_ + s_yaw);
-    yaw_rate_bias_ += k * nu;
-    yaw_rate_bias_var_ *= 1.0 - k * h;
-  }
   // Along the track (the direction from the anchor to the prediction): nu = (k_true - k) d + noise
   // over the raw distance d.
   const Eigen::Vector2d along(prediction.x - anchor_pose_.x, prediction.y - anchor_pose_.y);
@@ -747,7 +780,8 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     // run dead-reckoned from the start, 2.4 deg and 7.8 m were reported after 60 s, 16.9 deg and
     // 45 m off (now 36 deg and 96 m, from the model's 0.6 deg/s). A tracked bias's variance and
     // its walk (gyro_bias_walk) grow it more slowly: the large run's 27 s without structure end
-    // at 3.0 deg reported, 0.16 deg off.
+    // at 2.2 deg reported, 0.21 deg off (the motion model's heading noise, ten times the
+    // simulated gyro's, is most of it).
     if (status_ == TrackStatus::kLost)
       PropagateDeadReckoning(pose_, inc);
     else

@@ -185,6 +185,12 @@ struct LocalizerOptions {
   // 0.054 m, the tracking frames beyond 3 sigma from 2.5 % to 0.2 %, and the largest error while
   // tracking from 0.59 to 0.29 m (the small run's median from 0.0086 to 0.0077 m).
   double fmt_match_correlation_m = 5.0;
+  // ... and over fmt_match_correlation_s in time, phi = e^{-ds / L - dt / T} with dt the time since
+  // that match: a standing vehicle's matches, the same structure frame after frame, then still
+  // hold its heading against the gyro's bias (along the path alone, ds = 0 took their structure
+  // as worth nothing, and the heading drifted 3.3 deg in 15 s standing on the small run, its
+  // sigma 1.0 deg). Infinite: along the path alone.
+  double fmt_match_correlation_s = 5.0;
   // kFused: the ML refinement window around the FMT match (half-extents).
   double fused_window_m = 0.3;
   double fused_window_rad = 0.5 * M_PI / 180.0;
@@ -219,12 +225,18 @@ struct LocalizerOptions {
   double gps_gate = 13.8;
   double gps_correlation_s = 60.0;
   // The gyro's yaw-rate bias b and the wheel odometry's distance scale k are estimated from the
-  // innovations of accepted matches against the prediction, each by a scalar Kalman filter, and
-  // taken out of every prediction: the heading innovation over the span dt since the last match
-  // observes -(b_true - b) dt, the innovation along the track over the raw distance d observes
-  // (k_true - k) d, each with the variance of the prediction plus the match's. The filters start
-  // from the motion model's yaw_rate_bias_sigma and distance_scale_sigma and let the values walk
-  // by gyro_bias_walk (rad/s per sqrt s) and odometry_scale_walk (per sqrt s). Without them the
+  // accepted matches and taken out of every prediction. b by a Kalman filter of two states, the
+  // gyro's heading and b: the heading carried from match to match by the raw yaw increment less
+  // b dt (the increment's noise without the model's bias term), updated with each match's
+  // heading and its variance; a heading innovation beyond 4 sigma (a relocalization) starts the
+  // heading again from the match. k by a scalar filter: the innovation along the track over the
+  // raw distance d observes (k_true - k) d, with the variance of the prediction plus the match's.
+  // They start from the motion model's yaw_rate_bias_sigma and distance_scale_sigma and let the
+  // values walk by gyro_bias_walk (rad/s per sqrt s) and odometry_scale_walk (per sqrt s). A
+  // scalar filter of b from the heading innovation over one frame, as k's, had taken the
+  // prediction's heading variance as the innovation's noise every frame: it learned b as from
+  // matches a frame apart, never from their long baseline (the large run's fmt, 15 outages of
+  // 20 s: mean end error 0.84 m, max 8.9 m; 0.58 and 4.95 m with the two states). Without them the
   // Kalman estimate of kFmt / kFused lags behind the matches (on the small simulated run the
   // heading error had a mean of -0.18 deg), and every method's dead reckoning through an outage
   // drifts: on the large simulated run, ml's 27 s without structure ended 18.5 m off (1.7 m with
@@ -379,6 +391,9 @@ class Localizer {
   // The odometry and IMU increment from t0 to t1 with the estimated gyro bias and distance scale
   // taken out.
   MotionIncrement CorrectedIncrement(double t0, double t1) const;
+  // The raw increment with the covariance of its own noise: the model's without the bias and
+  // scale terms, which the estimates of those errors carry (the dead reckoning, the gyro filter).
+  MotionIncrement UntrackedIncrement(double t0, double t1) const;
   // Lost: the dead reckoning's covariance (dead_reckoning_) carried over the corrected increment
   // `inc` applied at `from`, and covariance_ set to its pose block (the first lost frame starts it
   // from covariance_ and the two estimates' variances).
@@ -426,11 +441,15 @@ class Localizer {
   bool dead_reckoning_active_ = false;  // false from every SetAnchor on
   double last_gps_fused_ = -INFINITY;   // the last fix considered (fused or gated out)
   double last_gps_update_ = -INFINITY;  // the last fix fused (FuseGps: its correlation)
-  double yaw_rate_bias_ = 0.0;          // rad/s
+  // The gyro's heading (rad) and yaw-rate bias (rad/s), and their covariance (TrackMotionErrors);
+  // the bias's variance starts from the motion model's at construction.
+  double gyro_heading_ = 0.0;
+  bool gyro_heading_valid_ = false;  // false until a match, and from every Reset on
+  double yaw_rate_bias_ = 0.0;
+  Eigen::Matrix2d gyro_cov_ = Eigen::Matrix2d::Zero();
   double odometry_scale_ = 1.0;
-  double yaw_rate_bias_var_ = 0.0;  // set from the motion model at construction
-  double odometry_scale_var_ = 0.0;
-  double motion_errors_stamp_ = NAN;  // when the two variances last grew by their walks
+  double odometry_scale_var_ = 0.0;   // set from the motion model at construction
+  double motion_errors_stamp_ = NAN;  // the stamp of the last match they took
   std::unique_ptr<LidarOdometry> lidar_odometry_;
   double lidar_stamp_ = -INFINITY;  // the stamp of its last scan
   std::mt19937_64 fault_rng_;

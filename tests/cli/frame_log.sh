@@ -51,3 +51,27 @@ for method in fmt ml; do
             " tracking ones " worst + 0 " m from the estimate"
     }' "$dir/$method.txt" "$dir/$method.csv"
 done
+
+# Outages: frames 25-32 and 50-57 of 0:60 without a point, dead-reckoned; the others matched.
+"$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --frames 0:60 \
+  --outages "25 8" --out "$dir/o.txt" --report "$dir/o.json" --frame-log "$dir/o.csv" \
+  > /dev/null 2>&1
+awk -F, '
+  FNR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next }
+  {
+    k = $col["frame"]; out = (k >= 25 && k < 33) || (k >= 50 && k < 58)
+    if (out && ($col["points"] != 0 || $col["status"] == "tracking")) { print "outage frame: " $0; exit 1 }
+    if (!out && $col["status"] == "tracking") ++tracked
+    outages += out
+  }
+  END {
+    if (outages != 16 || tracked < 30) { print outages " outage frames, " tracked " tracked"; exit 1 }
+    print "outages: " outages " frames dead-reckoned, " tracked " of the rest tracked"
+  }' "$dir/o.csv"
+for bad in "10 10" "0 0" "10" "x 2" "10 2 3"; do
+  if "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --outages "$bad" \
+    --out "$dir/b.txt" --report "$dir/b.json" 2> "$dir/err.txt"; then
+    echo "--outages \"$bad\" accepted"; exit 1
+  fi
+  grep -q -- "--outages must be" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
+done

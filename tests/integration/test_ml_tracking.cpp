@@ -284,18 +284,22 @@ TEST(MlTracking, AnOutageIsDeadReckonedWithoutTheGyroBiasAndScaleError) {
   const double yaw_err = std::fabs(WrapAngle(f.pose.yaw - t1.yaw));
   const double along =
       std::fabs(std::cos(t1.yaw) * (f.pose.x - t1.x) + std::sin(t1.yaw) * (f.pose.y - t1.y));
-  // Measured: bias -0.3413 deg/s, estimated -0.3323; scale 1.00791, estimated 0.99227 (0.01 %
-  // left); after the 4.1 s, 31.2 m outage 0.055 deg (the bias's 1.4 deg) and 0.029 m along the
-  // track (the scale's 0.247 m).
+  // Measured: bias -0.3413 deg/s, estimated -0.3431 (-0.3323 by the scalar filter of the heading
+  // innovations before); scale 1.00791, estimated 0.99227 (0.01 % left); after the 4.1 s, 31.2 m
+  // outage 0.100 deg, reported sigma 0.615 deg (the bias's 1.4 deg; the last match's heading
+  // error is most of it) and 0.029 m along the track (the scale's 0.247 m).
   std::printf(
       "gyro bias %.4f deg/s, estimated %.4f deg/s; odometry scale %.5f, estimated %.5f (of "
       "the distances; after %d matched frames); after a %.1f s, %.1f m outage: heading error "
-      "%.3f deg (the bias alone: %.3f deg), along the track %.3f m (the scale alone: %.3f m)\n",
+      "%.3f deg (the bias alone: %.3f deg; reported sigma %.3f deg), along the track %.3f m (the "
+      "scale alone: %.3f m)\n",
       bias / kDeg, bias_at_outage / kDeg, scale, scale_at_outage, outage, span, driven,
-      yaw_err / kDeg, std::fabs(bias) * span / kDeg, along, std::fabs(scale - 1.0) * driven);
+      yaw_err / kDeg, std::fabs(bias) * span / kDeg, std::sqrt(f.covariance(2, 2)) / kDeg, along,
+      std::fabs(scale - 1.0) * driven);
   EXPECT_NEAR(bias_at_outage, bias, 0.25 * std::fabs(bias));
   EXPECT_NEAR(scale_at_outage * scale, 1.0, 0.3 * std::fabs(scale - 1.0));
   EXPECT_LT(yaw_err, 0.35 * std::fabs(bias) * span);
+  EXPECT_LT(yaw_err, 3.0 * std::sqrt(f.covariance(2, 2))) << "the dead reckoning's covariance";
   EXPECT_LT(along, 0.5 * std::fabs(scale - 1.0) * driven);
 }
 

@@ -188,6 +188,54 @@ TEST(FmtTracking, CorrelatedGpsErrorsDoNotPullTheDeadReckoning) {
   }
 }
 
+// A standing vehicle (odometry standing still, a gyro reading only its bias of 0.4 deg/s) sees
+// the same scan frame after frame. Each match brings only what its peak shape is worth (the
+// structure term is correlated over fmt_match_correlation_m of path, and none is driven), so the
+// estimate keeps the single match's error within its reported covariance instead of closing in
+// on it; the heading holds against the bias, which the matches teach the gyro filter.
+TEST(FmtTracking, AStandingVehicleKeepsItsPoseAndLearnsTheGyroBias) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  const int k0 = ds.size() / 2, frames = 150;
+  const double t0 = ds.stamp(k0), bias = 0.4 * kDeg;
+  std::vector<OdometrySample> odometry;
+  std::vector<ImuSample> imu;
+  for (int j = 0; j <= 100 * (frames / 10 + 1); ++j) {
+    odometry.push_back({t0 + 0.01 * j, 123.0, 0.0});
+    imu.push_back({t0 + 0.01 * j, bias});
+  }
+  LocalizerOptions o;
+  o.method = LocalizerMethod::kFmt;
+  o.fuse_gps = false;
+  Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(odometry, imu), o);
+  const Pose2& truth = run.truth[k0];
+  loc.Reset(truth, t0, 0.05, 0.1 * kDeg);
+  Scan scan = ds.ReadScan(k0);
+  double first_sigma = 0.0;
+  FrameResult f;
+  for (int j = 0; j < frames; ++j) {
+    scan.stamp = t0 + 0.1 * (j + 1);
+    f = loc.Process(scan);
+    ASSERT_EQ(f.status, TrackStatus::kTracking) << "frame " << j << ": " << f.reason;
+    if (j == 0) first_sigma = std::sqrt(f.covariance(0, 0) + f.covariance(1, 1));
+  }
+  const double err = std::hypot(f.pose.x - truth.x, f.pose.y - truth.y);
+  const double yaw_err = std::fabs(WrapAngle(f.pose.yaw - truth.yaw));
+  const double sigma = std::sqrt(f.covariance(0, 0) + f.covariance(1, 1));
+  std::printf(
+      "standing %d frames: error %.4f m (sigma %.4f m, first match %.4f m), heading %.4f deg "
+      "(sigma %.4f deg); gyro bias %.4f deg/s, estimated %.4f deg/s\n",
+      frames, err, sigma, first_sigma, yaw_err / kDeg, std::sqrt(f.covariance(2, 2)) / kDeg,
+      bias / kDeg, loc.yaw_rate_bias() / kDeg);
+  EXPECT_LT(err, 0.05);
+  EXPECT_LT(yaw_err, 0.1 * kDeg);
+  EXPECT_LT(err, 3.0 * sigma);
+  EXPECT_LT(std::fabs(WrapAngle(f.pose.yaw - truth.yaw)), 3.0 * std::sqrt(f.covariance(2, 2)));
+  EXPECT_NEAR(loc.yaw_rate_bias(), bias, 0.35 * bias) << "most of the bias learned";
+}
+
 TEST(FmtTracking, RefusesBadCorrelationLengths) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
@@ -205,9 +253,17 @@ TEST(FmtTracking, RefusesBadCorrelationLengths) {
     o.fmt_match_correlation_m = bad;
     EXPECT_THROW(make(o), Error) << "fmt_match_correlation_m " << bad;
   }
+  for (double bad : {0.0, -1.0, double{NAN}}) {
+    LocalizerOptions o;
+    o.fmt_match_correlation_s = bad;
+    EXPECT_THROW(make(o), Error) << "fmt_match_correlation_s " << bad;
+  }
   LocalizerOptions independent;
   independent.fmt_match_correlation_m = 0.0;
   EXPECT_NO_THROW(make(independent));
+  LocalizerOptions along_the_path_only;
+  along_the_path_only.fmt_match_correlation_s = INFINITY;
+  EXPECT_NO_THROW(make(along_the_path_only));
 }
 
 }  // namespace
