@@ -577,6 +577,21 @@ MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
   return Corrected(motion_.Increment(t0, t1), yaw_rate_bias_, odometry_scale_);
 }
 
+bool Localizer::TrackingWindowCovers(const Eigen::Matrix3d& cov) const {
+  double lin = options_.max_linear_window_m, ang = options_.max_angular_window_rad;
+  if (options_.method != LocalizerMethod::kMl) {
+    lin = options_.max_fmt_shift_m;
+    ang = options_.max_fmt_rotation_rad;
+  } else if (bnb_tracking_) {
+    lin = options_.full_window_m;
+    ang = options_.full_window_rad;
+  } else if (!options_.adaptive_window) {
+    lin = options_.min_linear_window_m;
+    ang = options_.min_angular_window_rad;
+  }
+  return 3.0 * PositionSigma(cov) <= lin && 3.0 * std::sqrt(std::max(cov(2, 2), 0.0)) <= ang;
+}
+
 MotionIncrement Localizer::UntrackedIncrement(double t0, double t1) const {
   MotionNoise noise = motion_.options().noise;
   noise.yaw_rate_bias_sigma = 0.0;
@@ -797,7 +812,10 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     return r;
   };
 
-  if (status_ == TrackStatus::kLost) {
+  // Lost, but with the dead reckoning still inside the tracking search's largest window: the
+  // frame is matched as a degraded one is, so that a short outage ends at its first good scan
+  // rather than after a relocalization's attempts a second apart (1-8 s on the large run).
+  if (status_ == TrackStatus::kLost && !TrackingWindowCovers(predicted_cov)) {
     // Relocalize around the GPS fix when there is one (its error bound does not depend on how
     // long the track has been lost), else around the dead reckoning. The dead reckoning's
     // uncertainty is that of one increment from the last matched pose: chaining per-frame

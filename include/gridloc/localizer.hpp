@@ -33,7 +33,9 @@ namespace gridloc {
 // (see FrameResult::reason) and the pose is the motion model's prediction. kLost: `lost_after`
 // consecutive degraded frames; the pose is dead reckoning, and the same search runs every
 // init_interval_s (relocalize_when_lost) around the GPS fix, or without GPS around the dead
-// reckoning, until it accepts a pose.
+// reckoning, until it accepts a pose. While the dead reckoning's 3 sigma still fits the tracking
+// window, a lost frame is matched as a degraded one instead (with or without
+// relocalize_when_lost).
 enum class TrackStatus { kInitializing, kTracking, kDegraded, kLost };
 const char* TrackStatusName(TrackStatus status);
 
@@ -394,6 +396,9 @@ class Localizer {
   // The raw increment with the covariance of its own noise: the model's without the bias and
   // scale terms, which the estimates of those errors carry (the dead reckoning, the gyro filter).
   MotionIncrement UntrackedIncrement(double t0, double t1) const;
+  // Whether 3 sigma of `cov` lies within the method's largest tracking window (the adaptive
+  // window's maximum, the fixed one, or FMT's largest shift and rotation).
+  bool TrackingWindowCovers(const Eigen::Matrix3d& cov) const;
   // Lost: the dead reckoning's covariance (dead_reckoning_) carried over the corrected increment
   // `inc` applied at `from`, and covariance_ set to its pose block (the first lost frame starts it
   // from covariance_ and the two estimates' variances).

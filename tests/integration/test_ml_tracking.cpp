@@ -303,6 +303,49 @@ TEST(MlTracking, AnOutageIsDeadReckonedWithoutTheGyroBiasAndScaleError) {
   EXPECT_LT(along, 0.5 * std::fabs(scale - 1.0) * driven);
 }
 
+// A 2 s outage (scans without a point) makes the track lost after lost_after frames, but its
+// dead reckoning stays well inside the tracking window: the first scan after the outage is
+// matched and tracked, by either method, instead of waiting for a relocalization's attempts a
+// second apart (before, the tiny run stayed lost to its end).
+TEST(MlTracking, AShortOutageEndsAtItsFirstScan) {
+  const SimRun& run = TinyRun(true);
+  const Dataset& ds = *run.localization;
+  const int from = 30, to = 50;  // the outage: frames from .. to - 1
+  ASSERT_GT(ds.size(), to + 10);
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  for (LocalizerMethod method : {LocalizerMethod::kMl, LocalizerMethod::kFmt}) {
+    SCOPED_TRACE(LocalizerMethodName(method));
+    LocalizerOptions o;
+    o.method = method;
+    ASSERT_LT(o.lost_after, to - from);
+    Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), o);
+    loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
+    for (int k = 0; k < to + 10; ++k) {
+      FrameResult f;
+      if (k >= from && k < to) {
+        WeightedScan empty;
+        empty.stamp = ds.stamp(k);
+        f = loc.Process(empty);
+        if (k >= from + o.lost_after) {
+          EXPECT_EQ(f.status, TrackStatus::kLost) << "frame " << k;
+        }
+        continue;
+      }
+      Scan scan = ds.ReadScan(k);
+      scan.stamp = ds.stamp(k);
+      f = loc.Process(scan);
+      ASSERT_EQ(f.status, TrackStatus::kTracking) << "frame " << k << ": " << f.reason;
+      const Pose2& t = run.truth[k];
+      const double err = std::hypot(f.pose.x - t.x, f.pose.y - t.y);
+      EXPECT_LT(err, 0.1) << "frame " << k;
+      if (k == to)
+        std::printf("%s: the first scan after the %d-frame outage tracked %.3f m off\n",
+                    LocalizerMethodName(method), to - from, err);
+    }
+  }
+}
+
 TEST(MlTracking, AWrongInitialPoseIsNotReportedAsTracking) {
   const SimRun& run = TinyRun(true);
   const Pose2& t0 = run.truth[0];
