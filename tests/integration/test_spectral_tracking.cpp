@@ -189,10 +189,10 @@ TEST(FmtTracking, CorrelatedGpsErrorsDoNotPullTheDeadReckoning) {
 }
 
 // A standing vehicle (odometry standing still, a gyro reading only its bias of 0.4 deg/s) sees
-// the same scan frame after frame. Each match brings only what its peak shape is worth (the
-// structure term is correlated over fmt_match_correlation_m of path, and none is driven), so the
-// estimate keeps the single match's error within its reported covariance instead of closing in
-// on it; the heading holds against the bias, which the matches teach the gyro filter.
+// the same scan frame after frame. No path is driven, so the matches' structure term decorrelates
+// only over fmt_match_correlation_s: the estimate keeps near the single match's error, within
+// its reported covariance, and the heading holds against the bias, which the matches teach the
+// gyro filter (along the path alone, the heading drifted 3.3 deg in these 15 s).
 TEST(FmtTracking, AStandingVehicleKeepsItsPoseAndLearnsTheGyroBias) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
