@@ -26,6 +26,15 @@ void Require(bool ok, const std::string& message) {
   if (!ok) throw Error(ErrorCode::kInvalidArgument, "Localizer: " + message);
 }
 
+// A match's heading innovation against the gyro's heading beyond 4 sigma starts the heading again.
+constexpr double kGyroHeadingGate = 16.0;
+
+// The variance factor of a measurement whose error is a first-order Gauss-Markov process with
+// correlation phi to the last one taken: it brings (1 - phi) / (1 + phi) of an independent one's
+// information, as N such in a row bring N (1 - phi) / (1 + phi) (an AR(1) sequence's effective
+// sample size).
+double GaussMarkovInflation(double phi) { return (1.0 + phi) / std::max(1.0 - phi, 1e-12); }
+
 // Square root of the largest eigenvalue of the position block (m).
 double PositionSigma(const Eigen::Matrix3d& cov) {
   const double a = cov(0, 0), d = cov(1, 1), b = 0.5 * (cov(0, 1) + cov(1, 0));
@@ -448,7 +457,7 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
     const double ds = std::fabs(motion_.DistanceAt(stamp) - motion_.DistanceAt(anchor_stamp_));
     const double phi = std::exp(-ds / options_.fmt_match_correlation_m -
                                 (stamp - anchor_stamp_) / options_.fmt_match_correlation_s);
-    const double extra = (1.0 + phi) / std::max(1.0 - phi, 1e-12) - 1.0;
+    const double extra = GaussMarkovInflation(phi) - 1.0;
     R(0, 0) += pm * pm * extra;
     R(1, 1) += pm * pm * extra;
     R(2, 2) += pr * pr * extra;
@@ -557,24 +566,13 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
   return true;
 }
 
-namespace {
-
-// A match's heading innovation against the gyro's heading beyond 4 sigma starts the heading again.
-constexpr double kGyroHeadingGate = 16.0;
-
-// `inc` with the gyro bias (rad/s) and the distance scale taken out.
-MotionIncrement Corrected(MotionIncrement inc, double yaw_rate_bias, double odometry_scale) {
-  inc.dyaw -= yaw_rate_bias * (inc.t1 - inc.t0);
-  inc.dx *= odometry_scale;
-  inc.dy *= odometry_scale;
-  inc.distance_m *= odometry_scale;
-  return inc;
-}
-
-}  // namespace
-
 MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
-  return Corrected(motion_.Increment(t0, t1), yaw_rate_bias_, odometry_scale_);
+  MotionIncrement inc = motion_.Increment(t0, t1);
+  inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
+  inc.dx *= odometry_scale_;
+  inc.dy *= odometry_scale_;
+  inc.distance_m *= odometry_scale_;
+  return inc;
 }
 
 bool Localizer::TrackingWindowCovers(const Eigen::Matrix3d& cov) const {
@@ -713,11 +711,9 @@ void Localizer::FuseGps(double stamp, FrameResult* r) {
       options_.gps_gate)
     return;
   // The update takes the fix's error as what it is, a first-order Gauss-Markov process with
-  // time constant gps_correlation_s: after a fix fused dt earlier (correlation phi = e^{-dt /
-  // tau}) it brings (1 - phi) / (1 + phi) of an independent fix's information, as N such fixes
-  // in a row bring N (1 - phi) / (1 + phi) (an AR(1) sequence's effective sample size).
+  // time constant gps_correlation_s: correlation phi = e^{-dt / tau} to the fix fused dt earlier.
   const double phi = std::exp(-(fix->stamp - last_gps_update_) / options_.gps_correlation_s);
-  const double inflation = (1.0 + phi) / std::max(1.0 - phi, 1e-12);
+  const double inflation = GaussMarkovInflation(phi);
   // The heading is kept: a 10 m fix says next to nothing about it, but through the estimate's
   // heading-position covariance the fixes' wander would turn it.
   const Eigen::Matrix2d R = Eigen::Matrix2d::Identity() * (fix_var * inflation) + carry;

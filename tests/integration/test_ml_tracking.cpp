@@ -264,17 +264,12 @@ TEST(MlTracking, AnOutageIsDeadReckonedWithoutTheGyroBiasAndScaleError) {
   double bias_at_outage = 0.0, scale_at_outage = 1.0;
   FrameResult f;
   for (int k = 0; k < n; ++k) {
+    f = testing::ProcessFrame(loc, ds, k, k < outage);
     if (k < outage) {
-      Scan scan = ds.ReadScan(k);
-      scan.stamp = ds.stamp(k);
-      f = loc.Process(scan);
       ASSERT_EQ(f.status, TrackStatus::kTracking) << "frame " << k;
       bias_at_outage = loc.yaw_rate_bias();
       scale_at_outage = loc.odometry_scale();
     } else {
-      WeightedScan empty;
-      empty.stamp = ds.stamp(k);
-      f = loc.Process(empty);
       EXPECT_NE(f.status, TrackStatus::kTracking) << "frame " << k;
     }
   }
@@ -322,19 +317,14 @@ TEST(MlTracking, AShortOutageEndsAtItsFirstScan) {
     Localizer loc(engine, maps, ds.DefaultWeighting(), ModelOf(ds), o);
     loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
     for (int k = 0; k < to + 10; ++k) {
-      FrameResult f;
-      if (k >= from && k < to) {
-        WeightedScan empty;
-        empty.stamp = ds.stamp(k);
-        f = loc.Process(empty);
+      const bool outage = k >= from && k < to;
+      const FrameResult f = testing::ProcessFrame(loc, ds, k, !outage);
+      if (outage) {
         if (k >= from + o.lost_after) {
           EXPECT_EQ(f.status, TrackStatus::kLost) << "frame " << k;
         }
         continue;
       }
-      Scan scan = ds.ReadScan(k);
-      scan.stamp = ds.stamp(k);
-      f = loc.Process(scan);
       ASSERT_EQ(f.status, TrackStatus::kTracking) << "frame " << k << ": " << f.reason;
       const Pose2& t = run.truth[k];
       const double err = std::hypot(f.pose.x - t.x, f.pose.y - t.y);

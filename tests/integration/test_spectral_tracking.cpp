@@ -144,15 +144,10 @@ TEST(FmtTracking, CorrelatedGpsErrorsDoNotPullTheDeadReckoning) {
     loc.UseGps(fixes);
     FrameResult f;
     for (int k = 0; k < n; ++k) {
+      f = testing::ProcessFrame(loc, ds, k, k < matched);
       if (k < matched) {
-        Scan scan = ds.ReadScan(k);
-        scan.stamp = ds.stamp(k);
-        f = loc.Process(scan);
         EXPECT_EQ(f.status, TrackStatus::kTracking) << "frame " << k;
       } else {
-        WeightedScan empty;
-        empty.stamp = ds.stamp(k);
-        f = loc.Process(empty);
         EXPECT_NE(f.status, TrackStatus::kTracking) << "frame " << k;
       }
     }

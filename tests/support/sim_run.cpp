@@ -25,6 +25,17 @@ Pose2 PlanarOf(const Eigen::Isometry3d& T) {
   return Pose2{T.translation().x(), T.translation().y(), std::atan2(R(1, 0), R(0, 0))};
 }
 
+FrameResult ProcessFrame(Localizer& loc, const Dataset& ds, int k, bool points) {
+  if (!points) {
+    WeightedScan empty;
+    empty.stamp = ds.stamp(k);
+    return loc.Process(empty);
+  }
+  Scan scan = ds.ReadScan(k);
+  scan.stamp = ds.stamp(k);
+  return loc.Process(scan);
+}
+
 SimRun& SimulatedRun(const std::string& scenario, uint32_t seed, bool with_map) {
   static std::map<std::string, std::unique_ptr<SimRun>> runs;
   static std::map<std::string, bool> mapped;

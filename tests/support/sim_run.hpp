@@ -20,6 +20,10 @@ struct SimRun {
 // The sensor pose in the plane.
 Pose2 PlanarOf(const Eigen::Isometry3d& T);
 
+// Scan k of `ds` at its stamp through `loc`, or with points false the same frame without a point
+// (an outage of the matches, as `gridloc localize --outages` feeds it).
+FrameResult ProcessFrame(Localizer& loc, const Dataset& ds, int k, bool points);
+
 // Scenario `scenario` with `seed`, simulated on the first call; with_map also builds the mapping
 // run's map (CPU backend) into dir/map.
 SimRun& SimulatedRun(const std::string& scenario, uint32_t seed, bool with_map);
