@@ -59,6 +59,10 @@ const char* kLocalizeUsage =
     "  --outages \"EVERY LENGTH\"  feed LENGTH scans of every EVERY (from frame A + EVERY on)\n"
     "                       without a point: outages of the map matches, dead-reckoned (the\n"
     "                       frame log's sigma against the truth says how well); the pipeline off\n"
+    "  --odometry-outages \"EVERY LENGTH\"  leave out the wheel odometry's samples for LENGTH\n"
+    "                       seconds of every EVERY (from frame A's stamp + EVERY on): the motion\n"
+    "                       model extrapolates the last speed (with --lidar-odometry the scans\n"
+    "                       carry the distance)\n"
     "  --out TRAJ           estimated trajectory, TUM format\n"
     "  --kitti-out FILE     the same as KITTI poses\n"
     "  --frame-log FILE.csv one line per frame: status, points, candidates, the stage times and\n"
@@ -129,6 +133,7 @@ int RunLocalize(int argc, char** argv) {
                          "lidar-odometry",
                          "inject-faults",
                          "outages",
+                         "odometry-outages",
                          "background-submaps",
                          "tracking-search",
                          "routing",
@@ -186,12 +191,33 @@ int RunLocalize(int argc, char** argv) {
       Fail("--outages must be \"EVERY LENGTH\" with 0 < LENGTH < EVERY (frames)");
   }
 
+  double odometry_every = 0.0, odometry_length = 0.0;
+  if (args.count("odometry-outages")) {
+    char tail = 0;
+    if (std::sscanf(args["odometry-outages"].c_str(), "%lf %lf %c", &odometry_every,
+                    &odometry_length, &tail) != 2 ||
+        !(odometry_length > 0.0 && odometry_length < odometry_every &&
+          std::isfinite(odometry_every)))
+      Fail("--odometry-outages must be \"EVERY LENGTH\" with 0 < LENGTH < EVERY (seconds)");
+  }
+
   const auto ds = gridloc::OpenDataset(args["dataset"]);
   if (last < 0 || last > ds->size()) last = ds->size();
   if (first >= last) Fail("--frames: the dataset has " + std::to_string(ds->size()) + " scans");
   gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"], args["routing"]});
   gridloc::MapManager maps(gridloc::MapStore::Open(args["map"]));
-  gridloc::MotionModel motion(ds->odometry(), ds->imu());
+  std::vector<gridloc::OdometrySample> odometry = ds->odometry();
+  if (odometry_every > 0.0) {
+    const double t0 = ds->stamp(first);
+    odometry.erase(std::remove_if(odometry.begin(), odometry.end(),
+                                  [&](const gridloc::OdometrySample& o) {
+                                    const double since = o.stamp - t0 - odometry_every;
+                                    return since >= 0.0 &&
+                                           std::fmod(since, odometry_every) < odometry_length;
+                                  }),
+                   odometry.end());
+  }
+  gridloc::MotionModel motion(odometry, ds->imu());
   if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
   gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*ds);
   options.method = gridloc::ParseLocalizerMethod(method);
@@ -229,7 +255,7 @@ int RunLocalize(int argc, char** argv) {
   int lost = 0, degraded = 0, initializing = 0, attempts = 0;
   // Map matches (fmt, fused): refused ones, and of the injected faults how many were refused.
   int rejected = 0, injected = 0, injected_rejected = 0, good = 0, good_rejected = 0;
-  int gps_fused = 0, lidar_fused = 0;
+  int gps_fused = 0, lidar_fused = 0, lidar_refused = 0;
   std::map<std::string, std::vector<double>> kernel_ms;  // per kernel, per frame that ran it
   double init_ms = 0.0;
   const auto start = std::chrono::steady_clock::now();
@@ -278,6 +304,7 @@ int RunLocalize(int argc, char** argv) {
     attempts += r.init_attempted;
     gps_fused += r.gps_fused;
     lidar_fused += r.lidar_odometry_fused;
+    lidar_refused += r.lidar_odometry_refused;
     if (method == "ml") {
       rejected += r.status == gridloc::TrackStatus::kDegraded;
     } else if (r.fmt.points > 0) {  // a map match was made
@@ -374,7 +401,10 @@ int RunLocalize(int argc, char** argv) {
   report.Set("rejected_matches", rejected);
   if (method != "ml") {
     report.Set("gps_fixes_fused", gps_fused);
-    if (options.fuse_lidar_odometry) report.Set("lidar_odometry_fused", lidar_fused);
+    if (options.fuse_lidar_odometry) {
+      report.Set("lidar_odometry_fused", lidar_fused);
+      report.Set("lidar_odometry_refused", lidar_refused);
+    }
     report.Set("matches_good", good);
     report.Set("matches_good_rejected", good_rejected);
     if (args.count("inject-faults")) {
@@ -410,6 +440,9 @@ int RunLocalize(int argc, char** argv) {
   report.Set("wall_s", s);  // reading the scans included
   report.Set("frames_per_s", estimate.size() / s);
   report.Write(args["report"]);
+  if (options.fuse_lidar_odometry && method != "ml")
+    std::printf("lidar odometry: %d frames fused, %d registrations refused by the gate\n",
+                lidar_fused, lidar_refused);
   std::printf(
       "frames: %zu with a pose in %.1f s (%.1f frames/s), %d initializing (%d attempts, %.0f "
       "ms), %d degraded, %d lost; ms per frame median %.1f, p99 %.1f\nwrote %s and %s\n",

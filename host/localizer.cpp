@@ -192,6 +192,15 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
           "fmt_match_correlation_s must be > 0 (infinite: correlated along the path only)");
   Require(o.lidar_odometry_sigma_m > 0.0 && o.lidar_odometry_sigma_rad > 0.0,
           "LiDAR odometry sigmas must be > 0");
+  Require(o.lidar_odometry_points_sigma_m >= 0.0 &&
+              std::isfinite(o.lidar_odometry_points_sigma_m) &&
+              o.lidar_odometry_points_sigma_rad >= 0.0 &&
+              std::isfinite(o.lidar_odometry_points_sigma_rad),
+          "LiDAR odometry points sigmas must be >= 0 and finite");
+  Require(o.lidar_odometry_gate > 0.0 && !std::isnan(o.lidar_odometry_gate) &&
+              o.lidar_odometry_accel_sigma > 0.0 && std::isfinite(o.lidar_odometry_accel_sigma),
+          "lidar_odometry_gate must be > 0 (infinite: no gate) and lidar_odometry_accel_sigma "
+          "> 0 and finite");
   Require(o.gyro_bias_walk >= 0.0 && std::isfinite(o.gyro_bias_walk) &&
               o.odometry_scale_walk >= 0.0 && std::isfinite(o.odometry_scale_walk),
           "gyro_bias_walk and odometry_scale_walk must be finite and >= 0");
@@ -225,6 +234,7 @@ void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double s
   field_->valid = false;
   last_gps_update_ = -INFINITY;
   gyro_heading_valid_ = false;
+  lidar_speed_stamp_ = -INFINITY;
 }
 
 void Localizer::UseGps(std::vector<GpsFix> gps) {
@@ -253,6 +263,7 @@ void Localizer::StartFromGps(std::vector<GpsFix> gps) {
   last_gps_update_ = -INFINITY;
   gyro_heading_valid_ = false;
   dead_reckoning_active_ = false;
+  lidar_speed_stamp_ = -INFINITY;
 }
 
 WeightedCloud Localizer::MatchedPoints(const WeightedCloud& cloud) const {
@@ -544,20 +555,65 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
     lidar_odometry_ = std::make_unique<LidarOdometry>(engine_, weighting_, options_.lidar_odometry);
   lidar_stamp_ = stamp;
   const Pose2 wheel{inc->dx, inc->dy, inc->dyaw};
+  const double dt = stamp - t0;
+  const bool odometry = inc->missing_odometry_s == 0.0;
+  bool fused = false;
   try {
     r->lidar_odometry = lidar_odometry_->Process(cloud, stamp, wheel);
+    if (!r->lidar_odometry.first && !r->lidar_odometry.degraded)
+      fused = GateAndFuse(odometry, stamp, dt, inc, r);
   } catch (const Error& e) {
     if (e.code() != ErrorCode::kInvalidInput) throw;
     lidar_stamp_ = -INFINITY;  // no image of this scan: start again on the next
-    return false;
   }
-  if (r->lidar_odometry.first || r->lidar_odometry.degraded) return false;
-  const double sm = options_.lidar_odometry_sigma_m, sr = options_.lidar_odometry_sigma_rad;
+  // The speed of the increment used is the gate's reference for the frames without odometry; an
+  // extrapolated one is none.
+  if ((fused || odometry) && dt > 0.0) {
+    lidar_speed_ = inc->dx / dt;
+    lidar_speed_stamp_ = stamp;
+  }
+  return fused;
+}
+
+bool Localizer::GateAndFuse(bool odometry, double stamp, double dt, MotionIncrement* inc,
+                            FrameResult* r) const {
+  // The registration's covariance: the floor and the scan's structure (its weighted points).
+  const double n = std::max(r->lidar_odometry.points, 1);
+  const double sm = std::hypot(options_.lidar_odometry_sigma_m,
+                               options_.lidar_odometry_points_sigma_m * std::pow(n, -0.75));
+  const double sr =
+      std::hypot(options_.lidar_odometry_sigma_rad, options_.lidar_odometry_points_sigma_rad / n);
+  const Eigen::Matrix3d lidar_cov = Eigen::Vector3d(sm * sm, sm * sm, sr * sr).asDiagonal();
+  const Pose2 wheel{inc->dx, inc->dy, inc->dyaw};
   Eigen::Matrix3d wheel_cov = 0.5 * (inc->covariance + inc->covariance.transpose());
   wheel_cov += Eigen::Matrix3d::Identity() * 1e-12;  // a standing vehicle's increment is exact
+  const Pose2& lidar = r->lidar_odometry.increment;
+
+  // The gate's reference: the wheel increment, or without odometry the last speed over this
+  // interval (and the IMU's turn); none before a first speed.
+  Pose2 reference = wheel;
+  Eigen::Matrix3d reference_cov = wheel_cov;
+  bool gated = true;
+  if (!odometry) {
+    gated = std::isfinite(lidar_speed_stamp_) && dt > 0.0;
+    const double step_sigma =
+        options_.lidar_odometry_accel_sigma * dt * std::max(stamp - lidar_speed_stamp_, dt);
+    reference = Pose2{lidar_speed_ * dt, 0.0, wheel.yaw};
+    reference_cov =
+        Eigen::Vector3d(step_sigma * step_sigma, step_sigma * step_sigma, wheel_cov(2, 2))
+            .asDiagonal();
+  }
+  if (gated) {
+    const Eigen::Vector3d d(lidar.x - reference.x, lidar.y - reference.y,
+                            std::remainder(lidar.yaw - reference.yaw, 2.0 * M_PI));
+    r->lidar_odometry_gate_m2 = d.dot((reference_cov + lidar_cov).ldlt().solve(d));
+    if (!(r->lidar_odometry_gate_m2 <= options_.lidar_odometry_gate)) {
+      r->lidar_odometry_refused = true;
+      return false;
+    }
+  }
   Eigen::Matrix3d cov;
-  const Pose2 u = FuseIncrements(wheel, wheel_cov, r->lidar_odometry.increment,
-                                 Eigen::Vector3d(sm * sm, sm * sm, sr * sr).asDiagonal(), &cov);
+  const Pose2 u = FuseIncrements(wheel, wheel_cov, lidar, lidar_cov, &cov);
   inc->dx = u.x;
   inc->dy = u.y;
   inc->dyaw = u.yaw;
@@ -567,7 +623,15 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
 }
 
 MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
-  MotionIncrement inc = motion_.Increment(t0, t1);
+  // Once the matches have taught the bias and the scale, an increment corrected by them is off
+  // by their estimates' errors, not by the prior's: on the small simulated run the prior's 2 %
+  // scale term alone was 0.015 m of a 0.75 m step, where the wheel odometry's error was 0.002 m.
+  MotionNoise noise = motion_.options().noise;
+  if (options_.track_motion_errors) {
+    noise.yaw_rate_bias_sigma = std::sqrt(std::max(gyro_cov_(1, 1), 0.0));
+    noise.distance_scale_sigma = std::sqrt(std::max(odometry_scale_var_, 0.0));
+  }
+  MotionIncrement inc = motion_.Increment(t0, t1, noise);
   inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
   inc.dx *= odometry_scale_;
   inc.dy *= odometry_scale_;

@@ -253,11 +253,32 @@ struct LocalizerOptions {
   // kFmt / kFused: LiDAR odometry (Rohde §IV-B, gridloc/lidar_odometry.hpp) fused with the
   // wheel odometry and IMU increment into u_k by their information, a registration taken with
   // lidar_odometry_sigma_m per axis and lidar_odometry_sigma_rad (the 45 real KITTI pairs:
-  // median error 0.014 m and 0.067 deg); a rejected registration leaves the wheel increment.
+  // median error 0.014 m and 0.067 deg), plus the scan's structure as FmtMatchOptions counts it
+  // for the map matches, lidar_odometry_points_sigma_m / N^0.75 per axis and
+  // lidar_odometry_points_sigma_rad / N in heading for N weighted points (OdometryStep::points),
+  // in quadrature; a rejected registration leaves the wheel increment. Without the points term,
+  // frames 12 000-14 391 of the large simulated run (the fields, 15-100 points per scan) ended
+  // fmt at a mean error of 0.38 m and a max of 7.1 m; with it 0.14 and 2.3 m (0.055 and 0.78 m
+  // without the LiDAR odometry). A registration is fused only where it agrees with the motion it
+  // replaces: its difference d from the reference increment, d^T (C_ref + C_lidar)^-1 d, must not
+  // exceed lidar_odometry_gate (chi-square, 3 degrees of freedom; 16.27: p = 0.001). The reference
+  // is the wheel odometry and IMU increment; where the odometry is missing (the motion model
+  // extrapolates the last speed with a variance of metres per second), the speed of the last
+  // increment used (fused, or the wheel odometry's) over this frame's interval instead, its
+  // variance (lidar_odometry_accel_sigma * dt * age)^2 per axis for a step dt after a speed `age`
+  // seconds old (no gate before a first speed). On
+  // the small simulated run 1.5 % of the registrations are off by about a step (1.5-1.7 m
+  // registered for steps of 0.8 m, between walls along the path); fused, they put fmt's max error
+  // at 0.71 m against 0.15 m without the odometry, and with the wheel odometry missing 5 s in
+  // every 10 at 2.0 m (bench/RESULTS.md).
   bool fuse_lidar_odometry = false;
   LidarOdometryOptions lidar_odometry;
   double lidar_odometry_sigma_m = 0.02;
   double lidar_odometry_sigma_rad = 0.1 * M_PI / 180.0;
+  double lidar_odometry_points_sigma_m = 3.0;
+  double lidar_odometry_points_sigma_rad = 30.0 * M_PI / 180.0;
+  double lidar_odometry_gate = 16.27;
+  double lidar_odometry_accel_sigma = 3.0;  // m/s^2
   MatchFaults faults;
 };
 
@@ -289,9 +310,13 @@ struct FrameResult {
   bool match_rejected = false;
   bool fault_injected = false;
   bool gps_fused = false;
-  // With fuse_lidar_odometry: the scan-to-scan registration, and whether it was fused.
+  // With fuse_lidar_odometry: the scan-to-scan registration, whether it was fused, and whether
+  // it was refused as inconsistent with the reference increment (lidar_odometry_gate; then
+  // lidar_odometry_gate_m2 is its squared Mahalanobis distance).
   OdometryStep lidar_odometry;
   bool lidar_odometry_fused = false;
+  bool lidar_odometry_refused = false;
+  double lidar_odometry_gate_m2 = 0.0;
   // Stage timings, milliseconds of wall time: weighting, submap + likelihood field (0 when the
   // cached field was used), candidate scoring (ML; for kFused its refinement), FMT matching;
   // total of the frame.
@@ -391,8 +416,14 @@ class Localizer {
   // kFmt / kFused: a Kalman update with the newest GPS fix not fused yet (gated).
   void FuseGps(double stamp, FrameResult* r);
   // The odometry and IMU increment from t0 to t1 with the estimated gyro bias and distance scale
-  // taken out.
+  // taken out; with track_motion_errors its covariance takes the bias and scale terms from those
+  // estimates' variances instead of the model's prior sigmas (which the estimates start from).
   MotionIncrement CorrectedIncrement(double t0, double t1) const;
+  // FuseLidarOdometry's gate (LocalizerOptions::lidar_odometry_gate) and fusion of r's
+  // registration into `inc`, the increment over the dt seconds to `stamp`, with or without its
+  // wheel odometry.
+  bool GateAndFuse(bool odometry, double stamp, double dt, MotionIncrement* inc,
+                   FrameResult* r) const;
   // The raw increment with the covariance of its own noise: the model's without the bias and
   // scale terms, which the estimates of those errors carry (the dead reckoning, the gyro filter).
   MotionIncrement UntrackedIncrement(double t0, double t1) const;
@@ -457,6 +488,10 @@ class Localizer {
   double motion_errors_stamp_ = NAN;  // the stamp of the last match they took
   std::unique_ptr<LidarOdometry> lidar_odometry_;
   double lidar_stamp_ = -INFINITY;  // the stamp of its last scan
+  // The forward speed of the last increment fused or taken from the wheel odometry (m/s), and
+  // its stamp: the reference of the gate where the odometry is missing.
+  double lidar_speed_ = 0.0;
+  double lidar_speed_stamp_ = -INFINITY;
   std::mt19937_64 fault_rng_;
 };
 

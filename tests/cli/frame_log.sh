@@ -75,3 +75,25 @@ for bad in "10 10" "0 0" "10" "x 2" "10 2 3"; do
   fi
   grep -q -- "--outages must be" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
 done
+
+# Odometry outages (1 s of every 2 s from 2 s on) with the scans' LiDAR odometry fused: the
+# report counts the registrations fused and refused by the gate, and the run keeps tracking.
+"$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --method fmt --frames 0:60 \
+  --lidar-odometry on --odometry-outages "2 1" --out "$dir/w.txt" --report "$dir/w.json" \
+  --frame-log "$dir/w.csv" > "$dir/w.out" 2>&1
+grep -q "registrations refused by the gate" "$dir/w.out" || { cat "$dir/w.out"; exit 1; }
+fused=$(sed -n 's/.*"lidar_odometry_fused": *\([0-9]*\).*/\1/p' "$dir/w.json")
+refused=$(sed -n 's/.*"lidar_odometry_refused": *\([0-9]*\).*/\1/p' "$dir/w.json")
+tracked=$(awk -F, 'FNR == 1 { for (i = 1; i <= NF; ++i) col[$i] = i; next }
+  $col["status"] == "tracking" { ++n } END { print n + 0 }' "$dir/w.csv")
+if [ -z "$fused" ] || [ -z "$refused" ] || [ "$fused" -lt 30 ] || [ "$tracked" -lt 45 ]; then
+  echo "odometry outages: ${fused:-no} fused, ${refused:-no} refused, $tracked tracking"; exit 1
+fi
+echo "odometry outages: $fused registrations fused, $refused refused, $tracked frames tracking"
+for bad in "2 2" "0 0" "2" "x 1" "2 1 3" "inf 1"; do
+  if "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --odometry-outages "$bad" \
+    --out "$dir/b.txt" --report "$dir/b.json" 2> "$dir/err.txt"; then
+    echo "--odometry-outages \"$bad\" accepted"; exit 1
+  fi
+  grep -q -- "--odometry-outages must be" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
+done

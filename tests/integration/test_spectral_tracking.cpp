@@ -1,7 +1,8 @@
 // Rohde's pipeline (FMT map matching, CUSUM integrity, Kalman fusion) and the fused method on the
 // small simulated run (30 % of the parked cars changed since mapping), started from GPS alone:
-// the accuracy targets of the spectral issue, the integrity monitor against injected faults, and
-// GPS fixes whose errors are correlated through an outage of the matches.
+// the accuracy targets of the spectral issue, the integrity monitor against injected faults, GPS
+// fixes whose errors are correlated through an outage of the matches, and LiDAR odometry gated
+// against the wheel odometry.
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
@@ -259,6 +260,72 @@ TEST(FmtTracking, RefusesBadCorrelationLengths) {
   LocalizerOptions along_the_path_only;
   along_the_path_only.fmt_match_correlation_s = INFINITY;
   EXPECT_NO_THROW(make(along_the_path_only));
+  for (double bad : {0.0, -1.0, double{NAN}}) {
+    LocalizerOptions o;
+    o.lidar_odometry_gate = bad;
+    EXPECT_THROW(make(o), Error) << "lidar_odometry_gate " << bad;
+    o = LocalizerOptions{};
+    o.lidar_odometry_accel_sigma = bad;
+    EXPECT_THROW(make(o), Error) << "lidar_odometry_accel_sigma " << bad;
+    if (bad == 0.0) continue;  // no points term
+    o = LocalizerOptions{};
+    o.lidar_odometry_points_sigma_m = bad;
+    EXPECT_THROW(make(o), Error) << "lidar_odometry_points_sigma_m " << bad;
+  }
+  LocalizerOptions ungated;
+  ungated.lidar_odometry_gate = INFINITY;
+  EXPECT_NO_THROW(make(ungated));
+}
+
+// LiDAR odometry fused with the wheel odometry, which is missing 5 s of every 10 s (the motion
+// model extrapolates the last speed). On this run a few scan-to-scan registrations are about a
+// step off (between walls along the path); fused where the odometry was missing, they put the
+// estimate 2.0 m off. The gate fuses only registrations that agree with the wheel
+// increment, or without it with the last speed: none that is fused is 0.3 m off, those a step
+// off are refused, and the estimate stays within 0.3 m of the truth.
+TEST(FmtTracking, LidarOdometryIsFusedOnlyWhereItAgreesWithTheMotion) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  std::vector<OdometrySample> odometry;
+  for (const OdometrySample& o : ds.odometry())
+    if (o.stamp < 10.0 || std::fmod(o.stamp, 10.0) >= 5.0) odometry.push_back(o);
+  LocalizerOptions o;
+  o.method = LocalizerMethod::kFmt;
+  o.fuse_lidar_odometry = true;
+  Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(odometry, ds.imu()), o);
+  loc.StartFromGps(ds.gps());
+  int fused = 0, refused = 0, refused_off = 0, lost = 0;
+  double max_err = 0.0, worst_fused = 0.0;
+  for (int k = 0; k < ds.size(); ++k) {
+    const FrameResult f = testing::ProcessFrame(loc, ds, k, true);
+    if (f.status == TrackStatus::kInitializing) continue;
+    lost += f.status == TrackStatus::kLost;
+    max_err = std::max(max_err, std::hypot(f.pose.x - run.truth[k].x, f.pose.y - run.truth[k].y));
+    if (k == 0 || f.lidar_odometry.first || f.lidar_odometry.degraded) continue;
+    const Pose2 truth = RelativePlanar(run.truth[k - 1], run.truth[k]);
+    const Pose2& step = f.lidar_odometry.increment;
+    const double off = std::hypot(step.x - truth.x, step.y - truth.y);
+    if (f.lidar_odometry_fused) {
+      ++fused;
+      worst_fused = std::max(worst_fused, off);
+    }
+    if (f.lidar_odometry_refused) {
+      ++refused;
+      refused_off += off > 0.3;
+    }
+  }
+  std::printf(
+      "fmt + lidar odometry, wheel odometry missing 5 s of every 10 s: %d registrations fused "
+      "(worst %.3f m off), %d refused (%d of them over 0.3 m off); estimate at most %.3f m off, "
+      "%d frames lost\n",
+      fused, worst_fused, refused, refused_off, max_err, lost);
+  EXPECT_GE(fused, ds.size() * 9 / 10);
+  EXPECT_LT(worst_fused, 0.3);
+  EXPECT_GE(refused_off, 3) << "the registrations a step off";
+  EXPECT_LE(max_err, 0.3);
+  EXPECT_EQ(lost, 0);
 }
 
 }  // namespace
