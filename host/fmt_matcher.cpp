@@ -149,14 +149,14 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   const Eigen::Vector2d lam = eig.eigenvalues().cwiseMax(o.min_curvature);
   Eigen::Matrix2d pos = eig.eigenvectors() * lam.cwiseInverse().asDiagonal() *
                         eig.eigenvectors().transpose() * (o.position_scale * res * res / psr2);
-  const double points_m = o.points_sigma_m * std::pow(m.points, -0.75);
-  pos += Eigen::Matrix2d::Identity() * (o.min_sigma_m * o.min_sigma_m + points_m * points_m);
+  const StructureSigma structure =
+      ScanStructureSigma(m.points, o.points_sigma_m, o.points_sigma_rad);
+  pos += Eigen::Matrix2d::Identity() * (o.min_sigma_m * o.min_sigma_m + structure.m * structure.m);
   const double angle_step = M_PI / (o.fmt.angles > 0 ? o.fmt.angles : n);
   double var_yaw = reg.rotation_curvature < 0.0
                        ? o.heading_scale * peak / -reg.rotation_curvature / psr2
                        : angle_step * angle_step;
-  const double points_rad = o.points_sigma_rad / m.points;
-  var_yaw += o.min_sigma_rad * o.min_sigma_rad + points_rad * points_rad;
+  var_yaw += o.min_sigma_rad * o.min_sigma_rad + structure.rad * structure.rad;
   m.covariance.setZero();
   m.covariance.topLeftCorner<2, 2>() = 0.5 * (pos + pos.transpose());
   m.covariance(2, 2) = var_yaw;
@@ -164,6 +164,11 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
 }
 
 }  // namespace
+
+StructureSigma ScanStructureSigma(int points, double sigma_m, double sigma_rad) {
+  const double n = std::max(points, 1);
+  return {sigma_m * std::pow(n, -0.75), sigma_rad / n};
+}
 
 FmtMatch MatchFmt(const Engine& engine, const WeightedCloud& cloud, const Grid& submap,
                   const Pose2& prediction, const FmtMatchOptions& options) {

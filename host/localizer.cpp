@@ -578,11 +578,11 @@ bool Localizer::FuseLidarOdometry(const WeightedCloud& cloud, double t0, double 
 bool Localizer::GateAndFuse(bool odometry, double stamp, double dt, MotionIncrement* inc,
                             FrameResult* r) const {
   // The registration's covariance: the floor and the scan's structure (its weighted points).
-  const double n = std::max(r->lidar_odometry.points, 1);
-  const double sm = std::hypot(options_.lidar_odometry_sigma_m,
-                               options_.lidar_odometry_points_sigma_m * std::pow(n, -0.75));
-  const double sr =
-      std::hypot(options_.lidar_odometry_sigma_rad, options_.lidar_odometry_points_sigma_rad / n);
+  const StructureSigma structure =
+      ScanStructureSigma(r->lidar_odometry.points, options_.lidar_odometry_points_sigma_m,
+                         options_.lidar_odometry_points_sigma_rad);
+  const double sm = std::hypot(options_.lidar_odometry_sigma_m, structure.m);
+  const double sr = std::hypot(options_.lidar_odometry_sigma_rad, structure.rad);
   const Eigen::Matrix3d lidar_cov = Eigen::Vector3d(sm * sm, sm * sm, sr * sr).asDiagonal();
   const Pose2 wheel{inc->dx, inc->dy, inc->dyaw};
   Eigen::Matrix3d wheel_cov = 0.5 * (inc->covariance + inc->covariance.transpose());

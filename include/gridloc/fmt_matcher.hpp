@@ -100,6 +100,15 @@ struct FmtMatch {
   double map_mass = 0.0;      // sum of the masked map image
 };
 
+// The scan's structure term of a registration of `points` weighted points (FmtMatchOptions::
+// points_sigma_m and points_sigma_rad; the localizer's LiDAR odometry takes the same law):
+// sigma_m / N^0.75 per axis and sigma_rad / N in heading, N at least 1.
+struct StructureSigma {
+  double m = 0.0;    // metres per axis
+  double rad = 0.0;  // heading
+};
+StructureSigma ScanStructureSigma(int points, double sigma_m, double sigma_rad);
+
 // The corrected pose from a registration of a scan image rendered at `prediction` against the
 // map image of `geometry` (see MatchFmt). Exposed for tests.
 Pose2 PoseFromRegistration(const Registration& registration, const Pose2& prediction,
