@@ -266,7 +266,7 @@ struct LocalizerOptions {
   // extrapolates the last speed with a variance of metres per second), the speed of the last
   // increment used (fused, or the wheel odometry's) over this frame's interval instead, its
   // variance (lidar_odometry_accel_sigma * dt * age)^2 per axis for a step dt after a speed `age`
-  // seconds old (no gate before a first speed). On the small simulated run 1.5 % of the
+  // seconds old (no gate before a first speed). On the small simulated run 1.3 % of the
   // registrations are off by about a step (1.5-1.7 m registered for steps of 0.8 m, between walls
   // along the path); fused, they put fmt's max error at 0.71 m against 0.15 m without the
   // odometry, and with the wheel odometry missing 5 s in every 10 at 2.0 m (bench/RESULTS.md).
