@@ -463,15 +463,15 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
       r->fmt.points > 0) {
     // The structure term, correlated along the path and in time
     // (LocalizerOptions::fmt_match_correlation_m and fmt_match_correlation_s).
-    const double n = static_cast<double>(r->fmt.points);
-    const double pm = fo.points_sigma_m * std::pow(n, -0.75), pr = fo.points_sigma_rad / n;
+    const StructureSigma structure =
+        ScanStructureSigma(r->fmt.points, fo.points_sigma_m, fo.points_sigma_rad);
     const double ds = std::fabs(motion_.DistanceAt(stamp) - motion_.DistanceAt(anchor_stamp_));
     const double phi = std::exp(-ds / options_.fmt_match_correlation_m -
                                 (stamp - anchor_stamp_) / options_.fmt_match_correlation_s);
     const double extra = GaussMarkovInflation(phi) - 1.0;
-    R(0, 0) += pm * pm * extra;
-    R(1, 1) += pm * pm * extra;
-    R(2, 2) += pr * pr * extra;
+    R(0, 0) += structure.m * structure.m * extra;
+    R(1, 1) += structure.m * structure.m * extra;
+    R(2, 2) += structure.rad * structure.rad * extra;
   }
 
   if (options_.method == LocalizerMethod::kFused) {

@@ -101,7 +101,8 @@ struct FmtMatch {
 };
 
 // The scan's structure term of a registration of `points` weighted points (FmtMatchOptions::
-// points_sigma_m and points_sigma_rad; the localizer's LiDAR odometry takes the same law):
+// points_sigma_m and points_sigma_rad; the localizer correlates this term of fmt's matches, and
+// its LiDAR odometry takes the same law):
 // sigma_m / N^0.75 per axis and sigma_rad / N in heading, N at least 1.
 struct StructureSigma {
   double m = 0.0;    // metres per axis
