@@ -491,8 +491,9 @@ void BM_MapBuild(benchmark::State& state, std::shared_ptr<Engine> engine,
 
 // Phase correlation (Rohde §III-B): two n x n images of a scan's weighted points at 0.1 m
 // (ImageFromCloud), the second with the scan moved (1.37, -2.61) cells. items = registrations
-// (one PhaseCorrelate with the default options: SPOMF with the low-pass, two passes with the
-// re-centred window, upsampled-DFT peak; or one cv::phaseCorrelate with a Hann window).
+// (one PhaseCorrelate with the default options: SPOMF with the low-pass, the images halved, two
+// passes with the re-centred window, upsampled-DFT peak; `_full_size`: not halved; or one
+// cv::phaseCorrelate with a Hann window).
 struct SpectralPair {
   gridloc::Image reference, moving;
   double dx = 0.0, dy = 0.0;  // the true shift (pixels), for the error_px counter
@@ -504,11 +505,12 @@ double ShiftError(const SpectralPair& in, double dx, double dy) {
 }
 
 void BM_PhaseCorrelate(benchmark::State& state, std::shared_ptr<Engine> engine,
-                       std::shared_ptr<const SpectralPair> in) {
+                       std::shared_ptr<const SpectralPair> in,
+                       gridloc::PhaseCorrelationOptions options) {
   try {
     gridloc::PhaseCorrelation r =
-        gridloc::PhaseCorrelate(*engine, in->reference, in->moving);  // warm-up
-    for (auto _ : state) r = gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
+        gridloc::PhaseCorrelate(*engine, in->reference, in->moving, options);  // warm-up
+    for (auto _ : state) r = gridloc::PhaseCorrelate(*engine, in->reference, in->moving, options);
     state.counters["error_px"] = ShiftError(*in, r.dx, r.dy);
   } catch (const std::exception& e) {
     state.SkipWithError(e.what());
@@ -1209,9 +1211,18 @@ int main(int argc, char** argv) {
         pair->dx = 1.37;
         pair->dy = -2.61;
         const std::string size = std::to_string(n);
-        for (const auto& [impl, engine] : engines)
+        for (const auto& [impl, engine] : engines) {
           Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", impl, size).c_str(),
-                                                 BM_PhaseCorrelate, engine, pair));
+                                                 BM_PhaseCorrelate, engine, pair,
+                                                 gridloc::PhaseCorrelationOptions{}));
+          // The same without halving the images (decimate_images off): what the halving saves
+          // and what it costs in accuracy.
+          gridloc::PhaseCorrelationOptions full_size;
+          full_size.decimate_images = false;
+          Configure(benchmark::RegisterBenchmark(
+              Name("PhaseCorrelate", impl, size + "_full_size").c_str(), BM_PhaseCorrelate, engine,
+              pair, full_size));
+        }
         Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "opencv", size).c_str(),
                                                BM_PhaseCorrelateOpenCv, pair));
         Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "fftw", size).c_str(),

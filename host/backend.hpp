@@ -76,6 +76,11 @@ struct SpectralInput {
   std::vector<float> lowpass_x, lowpass_y;  // frequency weight of Q per column / row bin
   SubPixel subpixel = SubPixel::kUpsampledDft;
   int sidelobe_radius = 5;  // the peak-to-sidelobe ratio leaves out (2r + 1)^2 around the peak
+  // The images are halves of the caller's (PhaseCorrelationOptions::decimate_images), so that
+  // every surface sample lies 2 of the caller's pixels from the next: the peak's height, shape
+  // and sub-pixel start come from the Gaussian through the 3 x 3 samples, as on a decimated
+  // surface.
+  bool halved = false;
 };
 
 // The correlation peak of one pair.

@@ -41,16 +41,15 @@ void CheckSameSize(const Image& reference, const Image& moving) {
 
 // Runs the pairs over one reference and num_moving moving images on the engine's backend
 // (scales: PrepareSpectral's).
-std::vector<internal::SpectralPeak> Correlate(const Engine& engine, int width, int height,
-                                              const float* reference, const float* moving,
-                                              int num_moving,
-                                              const std::vector<internal::PairSpec>& pairs,
-                                              const PhaseCorrelationOptions& options,
-                                              bool apodize_x, bool apodize_y,
-                                              internal::SpectralScales* scales = nullptr) {
-  const internal::SpectralInput in =
+std::vector<internal::SpectralPeak> Correlate(
+    const Engine& engine, int width, int height, const float* reference, const float* moving,
+    int num_moving, const std::vector<internal::PairSpec>& pairs,
+    const PhaseCorrelationOptions& options, bool apodize_x, bool apodize_y,
+    internal::SpectralScales* scales = nullptr, bool halved = false) {
+  internal::SpectralInput in =
       internal::PrepareSpectral(width, height, reference, 1, moving, num_moving, pairs, options,
                                 apodize_x, apodize_y, scales);
+  in.halved = halved;
   internal::SpectralOutput out;
   engine.backend(Stage::kSpectral).PhaseCorrelate(in, &out);
   return out.peaks;
@@ -88,14 +87,79 @@ std::vector<float> ShrinkImages(const float* images, int count, int width, int h
   return out;
 }
 
-// The public results of a batch's peaks on width x height images, their shifts times scale.
+// The images low-passed by the binomial filter of 9 taps, [1 8 28 56 70 56 28 8 1] / 256, along
+// each axis and sampled at every other pixel: pixel (x, y) of the result is the filter centred
+// on pixel (2 x, 2 y), zero beyond the borders (count images of width x height, both even).
+// Each output row filters its nine input rows into one (a loop that vectorizes), then that row
+// along x.
+std::vector<float> HalveImages(const float* images, int count, int width, int height) {
+  const int w = width / 2, h = height / 2;
+  constexpr float k0 = 1.0f / 256, k1 = 8.0f / 256, k2 = 28.0f / 256, k3 = 56.0f / 256,
+                  k4 = 70.0f / 256;
+  std::vector<float> out(static_cast<size_t>(count) * w * h);
+  const int64_t rows = int64_t{count} * h;
+#pragma omp parallel if (rows * width >= (int64_t{1} << 17))
+  {
+    std::vector<float> padded(width + 8, 0.0f), zero(width, 0.0f);  // the row, 4 zeros each side
+#pragma omp for schedule(static)
+    for (int64_t r = 0; r < rows; ++r) {
+      const int m = static_cast<int>(r / h), y = static_cast<int>(r % h);
+      const float* image = images + static_cast<size_t>(m) * height * width;
+      const auto row = [&](int t) {
+        const int yy = 2 * y + t;
+        return yy >= 0 && yy < height ? image + static_cast<size_t>(yy) * width : zero.data();
+      };
+      const float* __restrict a0 = row(-4), * __restrict a1 = row(-3), * __restrict a2 = row(-2), * __restrict a3 = row(-1), * __restrict a4 = row(0), * __restrict a5 = row(1), * __restrict a6 = row(2), * __restrict a7 = row(3), * __restrict a8 = row(4);
+      float* __restrict v = padded.data() + 4;
+      for (int x = 0; x < width; ++x)
+        v[x] = k0 * (a0[x] + a8[x]) + k1 * (a1[x] + a7[x]) + k2 * (a2[x] + a6[x]) +
+               k3 * (a3[x] + a5[x]) + k4 * a4[x];
+      const float* __restrict q = padded.data();  // q[2 x + 4] = v[2 x]
+      float* __restrict o = out.data() + static_cast<size_t>(r) * w;
+      for (int x = 0; x < w; ++x) {
+        const float* c = q + 2 * x;
+        o[x] = k0 * (c[0] + c[8]) + k1 * (c[1] + c[7]) + k2 * (c[2] + c[6]) + k3 * (c[3] + c[5]) +
+               k4 * c[4];
+      }
+    }
+  }
+  return out;
+}
+
+// The images of a batch halved by HalveImages, where the correlation runs on them (Halves).
+struct HalvedImages {
+  std::vector<float> reference, moving;
+};
+
+// Whether options.decimate_images halves width x height images (spectral.hpp): SPOMF, a surface
+// decimated at full size, halves the kernels take, and a shift bound the halves can hold.
+bool Halves(int width, int height, const PhaseCorrelationOptions& options) {
+  return options.decimate_images && options.cross_power == CrossPower::kSpomf &&
+         (options.max_shift == 0 || options.max_shift >= 2) && width % 2 == 0 && height % 2 == 0 &&
+         internal::IsSpectralSize(width / 2) && internal::IsSpectralSize(height / 2) &&
+         internal::SurfaceDecimates(width, height, options);
+}
+
+// The public results of a batch's peaks on width x height images, in pixels of images `scale`
+// times as large (images shrunk or halved by scale): shifts times scale, curvatures over
+// scale^2, and (scale > 1) the integer peak the pixel nearest the sub-pixel one.
 std::vector<PhaseCorrelation> ToCorrelations(const std::vector<internal::SpectralPeak>& peaks,
-                                             int width, int height, double scale = 1.0) {
+                                             int width, int height, int scale = 1) {
   std::vector<PhaseCorrelation> out;
+  const int full_w = width * scale, full_h = height * scale;
   for (const internal::SpectralPeak& peak : peaks) {
-    out.push_back(internal::ToPhaseCorrelation(peak, width, height));
-    out.back().dx *= scale;
-    out.back().dy *= scale;
+    PhaseCorrelation c = internal::ToPhaseCorrelation(peak, width, height);
+    if (scale != 1) {
+      c.dx *= scale;
+      c.dy *= scale;
+      const double s2 = static_cast<double>(scale) * scale;
+      c.hxx /= s2;
+      c.hxy /= s2;
+      c.hyy /= s2;
+      c.peak_x = static_cast<int>(std::lround(c.dx)) & (full_w - 1);
+      c.peak_y = static_cast<int>(std::lround(c.dy)) & (full_h - 1);
+    }
+    out.push_back(c);
   }
   return out;
 }
@@ -105,7 +169,9 @@ std::vector<PhaseCorrelation> ToCorrelations(const std::vector<internal::Spectra
 // to match): f = 4 where the shrunk sides are still at least 64 (1/16 of the FFT work), else 2
 // where they are sides the kernels take, else at full size; and at full size where the shrunk
 // images are refused (a non-finite pixel, nothing under the window: the full-size correlation
-// says what is wrong with the images themselves, or works). The band is cut at 0.12 cycles per
+// says what is wrong with the images themselves, or works). With `halved` (the final pass's
+// images, HalveImages), the shrunk images are those shrunk by f / 2 (or themselves): the
+// full-size images are read once per call. The band is cut at 0.12 cycles per
 // full-size pixel (2.4 sigma of the default low-pass; a quarter of the halved images' bins), so
 // that the coarse surfaces are decimated too (their band's columns of the forward FFT, a
 // quarter-size inverse). This pass only places the window, which moves the answer by ~1e-4 px
@@ -115,7 +181,8 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
                                               int num_moving,
                                               const std::vector<internal::PairSpec>& pairs,
                                               const PhaseCorrelationOptions& options,
-                                              bool apodize_x, bool apodize_y) {
+                                              bool apodize_x, bool apodize_y,
+                                              const HalvedImages* halved) {
   constexpr double kCoarseCutoff = 0.12;
   PhaseCorrelationOptions coarse = options;
   coarse.subpixel = SubPixel::kParaboloid;
@@ -129,8 +196,17 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
   const int f = shrinks(4) ? 4 : shrinks(2) ? 2 : 1;
   if (f > 1 && internal::IsSpectralSize(width) && internal::IsSpectralSize(height)) {
     const int w = width / f, h = height / f;
-    const std::vector<float> ref_small = ShrinkImages(reference, 1, width, height, f);
-    const std::vector<float> mov_small = ShrinkImages(moving, num_moving, width, height, f);
+    // From the halved images where there are some (the full-size ones read once).
+    std::vector<float> ref_small, mov_small;
+    if (!halved) {
+      ref_small = ShrinkImages(reference, 1, width, height, f);
+      mov_small = ShrinkImages(moving, num_moving, width, height, f);
+    } else if (f > 2) {
+      ref_small = ShrinkImages(halved->reference.data(), 1, width / 2, height / 2, f / 2);
+      mov_small = ShrinkImages(halved->moving.data(), num_moving, width / 2, height / 2, f / 2);
+    }
+    const float* ref_at = halved && f == 2 ? halved->reference.data() : ref_small.data();
+    const float* mov_at = halved && f == 2 ? halved->moving.data() : mov_small.data();
     std::vector<internal::PairSpec> small = pairs;
     for (internal::PairSpec& p : small) {
       p.window_dx /= f;
@@ -142,9 +218,9 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
     shrunk.max_shift = options.max_shift > 0 ? (options.max_shift + f - 1) / f + 1 : 0;
     shrunk.sidelobe_radius = std::max(1, options.sidelobe_radius / f);
     try {
-      return ToCorrelations(Correlate(engine, w, h, ref_small.data(), mov_small.data(), num_moving,
-                                      small, shrunk, apodize_x, apodize_y),
-                            w, h, f);
+      return ToCorrelations(
+          Correlate(engine, w, h, ref_at, mov_at, num_moving, small, shrunk, apodize_x, apodize_y),
+          w, h, f);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
@@ -154,25 +230,68 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
                         width, height);
 }
 
-// Correlate, then (options.recentre_window, with a window) again with each pair's moving
-// window centred on the first pass's shift. The first pass only places the window (one off by
-// a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse. (scales: the full-size
-// pass's, PrepareSpectral's.)
-std::vector<PhaseCorrelation> CorrelateRecentred(
-    const Engine& engine, int width, int height, const float* reference, const float* moving,
-    int num_moving, std::vector<internal::PairSpec> pairs, const PhaseCorrelationOptions& options,
-    bool apodize_x, bool apodize_y, internal::SpectralScales* scales = nullptr) {
-  if (options.recentre_window && options.apodize) {
-    const std::vector<PhaseCorrelation> first = CorrelateCoarse(
-        engine, width, height, reference, moving, num_moving, pairs, options, apodize_x, apodize_y);
-    for (size_t i = 0; i < first.size(); ++i) {
-      pairs[i].window_dx = apodize_x ? first[i].dx : 0.0;
-      pairs[i].window_dy = apodize_y ? first[i].dy : 0.0;
+// The pairs' answer: on `halved` where given (the low-pass, shift bound, sidelobe and window
+// offsets scaled to match) unless the halves are refused, else at full size (which says what is
+// wrong with the images themselves, or works). (scales: the full-size images', PrepareSpectral's.)
+std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, int height,
+                                             const float* reference, const float* moving,
+                                             int num_moving,
+                                             const std::vector<internal::PairSpec>& pairs,
+                                             const PhaseCorrelationOptions& options, bool apodize_x,
+                                             bool apodize_y, const HalvedImages* halved,
+                                             internal::SpectralScales* scales) {
+  if (halved) {
+    std::vector<internal::PairSpec> half = pairs;
+    for (internal::PairSpec& p : half) {
+      p.window_dx *= 0.5;
+      p.window_dy *= 0.5;
+    }
+    PhaseCorrelationOptions o = options;
+    o.lowpass_sigma = 2.0 * options.lowpass_sigma;  // cycles per (twice as wide) pixel
+    o.lowpass_cutoff = 2.0 * options.lowpass_cutoff;
+    o.max_shift = options.max_shift / 2;  // the decimated surface's samples within it
+    o.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
+    try {
+      return ToCorrelations(
+          Correlate(engine, width / 2, height / 2, halved->reference.data(), halved->moving.data(),
+                    num_moving, half, o, apodize_x, apodize_y, nullptr, true),
+          width / 2, height / 2, 2);
+    } catch (const Error& e) {
+      if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
   }
   return ToCorrelations(Correlate(engine, width, height, reference, moving, num_moving, pairs,
                                   options, apodize_x, apodize_y, scales),
                         width, height);
+}
+
+// Correlate, then (options.recentre_window, with a window) again with each pair's moving
+// window centred on the first pass's shift. The first pass only places the window (one off by
+// a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse. Both passes run on the
+// images halved once (HalveImages) where options.decimate_images halves them (Halves).
+// (scales: the full-size pass's, PrepareSpectral's.)
+std::vector<PhaseCorrelation> CorrelateRecentred(
+    const Engine& engine, int width, int height, const float* reference, const float* moving,
+    int num_moving, std::vector<internal::PairSpec> pairs, const PhaseCorrelationOptions& options,
+    bool apodize_x, bool apodize_y, internal::SpectralScales* scales = nullptr) {
+  HalvedImages halves;
+  const bool halve = Halves(width, height, options);
+  if (halve) {
+    halves.reference = HalveImages(reference, 1, width, height);
+    halves.moving = HalveImages(moving, num_moving, width, height);
+  }
+  const HalvedImages* halved = halve ? &halves : nullptr;
+  if (options.recentre_window && options.apodize) {
+    const std::vector<PhaseCorrelation> first =
+        CorrelateCoarse(engine, width, height, reference, moving, num_moving, pairs, options,
+                        apodize_x, apodize_y, halved);
+    for (size_t i = 0; i < first.size(); ++i) {
+      pairs[i].window_dx = apodize_x ? first[i].dx : 0.0;
+      pairs[i].window_dy = apodize_y ? first[i].dy : 0.0;
+    }
+  }
+  return CorrelateFinal(engine, width, height, reference, moving, num_moving, pairs, options,
+                        apodize_x, apodize_y, halved, scales);
 }
 
 double WrapAngle(double a) {

@@ -125,6 +125,23 @@ void CheckSpectralSize(int n, const char* what) {
                   std::to_string(kMinSpectralSize) + ", " + std::to_string(kMaxSpectralSize) + "]");
 }
 
+int LowpassBand(int n, const PhaseCorrelationOptions& options) {
+  if (!(options.lowpass_sigma > 0.0)) return n / 2;
+  const double b = options.lowpass_cutoff > 0.0 ? std::floor(options.lowpass_cutoff * n)
+                                                : std::ceil(4.8 * options.lowpass_sigma * n);
+  // (clamped as a double: a non-finite option, refused by PrepareSpectral, converts to no int)
+  return b >= 1.0 ? static_cast<int>(std::min(b, 0.5 * n)) : 1;
+}
+
+bool SurfaceDecimates(int width, int height, const PhaseCorrelationOptions& options) {
+  const int sidelobe_half = SidelobeSamples(options.sidelobe_radius, 1);
+  return options.decimate_surface && options.lowpass_sigma > 0.0 &&
+         options.subpixel != SubPixel::kNone && LowpassBand(width, options) < width / 4 &&
+         LowpassBand(height, options) < height / 4 &&
+         int64_t{2 * sidelobe_half + 1} * (2 * sidelobe_half + 1) <
+             int64_t{width / 2} * (height / 2);
+}
+
 SpectralInput PrepareSpectral(int width, int height, const float* references, int num_references,
                               const float* moving, int num_moving,
                               const std::vector<PairSpec>& pairs,
@@ -165,16 +182,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
     throw Invalid("lowpass_sigma must be finite and >= 0");
   if (!(options.lowpass_cutoff >= 0.0) || !std::isfinite(options.lowpass_cutoff))
     throw Invalid("lowpass_cutoff must be finite and >= 0");
-  // The band: exp(-f^2 / (2 sigma^2)) < 1e-5 beyond f = 4.8 sigma, or the cutoff's bins.
-  auto band = [&options](int n) {
-    if (!(options.lowpass_sigma > 0.0)) return n / 2;
-    const int b = options.lowpass_cutoff > 0.0
-                      ? static_cast<int>(std::floor(options.lowpass_cutoff * n))
-                      : static_cast<int>(std::ceil(4.8 * options.lowpass_sigma * n));
-    return std::clamp(b, 1, n / 2);
-  };
-  p.band_x = band(width);
-  p.band_y = band(height);
+  p.band_x = LowpassBand(width, options);
+  p.band_y = LowpassBand(height, options);
   in.lowpass_x = Lowpass(width, options.lowpass_sigma, p.band_x);
   in.lowpass_y = Lowpass(height, options.lowpass_sigma, p.band_y);
 
@@ -182,12 +191,7 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   // bins, the sub-pixel step takes them and a sidelobe is left. The cross power then carries a
   // quarter of its weight, so that the quarter-size inverse FFT's 1 / (width height / 4) gives
   // the surface's values.
-  const int sidelobe_half = SidelobeSamples(options.sidelobe_radius, 1);
-  const bool decimate =
-      options.decimate_surface && options.lowpass_sigma > 0.0 &&
-      options.subpixel != SubPixel::kNone && p.band_x < width / 4 && p.band_y < height / 4 &&
-      int64_t{2 * sidelobe_half + 1} * (2 * sidelobe_half + 1) < int64_t{width / 2} * (height / 2);
-  p.decimate = decimate ? 1 : 0;
+  p.decimate = SurfaceDecimates(width, height, options) ? 1 : 0;
   if (p.decimate) {
     p.scale = static_cast<float>(4.0 / (static_cast<double>(width) * height));
     for (float& v : in.lowpass_x) v *= 0.5f;
@@ -489,16 +493,18 @@ void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, Spectr
     float z[9];
     for (int j = 0; j < 3; ++j)
       for (int i = 0; i < 3; ++i) z[3 * j + i] = win[(radius - 1 + j) * side + radius - 1 + i];
-    if (dec) {
-      // Samples 2 px apart: the peak's height, shape and the start of the sub-pixel step from the
-      // Gaussian through them (exact for the low-passed peak, a sampled Gaussian).
-      const PeakShape shape = SampledPeak(z, 2.0);
+    if (dec || in.halved) {
+      // Samples 2 px (of these images, or of the caller's) apart: the peak's height, shape and
+      // the start of the sub-pixel step from the Gaussian through them (exact for the low-passed
+      // peak, a sampled Gaussian).
+      const double spacing = dec ? 2.0 : 1.0;
+      const PeakShape shape = SampledPeak(z, spacing);
       pk.value = static_cast<float>(shape.value);
       pk.hxx = shape.hxx;
       pk.hxy = shape.hxy;
       pk.hyy = shape.hyy;
-      cx[b] = 2.0 * peak_xy[2 * b] + shape.x;
-      cy[b] = 2.0 * peak_xy[2 * b + 1] + shape.y;
+      cx[b] = spacing * peak_xy[2 * b] + shape.x;
+      cy[b] = spacing * peak_xy[2 * b + 1] + shape.y;
       pk.sub_x = cx[b];
       pk.sub_y = cy[b];
       pk.sub_value = shape.value;

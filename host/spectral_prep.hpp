@@ -43,6 +43,14 @@ bool IsSpectralSize(int n);
 // message.
 void CheckSpectralSize(int n, const char* what);
 
+// The bins of the low-pass's band along a side of n pixels: the Gaussian's out to 4.8 sigma
+// (where it falls below 1e-5 of its peak), or the cutoff's; n / 2 without a low-pass.
+int LowpassBand(int n, const PhaseCorrelationOptions& options);
+// Whether width x height surfaces under `options` are sampled at every other pixel
+// (PhaseCorrelationOptions::decimate_surface: the band below a quarter of the sampling rate along
+// both axes, a sub-pixel step, a sidelobe left on the samples).
+bool SurfaceDecimates(int width, int height, const PhaseCorrelationOptions& options);
+
 // The spectral RMS of each image under its window (what its slots' windows divide by), per
 // reference and per moving image; negative: not computed yet.
 struct SpectralScales {

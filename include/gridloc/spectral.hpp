@@ -103,6 +103,21 @@ struct PhaseCorrelationOptions {
   // peak_x, peak_y are the pixel nearest the sub-pixel peak. Needs sub-pixel estimation (not
   // kNone). false: every pixel of the surface, always.
   bool decimate_surface = true;
+  // Where the surface is decimated (above) and the cross power is SPOMF's, both passes run on
+  // the images low-passed by the binomial filter of 9 taps ([1 8 28 56 70 56 28 8 1] / 256,
+  // response cos^8(pi f)) along each axis and sampled at every other pixel: a quarter of the
+  // pixels for the same surface samples. SPOMF keeps only the phase, so the filter's response
+  // (real and positive) divides out of the band; what the decimation folds into the band is the
+  // filter's response at 0.5 - f, tan^8(pi f) of that at f: 4e-7 at f = 0.05 (the default sigma),
+  // 1.2e-4 at 0.1, 0.5 % at 0.15, where the low-pass weight is 1 %. On the real KITTI scan
+  // images of tests/integration/test_kitti_spectral.cpp the shifts are as accurate as at full
+  // size (bilinear splat: worst / mean error 0.0021 / 0.0009 cell against 0.0017 / 0.0009;
+  // grid weights 0.0160 / 0.0121 against 0.0163 / 0.0121), in 0.65-0.85 of the time at 512 x 512
+  // (bench/RESULTS.md). (The 5-tap binomial, [1 4 6 4 1] / 16, let 1.1 % fold in at f = 0.1: a
+  // worst error of 0.0105 cell on the splats.) Images whose halves the kernels do not take, a
+  // max_shift of 1, and halves refused (nothing under the window) run at full size. false: at
+  // full size always.
+  bool decimate_images = true;
 };
 
 // The shift that best aligns `moving` to `reference`: moving(x, y) ~ reference(x - dx, y - dy),

@@ -108,7 +108,10 @@ TEST(KittiSpectral, SubCellShiftsAndRotationsOfRealScanGrids) {
         fmt_r[k].mean(), fmt_t[k].worst, fmt_t[k].mean());
   // Targets 0.05 cell and 0.1 deg. Measured (seeded, PoCL and CPU alike to 1e-4): shift only
   // 0.045 (values M), 0.016 (weights), 0.002 (splat) against cv::phaseCorrelate's 0.08, 0.31,
-  // 0.34; FMT rotation up to 0.064 deg; FMT shift 0.037 (M), 0.063 (weights), 0.022 (splat).
+  // 0.34; FMT rotation up to 0.064 deg; FMT shift 0.042 (M), 0.044 (weights), 0.017 (splat).
+  // The splat's shifts, the exact ones, stay within 0.005 cell with the images halved
+  // (PhaseCorrelationOptions::decimate_images; 0.0021, 0.0017 at full size): a halving filter
+  // that lets more fold into the band misses it (the 5-tap binomial: 0.0105).
   // The nearest-cell grids miss the shift target after a rotation (their quantization differs
   // between the rotated rasterizations; the peak height is then slightly asymmetric in the
   // rotation, about 0.06 deg off at worst), and the values M threshold (2 points) and saturate.
@@ -117,7 +120,10 @@ TEST(KittiSpectral, SubCellShiftsAndRotationsOfRealScanGrids) {
     RecordProperty(std::string("shift_worst_cells_") + std::to_string(k),
                    std::to_string(pc[k].worst));
     EXPECT_LT(fmt_r[k].worst, 0.1) << "rotation target 0.1 deg";
-    EXPECT_LT(pc[k].worst, k == kValues ? 0.06 : 0.05) << "shift target 0.05 cell";
+    EXPECT_LT(pc[k].worst, k == kValues  ? 0.06
+                           : k == kSplat ? 0.005
+                                         : 0.05)
+        << "shift target 0.05 cell (splats 0.005)";
     EXPECT_LT(fmt_t[k].worst, k == kSplat ? 0.05 : 0.08);
     EXPECT_LT(pc[k].worst, cv_pc[k].worst) << "ours against cv::phaseCorrelate";
   }

@@ -492,6 +492,7 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
     SCOPED_TRACE("max_shift " + std::to_string(max_shift));
     PhaseCorrelationOptions dec, full;
     dec.max_shift = full.max_shift = max_shift;
+    dec.decimate_images = false;  // (the images halved: HalvedImagesGiveTheFullSizeAnswer)
     full.decimate_surface = false;
     std::vector<Image> moving = movs;
     if (max_shift > 0) moving.pop_back();  // the wrap-around shift lies outside the window
@@ -547,6 +548,78 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
                                       {internal::PairSpec{}}, o, true, true)
                 .params.band_x,
             static_cast<int>(0.24 * n));
+}
+
+// Images halved before the transforms (PhaseCorrelationOptions::decimate_images: binomial
+// low-pass, every other pixel) give the full-size images' answer on the same surface samples:
+// shifts within 3e-3 px of it and no more than 2e-3 px farther from the truth, the same peak
+// height (within 0.3 %), integer peak, peak shape (the Gaussian through the samples) and PSR, in
+// a batch, with and without a bounded search, through the wrap-around; and where they may not be
+// halved, the full-size answer itself.
+TEST_P(Spectral, HalvedImagesGiveTheFullSizeAnswer) {
+  const int n = 256;
+  const SyntheticScene scene = RandomScene(12, n, n, 1.0, 2.0);
+  const Image ref = Render(scene, n, n);
+  const std::vector<std::pair<double, double>> shifts = {
+      {1.37, -2.61}, {-9.6, 7.25}, {0.4, 0.6}, {-126.7, 3.1}};
+  std::vector<Image> movs;
+  for (auto [dx, dy] : shifts) movs.push_back(Render(scene, n, n, 0.0, dx, dy));
+  for (const int max_shift : {0, 12}) {
+    SCOPED_TRACE("max_shift " + std::to_string(max_shift));
+    PhaseCorrelationOptions halved, full;
+    halved.max_shift = full.max_shift = max_shift;
+    full.decimate_images = false;
+    std::vector<Image> moving = movs;
+    if (max_shift > 0) moving.pop_back();  // the wrap-around shift lies outside the window
+    const std::vector<PhaseCorrelation> a = PhaseCorrelate(engine_, ref, moving, halved);
+    const std::vector<PhaseCorrelation> b = PhaseCorrelate(engine_, ref, moving, full);
+    for (size_t k = 0; k < moving.size(); ++k) {
+      SCOPED_TRACE(k);
+      std::printf(
+          "%s halved vs full size, pair %zu: shift error (%.5f, %.5f) vs (%.5f, %.5f), peak "
+          "%.5f vs %.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs %.5f\n",
+          GetParam().c_str(), k, a[k].dx - shifts[k].first, a[k].dy - shifts[k].second,
+          b[k].dx - shifts[k].first, b[k].dy - shifts[k].second, a[k].peak, b[k].peak, a[k].psr,
+          b[k].psr, a[k].hxx, b[k].hxx, a[k].hyy, b[k].hyy);
+      EXPECT_NEAR(a[k].dx, b[k].dx, 3e-3);
+      EXPECT_NEAR(a[k].dy, b[k].dy, 3e-3);
+      EXPECT_LE(std::hypot(a[k].dx - shifts[k].first, a[k].dy - shifts[k].second),
+                std::hypot(b[k].dx - shifts[k].first, b[k].dy - shifts[k].second) + 2e-3);
+      EXPECT_NEAR(a[k].peak, b[k].peak, 3e-3 * b[k].peak);  // 0.18 % apart at the partial match
+      EXPECT_EQ(a[k].peak_x, b[k].peak_x);
+      EXPECT_EQ(a[k].peak_y, b[k].peak_y);
+      // As on the decimated surface: a near-perfect match's sidelobe is its peak's own tail
+      // and what the halving folds into the band; a partial match's the images' own.
+      if (b[k].psr < 100.0)
+        EXPECT_NEAR(a[k].psr, b[k].psr, 0.05 * b[k].psr);
+      else
+        EXPECT_GT(a[k].psr, 0.7 * b[k].psr);
+      EXPECT_NEAR(a[k].hxx, b[k].hxx, 0.1 * std::fabs(b[k].hxx));
+      EXPECT_NEAR(a[k].hyy, b[k].hyy, 0.1 * std::fabs(b[k].hyy));
+      EXPECT_NEAR(a[k].hxy, b[k].hxy, 0.1 * std::fabs(b[k].hxx));
+    }
+  }
+  // Not halved: POMF (the filter would not divide out), a shift bound of 1 px (no halved
+  // sample within it but the centre), a band beyond a quarter of the sampling rate, halves
+  // smaller than the kernels take.
+  const auto same_as_full_size = [&](PhaseCorrelationOptions o, int size) {
+    const Image r = Render(scene, size, size), m = Render(scene, size, size, 0.0, 1.37, -0.61);
+    const PhaseCorrelation x = PhaseCorrelate(engine_, r, m, o);
+    o.decimate_images = false;
+    const PhaseCorrelation y = PhaseCorrelate(engine_, r, m, o);
+    return x.dx == y.dx && x.dy == y.dy && x.psr == y.psr;
+  };
+  PhaseCorrelationOptions o;
+  EXPECT_FALSE(same_as_full_size(o, n)) << "the defaults halve 256 px images";
+  o.cross_power = CrossPower::kPomf;
+  EXPECT_TRUE(same_as_full_size(o, n));
+  o = {};
+  o.max_shift = 1;
+  EXPECT_TRUE(same_as_full_size(o, n));
+  o = {};
+  o.lowpass_sigma = 0.1;
+  EXPECT_TRUE(same_as_full_size(o, n));
+  EXPECT_TRUE(same_as_full_size({}, 16));
 }
 
 TEST_P(Spectral, ABatchGivesWhatSeparateCallsGive) {
