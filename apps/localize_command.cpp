@@ -40,6 +40,9 @@ const char* kLocalizeUsage =
     "                       fused: fmt's match refined by ML scoring, checked and fused as fmt\n"
     "  --lidar-odometry on|off  fmt, fused: fuse scan-to-scan FMT odometry (Rohde IV-B) with\n"
     "                       the wheel odometry and IMU into the prediction; default off\n"
+    "  --lidar-range-exponent E  the LiDAR odometry's points weighted by (r / 30 m)^E, r their\n"
+    "                       range: 1 keeps the registrations from being pulled short (see\n"
+    "                       LidarOdometryOptions::range_exponent); default 0\n"
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
     "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
     "                       matched (same frames, higher throughput); default on\n"
@@ -131,6 +134,7 @@ int RunLocalize(int argc, char** argv) {
                          "synthetic-odometry",
                          "integrity",
                          "lidar-odometry",
+                         "lidar-range-exponent",
                          "inject-faults",
                          "outages",
                          "odometry-outages",
@@ -223,6 +227,9 @@ int RunLocalize(int argc, char** argv) {
   options.method = gridloc::ParseLocalizerMethod(method);
   options.check_integrity = OnOff(args, "integrity", true);
   options.fuse_lidar_odometry = OnOff(args, "lidar-odometry", false);
+  if (args.count("lidar-range-exponent"))
+    options.lidar_odometry.range_exponent =
+        gridloc::cli::ParseNumber(args["lidar-range-exponent"], "--lidar-range-exponent");
   if (args.count("background-submaps")) {
     const std::string& b = args["background-submaps"];
     if (b != "on" && b != "off" && b != "auto")

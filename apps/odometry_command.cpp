@@ -32,6 +32,9 @@ const char* kOdometryUsage =
     "  --out TRAJ           estimated sensor trajectory, TUM format\n"
     "  --report R.json      report\n"
     "  --frames A:B         scans A <= k < B\n"
+    "  --range-exponent E   points weighted by (r / 30 m)^E, r their range: 1 keeps the\n"
+    "                       registrations from being pulled short (see\n"
+    "                       LidarOdometryOptions::range_exponent); default 0\n"
     "  --backend B          auto | opencl | cpu;  --device SPEC\n";
 
 double Median(std::vector<double> v) {
@@ -56,7 +59,8 @@ gridloc::StampedPose Stamped(double stamp, const gridloc::Pose2& p) {
 }  // namespace
 
 int RunOdometry(int argc, char** argv) {
-  auto args = ParseArgs(argc, argv, 2, {"dataset", "out", "report", "frames", "backend", "device"});
+  auto args = ParseArgs(
+      argc, argv, 2, {"dataset", "out", "report", "frames", "range-exponent", "backend", "device"});
   if (args.count("help")) {
     std::fputs(kOdometryUsage, stdout);
     return 0;
@@ -73,7 +77,10 @@ int RunOdometry(int argc, char** argv) {
   gridloc::Engine engine(gridloc::EngineOptions{args["backend"], args["device"], ""});
   const bool truth = ds->has_poses();
   const gridloc::Pose2 start = truth ? PlanarPose(ds->T_map_sensor(first)) : gridloc::Pose2{};
-  gridloc::LidarOdometry odo(engine, ds->DefaultWeighting(), {}, start);
+  gridloc::LidarOdometryOptions lo;
+  if (args.count("range-exponent"))
+    lo.range_exponent = gridloc::cli::ParseNumber(args["range-exponent"], "--range-exponent");
+  gridloc::LidarOdometry odo(engine, ds->DefaultWeighting(), lo, start);
   // The fallback for rejected registrations: wheel odometry and IMU in the vehicle frame, taken
   // as the sensor frame (x forward); zero where the dataset has neither stream.
   const gridloc::MotionModel motion(ds->odometry(), ds->imu());

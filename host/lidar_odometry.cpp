@@ -20,6 +20,8 @@ LidarOdometry::LidarOdometry(const Engine& engine, const WeightingOptions& weigh
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: resolution must be positive");
   if (!(options.max_range > 0.0) || !std::isfinite(options.max_range))
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: max_range must be positive");
+  if (!(options.range_exponent >= 0.0 && options.range_exponent <= 4.0))
+    throw Error(ErrorCode::kInvalidArgument, "lidar odometry: range_exponent must be in [0, 4]");
   if (!(options.min_peak >= 0.0))
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: min_peak must not be negative");
   if (!(options.max_step_m > 0.0) || !(options.max_step_yaw > 0.0))
@@ -33,8 +35,12 @@ LidarOdometry::LidarOdometry(const Engine& engine, const WeightingOptions& weigh
 }
 
 Image LidarOdometry::MakeImage(const WeightedCloud& cloud, int* points) const {
-  const WeightedCloud near = PointsWithin(cloud, options_.max_range);
+  WeightedCloud near = PointsWithin(cloud, options_.max_range);
   if (points) *points = static_cast<int>(near.points.size());
+  if (options_.range_exponent > 0.0)
+    for (WeightedPoint& p : near.points)
+      p.w *= static_cast<float>(
+          std::pow(std::hypot(p.x, p.y) / options_.max_range, options_.range_exponent));
   return ImageFromCloud(near, Pose2{}, geometry_);
 }
 

@@ -210,6 +210,9 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   Require(
       o.init_confirmations >= 1 && o.confirm_tolerance_m >= 0.0 && o.confirm_tolerance_rad >= 0.0,
       "init_confirmations must be >= 1, confirmation tolerances >= 0");
+  // The LiDAR odometry's own options, refused now rather than at its first frame.
+  if (o.fuse_lidar_odometry && o.method != LocalizerMethod::kMl)
+    LidarOdometry(engine_, weighting_, o.lidar_odometry);
 }
 
 Localizer::~Localizer() = default;

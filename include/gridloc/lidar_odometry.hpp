@@ -21,6 +21,24 @@ struct LidarOdometryOptions {
   double resolution = 0.3;  // metres per pixel (Rohde: 0.3 m)
   int image_size = 256;     // pixels per side, a power of two (256 at 0.3 m: +-38.4 m)
   double max_range = 30.0;  // points farther from the sensor (in the plane) are left out
+  // Each point's weight times (r / max_range)^range_exponent, r its distance from the sensor in
+  // the plane. A wall's points lie r dtheta apart along it (r^2 dtheta / d along a wall parallel
+  // to the path at distance d), so an image of the weights fades with the distance from the
+  // sensor, and that fading moves with the sensor: it correlates best unmoved, and pulls the
+  // registrations towards no motion. On the small simulated run (600 steps of 0.1 s, `gridloc
+  // odometry` against the truth), exponent 0 / 0.5 / 1 / 1.5 / 2: the steps along the path
+  // -0.0146 / -0.0026 / +0.0043 / +0.0045 / +0.0012 m off on average (std 0.028 / 0.022 /
+  // 0.018 / 0.017 / 0.019 m), across it 0.014 / 0.010 / 0.006 / 0.008 / 0.011 m std, and 8 / 9 /
+  // 0 / 0 / 0 registrations a step off (1.5-1.7 m for 0.8 m, between walls along the path). On
+  // the 45 KITTI pairs exponent 1 takes the median error from 0.014 to 0.010 m and the peaks of
+  // unrelated scans from 0.13-0.32 to 0.08-0.12. The rotation, from the magnitude spectra, keeps
+  // its errors (1.1 % short in turns), whose signs cancelled less: the small run's drift went
+  // from 1.56 to 2.31 %. Not the default: in the localizer (`fmt --lidar-odometry on`) it helped
+  // on the small run and on the large run's fields from GPS (mean 0.058 against 0.141 m, max 0.51
+  // against 2.27 m), but over the whole large run it entered the fields worse and ended at a mean
+  // of 0.069 m, a max of 4.27 m and 377 lost frames, against 0.024 m, 0.58 m and 54 unweighted
+  // (bench/RESULTS.md). 0: the weights as they are.
+  double range_exponent = 0.0;
   // Rejection: a registration is degraded when the translation correlation's peak is below
   // min_peak, or the increment exceeds max_step_m / max_step_yaw (the FMT tells theta from
   // theta + pi by a correlation test that can fail; a flipped or wild match is a huge step). Peaks
@@ -66,7 +84,8 @@ struct OdometryStep {
 class LidarOdometry {
  public:
   // Throws Error(kInvalidArgument) for a non-power-of-two or out-of-range image size, a
-  // non-positive resolution, range or step bound, or a negative min_peak.
+  // non-positive resolution, range or step bound, a range_exponent outside [0, 4], or a negative
+  // min_peak.
   LidarOdometry(const Engine& engine, const WeightingOptions& weighting,
                 const LidarOdometryOptions& options = {}, const Pose2& start = {});
 

@@ -275,6 +275,13 @@ TEST(FmtTracking, RefusesBadCorrelationLengths) {
   LocalizerOptions ungated;
   ungated.lidar_odometry_gate = INFINITY;
   EXPECT_NO_THROW(make(ungated));
+  // The LiDAR odometry's own options, at construction where it is fused (not at its first frame).
+  LocalizerOptions exponent;
+  exponent.method = LocalizerMethod::kFmt;
+  exponent.lidar_odometry.range_exponent = 5.0;
+  EXPECT_NO_THROW(make(exponent)) << "not fused";
+  exponent.fuse_lidar_odometry = true;
+  EXPECT_THROW(make(exponent), Error) << "range_exponent 5";
 }
 
 // LiDAR odometry fused with the wheel odometry, which is missing 5 s of every 10 s (the motion
@@ -294,6 +301,10 @@ TEST(FmtTracking, LidarOdometryIsFusedOnlyWhereItAgreesWithTheMotion) {
   LocalizerOptions o;
   o.method = LocalizerMethod::kFmt;
   o.fuse_lidar_odometry = true;
+  // The registrations of unweighted images: 8 of them are a step off on this run (with the
+  // range weighting none is: LidarOdometry.SmallRunStepsAreNeitherShortNorAStepOff), which the
+  // gate must refuse.
+  o.lidar_odometry.range_exponent = 0.0;
   Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(odometry, ds.imu()), o);
   loc.StartFromGps(ds.gps());
   int fused = 0, refused = 0, refused_off = 0, lost = 0;
@@ -326,6 +337,70 @@ TEST(FmtTracking, LidarOdometryIsFusedOnlyWhereItAgreesWithTheMotion) {
   EXPECT_GE(refused_off, 3) << "the registrations a step off";
   EXPECT_LE(max_err, 0.3);
   EXPECT_EQ(lost, 0);
+}
+
+// The scan-to-scan registrations of the small run (600 steps of 0.1 s at up to 8 m/s, between
+// walls and parked cars) against the truth's increments: with the range weighting
+// (LidarOdometryOptions::range_exponent) none is a step off and the steps along the path are not
+// shortened; without it the images' fading with the distance from the sensor, which moves with
+// the sensor, pulls them towards no motion.
+TEST(LidarOdometry, SmallRunStepsAreNeitherShortNorAStepOff) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, false);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  const WeightingOptions weighting = ds.DefaultWeighting();
+  std::vector<WeightedCloud> clouds;
+  for (int k = 0; k < ds.size(); ++k)
+    clouds.push_back(engine.WeightPoints(ds.ReadScan(k), weighting));
+  struct Steps {
+    int off = 0;  // registrations more than 0.3 m off
+    double mean_along = 0.0, std_along = 0.0, std_across = 0.0;  // the others (m)
+  };
+  const auto steps = [&](double exponent) {
+    LidarOdometryOptions o;
+    o.range_exponent = exponent;
+    LidarOdometry odo(engine, weighting, o);
+    std::vector<double> along, across;
+    Steps r;
+    for (int k = 0; k < ds.size(); ++k) {
+      const OdometryStep s = odo.Process(clouds[k], ds.stamp(k));
+      if (s.first) continue;
+      const Pose2 truth = RelativePlanar(run.truth[k - 1], run.truth[k]);
+      const double ex = s.registered.x - truth.x, ey = s.registered.y - truth.y;
+      if (std::hypot(ex, ey) > 0.3) {
+        ++r.off;
+        continue;
+      }
+      // Along and across the true step (the vehicle moves along the sensor's x).
+      along.push_back(ex);
+      across.push_back(ey);
+    }
+    double sa = 0.0, saa = 0.0, scc = 0.0;
+    for (size_t i = 0; i < along.size(); ++i) {
+      sa += along[i];
+      saa += along[i] * along[i];
+      scc += across[i] * across[i];
+    }
+    const double n = static_cast<double>(along.size());
+    r.mean_along = sa / n;
+    r.std_along = std::sqrt(std::max(0.0, saa / n - r.mean_along * r.mean_along));
+    r.std_across = std::sqrt(scc / n);
+    std::printf(
+        "lidar odometry, range exponent %.1f: %d registrations over 0.3 m off; the others along "
+        "the path %+.4f m mean, %.4f m std, across %.4f m rms\n",
+        exponent, r.off, r.mean_along, r.std_along, r.std_across);
+    return r;
+  };
+  // Measured: 0 off, +0.0042 / 0.018 m along, 0.006 m across; unweighted 9 off (one of them
+  // turned by 180 deg), -0.0148 / 0.028 m along, 0.013 m across.
+  const Steps weighted = steps(1.0);
+  EXPECT_EQ(weighted.off, 0);
+  EXPECT_LT(std::fabs(weighted.mean_along), 0.008);
+  EXPECT_LT(weighted.std_along, 0.022);
+  EXPECT_LT(weighted.std_across, 0.009);
+  const Steps unweighted = steps(0.0);
+  EXPECT_GE(unweighted.off, 4) << "the unweighted images' registrations a step off";
+  EXPECT_LT(unweighted.mean_along, -0.01) << "and short";
 }
 
 }  // namespace

@@ -109,6 +109,13 @@ TEST_P(Odometry, RefusesBadInput) {
   o.resolution = 0.0;
   EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, o); }),
             ErrorCode::kInvalidArgument);
+  for (const double e : {-0.5, 4.5, std::nan("")}) {
+    o = {};
+    o.range_exponent = e;
+    EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, o); }),
+              ErrorCode::kInvalidArgument)
+        << e;
+  }
   o = {};
   o.max_range = -1.0;
   EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, o); }),

@@ -475,6 +475,22 @@ TEST_P(Spectral, SpomfAndPomfBothFindTheShiftSpomfIsSharperOnCleanImages) {
   }
 }
 
+// The integer peak, PSR and peak shape of `a` against `b`'s, the same surface sampled
+// differently. The sidelobe of a near-perfect match (PSR of 100 and more) is the peak's own tail,
+// which the samples weigh differently (the ring nearest the window holds twice the share of
+// them); on a partial match the sidelobe is the images' own and both measure the same.
+void ExpectSamePeak(const PhaseCorrelation& a, const PhaseCorrelation& b) {
+  EXPECT_EQ(a.peak_x, b.peak_x);
+  EXPECT_EQ(a.peak_y, b.peak_y);
+  if (b.psr < 100.0)
+    EXPECT_NEAR(a.psr, b.psr, 0.05 * b.psr);
+  else
+    EXPECT_GT(a.psr, 0.7 * b.psr);
+  EXPECT_NEAR(a.hxx, b.hxx, 0.1 * std::fabs(b.hxx));
+  EXPECT_NEAR(a.hyy, b.hyy, 0.1 * std::fabs(b.hyy));
+  EXPECT_NEAR(a.hxy, b.hxy, 0.1 * std::fabs(b.hxx));
+}
+
 // The decimated surface (every other pixel, from a quarter-size inverse FFT of the band) gives
 // the full surface's answer: the same sub-pixel shift and height (the upsampled DFT reads the
 // same band), the same integer peak, and PSR and curvature close to the full surface's (measured
@@ -508,18 +524,7 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
       EXPECT_NEAR(a[k].dx, b[k].dx, 1e-3);
       EXPECT_NEAR(a[k].dy, b[k].dy, 1e-3);
       EXPECT_NEAR(a[k].peak, b[k].peak, 1e-3 * b[k].peak);
-      EXPECT_EQ(a[k].peak_x, b[k].peak_x);
-      EXPECT_EQ(a[k].peak_y, b[k].peak_y);
-      // The sidelobe of a near-perfect match is the peak's own tail, which the samples weigh
-      // differently (the ring nearest the window holds twice the share of them); on a partial
-      // match the sidelobe is the images' own and both measure the same.
-      if (b[k].psr < 100.0)
-        EXPECT_NEAR(a[k].psr, b[k].psr, 0.05 * b[k].psr);
-      else
-        EXPECT_GT(a[k].psr, 0.7 * b[k].psr);
-      EXPECT_NEAR(a[k].hxx, b[k].hxx, 0.1 * std::fabs(b[k].hxx));
-      EXPECT_NEAR(a[k].hyy, b[k].hyy, 0.1 * std::fabs(b[k].hyy));
-      EXPECT_NEAR(a[k].hxy, b[k].hxy, 0.1 * std::fabs(b[k].hxx));
+      ExpectSamePeak(a[k], b[k]);
     }
   }
   // It does decimate these, and not what it cannot.
@@ -586,17 +591,7 @@ TEST_P(Spectral, HalvedImagesGiveTheFullSizeAnswer) {
       EXPECT_LE(std::hypot(a[k].dx - shifts[k].first, a[k].dy - shifts[k].second),
                 std::hypot(b[k].dx - shifts[k].first, b[k].dy - shifts[k].second) + 2e-3);
       EXPECT_NEAR(a[k].peak, b[k].peak, 3e-3 * b[k].peak);  // 0.18 % apart at the partial match
-      EXPECT_EQ(a[k].peak_x, b[k].peak_x);
-      EXPECT_EQ(a[k].peak_y, b[k].peak_y);
-      // As on the decimated surface: a near-perfect match's sidelobe is its peak's own tail
-      // and what the halving folds into the band; a partial match's the images' own.
-      if (b[k].psr < 100.0)
-        EXPECT_NEAR(a[k].psr, b[k].psr, 0.05 * b[k].psr);
-      else
-        EXPECT_GT(a[k].psr, 0.7 * b[k].psr);
-      EXPECT_NEAR(a[k].hxx, b[k].hxx, 0.1 * std::fabs(b[k].hxx));
-      EXPECT_NEAR(a[k].hyy, b[k].hyy, 0.1 * std::fabs(b[k].hyy));
-      EXPECT_NEAR(a[k].hxy, b[k].hxy, 0.1 * std::fabs(b[k].hxx));
+      ExpectSamePeak(a[k], b[k]);  // (the sidelobe also holds what the halving folds in)
     }
   }
   // Not halved: POMF (the filter would not divide out), a shift bound of 1 px (no halved
