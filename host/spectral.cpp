@@ -105,15 +105,15 @@ std::vector<float> HalveImages(const float* images, int count, int width, int he
     for (int64_t r = 0; r < rows; ++r) {
       const int m = static_cast<int>(r / h), y = static_cast<int>(r % h);
       const float* image = images + static_cast<size_t>(m) * height * width;
-      const auto row = [&](int t) {
-        const int yy = 2 * y + t;
-        return yy >= 0 && yy < height ? image + static_cast<size_t>(yy) * width : zero.data();
-      };
-      const float* __restrict a0 = row(-4), * __restrict a1 = row(-3), * __restrict a2 = row(-2), * __restrict a3 = row(-1), * __restrict a4 = row(0), * __restrict a5 = row(1), * __restrict a6 = row(2), * __restrict a7 = row(3), * __restrict a8 = row(4);
+      const float* a[9];  // input rows 2 y - 4 .. 2 y + 4 (zeros beyond the borders)
+      for (int t = 0; t < 9; ++t) {
+        const int yy = 2 * y + t - 4;
+        a[t] = yy >= 0 && yy < height ? image + static_cast<size_t>(yy) * width : zero.data();
+      }
       float* __restrict v = padded.data() + 4;
       for (int x = 0; x < width; ++x)
-        v[x] = k0 * (a0[x] + a8[x]) + k1 * (a1[x] + a7[x]) + k2 * (a2[x] + a6[x]) +
-               k3 * (a3[x] + a5[x]) + k4 * a4[x];
+        v[x] = k0 * (a[0][x] + a[8][x]) + k1 * (a[1][x] + a[7][x]) + k2 * (a[2][x] + a[6][x]) +
+               k3 * (a[3][x] + a[5][x]) + k4 * a[4][x];
       const float* __restrict q = padded.data();  // q[2 x + 4] = v[2 x]
       float* __restrict o = out.data() + static_cast<size_t>(r) * w;
       for (int x = 0; x < w; ++x) {
@@ -138,6 +138,25 @@ bool Halves(int width, int height, const PhaseCorrelationOptions& options) {
          (options.max_shift == 0 || options.max_shift >= 2) && width % 2 == 0 && height % 2 == 0 &&
          internal::IsSpectralSize(width / 2) && internal::IsSpectralSize(height / 2) &&
          internal::SurfaceDecimates(width, height, options);
+}
+
+// The pairs and options of a correlation on images shrunk by f (or halved, f = 2): the moving
+// windows' offsets over f, the low-pass in cycles per (f times as wide) pixel, the sidelobe
+// radius over f (at least 1). The shift bound is the caller's: a bound for the window-placing
+// pass, the samples within it for the answer.
+std::vector<internal::PairSpec> ShrunkPairs(std::vector<internal::PairSpec> pairs, int f) {
+  for (internal::PairSpec& p : pairs) {
+    p.window_dx /= f;
+    p.window_dy /= f;
+  }
+  return pairs;
+}
+PhaseCorrelationOptions ShrunkOptions(const PhaseCorrelationOptions& options, int f) {
+  PhaseCorrelationOptions o = options;
+  o.lowpass_sigma = f * options.lowpass_sigma;
+  o.lowpass_cutoff = f * options.lowpass_cutoff;
+  o.sidelobe_radius = std::max(1, options.sidelobe_radius / f);
+  return o;
 }
 
 // The public results of a batch's peaks on width x height images, in pixels of images `scale`
@@ -207,20 +226,12 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
     }
     const float* ref_at = halved && f == 2 ? halved->reference.data() : ref_small.data();
     const float* mov_at = halved && f == 2 ? halved->moving.data() : mov_small.data();
-    std::vector<internal::PairSpec> small = pairs;
-    for (internal::PairSpec& p : small) {
-      p.window_dx /= f;
-      p.window_dy /= f;
-    }
-    PhaseCorrelationOptions shrunk = coarse;
-    shrunk.lowpass_sigma = f * options.lowpass_sigma;  // cycles per (f times as wide) pixel
-    shrunk.lowpass_cutoff = f * coarse.lowpass_cutoff;
+    PhaseCorrelationOptions shrunk = ShrunkOptions(coarse, f);
     shrunk.max_shift = options.max_shift > 0 ? (options.max_shift + f - 1) / f + 1 : 0;
-    shrunk.sidelobe_radius = std::max(1, options.sidelobe_radius / f);
     try {
-      return ToCorrelations(
-          Correlate(engine, w, h, ref_at, mov_at, num_moving, small, shrunk, apodize_x, apodize_y),
-          w, h, f);
+      return ToCorrelations(Correlate(engine, w, h, ref_at, mov_at, num_moving,
+                                      ShrunkPairs(pairs, f), shrunk, apodize_x, apodize_y),
+                            w, h, f);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
@@ -241,20 +252,12 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
                                              bool apodize_y, const HalvedImages* halved,
                                              internal::SpectralScales* scales) {
   if (halved) {
-    std::vector<internal::PairSpec> half = pairs;
-    for (internal::PairSpec& p : half) {
-      p.window_dx *= 0.5;
-      p.window_dy *= 0.5;
-    }
-    PhaseCorrelationOptions o = options;
-    o.lowpass_sigma = 2.0 * options.lowpass_sigma;  // cycles per (twice as wide) pixel
-    o.lowpass_cutoff = 2.0 * options.lowpass_cutoff;
+    PhaseCorrelationOptions o = ShrunkOptions(options, 2);
     o.max_shift = options.max_shift / 2;  // the decimated surface's samples within it
-    o.sidelobe_radius = std::max(1, options.sidelobe_radius / 2);
     try {
       return ToCorrelations(
           Correlate(engine, width / 2, height / 2, halved->reference.data(), halved->moving.data(),
-                    num_moving, half, o, apodize_x, apodize_y, nullptr, true),
+                    num_moving, ShrunkPairs(pairs, 2), o, apodize_x, apodize_y, nullptr, true),
           width / 2, height / 2, 2);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
