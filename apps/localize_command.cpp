@@ -43,6 +43,8 @@ const char* kLocalizeUsage =
     "  --lidar-range-exponent E  the LiDAR odometry's points weighted by (r / 30 m)^E, r their\n"
     "                       range: 1 keeps the registrations from being pulled short (see\n"
     "                       LidarOdometryOptions::range_exponent); default 0\n"
+    "  --lidar-splat-sigma S  the LiDAR odometry's points splatted by a Gaussian of S pixels:\n"
+    "                       0.7 keeps turns from being registered short; default 0 (bilinear)\n"
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
     "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
     "                       matched (same frames, higher throughput); default on\n"
@@ -135,6 +137,7 @@ int RunLocalize(int argc, char** argv) {
                          "integrity",
                          "lidar-odometry",
                          "lidar-range-exponent",
+                         "lidar-splat-sigma",
                          "inject-faults",
                          "outages",
                          "odometry-outages",
@@ -230,6 +233,9 @@ int RunLocalize(int argc, char** argv) {
   if (args.count("lidar-range-exponent"))
     options.lidar_odometry.range_exponent =
         gridloc::cli::ParseNumber(args["lidar-range-exponent"], "--lidar-range-exponent");
+  if (args.count("lidar-splat-sigma"))
+    options.lidar_odometry.splat_sigma =
+        gridloc::cli::ParseNumber(args["lidar-splat-sigma"], "--lidar-splat-sigma");
   if (args.count("background-submaps")) {
     const std::string& b = args["background-submaps"];
     if (b != "on" && b != "off" && b != "auto")

@@ -32,9 +32,12 @@ const char* kOdometryUsage =
     "  --out TRAJ           estimated sensor trajectory, TUM format\n"
     "  --report R.json      report\n"
     "  --frames A:B         scans A <= k < B\n"
-    "  --range-exponent E   points weighted by (r / 30 m)^E, r their range: 1 keeps the\n"
+    "  --range-exponent E   points weighted by (r / 30 m)^E, r their range: keeps the\n"
     "                       registrations from being pulled short (see\n"
-    "                       LidarOdometryOptions::range_exponent); default 0\n"
+    "                       LidarOdometryOptions::range_exponent); default 1, 0: unweighted\n"
+    "  --splat-sigma S      points splatted by a Gaussian of S pixels: keeps the turns from\n"
+    "                       being registered short (LidarOdometryOptions::splat_sigma); default\n"
+    "                       0.7, 0: bilinear\n"
     "  --backend B          auto | opencl | cpu;  --device SPEC\n";
 
 double Median(std::vector<double> v) {
@@ -60,7 +63,8 @@ gridloc::StampedPose Stamped(double stamp, const gridloc::Pose2& p) {
 
 int RunOdometry(int argc, char** argv) {
   auto args = ParseArgs(
-      argc, argv, 2, {"dataset", "out", "report", "frames", "range-exponent", "backend", "device"});
+      argc, argv, 2,
+      {"dataset", "out", "report", "frames", "range-exponent", "splat-sigma", "backend", "device"});
   if (args.count("help")) {
     std::fputs(kOdometryUsage, stdout);
     return 0;
@@ -80,6 +84,8 @@ int RunOdometry(int argc, char** argv) {
   gridloc::LidarOdometryOptions lo;
   if (args.count("range-exponent"))
     lo.range_exponent = gridloc::cli::ParseNumber(args["range-exponent"], "--range-exponent");
+  if (args.count("splat-sigma"))
+    lo.splat_sigma = gridloc::cli::ParseNumber(args["splat-sigma"], "--splat-sigma");
   gridloc::LidarOdometry odo(engine, ds->DefaultWeighting(), lo, start);
   // The fallback for rejected registrations: wheel odometry and IMU in the vehicle frame, taken
   // as the sensor frame (x forward); zero where the dataset has neither stream.

@@ -22,6 +22,8 @@ LidarOdometry::LidarOdometry(const Engine& engine, const WeightingOptions& weigh
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: max_range must be positive");
   if (!(options.range_exponent >= 0.0 && options.range_exponent <= 4.0))
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: range_exponent must be in [0, 4]");
+  if (!(options.splat_sigma >= 0.0 && options.splat_sigma <= 4.0))
+    throw Error(ErrorCode::kInvalidArgument, "lidar odometry: splat_sigma must be in [0, 4] cells");
   if (!(options.min_peak >= 0.0))
     throw Error(ErrorCode::kInvalidArgument, "lidar odometry: min_peak must not be negative");
   if (!(options.max_step_m > 0.0) || !(options.max_step_yaw > 0.0))
@@ -41,7 +43,7 @@ Image LidarOdometry::MakeImage(const WeightedCloud& cloud, int* points) const {
     for (WeightedPoint& p : near.points)
       p.w *= static_cast<float>(
           std::pow(std::hypot(p.x, p.y) / options_.max_range, options_.range_exponent));
-  return ImageFromCloud(near, Pose2{}, geometry_);
+  return ImageFromCloud(near, Pose2{}, geometry_, options_.splat_sigma);
 }
 
 // Sign convention. The reference is the previous scan's image, the moving one the current

@@ -24,26 +24,32 @@ struct LidarOdometryOptions {
   // Each point's weight times (r / max_range)^range_exponent, r its distance from the sensor in
   // the plane. A wall's points lie r dtheta apart along it (r^2 dtheta / d along a wall parallel
   // to the path at distance d), so an image of the weights fades with the distance from the
-  // sensor, and that fading moves with the sensor: it correlates best unmoved, and pulls the
+  // sensor, and that fading moves with the sensor: it correlates best unmoved, and pulled the
   // registrations towards no motion. On the small simulated run (600 steps of 0.1 s, `gridloc
-  // odometry` against the truth), exponent 0 / 0.5 / 1 / 1.5 / 2: the steps along the path
-  // -0.0146 / -0.0026 / +0.0043 / +0.0045 / +0.0012 m off on average (std 0.028 / 0.022 /
-  // 0.018 / 0.017 / 0.019 m), across it 0.014 / 0.010 / 0.006 / 0.008 / 0.011 m std, and 8 / 9 /
-  // 0 / 0 / 0 registrations a step off (1.5-1.7 m for 0.8 m, between walls along the path). On
-  // the 45 KITTI pairs exponent 1 takes the median error from 0.014 to 0.010 m and the peaks of
-  // unrelated scans from 0.13-0.32 to 0.08-0.12. The rotation, from the magnitude spectra, keeps
-  // its errors (1.1 % short in turns), whose signs cancelled less: the small run's drift went
-  // from 1.56 to 2.31 %. Not the default: in the localizer (`fmt --lidar-odometry on`) it helped
-  // on the small run and on the large run's fields from GPS (mean 0.058 against 0.141 m, max 0.51
-  // against 2.27 m), but over the whole large run it entered the fields worse and ended at a mean
-  // of 0.069 m, a max of 4.27 m and 377 lost frames, against 0.024 m, 0.58 m and 54 unweighted
-  // (bench/RESULTS.md). 0: the weights as they are.
-  double range_exponent = 0.0;
+  // odometry` against the truth, bilinear splats), exponent 0 / 0.5 / 1 / 1.5 / 2: the steps
+  // along the path -0.0146 / -0.0026 / +0.0043 / +0.0045 / +0.0012 m off on average (std 0.028 /
+  // 0.022 / 0.018 / 0.017 / 0.019 m), across it 0.014 / 0.010 / 0.006 / 0.008 / 0.011 m std,
+  // and 8 / 9 / 0 / 0 / 0 registrations a step off (1.5-1.7 m for 0.8 m, between walls along
+  // the path). On the 45 KITTI pairs exponent 1 takes the median error from 0.014 to 0.010 m and
+  // the peaks of unrelated scans from 0.13-0.32 to 0.08-0.12. 0: the weights as they are.
+  double range_exponent = 1.0;
+  // The points splatted by a Gaussian of splat_sigma pixels (ImageFromCloud), 0: bilinearly. A
+  // bilinear splat's response is separable, so the magnitude spectra carry an axis-aligned
+  // pattern that does not turn with the scene and pulled the rotation towards zero: turns were
+  // registered 1.1 % short (small run), 0.5 % (large run). With the range weighting, splats of
+  // 0 / 0.5 / 0.7 / 1.0 px on the small run: turns 1.1 / 0.8 / 0.0 / 3.0 % short, drift 2.31 /
+  // 1.73 / 0.59 / 16 % (1.56 % unweighted and bilinear; at 1 px the splat's band, 0.16 cycles
+  // per pixel, meets the correlation's low-pass and the rotations fail). On the large run (10.3
+  // km) exponent 1 with 0.7 px against neither: drift 2.83 against 3.36 %, pair errors median
+  // 0.010 against 0.017 m, steps more than 0.1 m off 127 against 453 of 14 390, turns 0.1 %
+  // against 0.5 % short; the drift left is single steps turned > 0.5 deg off (97, in the fields).
+  double splat_sigma = 0.7;
   // Rejection: a registration is degraded when the translation correlation's peak is below
   // min_peak, or the increment exceeds max_step_m / max_step_yaw (the FMT tells theta from
   // theta + pi by a correlation test that can fail; a flipped or wild match is a huge step). Peaks
-  // measured: 0.62 to 0.90 for consecutive KITTI scans, 0.13 to 0.32 for scans of different
-  // KITTI sequences (tests/integration/test_kitti_odometry.cpp).
+  // measured: at least 0.74 for consecutive KITTI scans, 0.08 to 0.11 for scans of different
+  // KITTI sequences (tests/integration/test_kitti_odometry.cpp; 0.66 and 0.13 to 0.32 with the
+  // images unweighted and bilinear, range_exponent and splat_sigma 0).
   double min_peak = 0.4;
   double max_step_m = 5.0;    // per scan (180 km/h at 10 Hz)
   double max_step_yaw = 0.5;  // radians per scan
@@ -84,8 +90,8 @@ struct OdometryStep {
 class LidarOdometry {
  public:
   // Throws Error(kInvalidArgument) for a non-power-of-two or out-of-range image size, a
-  // non-positive resolution, range or step bound, a range_exponent outside [0, 4], or a negative
-  // min_peak.
+  // non-positive resolution, range or step bound, a range_exponent or splat_sigma outside [0, 4],
+  // or a negative min_peak.
   LidarOdometry(const Engine& engine, const WeightingOptions& weighting,
                 const LidarOdometryOptions& options = {}, const Pose2& start = {});
 

@@ -272,7 +272,17 @@ struct LocalizerOptions {
   // odometry, and with the wheel odometry missing 5 s in every 10 at 2.0 m (bench/RESULTS.md).
   // The points sigmas 0 leave their term out; the gate infinite fuses every registration.
   bool fuse_lidar_odometry = false;
-  LidarOdometryOptions lidar_odometry;
+  // The registrations' options: LidarOdometryOptions' defaults but the images as they were
+  // before the range weighting and the Gaussian splat (range_exponent 0, splat_sigma 0). With
+  // the range weighting, fmt over the whole large simulated run lost the track in its fields
+  // (4.27 m max against 0.58 m; bench/RESULTS.md), although it helped on the small run and from
+  // GPS in the fields; the splat is not measured in the localizer yet.
+  LidarOdometryOptions lidar_odometry = [] {
+    LidarOdometryOptions l;
+    l.range_exponent = 0.0;
+    l.splat_sigma = 0.0;
+    return l;
+  }();
   double lidar_odometry_sigma_m = 0.02;
   double lidar_odometry_sigma_rad = 0.1 * M_PI / 180.0;
   double lidar_odometry_points_sigma_m = 3.0;

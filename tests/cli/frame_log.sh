@@ -98,25 +98,29 @@ for bad in "2 2" "0 0" "2" "x 1" "2 1 3" "inf 1"; do
   grep -q -- "--odometry-outages must be" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
 done
 
-# The LiDAR odometry's range weighting (LidarOdometryOptions::range_exponent), in the localizer
-# and in `gridloc odometry`: accepted at 1, refused when not a number or outside [0, 4].
+# The LiDAR odometry's range weighting and Gaussian splat (LidarOdometryOptions::range_exponent,
+# splat_sigma), in the localizer and in `gridloc odometry`: accepted at 1 and 0.7, refused when
+# not a number or outside [0, 4].
 "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --method fmt --frames 0:30 \
-  --lidar-odometry on --lidar-range-exponent 1 --out "$dir/e.txt" --report "$dir/e.json" \
-  > "$dir/e.out" 2>&1 || { cat "$dir/e.out"; exit 1; }
+  --lidar-odometry on --lidar-range-exponent 1 --lidar-splat-sigma 0.7 --out "$dir/e.txt" \
+  --report "$dir/e.json" > "$dir/e.out" 2>&1 || { cat "$dir/e.out"; exit 1; }
 "$bin" odometry --dataset "$dir/run/localization" --frames 0:30 --range-exponent 1 \
-  --out "$dir/o.txt" --report "$dir/o.json" > "$dir/o.out" 2>&1 || { cat "$dir/o.out"; exit 1; }
+  --splat-sigma 0.7 --out "$dir/o.txt" --report "$dir/o.json" > "$dir/o.out" 2>&1 ||
+  { cat "$dir/o.out"; exit 1; }
 grep -q '"pair_translation_error_median_m"' "$dir/o.json" || { cat "$dir/o.json"; exit 1; }
-for bad in x 5 -1; do
-  if "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --method fmt \
-    --lidar-odometry on --lidar-range-exponent "$bad" --out "$dir/b.txt" --report "$dir/b.json" \
-    2> "$dir/err.txt"; then
-    echo "--lidar-range-exponent $bad accepted"; exit 1
-  fi
-  grep -q "range.exponent" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
-  if "$bin" odometry --dataset "$dir/run/localization" --range-exponent "$bad" \
-    --out "$dir/b.txt" --report "$dir/b.json" > /dev/null 2> "$dir/err.txt"; then
-    echo "odometry --range-exponent $bad accepted"; exit 1
-  fi
-  grep -q "range.exponent" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
+for flag in range-exponent splat-sigma; do
+  for bad in x 5 -1; do
+    if "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --method fmt \
+      --lidar-odometry on "--lidar-$flag" "$bad" --out "$dir/b.txt" --report "$dir/b.json" \
+      2> "$dir/err.txt"; then
+      echo "--lidar-$flag $bad accepted"; exit 1
+    fi
+    grep -q "${flag%%-*}.${flag#*-}" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
+    if "$bin" odometry --dataset "$dir/run/localization" "--$flag" "$bad" \
+      --out "$dir/b.txt" --report "$dir/b.json" > /dev/null 2> "$dir/err.txt"; then
+      echo "odometry --$flag $bad accepted"; exit 1
+    fi
+    grep -q "${flag%%-*}.${flag#*-}" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
+  done
 done
-echo "range exponent: accepted at 1, refused when not a number or outside [0, 4]"
+echo "range exponent, splat sigma: accepted at 1 and 0.7, refused when not a number or outside [0, 4]"

@@ -52,7 +52,7 @@ TEST(KittiOdometry, ConsecutivePairsOfEverySequence) {
         "median %.3f deg max %.3f deg, lowest peak %.3f\n",
         s.c_str(), et.size(), Median(et), *std::max_element(et.begin(), et.end()), Median(er),
         *std::max_element(er.begin(), er.end()), min_peak);
-    // Measured (PoCL and CPU): medians 0.009 to 0.018 m and 0.024 to 0.26 deg (00 has a steady
+    // Measured (PoCL and CPU): medians 0.007 to 0.020 m and 0.024 to 0.26 deg (00 has a steady
     // 0.26 deg: its pairs pitch and roll more, which the planar projection of the truth ignores).
     EXPECT_LT(Median(et), 0.03) << s;
     EXPECT_LT(Median(er), 0.4) << s;
@@ -74,7 +74,9 @@ TEST(KittiOdometry, ConsecutivePairsOfEverySequence) {
       "all %zu pairs: translation error median %.3f m, rotation error median %.3f deg, "
       "%d degraded\n",
       all_t.size(), Median(all_t), Median(all_r), degraded);
-  // Measured: 0.014 m and 0.067 deg over the 45 pairs, none rejected.
+  // Measured: 0.011 m and 0.068 deg over the 45 pairs, none rejected (0.014 m and 0.067 deg
+  // with the images unweighted and bilinear: LidarOdometryOptions range_exponent and splat_sigma
+  // 0).
   EXPECT_LT(Median(all_t), 0.025);
   EXPECT_LT(Median(all_r), 0.12);
   EXPECT_EQ(degraded, 0);

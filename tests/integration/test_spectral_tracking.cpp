@@ -340,10 +340,12 @@ TEST(FmtTracking, LidarOdometryIsFusedOnlyWhereItAgreesWithTheMotion) {
 }
 
 // The scan-to-scan registrations of the small run (600 steps of 0.1 s at up to 8 m/s, between
-// walls and parked cars) against the truth's increments: with the range weighting
-// (LidarOdometryOptions::range_exponent) none is a step off and the steps along the path are not
-// shortened; without it the images' fading with the distance from the sensor, which moves with
-// the sensor, pulls them towards no motion.
+// walls and parked cars) against the truth's increments: with LidarOdometryOptions' defaults (the
+// range weighting, range_exponent 1, and the Gaussian splat, splat_sigma 0.7 px) none is a step
+// off, the steps along the path are not shortened and the turns not shortened either; with the
+// images as they were (unweighted, bilinear) the images' fading with the distance from the
+// sensor pulled the steps towards no motion, and the bilinear splat's axis-aligned spectrum the
+// turns towards no turn.
 TEST(LidarOdometry, SmallRunStepsAreNeitherShortNorAStepOff) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, false);
   const Dataset& ds = *run.localization;
@@ -355,52 +357,69 @@ TEST(LidarOdometry, SmallRunStepsAreNeitherShortNorAStepOff) {
   struct Steps {
     int off = 0;  // registrations more than 0.3 m off
     double mean_along = 0.0, std_along = 0.0, std_across = 0.0;  // the others (m)
+    double turn_slope = 0.0;  // least-squares slope of the heading error over the true turn
   };
-  const auto steps = [&](double exponent) {
-    LidarOdometryOptions o;
-    o.range_exponent = exponent;
+  const auto steps = [&](const LidarOdometryOptions& o) {
     LidarOdometry odo(engine, weighting, o);
-    std::vector<double> along, across;
+    std::vector<double> along, across, turn, turn_err;
     Steps r;
     for (int k = 0; k < ds.size(); ++k) {
       const OdometryStep s = odo.Process(clouds[k], ds.stamp(k));
       if (s.first) continue;
       const Pose2 truth = RelativePlanar(run.truth[k - 1], run.truth[k]);
       const double ex = s.registered.x - truth.x, ey = s.registered.y - truth.y;
-      if (std::hypot(ex, ey) > 0.3) {
-        ++r.off;
+      const double eyaw = std::remainder(s.registered.yaw - truth.yaw, 2.0 * M_PI);
+      if (std::hypot(ex, ey) > 0.3 || std::fabs(eyaw) > 0.5 * kDeg) {
+        r.off += std::hypot(ex, ey) > 0.3;
         continue;
       }
       // Along and across the true step (the vehicle moves along the sensor's x).
       along.push_back(ex);
       across.push_back(ey);
+      turn.push_back(truth.yaw);
+      turn_err.push_back(eyaw);
     }
-    double sa = 0.0, saa = 0.0, scc = 0.0;
+    const double n = static_cast<double>(along.size());
+    double sa = 0.0, saa = 0.0, scc = 0.0, st = 0.0, se = 0.0;
     for (size_t i = 0; i < along.size(); ++i) {
       sa += along[i];
       saa += along[i] * along[i];
       scc += across[i] * across[i];
+      st += turn[i];
+      se += turn_err[i];
     }
-    const double n = static_cast<double>(along.size());
+    double stt = 0.0, ste = 0.0;
+    for (size_t i = 0; i < turn.size(); ++i) {
+      stt += (turn[i] - st / n) * (turn[i] - st / n);
+      ste += (turn[i] - st / n) * (turn_err[i] - se / n);
+    }
     r.mean_along = sa / n;
     r.std_along = std::sqrt(std::max(0.0, saa / n - r.mean_along * r.mean_along));
     r.std_across = std::sqrt(scc / n);
+    r.turn_slope = ste / stt;
     std::printf(
-        "lidar odometry, range exponent %.1f: %d registrations over 0.3 m off; the others along "
-        "the path %+.4f m mean, %.4f m std, across %.4f m rms\n",
-        exponent, r.off, r.mean_along, r.std_along, r.std_across);
+        "lidar odometry, range exponent %.1f, splat %.1f px: %d registrations over 0.3 m off; the "
+        "others along the path %+.4f m mean, %.4f m std, across %.4f m rms; turns %+.2f %% off\n",
+        o.range_exponent, o.splat_sigma, r.off, r.mean_along, r.std_along, r.std_across,
+        100.0 * r.turn_slope);
     return r;
   };
-  // Measured: 0 off, +0.0042 / 0.018 m along, 0.006 m across; unweighted 9 off (one of them
-  // turned by 180 deg), -0.0148 / 0.028 m along, 0.013 m across.
-  const Steps weighted = steps(1.0);
-  EXPECT_EQ(weighted.off, 0);
-  EXPECT_LT(std::fabs(weighted.mean_along), 0.008);
-  EXPECT_LT(weighted.std_along, 0.022);
-  EXPECT_LT(weighted.std_across, 0.009);
-  const Steps unweighted = steps(0.0);
-  EXPECT_GE(unweighted.off, 4) << "the unweighted images' registrations a step off";
-  EXPECT_LT(unweighted.mean_along, -0.01) << "and short";
+  // Measured: 0 off, +0.0032 / 0.015 m along, across ~0.006 m, turns 0.0 % off; unweighted and
+  // bilinear 9 off (one of them turned by 180 deg), -0.0148 / 0.028 m along, 0.013 m across,
+  // turns 1.2 % short.
+  const Steps now = steps(LidarOdometryOptions{});
+  EXPECT_EQ(now.off, 0);
+  EXPECT_LT(std::fabs(now.mean_along), 0.008);
+  EXPECT_LT(now.std_along, 0.02);
+  EXPECT_LT(now.std_across, 0.009);
+  EXPECT_LT(std::fabs(now.turn_slope), 0.004);
+  LidarOdometryOptions before;
+  before.range_exponent = 0.0;
+  before.splat_sigma = 0.0;
+  const Steps then = steps(before);
+  EXPECT_GE(then.off, 4) << "the unweighted images' registrations a step off";
+  EXPECT_LT(then.mean_along, -0.01) << "and short";
+  EXPECT_LT(then.turn_slope, -0.008) << "and short in turns";
 }
 
 }  // namespace

@@ -115,6 +115,11 @@ TEST_P(Odometry, RefusesBadInput) {
     EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, o); }),
               ErrorCode::kInvalidArgument)
         << e;
+    o = {};
+    o.splat_sigma = e;
+    EXPECT_EQ(testing::ErrorCodeOf([&] { LidarOdometry(engine_, w, o); }),
+              ErrorCode::kInvalidArgument)
+        << e;
   }
   o = {};
   o.max_range = -1.0;
