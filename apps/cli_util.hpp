@@ -15,6 +15,7 @@
 
 #include "gridloc/carmen.hpp"
 #include "gridloc/dataset.hpp"
+#include "gridloc/lidar_odometry.hpp"
 #include "gridloc/trajectory.hpp"
 
 namespace gridloc::cli {
@@ -61,6 +62,18 @@ inline double ParseNumber(const std::string& s, const std::string& what) {
   if (end == s.c_str() || *end != '\0' || !std::isfinite(v))
     Fail(what + " must be a number, got '" + s + "'");
   return v;
+}
+
+// The LiDAR odometry's image flags, --<prefix>range-exponent and --<prefix>splat-sigma, into
+// `options` where given (LidarOdometry refuses values outside [0, 4]).
+inline void ParseLidarImageFlags(const std::map<std::string, std::string>& args,
+                                 const std::string& prefix, LidarOdometryOptions* options) {
+  for (const auto& [flag, field] :
+       {std::pair{"range-exponent", &LidarOdometryOptions::range_exponent},
+        std::pair{"splat-sigma", &LidarOdometryOptions::splat_sigma}}) {
+    const auto it = args.find(prefix + flag);
+    if (it != args.end()) options->*field = ParseNumber(it->second, "--" + prefix + flag);
+  }
 }
 
 // Grows the rectangle [x0, x1] x [y0, y1] to hold every pose of the trajectories plus `margin`

@@ -230,12 +230,7 @@ int RunLocalize(int argc, char** argv) {
   options.method = gridloc::ParseLocalizerMethod(method);
   options.check_integrity = OnOff(args, "integrity", true);
   options.fuse_lidar_odometry = OnOff(args, "lidar-odometry", false);
-  if (args.count("lidar-range-exponent"))
-    options.lidar_odometry.range_exponent =
-        gridloc::cli::ParseNumber(args["lidar-range-exponent"], "--lidar-range-exponent");
-  if (args.count("lidar-splat-sigma"))
-    options.lidar_odometry.splat_sigma =
-        gridloc::cli::ParseNumber(args["lidar-splat-sigma"], "--lidar-splat-sigma");
+  gridloc::cli::ParseLidarImageFlags(args, "lidar-", &options.lidar_odometry);
   if (args.count("background-submaps")) {
     const std::string& b = args["background-submaps"];
     if (b != "on" && b != "off" && b != "auto")

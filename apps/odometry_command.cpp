@@ -82,10 +82,7 @@ int RunOdometry(int argc, char** argv) {
   const bool truth = ds->has_poses();
   const gridloc::Pose2 start = truth ? PlanarPose(ds->T_map_sensor(first)) : gridloc::Pose2{};
   gridloc::LidarOdometryOptions lo;
-  if (args.count("range-exponent"))
-    lo.range_exponent = gridloc::cli::ParseNumber(args["range-exponent"], "--range-exponent");
-  if (args.count("splat-sigma"))
-    lo.splat_sigma = gridloc::cli::ParseNumber(args["splat-sigma"], "--splat-sigma");
+  gridloc::cli::ParseLidarImageFlags(args, "", &lo);
   gridloc::LidarOdometry odo(engine, ds->DefaultWeighting(), lo, start);
   // The fallback for rejected registrations: wheel odometry and IMU in the vehicle frame, taken
   // as the sensor frame (x forward); zero where the dataset has neither stream.
