@@ -39,6 +39,12 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
 // complex width x height images with FFTW (sign -1 forward, +1 inverse), times `scale`.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out);
+// gl_fft_2d's inverse (sign +1) of `images` planes of which the last one holds a Hermitian
+// spectrum (the cross power of a batch's last pair when it has no partner, gl_cross_power): that
+// plane by FFTW's complex-to-real DFT of its columns 0 .. width / 2 (0.65 of the complex DFT's
+// time at 256 x 256), its values into the real parts and zeros into the imaginary ones, where
+// the complex DFT leaves rounding noise.
+void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out);
 // gl_fft_2d in place where only the columns 0 .. band and width - band .. width - 1 are read
 // afterwards (the cross power of a decimated surface, GlSpectralParams::decimate; 1 <= band <
 // width / 2): the row DFTs, then the DFTs of those columns only (the others keep the row DFTs). The

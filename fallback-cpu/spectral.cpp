@@ -9,6 +9,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
+#include <cstring>
 #include <filesystem>
 #include <map>
 #include <mutex>
@@ -199,6 +200,27 @@ class FftwPlans {
     return plan;
   }
 
+  // The plan of the complex-to-real 2D DFT (inverse) of one width x height image from its
+  // height x (width / 2 + 1) half spectrum, out of place between arrays fftwf_alloc'd (so
+  // aligned alike) that the caller keeps, on `threads` threads (as for Plan). It overwrites its
+  // input (FFTW has no input-preserving multi-dimensional c2r).
+  fftwf_plan PlanC2r(int width, int height, int threads = 1) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (!threaded_) threads = 1;
+    const auto key = std::make_tuple(width, height, threads);
+    auto it = c2r_.find(key);
+    if (it != c2r_.end()) return it->second;
+    const fftwf_plan plan = Measure(
+        2 * static_cast<size_t>(width / 2 + 1) * height, 0, 0, false, threads,
+        "gl_fft_2d_real: FFTW has no plan for " + std::to_string(width) + " x " +
+            std::to_string(height),
+        [&](fftwf_complex* a, fftwf_complex* b, unsigned flags) {
+          return fftwf_plan_dft_c2r_2d(height, width, a, reinterpret_cast<float*>(b), flags);
+        });
+    c2r_.emplace(key, plan);
+    return plan;
+  }
+
  private:
   using Key = std::tuple<int, int, int, bool, int, int, int>;
   using ManyKey = std::tuple<int, int, int, int, int, int, int>;
@@ -226,6 +248,7 @@ class FftwPlans {
   ~FftwPlans() {
     for (auto& [key, plan] : plans_) fftwf_destroy_plan(plan);
     for (auto& [key, plan] : many_) fftwf_destroy_plan(plan);
+    for (auto& [key, plan] : c2r_) fftwf_destroy_plan(plan);
   }
 
   // The planner flag GRIDLOC_FFTW_RIGOR names (unset or empty: FFTW_MEASURE). Throws
@@ -287,6 +310,7 @@ class FftwPlans {
   const unsigned rigor_;  // the planner flag: FFTW_MEASURE unless GRIDLOC_FFTW_RIGOR says
   std::map<Key, fftwf_plan> plans_;
   std::map<ManyKey, fftwf_plan> many_;
+  std::map<std::tuple<int, int, int>, fftwf_plan> c2r_;
   std::string wisdom_;
 };
 
@@ -330,6 +354,48 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
   }
 }
 
+void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out) {
+  const size_t plane = 2 * static_cast<size_t>(width) * height;
+  if (images > 1) gl_fft_2d(width, height, images - 1, +1, scale, in, out);
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const bool large = int64_t{width} * height >= kThreadedFftMin;
+  const fftwf_plan plan =
+      FftwPlans::Get().PlanC2r(width, height, threads > 1 && large ? threads : 1);
+  // The half spectrum (the DFT overwrites it) and the real image, in buffers of this thread kept
+  // between calls (FFTW's alignment for the plan).
+  struct Buffer {
+    float* p = nullptr;
+    size_t n = 0;
+    ~Buffer() { fftwf_free(p); }
+    float* Get(size_t need) {
+      if (n < need) {
+        fftwf_free(p);
+        p = fftwf_alloc_real(need);
+        if (!p) throw std::bad_alloc();
+        n = need;
+      }
+      return p;
+    }
+  };
+  static thread_local Buffer half_buffer, real_buffer;
+  const int half = width / 2 + 1;
+  float* h = half_buffer.Get(2 * static_cast<size_t>(half) * height);
+  float* r = real_buffer.Get(static_cast<size_t>(width) * height);
+  const float* src = in + plane * (images - 1);
+  float* dst = out + plane * (images - 1);
+  for (int y = 0; y < height; ++y)
+    std::copy(src + 2 * static_cast<size_t>(y) * width,
+              src + 2 * static_cast<size_t>(y) * width + 2 * half,
+              h + 2 * static_cast<size_t>(y) * half);
+  fftwf_execute_dft_c2r(plan, reinterpret_cast<fftwf_complex*>(h), r);
+  const int64_t n = int64_t{width} * height;
+#pragma omp parallel for schedule(static) if (n >= kParallelMin)
+  for (int64_t i = 0; i < n; ++i) {
+    dst[2 * i] = scale * r[i];
+    dst[2 * i + 1] = 0.0f;
+  }
+}
+
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z) {
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   const int hi = width - band;  // the first column of the upper run
@@ -367,15 +433,35 @@ void gl_fft_2d_band(int width, int height, int images, int sign, int band, float
 
 namespace {
 
+// out[i] = src[-i] (or its conjugate) for the count complex values i = 0 .. count - 1 (src
+// points at the one that goes first): four at a time by a vector shuffle (the loop with a
+// negative stride stayed scalar: a fifth of the cross power's time).
+template <bool kConjugate>
+void ReversedComplex(const float* src, int count, float* __restrict out) {
+  typedef float Four __attribute__((vector_size(32)));  // 4 complex values
+  typedef int32_t FourIndex __attribute__((vector_size(32)));
+  const FourIndex reverse = {6, 7, 4, 5, 2, 3, 0, 1};
+  const Four sign = {1.0f, kConjugate ? -1.0f : 1.0f, 1.0f, kConjugate ? -1.0f : 1.0f,
+                     1.0f, kConjugate ? -1.0f : 1.0f, 1.0f, kConjugate ? -1.0f : 1.0f};
+  int i = 0;
+  for (; i + 4 <= count; i += 4) {
+    Four v;
+    std::memcpy(&v, src - 2 * (i + 3), sizeof v);  // src[-i - 3] .. src[-i]
+    const Four r = __builtin_shuffle(v, reverse) * sign;
+    std::memcpy(out + 2 * i, &r, sizeof r);
+  }
+  for (; i < count; ++i) {
+    out[2 * i] = src[-2 * i];
+    out[2 * i + 1] = kConjugate ? -src[-2 * i + 1] : src[-2 * i + 1];
+  }
+}
+
 // Z(-kx, -ky) for kx = 0 .. width - 1 from row -ky (`mirror`) of a packed plane: the bins that
 // pair with row ky's, in its order, so that the cross-power loop reads both forwards.
 void MirroredRow(const float* mirror, int width, float* out) {
   out[0] = mirror[0];
   out[1] = mirror[1];
-  for (int kx = 1; kx < width; ++kx) {
-    out[2 * kx] = mirror[2 * (width - kx)];
-    out[2 * kx + 1] = mirror[2 * (width - kx) + 1];
-  }
+  ReversedComplex<false>(mirror + 2 * (width - 1), width - 1, out + 2);
 }
 
 // One pair's operands along a row ky of frequencies: for the reference (c) and the moving image
@@ -395,9 +481,12 @@ PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pa
   };
   const int32_t c = pairs[2 * b], d = pairs[2 * b + 1];
   const int co = c & 1, od = d & 1;
-  const float *ck = row(c, ky), *cm = buffer, *dk = row(d, ky), *dm = buffer + 2 * p.width;
+  const float *ck = row(c, ky), *cm = buffer, *dk = row(d, ky), *dm = buffer;
   MirroredRow(row(c, my), p.width, buffer);
-  MirroredRow(row(d, my), p.width, buffer + 2 * p.width);
+  if (c >> 1 != d >> 1) {  // (else both slots' mirrored row is the same)
+    MirroredRow(row(d, my), p.width, buffer + 2 * p.width);
+    dm = buffer + 2 * p.width;
+  }
   return {ck + co,     cm + co,     ck + 1 - co,       cm + 1 - co,       dk + od,  dm + od,
           dk + 1 - od, dm + 1 - od, co ? -0.5f : 0.5f, od ? -0.5f : 0.5f, p.epsilon};
 }
@@ -446,20 +535,33 @@ void CrossPowerRow(const PairRow& a, const PairRow* b, int k0, int count, float 
 // Row by row of the surface planes: gl_cross_power_at's values, from its helpers, in loops the
 // compiler vectorizes. Decimated, a row holds the band's bins 0 .. band_x and -band_x .. -1 of
 // spectrum row ky (gl_surface_bin), zeros between them, and rows outside the band are zero.
+// The last plane of an odd number of pairs holds one pair's Q, which is Hermitian to the bit (the
+// unpacked spectra at -k are the conjugates of those at k, and the low-pass is even): its
+// entries right of the middle column are the conjugates of their mirrors (x, y) -> (-x, -y)
+// modulo the plane, filled in after the others, which is half the plane's work.
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* lx, const float* ly, float* q) {
   const int width = gl_surface_width(&p), log2_h = p.log2_height - p.decimate;
-  const int64_t rows = static_cast<int64_t>(gl_correlation_planes(&p)) << log2_h;
+  const int height = 1 << log2_h;
+  const int planes = gl_correlation_planes(&p);
+  const int64_t rows = static_cast<int64_t>(planes) << log2_h;
   const int spomf = p.mode == GL_SPOMF;
-  // The runs of a row: spectrum bins k0 .. k0 + count - 1 at entry x0.
+  // The runs of a row: spectrum bins k0 .. k0 + count - 1 at entry x0; the lone pair's plane
+  // computes the first (up to the middle column) and mirrors the others' entries.
   struct Run {
     int k0, count, x0;
   };
-  std::vector<Run> runs;
-  if (p.decimate)
+  std::vector<Run> runs, lone_runs;
+  if (p.decimate) {
     runs = {{0, p.band_x + 1, 0}, {p.width - p.band_x, p.band_x, width - p.band_x}};
-  else
+    lone_runs = {runs[0]};
+  } else {
     runs = {{0, p.width, 0}};
+    lone_runs = {{0, p.width / 2 + 1, 0}};
+  }
+  const int64_t lone_rows = (p.num_pairs & 1) ? int64_t{height} : 0;
+  const int64_t lone_begin = rows - lone_rows;
+  const int mirrored_x0 = p.decimate ? width - p.band_x : p.width / 2 + 1;
 #pragma omp parallel if (rows * width >= kParallelMin)
   {
     std::vector<float> mirrored(8 * static_cast<size_t>(p.width));
@@ -467,7 +569,7 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
     for (int64_t r = 0; r < rows; ++r) {
       const int j = static_cast<int>(r >> log2_h);
       const int ky =
-          gl_surface_bin(static_cast<int>(r & ((1 << log2_h) - 1)), p.height, p.decimate, p.band_y);
+          gl_surface_bin(static_cast<int>(r & (height - 1)), p.height, p.decimate, p.band_y);
       float* row = q + 2 * r * width;
       if (p.decimate) std::fill(row, row + 2 * width, 0.0f);
       if (ky < 0) continue;
@@ -475,7 +577,7 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
       PairRow b{};
       const bool two = 2 * j + 1 < p.num_pairs;
       if (two) b = MakePairRow(p, z, pairs, 2 * j + 1, ky, mirrored.data() + 4 * p.width);
-      for (const Run& run : runs) {
+      for (const Run& run : r >= lone_begin ? lone_runs : runs) {
         float* out = row + 2 * run.x0;
         if (spomf)
           CrossPowerRow<1>(a, two ? &b : nullptr, run.k0, run.count, ly[ky], lx, out);
@@ -483,14 +585,75 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
           CrossPowerRow<0>(a, two ? &b : nullptr, run.k0, run.count, ly[ky], lx, out);
       }
     }
+    // (the loop's barrier: every mirror is written)
+#pragma omp for schedule(static)
+    for (int64_t i = 0; i < lone_rows; ++i) {
+      const int y = static_cast<int>(i);
+      if (gl_surface_bin(y, p.height, p.decimate, p.band_y) < 0) continue;
+      float* row = q + 2 * (lone_begin + y) * width;  // (rows 0 and height / 2 are their mirrors)
+      const float* mirror = q + 2 * (lone_begin + ((height - y) & (height - 1))) * width;
+      ReversedComplex<true>(mirror + 2 * (width - mirrored_x0), width - mirrored_x0,
+                            row + 2 * mirrored_x0);
+    }
   }
 }
 
+namespace {
+
+// gl_peak_row for the kPeakLanes rows r0 .. r0 + kPeakLanes - 1 at once, each row's sums in its
+// order: the rows' chains of dependent additions run side by side as the lanes of one vector
+// (one row's chains ran at a value per 4 cycles; 2.3x the time for a 256 x 256 surface).
+constexpr int kPeakLanes = 8;
+
+void PeakRowGroup(const GlSpectralParams& p, const float* corr, int r0, float* row_stats,
+                  int32_t* row_arg) {
+  const int log2_h = p.log2_height - p.decimate;
+  const int w = gl_surface_width(&p);
+  const float* row[kPeakLanes];
+  for (int j = 0; j < kPeakLanes; ++j) {
+    const int r = r0 + j, b = r >> log2_h;
+    row[j] = gl_surface(&p, corr, b) + 2 * static_cast<size_t>(r - (b << log2_h)) * w;
+  }
+  // (GCC's vector types: the loop over the lanes as written stayed scalar, with branches)
+  typedef float Lanes __attribute__((vector_size(4 * kPeakLanes)));
+  typedef int32_t IntLanes __attribute__((vector_size(4 * kPeakLanes)));
+  Lanes best, sum = {}, sum2 = {};
+  IntLanes at = {};
+  for (int j = 0; j < kPeakLanes; ++j) best[j] = row[j][0];
+  for (int x = 0; x < w; ++x) {
+    const int shift = (x <= w / 2 ? x : w - x) << p.decimate;
+    const IntLanes allowed = IntLanes{} + (p.max_shift <= 0 || shift <= p.max_shift ? -1 : 0);
+    Lanes v;
+    for (int j = 0; j < kPeakLanes; ++j) v[j] = row[j][2 * x];
+    const IntLanes better = (v > best) & allowed;
+    best = better ? v : best;
+    at = better ? IntLanes{} + x : at;
+    sum += v;
+    sum2 += v * v;
+  }
+  for (int j = 0; j < kPeakLanes; ++j) {
+    const size_t r = static_cast<size_t>(r0 + j);
+    row_stats[3 * r] = best[j];
+    row_stats[3 * r + 1] = sum[j];
+    row_stats[3 * r + 2] = sum2[j];
+    row_arg[r] = at[j];
+  }
+}
+
+}  // namespace
+
+// Groups of kPeakLanes rows (PeakRowGroup), the rows left over one by one.
 void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats,
                   int32_t* row_arg) {
   const int rows = p.num_pairs * gl_surface_height(&p);
-#pragma omp parallel for schedule(static) if (int64_t{rows} * gl_surface_width(&p) >= kParallelMin)
-  for (int r = 0; r < rows; ++r) gl_peak_row(&p, corr, r, row_stats, row_arg);
+  const int groups = rows / kPeakLanes;
+#pragma omp parallel if (int64_t{rows} * gl_surface_width(&p) >= kParallelMin)
+  {
+#pragma omp for schedule(static) nowait
+    for (int g = 0; g < groups; ++g) PeakRowGroup(p, corr, g * kPeakLanes, row_stats, row_arg);
+#pragma omp for schedule(static)
+    for (int r = groups * kPeakLanes; r < rows; ++r) gl_peak_row(&p, corr, r, row_stats, row_arg);
+  }
 }
 
 void gl_gather_peak(const GlSpectralParams& p, const float* corr, const int32_t* peaks,
@@ -503,16 +666,17 @@ namespace {
 
 // Every sample of pair b's band row lr of gl_dft_upsample_rows at once (gl_upsample_row_at's
 // sums, term by term in its order): each Q(l, k) is read once and the loop over the samples,
-// adjacent in kx, vectorizes. At most kMaxRowSamples samples.
+// adjacent in kx, vectorizes. `e` holds kx's factors planar (PlanarFactors), so that the loop's
+// vectors load them without shuffles. At most kMaxRowSamples samples.
 constexpr int kMaxRowSamples = 32;
 
 template <int kSamples>
-void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* kx, int b, int lr,
+void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* planar, int b, int lr,
                  float* __restrict t) {
   const int samples = kSamples > 0 ? kSamples : p.samples;
   const int l = gl_band_bin(lr, p.band_y, p.count_y, p.plane_height);
   const float* row = q + 2 * ((static_cast<size_t>(b >> 1) * p.plane_height + l) * p.plane_width);
-  const float* e = kx + 2 * static_cast<size_t>(b) * p.count_x * samples;
+  const float* e = planar + 2 * static_cast<size_t>(b) * p.count_x * samples;
   // Sums sized to a fixed count stay in vector registers. The sample loop must stay a loop:
   // unrolled, it leaves the column loop innermost, which -O3 vectorizes as in-order reductions
   // (10-15x slower).
@@ -521,17 +685,35 @@ void UpsampleRow(const GlUpsampleParams& p, const float* q, const float* kx, int
   for (int kr = 0; kr < p.count_x; ++kr) {
     const int k = gl_band_bin(kr, p.band_x, p.count_x, p.plane_width);
     const float a = row[2 * k], c = row[2 * k + 1];
-    const float* ek = e + 2 * static_cast<size_t>(kr) * samples;
+    const float* __restrict er = e + 2 * static_cast<size_t>(kr) * samples;
+    const float* __restrict ei = er + samples;
 #pragma GCC unroll 1
     for (int s = 0; s < samples; ++s) {
-      re[s] += a * ek[2 * s] - c * ek[2 * s + 1];
-      im[s] += a * ek[2 * s + 1] + c * ek[2 * s];
+      re[s] += a * er[s] - c * ei[s];
+      im[s] += a * ei[s] + c * er[s];
     }
   }
   for (int s = 0; s < samples; ++s) {
     t[2 * s] = re[s];
     t[2 * s + 1] = im[s];
   }
+}
+
+// kx's factors (pair, column, sample: interleaved complex) planar: per pair and column the
+// samples' real parts, then their imaginary parts.
+std::vector<float> PlanarFactors(const GlUpsampleParams& p, const float* kx) {
+  const size_t groups = static_cast<size_t>(p.num_pairs) * p.count_x;
+  const int samples = p.samples;
+  std::vector<float> planar(2 * groups * samples);
+  for (size_t g = 0; g < groups; ++g) {
+    const float* in = kx + 2 * g * samples;
+    float* out = planar.data() + 2 * g * samples;
+    for (int s = 0; s < samples; ++s) {
+      out[s] = in[2 * s];
+      out[samples + s] = in[2 * s + 1];
+    }
+  }
+  return planar;
 }
 
 }  // namespace
@@ -546,10 +728,12 @@ void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float
     for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
     return;
   }
+  const std::vector<float> planar = PlanarFactors(p, kx);
   auto run = [&](auto row) {
 #pragma omp parallel for schedule(static) if (parallel)
     for (int br = 0; br < rows; ++br)
-      row(p, q, kx, br / p.count_y, br % p.count_y, t + 2 * static_cast<size_t>(br) * p.samples);
+      row(p, q, planar.data(), br / p.count_y, br % p.count_y,
+          t + 2 * static_cast<size_t>(br) * p.samples);
   };
   // The levels' sample counts fixed at compile time: the sample loop then becomes whole vectors
   // (4-5x faster than a run-time count on AVX-512).

@@ -61,7 +61,13 @@ class CpuSpectral final : public SpectralStages {
     float* corr = Reserve(&corr_, n);
     GL_TWIN(*times_, gl_cross_power, p, spectrum_.data(), in.pairs.data(), in.lowpass_x.data(),
             in.lowpass_y.data(), cross);
-    GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross, corr);
+    // A lone last pair's Hermitian plane by the real DFT (timed as the FFT stage it stands for).
+    if (p.num_pairs % 2)
+      times_->Run("gl_fft_2d", [&] {
+        cpu::gl_fft_2d_real(sw, sh, gl_correlation_planes(&p), p.scale, cross, corr);
+      });
+    else
+      GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross, corr);
     if (out->keep_stages) {
       out->packed = packed_;
       out->spectrum = Head(spectrum_, spectrum);

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <complex>
 #include <limits>
+#include <map>
 #include <string>
 #include <utility>
 
@@ -19,12 +20,14 @@ Error Invalid(const std::string& message) {
 }
 
 // The periodic Hann window of n samples, symmetric about n/2 + offset (n/2: the rotation
-// centre); or ones.
+// centre); or ones. The cosines by rotation from the first, in double (a rounding of ~1e-16 per
+// sample, far below a float's; each call's own cosines were 1 % of a 512 x 512 correlation).
 std::vector<float> Window(int n, bool apodize, double offset = 0.0) {
   std::vector<float> w(static_cast<size_t>(n), 1.0f);
-  if (apodize)
-    for (int i = 0; i < n; ++i)
-      w[i] = static_cast<float>(0.5 - 0.5 * std::cos(2.0 * M_PI * (i - offset) / n));
+  if (!apodize) return w;
+  const std::complex<double> step = std::polar(1.0, 2.0 * M_PI / n);
+  std::complex<double> e = std::polar(1.0, -2.0 * M_PI * offset / n);
+  for (int i = 0; i < n; ++i, e *= step) w[i] = static_cast<float>(0.5 - 0.5 * e.real());
   return w;
 }
 
@@ -45,13 +48,17 @@ std::vector<float> Lowpass(int n, double sigma, int band) {
   return w;
 }
 
-// e^{-2 pi i j / n} for j < n, interleaved.
-std::vector<float> Twiddles(int n) {
-  std::vector<float> t(2 * static_cast<size_t>(n));
-  for (int j = 0; j < n; ++j) {
-    const double a = -2.0 * M_PI * j / n;
-    t[2 * j] = static_cast<float>(std::cos(a));
-    t[2 * j + 1] = static_cast<float>(std::sin(a));
+// e^{-2 pi i j / n} for j < n, interleaved; computed once per n and thread.
+const std::vector<float>& Twiddles(int n) {
+  thread_local std::map<int, std::vector<float>> tables;
+  std::vector<float>& t = tables[n];
+  if (t.empty()) {
+    t.resize(2 * static_cast<size_t>(n));
+    for (int j = 0; j < n; ++j) {
+      const double a = -2.0 * M_PI * j / n;
+      t[2 * j] = static_cast<float>(std::cos(a));
+      t[2 * j + 1] = static_cast<float>(std::sin(a));
+    }
   }
   return t;
 }
@@ -154,6 +161,8 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   if (pairs.empty()) throw Invalid("no image pairs given");
   if (!(options.epsilon >= 0.0) || !std::isfinite(options.epsilon))
     throw Invalid("epsilon must be finite and >= 0");
+  if (options.epsilon > 0.0 && options.epsilon < 1e-19)  // (the kernels guard its square)
+    throw Invalid("epsilon must be 0 or at least 1e-19");
   if (options.max_shift < 0) throw Invalid("max_shift must be >= 0");
   const int side = 2 * options.sidelobe_radius + 1;
   if (options.sidelobe_radius < 1 || static_cast<int64_t>(side) * side >= int64_t{width} * height)

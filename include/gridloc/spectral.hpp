@@ -79,6 +79,7 @@ struct PhaseCorrelationOptions {
   // not. Doubles the work.
   bool recentre_window = true;
   double epsilon = 1e-4;  // |X| is guarded as max(|X|, epsilon rms|X|), rms over the spectrum
+                          // (0, or at least 1e-19)
   // Gaussian weight exp(-(xi^2 + eta^2) / (2 sigma^2)) of the cross-power spectrum (xi, eta in
   // cycles per pixel), scaled to mean 1; 0: none (plain SPOMF / POMF). The cells of a grid
   // quantize the points' positions, which scrambles the phase of the high frequencies: on KITTI

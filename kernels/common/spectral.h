@@ -258,14 +258,16 @@ GL_INLINE float gl_guarded(float m, float floor) { return m > floor ? m : floor;
  * guarded as max(|X|, epsilon), times the frequency weight wl. */
 GL_INLINE void gl_cross_power_bins(const float* c, const float* d, float epsilon, gl_int spomf,
                                    float wl, float* q) {
-  const float mc = gl_guarded(gl_magnitude(c), epsilon);
-  const float nd = spomf ? gl_guarded(gl_magnitude(d), epsilon) : 1.0f;
-  const float cr = c[0] / mc;
-  const float ci = c[1] / mc;
-  const float dr = d[0] / nd;
-  const float di = d[1] / nd;
-  q[0] = (dr * cr + di * ci) * wl;
-  q[1] = (di * cr - dr * ci) * wl;
+  /* max(|c|, epsilon) max(|d|, epsilon) as the root of the guarded squares' product: one square
+   * root and one division for the bin (the two roots and four divisions of the normalized spectra
+   * were half of the CPU twin's time); unit-RMS magnitudes guarded at epsilon (>= 1e-19, whose
+   * square is a float) keep the product far from float's limits. */
+  const float e2 = epsilon * epsilon;
+  const float mc2 = gl_guarded(c[0] * c[0] + c[1] * c[1], e2);
+  const float nd2 = spomf ? gl_guarded(d[0] * d[0] + d[1] * d[1], e2) : 1.0f;
+  const float f = wl / GL_SQRTF(mc2 * nd2);
+  q[0] = (d[0] * c[0] + d[1] * c[1]) * f;
+  q[1] = (d[1] * c[0] - d[0] * c[1]) * f;
 }
 
 /* The cross-power spectrum of pair b at frequency (kx, ky) (gl_cross_power_bins), weighted by the

@@ -829,8 +829,10 @@ TEST_P(Spectral, RefusesBadInputWithAClearMessage) {
   short_data.data.pop_back();
   EXPECT_NE(message(ok, short_data).find("values for"), std::string::npos);
   PhaseCorrelationOptions bad;
-  bad.epsilon = -1.0;
-  EXPECT_NE(message(ok, ok, bad).find("epsilon"), std::string::npos);
+  for (double epsilon : {-1.0, 1e-25}) {  // (the kernels guard its square: 1e-25 would be 0)
+    bad.epsilon = epsilon;
+    EXPECT_NE(message(ok, ok, bad).find("epsilon"), std::string::npos);
+  }
   bad = {};
   bad.sidelobe_radius = 0;
   EXPECT_NE(message(ok, ok, bad).find("sidelobe_radius"), std::string::npos);
