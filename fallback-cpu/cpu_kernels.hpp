@@ -43,7 +43,10 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
 // spectrum (the cross power of a batch's last pair when it has no partner, gl_cross_power): that
 // plane by FFTW's complex-to-real DFT of its columns 0 .. width / 2 (0.65 of the complex DFT's
 // time at 256 x 256), its values into the real parts and zeros into the imaginary ones, where
-// the complex DFT leaves rounding noise.
+// the complex DFT leaves rounding noise. Planes of fewer than kRealDftMinPixels pixels, where
+// FFTW's real DFT is the slower (128 x 128: 0.092 against 0.073 ms on one thread; 256 x 256: 0.31
+// against 0.48 ms), by gl_fft_2d itself.
+constexpr int64_t kRealDftMinPixels = int64_t{1} << 16;
 void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out);
 // gl_fft_2d in place where only the columns 0 .. band and width - band .. width - 1 are read
 // afterwards (the cross power of a decimated surface, GlSpectralParams::decimate; 1 <= band <

@@ -355,6 +355,10 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
 }
 
 void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out) {
+  if (int64_t{width} * height < kRealDftMinPixels) {
+    gl_fft_2d(width, height, images, +1, scale, in, out);
+    return;
+  }
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   if (images > 1) gl_fft_2d(width, height, images - 1, +1, scale, in, out);
   const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();

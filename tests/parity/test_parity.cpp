@@ -507,15 +507,20 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       EXPECT_LE(inv, 2e-6) << "inverse FFT";
       // The CPU backend's inverse of this batch, whose fifth pair has no partner in its plane:
       // that plane's Hermitian cross power by the real DFT (gl_fft_2d_real), the complex DFT's
-      // values and no imaginary parts.
+      // values and no imaginary parts; below the real DFT's size (the decimated surfaces here),
+      // the complex DFT's own.
       ASSERT_EQ(p.num_pairs % 2, 1);
+      const int sw = gl_surface_width(&p), sh = gl_surface_height(&p);
       std::vector<float> real_dft(twin.size());
-      cpu::gl_fft_2d_real(gl_surface_width(&p), gl_surface_height(&p), gl_correlation_planes(&p),
-                          p.scale, b.cross_power.data(), real_dft.data());
-      EXPECT_LE(MaxAbsDiff(real_dft, twin) / MaxAbs(twin), 1e-6) << "gl_fft_2d_real";
-      const size_t last = 2 * static_cast<size_t>(gl_correlation_planes(&p) - 1) *
-                          gl_surface_width(&p) * gl_surface_height(&p);
-      for (size_t i = last + 1; i < real_dft.size(); i += 2) ASSERT_EQ(real_dft[i], 0.0f);
+      cpu::gl_fft_2d_real(sw, sh, gl_correlation_planes(&p), p.scale, b.cross_power.data(),
+                          real_dft.data());
+      if (int64_t{sw} * sh >= cpu::kRealDftMinPixels) {
+        EXPECT_LE(MaxAbsDiff(real_dft, twin) / MaxAbs(twin), 1e-6) << "gl_fft_2d_real";
+        const size_t last = 2 * static_cast<size_t>(gl_correlation_planes(&p) - 1) * sw * sh;
+        for (size_t i = last + 1; i < real_dft.size(); i += 2) ASSERT_EQ(real_dft[i], 0.0f);
+      } else {
+        EXPECT_EQ(real_dft, twin) << "gl_fft_2d_real below its size";
+      }
       std::printf(
           "%s vs FFTW on the same input, max |difference| / max |value|: forward "
           "%.2e, inverse %.2e\n",
