@@ -444,14 +444,18 @@ template <bool kConjugate>
 void ReversedComplex(const float* src, int count, float* __restrict out) {
   typedef float Four __attribute__((vector_size(32)));  // 4 complex values
   typedef int32_t FourIndex __attribute__((vector_size(32)));
-  const FourIndex reverse = {6, 7, 4, 5, 2, 3, 0, 1};
+  [[maybe_unused]] const FourIndex reverse = {6, 7, 4, 5, 2, 3, 0, 1};
   const Four sign = {1.0f, kConjugate ? -1.0f : 1.0f, 1.0f, kConjugate ? -1.0f : 1.0f,
                      1.0f, kConjugate ? -1.0f : 1.0f, 1.0f, kConjugate ? -1.0f : 1.0f};
   int i = 0;
   for (; i + 4 <= count; i += 4) {
     Four v;
     std::memcpy(&v, src - 2 * (i + 3), sizeof v);  // src[-i - 3] .. src[-i]
+#if defined(__clang__)
+    const Four r = __builtin_shufflevector(v, v, 6, 7, 4, 5, 2, 3, 0, 1) * sign;
+#else
     const Four r = __builtin_shuffle(v, reverse) * sign;
+#endif
     std::memcpy(out + 2 * i, &r, sizeof r);
   }
   for (; i < count; ++i) {
