@@ -94,11 +94,12 @@ std::vector<float> ShrinkImages(const float* images, int count, int width, int h
 
 // The images low-passed by the binomial filter of 9 taps, [1 8 28 56 70 56 28 8 1] / 256, along
 // each axis and sampled at every other pixel: pixel (x, y) of the result is the filter centred
-// on pixel (2 x, 2 y), zero beyond the borders (count images of width x height, both even).
+// on pixel (2 x, 2 y), zero beyond the borders (count images of width x height, both even, image m
+// at images[m]), the halves one after another in one array.
 // Each output row filters its nine input rows into one, splits that row into its even and odd
 // pixels, and filters those along x: loops over contiguous floats, which vectorize (the filter
 // read with a stride of 2 ran scalar, in 1.8x the time).
-std::unique_ptr<float[]> HalveImages(const float* images, int count, int width, int height) {
+std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int width, int height) {
   const int w = width / 2, h = height / 2;
   constexpr float k0 = 1.0f / 256, k1 = 8.0f / 256, k2 = 28.0f / 256, k3 = 56.0f / 256,
                   k4 = 70.0f / 256;
@@ -112,7 +113,7 @@ std::unique_ptr<float[]> HalveImages(const float* images, int count, int width, 
 #pragma omp for schedule(static)
     for (int64_t r = 0; r < rows; ++r) {
       const int m = static_cast<int>(r / h), y = static_cast<int>(r % h);
-      const float* image = images + static_cast<size_t>(m) * height * width;
+      const float* image = images[m];
       const float* a[9];  // input rows 2 y - 4 .. 2 y + 4 (zeros beyond the borders)
       for (int t = 0; t < 9; ++t) {
         const int yy = 2 * y + t - 4;
@@ -137,6 +138,46 @@ std::unique_ptr<float[]> HalveImages(const float* images, int count, int width, 
   }
   return out;
 }
+
+// The moving images of a call at full size: one array of contiguous images, or a batch of
+// Image, each where it lies, stacked into one array only when a pass reads them at full size
+// (the halving does not: stacking a batch of eight was 7 % of its time at 512^2).
+class FullSizeMoving {
+ public:
+  FullSizeMoving(const float* contiguous, int count, size_t plane)
+      : contiguous_(contiguous), count_(count), plane_(plane) {}
+  explicit FullSizeMoving(const std::vector<Image>& images)
+      : batch_(&images),
+        contiguous_(images.size() == 1 ? images[0].data.data() : nullptr),
+        count_(static_cast<int>(images.size())),
+        plane_(images[0].data.size()) {}
+
+  int count() const { return count_; }
+  // Where each image lies.
+  std::vector<const float*> Images() const {
+    std::vector<const float*> at(count_);
+    for (int i = 0; i < count_; ++i)
+      at[i] = batch_ ? (*batch_)[i].data.data() : contiguous_ + plane_ * i;
+    return at;
+  }
+  // All of them in one array (stacked on first use; not zero-filled first).
+  const float* Contiguous() {
+    if (!contiguous_) {
+      stacked_.reset(new float[plane_ * count_]);
+      for (int i = 0; i < count_; ++i)
+        std::copy((*batch_)[i].data.begin(), (*batch_)[i].data.end(), stacked_.get() + plane_ * i);
+      contiguous_ = stacked_.get();
+    }
+    return contiguous_;
+  }
+
+ private:
+  const std::vector<Image>* batch_ = nullptr;
+  const float* contiguous_;
+  int count_;
+  size_t plane_;
+  std::unique_ptr<float[]> stacked_;
+};
 
 // The images of a batch halved by HalveImages, where the correlation runs on them (Halves).
 struct HalvedImages {
@@ -208,8 +249,7 @@ std::vector<PhaseCorrelation> ToCorrelations(const std::vector<internal::Spectra
 // quarter-size inverse). This pass only places the window, which moves the answer by ~1e-4 px
 // per 0.1 px: halved, with the whole band, it took 0.7 of a 512 x 512 call's 1.8 ms.
 std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, int height,
-                                              const float* reference, const float* moving,
-                                              int num_moving,
+                                              const float* reference, FullSizeMoving& moving,
                                               const std::vector<internal::PairSpec>& pairs,
                                               const PhaseCorrelationOptions& options,
                                               bool apodize_x, bool apodize_y,
@@ -225,13 +265,14 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
            internal::IsSpectralSize(height / f) && (f < 4 || std::min(width, height) / f >= 64);
   };
   const int f = shrinks(4) ? 4 : shrinks(2) ? 2 : 1;
+  const int num_moving = moving.count();
   if (f > 1 && internal::IsSpectralSize(width) && internal::IsSpectralSize(height)) {
     const int w = width / f, h = height / f;
     // From the halved images where there are some (the full-size ones read once).
     std::vector<float> ref_small, mov_small;
     if (!halved) {
       ref_small = ShrinkImages(reference, 1, width, height, f);
-      mov_small = ShrinkImages(moving, num_moving, width, height, f);
+      mov_small = ShrinkImages(moving.Contiguous(), num_moving, width, height, f);
     } else if (f > 2) {
       ref_small = ShrinkImages(halved->reference.get(), 1, width / 2, height / 2, f / 2);
       mov_small = ShrinkImages(halved->moving.get(), num_moving, width / 2, height / 2, f / 2);
@@ -248,8 +289,8 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
       if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
   }
-  return ToCorrelations(Correlate(engine, width, height, reference, moving, num_moving, pairs,
-                                  coarse, apodize_x, apodize_y),
+  return ToCorrelations(Correlate(engine, width, height, reference, moving.Contiguous(), num_moving,
+                                  pairs, coarse, apodize_x, apodize_y),
                         width, height);
 }
 
@@ -257,8 +298,7 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
 // offsets scaled to match) unless the halves are refused, else at full size (which says what is
 // wrong with the images themselves, or works). (scales: the full-size images', PrepareSpectral's.)
 std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, int height,
-                                             const float* reference, const float* moving,
-                                             int num_moving,
+                                             const float* reference, FullSizeMoving& moving,
                                              const std::vector<internal::PairSpec>& pairs,
                                              const PhaseCorrelationOptions& options, bool apodize_x,
                                              bool apodize_y, const HalvedImages* halved,
@@ -269,14 +309,14 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
     try {
       return ToCorrelations(
           Correlate(engine, width / 2, height / 2, halved->reference.get(), halved->moving.get(),
-                    num_moving, ShrunkPairs(pairs, 2), o, apodize_x, apodize_y, nullptr, true),
+                    moving.count(), ShrunkPairs(pairs, 2), o, apodize_x, apodize_y, nullptr, true),
           width / 2, height / 2, 2);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
     }
   }
-  return ToCorrelations(Correlate(engine, width, height, reference, moving, num_moving, pairs,
-                                  options, apodize_x, apodize_y, scales),
+  return ToCorrelations(Correlate(engine, width, height, reference, moving.Contiguous(),
+                                  moving.count(), pairs, options, apodize_x, apodize_y, scales),
                         width, height);
 }
 
@@ -285,28 +325,29 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
 // a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse. Both passes run on the
 // images halved once (HalveImages) where options.decimate_images halves them (Halves).
 // (scales: the full-size pass's, PrepareSpectral's.)
-std::vector<PhaseCorrelation> CorrelateRecentred(
-    const Engine& engine, int width, int height, const float* reference, const float* moving,
-    int num_moving, std::vector<internal::PairSpec> pairs, const PhaseCorrelationOptions& options,
-    bool apodize_x, bool apodize_y, internal::SpectralScales* scales = nullptr) {
+std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
+                                                 const float* reference, FullSizeMoving moving,
+                                                 std::vector<internal::PairSpec> pairs,
+                                                 const PhaseCorrelationOptions& options,
+                                                 bool apodize_x, bool apodize_y,
+                                                 internal::SpectralScales* scales = nullptr) {
   HalvedImages halves;
   const bool halve = Halves(width, height, options);
   if (halve) {
-    halves.reference = HalveImages(reference, 1, width, height);
-    halves.moving = HalveImages(moving, num_moving, width, height);
+    halves.reference = HalveImages(&reference, 1, width, height);
+    halves.moving = HalveImages(moving.Images().data(), moving.count(), width, height);
   }
   const HalvedImages* halved = halve ? &halves : nullptr;
   if (options.recentre_window && options.apodize) {
-    const std::vector<PhaseCorrelation> first =
-        CorrelateCoarse(engine, width, height, reference, moving, num_moving, pairs, options,
-                        apodize_x, apodize_y, halved);
+    const std::vector<PhaseCorrelation> first = CorrelateCoarse(
+        engine, width, height, reference, moving, pairs, options, apodize_x, apodize_y, halved);
     for (size_t i = 0; i < first.size(); ++i) {
       pairs[i].window_dx = apodize_x ? first[i].dx : 0.0;
       pairs[i].window_dy = apodize_y ? first[i].dy : 0.0;
     }
   }
-  return CorrelateFinal(engine, width, height, reference, moving, num_moving, pairs, options,
-                        apodize_x, apodize_y, halved, scales);
+  return CorrelateFinal(engine, width, height, reference, moving, pairs, options, apodize_x,
+                        apodize_y, halved, scales);
 }
 
 double WrapAngle(double a) {
@@ -430,26 +471,18 @@ std::vector<PhaseCorrelation> PhaseCorrelate(const Engine& engine, const Image& 
                                              const PhaseCorrelationOptions& options) {
   if (moving.empty()) return {};
   for (const Image& m : moving) CheckSameSize(reference, m);
-  const size_t plane = reference.data.size();
-  std::unique_ptr<float[]> stacked;  // (not zero-filled first: 3 % of a batch of eight at 512^2)
-  const float* movs = moving[0].data.data();
-  if (moving.size() > 1) {
-    stacked.reset(new float[plane * moving.size()]);
-    for (size_t i = 0; i < moving.size(); ++i)
-      std::copy(moving[i].data.begin(), moving[i].data.end(), stacked.get() + plane * i);
-    movs = stacked.get();
-  }
   std::vector<internal::PairSpec> pairs(moving.size());
   for (size_t i = 0; i < moving.size(); ++i) pairs[i].moving = static_cast<int>(i);
-  return CorrelateRecentred(engine, reference.width, reference.height, reference.data.data(), movs,
-                            static_cast<int>(moving.size()), pairs, options, true, true);
+  return CorrelateRecentred(engine, reference.width, reference.height, reference.data.data(),
+                            FullSizeMoving(moving), pairs, options, true, true);
 }
 
 PhaseCorrelation PhaseCorrelate(const Engine& engine, const Image& reference, const Image& moving,
                                 const PhaseCorrelationOptions& options) {
   CheckSameSize(reference, moving);
   return CorrelateRecentred(engine, reference.width, reference.height, reference.data.data(),
-                            moving.data.data(), 1, {internal::PairSpec{}}, options, true, true)[0];
+                            FullSizeMoving(moving.data.data(), 1, moving.data.size()),
+                            {internal::PairSpec{}}, options, true, true)[0];
 }
 
 namespace {
@@ -620,8 +653,10 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
   }
   // The translation of the moving image unrotated by theta (window centred on the estimate).
   const std::vector<internal::PairSpec>& last = moving.At({theta}, t.dx, t.dy);
-  t = CorrelateRecentred(engine, w, h, ref, moving.images(), moving.count(), last, co, true, true,
-                         moving.scales())[0];
+  t = CorrelateRecentred(
+      engine, w, h, ref,
+      FullSizeMoving(moving.images(), moving.count(), static_cast<size_t>(w) * h), last, co, true,
+      true, moving.scales())[0];
 
   r.rotation = WrapAngle(theta);
   const double c = std::cos(theta), s = std::sin(theta);
