@@ -491,42 +491,65 @@ void ExpectSamePeak(const PhaseCorrelation& a, const PhaseCorrelation& b) {
   EXPECT_NEAR(a.hxy, b.hxy, 0.1 * std::fabs(b.hxx));
 }
 
+// A 256 px scene and its renders at four shifts (one through the wrap-around), on which two
+// ways of sampling the same surface are compared.
+struct ShiftedScenes {
+  static constexpr int n = 256;
+  std::vector<std::pair<double, double>> shifts = {
+      {1.37, -2.61}, {-9.6, 7.25}, {0.4, 0.6}, {-126.7, 3.1}};
+  SyntheticScene scene = RandomScene(12, n, n, 1.0, 2.0);
+  Image ref;
+  std::vector<Image> movs;
+
+  ShiftedScenes() {
+    ref = Render(scene, n, n);
+    for (auto [dx, dy] : shifts) movs.push_back(Render(scene, n, n, 0.0, dx, dy));
+  }
+
+  // The batch under options `a` and under `b`, unbounded and with max_shift 12 (the wrap-around
+  // shift left out, outside that window), each pair's results to check(k, a's, b's).
+  template <typename Check>
+  void Compare(const Engine& engine, PhaseCorrelationOptions a, PhaseCorrelationOptions b,
+               Check check) const {
+    for (const int max_shift : {0, 12}) {
+      SCOPED_TRACE("max_shift " + std::to_string(max_shift));
+      a.max_shift = b.max_shift = max_shift;
+      std::vector<Image> moving = movs;
+      if (max_shift > 0) moving.pop_back();
+      const std::vector<PhaseCorrelation> ra = PhaseCorrelate(engine, ref, moving, a);
+      const std::vector<PhaseCorrelation> rb = PhaseCorrelate(engine, ref, moving, b);
+      for (size_t k = 0; k < moving.size(); ++k) {
+        SCOPED_TRACE(k);
+        check(k, ra[k], rb[k]);
+      }
+    }
+  }
+};
+
 // The decimated surface (every other pixel, from a quarter-size inverse FFT of the band) gives
 // the full surface's answer: the same sub-pixel shift and height (the upsampled DFT reads the
 // same band), the same integer peak, and PSR and curvature close to the full surface's (measured
 // on the samples, and by the Gaussian through them), on 256 px scenes, in a batch, with and
 // without a bounded search, through the wrap-around.
 TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
-  const int n = 256;
-  const SyntheticScene scene = RandomScene(12, n, n, 1.0, 2.0);
-  const Image ref = Render(scene, n, n);
-  std::vector<Image> movs;
-  for (auto [dx, dy] :
-       {std::pair{1.37, -2.61}, std::pair{-9.6, 7.25}, std::pair{0.4, 0.6}, std::pair{-126.7, 3.1}})
-    movs.push_back(Render(scene, n, n, 0.0, dx, dy));
-  for (const int max_shift : {0, 12}) {
-    SCOPED_TRACE("max_shift " + std::to_string(max_shift));
-    PhaseCorrelationOptions dec, full;
-    dec.max_shift = full.max_shift = max_shift;
-    dec.decimate_images = false;  // (the images halved: HalvedImagesGiveTheFullSizeAnswer)
-    full.decimate_surface = false;
-    std::vector<Image> moving = movs;
-    if (max_shift > 0) moving.pop_back();  // the wrap-around shift lies outside the window
-    const std::vector<PhaseCorrelation> a = PhaseCorrelate(engine_, ref, moving, dec);
-    const std::vector<PhaseCorrelation> b = PhaseCorrelate(engine_, ref, moving, full);
-    for (size_t k = 0; k < moving.size(); ++k) {
-      SCOPED_TRACE(k);
-      std::printf(
-          "%s decimated vs full, pair %zu: shift (%.5f, %.5f) vs (%.5f, %.5f), peak %.5f vs "
-          "%.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs %.5f\n",
-          GetParam().c_str(), k, a[k].dx, a[k].dy, b[k].dx, b[k].dy, a[k].peak, b[k].peak, a[k].psr,
-          b[k].psr, a[k].hxx, b[k].hxx, a[k].hyy, b[k].hyy);
-      EXPECT_NEAR(a[k].dx, b[k].dx, 1e-3);
-      EXPECT_NEAR(a[k].dy, b[k].dy, 1e-3);
-      EXPECT_NEAR(a[k].peak, b[k].peak, 1e-3 * b[k].peak);
-      ExpectSamePeak(a[k], b[k]);
-    }
-  }
+  const ShiftedScenes scenes;
+  const int n = scenes.n;
+  const Image& ref = scenes.ref;
+  PhaseCorrelationOptions dec, full;
+  dec.decimate_images = false;  // (the images halved: HalvedImagesGiveTheFullSizeAnswer)
+  full.decimate_surface = false;
+  scenes.Compare(engine_, dec, full,
+                 [&](size_t k, const PhaseCorrelation& a, const PhaseCorrelation& b) {
+                   std::printf(
+                       "%s decimated vs full, pair %zu: shift (%.5f, %.5f) vs (%.5f, %.5f), peak "
+                       "%.5f vs %.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs %.5f\n",
+                       GetParam().c_str(), k, a.dx, a.dy, b.dx, b.dy, a.peak, b.peak, a.psr, b.psr,
+                       a.hxx, b.hxx, a.hyy, b.hyy);
+                   EXPECT_NEAR(a.dx, b.dx, 1e-3);
+                   EXPECT_NEAR(a.dy, b.dy, 1e-3);
+                   EXPECT_NEAR(a.peak, b.peak, 1e-3 * b.peak);
+                   ExpectSamePeak(a, b);
+                 });
   // It does decimate these, and not what it cannot.
   PhaseCorrelationOptions o;
   const auto decimates = [&](int w, int h, const PhaseCorrelationOptions& opt) {
@@ -562,38 +585,27 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
 // a batch, with and without a bounded search, through the wrap-around; and where they may not be
 // halved, the full-size answer itself.
 TEST_P(Spectral, HalvedImagesGiveTheFullSizeAnswer) {
-  const int n = 256;
-  const SyntheticScene scene = RandomScene(12, n, n, 1.0, 2.0);
-  const Image ref = Render(scene, n, n);
-  const std::vector<std::pair<double, double>> shifts = {
-      {1.37, -2.61}, {-9.6, 7.25}, {0.4, 0.6}, {-126.7, 3.1}};
-  std::vector<Image> movs;
-  for (auto [dx, dy] : shifts) movs.push_back(Render(scene, n, n, 0.0, dx, dy));
-  for (const int max_shift : {0, 12}) {
-    SCOPED_TRACE("max_shift " + std::to_string(max_shift));
-    PhaseCorrelationOptions halved, full;
-    halved.max_shift = full.max_shift = max_shift;
-    full.decimate_images = false;
-    std::vector<Image> moving = movs;
-    if (max_shift > 0) moving.pop_back();  // the wrap-around shift lies outside the window
-    const std::vector<PhaseCorrelation> a = PhaseCorrelate(engine_, ref, moving, halved);
-    const std::vector<PhaseCorrelation> b = PhaseCorrelate(engine_, ref, moving, full);
-    for (size_t k = 0; k < moving.size(); ++k) {
-      SCOPED_TRACE(k);
-      std::printf(
-          "%s halved vs full size, pair %zu: shift error (%.5f, %.5f) vs (%.5f, %.5f), peak "
-          "%.5f vs %.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs %.5f\n",
-          GetParam().c_str(), k, a[k].dx - shifts[k].first, a[k].dy - shifts[k].second,
-          b[k].dx - shifts[k].first, b[k].dy - shifts[k].second, a[k].peak, b[k].peak, a[k].psr,
-          b[k].psr, a[k].hxx, b[k].hxx, a[k].hyy, b[k].hyy);
-      EXPECT_NEAR(a[k].dx, b[k].dx, 3e-3);
-      EXPECT_NEAR(a[k].dy, b[k].dy, 3e-3);
-      EXPECT_LE(std::hypot(a[k].dx - shifts[k].first, a[k].dy - shifts[k].second),
-                std::hypot(b[k].dx - shifts[k].first, b[k].dy - shifts[k].second) + 2e-3);
-      EXPECT_NEAR(a[k].peak, b[k].peak, 3e-3 * b[k].peak);  // 0.18 % apart at the partial match
-      ExpectSamePeak(a[k], b[k]);  // (the sidelobe also holds what the halving folds in)
-    }
-  }
+  const ShiftedScenes scenes;
+  const int n = scenes.n;
+  const SyntheticScene& scene = scenes.scene;
+  const auto& shifts = scenes.shifts;
+  PhaseCorrelationOptions halved, full;
+  full.decimate_images = false;
+  scenes.Compare(
+      engine_, halved, full, [&](size_t k, const PhaseCorrelation& a, const PhaseCorrelation& b) {
+        const double tx = shifts[k].first, ty = shifts[k].second;
+        std::printf(
+            "%s halved vs full size, pair %zu: shift error (%.5f, %.5f) vs (%.5f, "
+            "%.5f), peak %.5f vs %.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs "
+            "%.5f\n",
+            GetParam().c_str(), k, a.dx - tx, a.dy - ty, b.dx - tx, b.dy - ty, a.peak, b.peak,
+            a.psr, b.psr, a.hxx, b.hxx, a.hyy, b.hyy);
+        EXPECT_NEAR(a.dx, b.dx, 3e-3);
+        EXPECT_NEAR(a.dy, b.dy, 3e-3);
+        EXPECT_LE(std::hypot(a.dx - tx, a.dy - ty), std::hypot(b.dx - tx, b.dy - ty) + 2e-3);
+        EXPECT_NEAR(a.peak, b.peak, 3e-3 * b.peak);  // 0.18 % apart at the partial match
+        ExpectSamePeak(a, b);  // (the sidelobe also holds what the halving folds in)
+      });
   // Not halved: POMF (the filter would not divide out), a shift bound of 1 px (no halved
   // sample within it but the centre), a band beyond a quarter of the sampling rate, halves
   // smaller than the kernels take.
