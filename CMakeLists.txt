@@ -20,11 +20,9 @@ find_package(OpenMP REQUIRED)
 find_package(ZLIB REQUIRED)
 find_package(BZip2 REQUIRED)
 find_package(Threads REQUIRED)
-# FFTW (Debian libfftw3-dev): the CPU twins' 2D FFTs, and its OpenMP planner (same package)
-# for a plane that no other shares the threads with.
+# FFTW (Debian libfftw3-dev): the CPU twins' FFTs.
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(FFTW3F REQUIRED IMPORTED_TARGET fftw3f)
-find_library(GRIDLOC_FFTW3F_OMP fftw3f_omp HINTS ${FFTW3F_LIBRARY_DIRS} REQUIRED)
 
 set(GRIDLOC_HAVE_OPENCL OFF)
 if(GRIDLOC_WITH_OPENCL)
@@ -66,7 +64,7 @@ target_include_directories(gridloc
   PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>
   PRIVATE ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_SOURCE_DIR}/kernels)
 target_link_libraries(gridloc PUBLIC Eigen3::Eigen PRIVATE ${OpenCV_LIBS} OpenMP::OpenMP_CXX ZLIB::ZLIB BZip2::BZip2
-                                      Threads::Threads ${GRIDLOC_FFTW3F_OMP} PkgConfig::FFTW3F)
+                                      Threads::Threads PkgConfig::FFTW3F)
 target_compile_options(gridloc PRIVATE ${GRIDLOC_WARNINGS} ${GRIDLOC_FP_FLAGS})
 # The CPU twins for the build machine's instruction set, as PoCL compiles the kernels for it
 # (gathers and bilinear sampling vectorize, floor is one instruction): the FMT registration's

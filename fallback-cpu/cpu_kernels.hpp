@@ -36,23 +36,23 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
                       const float* wx, const float* wy, const int32_t* slots, const float* slot_f,
                       float* z);
 // The twin of the device's 2D FFT (two gl_fft_rows passes, or VkFFT): the 2D DFT of `images`
-// complex width x height images with FFTW (sign -1 forward, +1 inverse), times `scale`.
+// complex width x height images (sign -1 forward, +1 inverse), times `scale`, by FFTW's 1D DFTs
+// over blocks of rows, then of columns.
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out);
 // gl_fft_2d's inverse (sign +1) of `images` planes of which the last one holds a Hermitian
 // spectrum (the cross power of a batch's last pair when it has no partner, gl_cross_power): that
-// plane by FFTW's complex-to-real DFT of its columns 0 .. width / 2 (0.65 of the complex DFT's
-// time at 256 x 256), its values into the real parts and zeros into the imaginary ones, where
-// the complex DFT leaves rounding noise. Planes of fewer than kRealDftMinPixels pixels, where
-// FFTW's real DFT is the slower (128 x 128: 0.092 against 0.073 ms on one thread; 256 x 256: 0.31
-// against 0.48 ms), by gl_fft_2d itself.
+// plane by the complex DFTs of its columns 0 .. width / 2 and FFTW's complex-to-real DFTs of its
+// rows, its values into the real parts and zeros into the imaginary ones, where the complex DFT
+// leaves rounding noise (256 x 256 on one thread: 0.30 against 0.33 ms; 512 x 512: 1.30 against
+// 1.48 ms). Planes of fewer than kRealDftMinPixels pixels by gl_fft_2d itself (128 x 128: as
+// fast either way).
 constexpr int64_t kRealDftMinPixels = int64_t{1} << 16;
 void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out);
 // gl_fft_2d in place where only the columns 0 .. band and width - band .. width - 1 are read
 // afterwards (the cross power of a decimated surface, GlSpectralParams::decimate; 1 <= band <
-// width / 2): the row DFTs, then the DFTs of those columns only (the others keep the row DFTs). The
-// strided column pass is the costlier half; a 512 x 512 plane with a band of 122 takes 0.55-0.63 ms
-// instead of 0.93-1.01 ms (one thread).
+// width / 2): the row DFTs, then the DFTs of the blocks of columns that hold those columns only
+// (the other columns keep the row DFTs). The strided column pass is the costlier half.
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z);
 // The FFTW planner flag the twins plan with: FFTW_MEASURE, or what GRIDLOC_FFTW_RIGOR names
 // (estimate, measure, patient, exhaustive; runtime_error on any other value).

@@ -1,7 +1,7 @@
 // CPU twin of kernels/spectral.cl (Rohde §III-B phase correlation, Guizar-Sicairos upsampled
 // DFT, Reddy & Chatterji polar spectra): the same per-item helpers from common/spectral.h over
-// OpenMP, and FFTW's 2D DFT (one plane per OpenMP thread, a plane left over on all of them) in
-// place of the device's FFT passes.
+// OpenMP, and FFTW's 1D DFTs over blocks of rows and of columns (one plane per OpenMP thread, a
+// plane left over on all of them) in place of the device's FFT passes.
 #include <fftw3.h>
 #include <omp.h>
 #include <unistd.h>
@@ -133,16 +133,14 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
 
 namespace {
 
-// The twin's FFTW plans: one per transform shape (size, direction, in or out of place, the
-// arrays' alignments), measured on first use (FFTW_MEASURE: 0.1-0.6 s per shape on the 2-core
-// VM, for 512 x 512 transforms of 1.2 ms against 4.6 ms with cv::dft) and kept for the process.
-// FFTW's wisdom persists in a file, so that a shape is measured once per machine:
-// GRIDLOC_FFTW_WISDOM names it (empty: none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else
-// ~/.cache/gridloc/fftwf.wisdom. A file that cannot be read or written only costs the measurement.
-// GRIDLOC_FFTW_RIGOR (estimate, measure: the default, patient, exhaustive) sets how hard FFTW
-// searches: `patient` takes seconds to a minute per shape and finds plans 10-40 % faster on the
-// 2-core VMs (MEASURE's timings there are noisy); what it finds goes into the wisdom, which later
-// plans at any lower rigor reuse (FFTW takes wisdom of equal or greater rigor).
+// The twin's FFTW plans: one per transform shape (size, count, strides, direction, in or out of
+// place, the arrays' alignments), measured on first use and kept for the process. FFTW's wisdom
+// persists in a file, so that a shape is measured once per machine: GRIDLOC_FFTW_WISDOM names it
+// (empty: none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else
+// ~/.cache/gridloc/fftwf.wisdom. A file that cannot be read or written only costs the
+// measurement. GRIDLOC_FFTW_RIGOR (estimate, measure: the default, patient, exhaustive) sets how
+// hard FFTW searches: `patient` takes seconds to a minute per 2D shape; what it finds goes into the
+// wisdom, which later plans at any lower rigor reuse (FFTW takes wisdom of equal or greater rigor).
 class FftwPlans {
  public:
   static FftwPlans& Get() {
@@ -152,80 +150,68 @@ class FftwPlans {
 
   unsigned rigor() const { return rigor_; }
 
-  // The plan of the 2D DFT of one width x height complex image from `in` to `out` (sign -1
-  // forward, +1 inverse) on `threads` OpenMP threads (1: the calling one; more only where
-  // FFTW's threads initialized, else 1), to be run with fftwf_execute_dft on arrays aligned like
-  // these.
-  fftwf_plan Plan(int width, int height, int sign, const float* in, const float* out,
-                  int threads = 1) {
+  // The rigor of a pass of n-point DFTs over blocks of adjacent columns: FFTW_PATIENT where the
+  // rigor is the default FFTW_MEASURE and n >= kPatientColumnsMin. Only the patient planner
+  // considers FFTW's codelets that loop over the block's columns inside each butterfly: a
+  // 256 x 256 plane's column pass took 0.11-0.12 ms by them against 0.17 ms as MEASURE plans it
+  // (512 x 512: 0.54-0.61 against 0.95 ms), for 0.5-1.8 s of planning once per machine. Below
+  // 256 points MEASURE's plans were as fast (128: 0.029 ms both).
+  unsigned ColumnRigor(int n) const {
+    constexpr int kPatientColumnsMin = 256;
+    return rigor_ == FFTW_MEASURE && n >= kPatientColumnsMin ? unsigned{FFTW_PATIENT} : rigor_;
+  }
+
+  // The plan of `howmany` 1D DFTs of n complex values `stride` apart, the transforms `dist`
+  // apart, from `in` to `out` (in place where they are the same; sign -1 forward, +1 inverse) at
+  // `rigor`, to be run with fftwf_execute_dft on arrays aligned like these.
+  fftwf_plan PlanMany(int n, int howmany, int stride, int dist, int sign, const float* in,
+                      const float* out, unsigned rigor) {
     const int align_in = fftwf_alignment_of(const_cast<float*>(in));
     const int align_out = fftwf_alignment_of(const_cast<float*>(out));
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!threaded_) threads = 1;
-    const Key key{width, height, sign, in == out, align_in, align_out, threads};
-    auto it = plans_.find(key);
-    if (it != plans_.end()) return it->second;
-    const fftwf_plan plan = Measure(
-        2 * static_cast<size_t>(width) * height, align_in, align_out, in == out, threads,
-        "gl_fft_2d: FFTW has no plan for " + std::to_string(width) + " x " + std::to_string(height),
-        [&](fftwf_complex* a, fftwf_complex* b, unsigned flags) {
-          return fftwf_plan_dft_2d(height, width, a, b, sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD,
-                                   flags);
-        });
-    plans_.emplace(key, plan);
-    return plan;
-  }
-
-  // The plan of `howmany` in-place 1D DFTs of n complex values `stride` apart, the transforms
-  // `dist` apart, on an array aligned like `z` (sign and threads as for Plan).
-  fftwf_plan PlanMany(int n, int howmany, int stride, int dist, int sign, const float* z,
-                      int threads = 1) {
-    const int align = fftwf_alignment_of(const_cast<float*>(z));
-    std::lock_guard<std::mutex> lock(mutex_);
-    if (!threaded_) threads = 1;
-    const ManyKey key{n, howmany, stride, dist, sign, align, threads};
+    const ManyKey key{n, howmany, stride, dist, sign, in == out, align_in, align_out, rigor};
     auto it = many_.find(key);
     if (it != many_.end()) return it->second;
     const fftwf_plan plan = Measure(
         2 * (static_cast<size_t>(howmany - 1) * dist + static_cast<size_t>(n - 1) * stride + 1),
-        align, align, true, threads,
-        "gl_fft_2d_band: FFTW has no plan for " + std::to_string(howmany) + " DFTs of " +
+        align_in, align_out, in == out, rigor,
+        "gl_fft_2d: FFTW has no plan for " + std::to_string(howmany) + " DFTs of " +
             std::to_string(n),
-        [&](fftwf_complex* a, fftwf_complex*, unsigned flags) {
+        [&](fftwf_complex* a, fftwf_complex* b, unsigned flags) {
           const int dims[1] = {n};
-          return fftwf_plan_many_dft(1, dims, howmany, a, nullptr, stride, dist, a, nullptr, stride,
+          return fftwf_plan_many_dft(1, dims, howmany, a, nullptr, stride, dist, b, nullptr, stride,
                                      dist, sign < 0 ? FFTW_FORWARD : FFTW_BACKWARD, flags);
         });
     many_.emplace(key, plan);
     return plan;
   }
 
-  // The plan of the complex-to-real 2D DFT (inverse) of one width x height image from its
-  // height x (width / 2 + 1) half spectrum, out of place between arrays fftwf_alloc'd (so
-  // aligned alike) that the caller keeps, on `threads` threads (as for Plan). It overwrites its
-  // input (FFTW has no input-preserving multi-dimensional c2r).
-  fftwf_plan PlanC2r(int width, int height, int threads = 1) {
+  // The plan of `howmany` 1D complex-to-real DFTs (inverse) of n values each from its n / 2 + 1
+  // complex values, the inputs `in_dist` complex values apart and the outputs n floats apart,
+  // out of place between arrays fftwf_alloc'd (so aligned alike), at the rigor. It overwrites its
+  // input.
+  fftwf_plan PlanManyC2r(int n, int howmany, int in_dist) {
     std::lock_guard<std::mutex> lock(mutex_);
-    if (!threaded_) threads = 1;
-    const auto key = std::make_tuple(width, height, threads);
+    const auto key = std::make_tuple(n, howmany, in_dist);
     auto it = c2r_.find(key);
     if (it != c2r_.end()) return it->second;
-    const fftwf_plan plan = Measure(
-        2 * static_cast<size_t>(width / 2 + 1) * height, 0, 0, false, threads,
-        "gl_fft_2d_real: FFTW has no plan for " + std::to_string(width) + " x " +
-            std::to_string(height),
-        [&](fftwf_complex* a, fftwf_complex* b, unsigned flags) {
-          return fftwf_plan_dft_c2r_2d(height, width, a, reinterpret_cast<float*>(b), flags);
-        });
+    const fftwf_plan plan =
+        Measure(2 * static_cast<size_t>(in_dist) * howmany, 0, 0, false, rigor_,
+                "gl_fft_2d_real: FFTW has no plan for " + std::to_string(howmany) + " DFTs of " +
+                    std::to_string(n),
+                [&](fftwf_complex* a, fftwf_complex* b, unsigned flags) {
+                  const int dims[1] = {n};
+                  return fftwf_plan_many_dft_c2r(1, dims, howmany, a, nullptr, 1, in_dist,
+                                                 reinterpret_cast<float*>(b), nullptr, 1, n, flags);
+                });
     c2r_.emplace(key, plan);
     return plan;
   }
 
  private:
-  using Key = std::tuple<int, int, int, bool, int, int, int>;
-  using ManyKey = std::tuple<int, int, int, int, int, int, int>;
+  using ManyKey = std::tuple<int, int, int, int, int, bool, int, int, unsigned>;
 
-  FftwPlans() : threaded_(fftwf_init_threads() != 0), rigor_(RigorFromEnvironment()) {
+  FftwPlans() : rigor_(RigorFromEnvironment()) {
     if (const char* env = std::getenv("GRIDLOC_FFTW_WISDOM")) {
       wisdom_ = env;
     } else {
@@ -246,7 +232,6 @@ class FftwPlans {
   }
 
   ~FftwPlans() {
-    for (auto& [key, plan] : plans_) fftwf_destroy_plan(plan);
     for (auto& [key, plan] : many_) fftwf_destroy_plan(plan);
     for (auto& [key, plan] : c2r_) fftwf_destroy_plan(plan);
   }
@@ -264,11 +249,11 @@ class FftwPlans {
                              "': it takes estimate, measure, patient or exhaustive");
   }
 
-  // make(a, b, flags) planned at rigor_ (measuring overwrites the arrays it plans on: scratch ones
-  // of `floats` floats, aligned like the caller's; b is a when in place) on `threads` threads; the
-  // wisdom is saved. Throws runtime_error(`failure`) without a plan. With mutex_ held.
+  // make(a, b, flags) planned at `rigor` (measuring overwrites the arrays it plans on: scratch
+  // ones of `floats` floats, aligned like the caller's; b is a when in place); the wisdom is
+  // saved. Throws runtime_error(`failure`) without a plan. With mutex_ held.
   template <typename Make>
-  fftwf_plan Measure(size_t floats, int align_in, int align_out, bool in_place, int threads,
+  fftwf_plan Measure(size_t floats, int align_in, int align_out, bool in_place, unsigned rigor,
                      const std::string& failure, Make&& make) {
     float* scratch = fftwf_alloc_real(2 * floats + 64);
     if (!scratch) throw std::bad_alloc();
@@ -276,12 +261,9 @@ class FftwPlans {
     float* b = in_place ? a : Aligned(a + floats + 16, align_out);
     // (Every float alignment is found within 4 floats; were one not, the plan must not rely on it.)
     const bool matched = fftwf_alignment_of(a) == align_in && fftwf_alignment_of(b) == align_out;
-    if (threaded_) fftwf_plan_with_nthreads(threads);
     const fftwf_plan plan =
         make(reinterpret_cast<fftwf_complex*>(a), reinterpret_cast<fftwf_complex*>(b),
-             rigor_ | (matched ? 0u : FFTW_UNALIGNED));
-    if (threaded_)
-      fftwf_plan_with_nthreads(1);  // FFTW's default, for other planners in the process
+             rigor | (matched ? 0u : FFTW_UNALIGNED));
     fftwf_free(scratch);
     if (!plan) throw std::runtime_error(failure);
     SaveWisdom();
@@ -306,17 +288,112 @@ class FftwPlans {
   }
 
   std::mutex mutex_;
-  const bool threaded_;
   const unsigned rigor_;  // the planner flag: FFTW_MEASURE unless GRIDLOC_FFTW_RIGOR says
-  std::map<Key, fftwf_plan> plans_;
   std::map<ManyKey, fftwf_plan> many_;
   std::map<std::tuple<int, int, int>, fftwf_plan> c2r_;
   std::string wisdom_;
 };
 
-// Planes at least this large run on all threads when they cannot each have one (512 x 512 on
-// the 2-core VM: 0.8 ms on 2 threads, 1.3-1.8 ms on one).
+// Planes at least this large run their blocks on all threads when they cannot each have one
+// (512 x 512 on the 2-core VM).
 constexpr int64_t kThreadedFftMin = int64_t{1} << 16;
+
+// A plane's 2D DFT as FFTW's 1D DFTs over blocks: the rows, kFftBlock at a time, then the
+// columns in place, kFftBlock adjacent ones at a time (FftwPlans::ColumnRigor). Every block of a
+// pass runs one plan: the blocks' offsets are multiples of 4 floats, so they keep the plane's
+// alignment. A plane of at least kThreadedFftMin pixels that has no thread of its own runs its
+// blocks on all threads. 256 x 256, one thread, alternated: 0.29 ms against 0.42 ms for FFTW's
+// own 2D plan at MEASURE (0.30 ms at PATIENT, after 3 s of planning).
+constexpr int kFftBlock = 32;
+
+struct FftPasses {
+  int width, height, row_block, column_block;
+  fftwf_plan rows;     // row_block row DFTs from `in` to `out`
+  fftwf_plan columns;  // column_block column DFTs in place in `out`
+};
+
+FftPasses PlanPasses(int width, int height, int sign, const float* in, const float* out) {
+  FftwPlans& f = FftwPlans::Get();
+  const int rb = std::min(kFftBlock, height), cb = std::min(kFftBlock, width);
+  return {width,
+          height,
+          rb,
+          cb,
+          f.PlanMany(width, rb, 1, width, sign, in, out, f.rigor()),
+          f.PlanMany(height, cb, width, 1, sign, out, out, f.ColumnRigor(height))};
+}
+
+// The blocks of columns that cover columns 0 .. band and width - band .. width - 1 (band < 0: every
+// column), in order.
+std::vector<int> ColumnBlocks(int width, int column_block, int band) {
+  const int blocks = width / column_block;
+  std::vector<int> out;
+  for (int b = 0; b < blocks; ++b) {
+    const int x0 = b * column_block, x1 = x0 + column_block - 1;
+    if (band < 0 || x0 <= band || x1 >= width - band) out.push_back(b);
+  }
+  return out;
+}
+
+fftwf_complex* AsComplex(const float* v) {
+  return reinterpret_cast<fftwf_complex*>(const_cast<float*>(v));
+}
+
+// The passes over one plane: its rows from in into out, then `column_blocks` of out (on all
+// threads where `parallel`).
+void RunPasses(const FftPasses& p, const std::vector<int>& column_blocks, bool parallel,
+               const float* in, float* out) {
+  const int row_blocks = p.height / p.row_block;
+  const int blocks = static_cast<int>(column_blocks.size());
+  const size_t row_step = 2 * static_cast<size_t>(p.row_block) * p.width;
+#pragma omp parallel if (parallel)
+  {
+#pragma omp for schedule(static)
+    for (int b = 0; b < row_blocks; ++b)
+      fftwf_execute_dft(p.rows, AsComplex(in + row_step * b), AsComplex(out + row_step * b));
+#pragma omp for schedule(static)
+    for (int i = 0; i < blocks; ++i) {
+      float* z = out + 2 * static_cast<size_t>(column_blocks[i]) * p.column_block;
+      fftwf_execute_dft(p.columns, AsComplex(z), AsComplex(z));
+    }
+  }
+}
+
+// The 2D DFTs of `images` planes (those columns of each only, ColumnBlocks) from in into out: one
+// plane per thread, as many rounds of them as fill every thread; the planes left over (fewer than
+// the threads) one after another, each on all threads, where they are large enough.
+void Fft2d(int width, int height, int images, int sign, int band, const float* in, float* out) {
+  const size_t plane = 2 * static_cast<size_t>(width) * height;
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const bool large = int64_t{width} * height >= kThreadedFftMin;
+  const int shared = threads > 1 && large ? images % threads : 0;
+  const int own = images - shared;
+  const FftPasses passes = PlanPasses(width, height, sign, in, out);
+  const std::vector<int> blocks = ColumnBlocks(width, passes.column_block, band);
+#pragma omp parallel for schedule(static) if (own > 1)
+  for (int m = 0; m < own; ++m) RunPasses(passes, blocks, false, in + plane * m, out + plane * m);
+  for (int m = own; m < images; ++m)
+    RunPasses(passes, blocks, shared > 0, in + plane * m, out + plane * m);
+}
+
+// Floats of this thread kept between calls, aligned for FFTW.
+class FftwBuffer {
+ public:
+  ~FftwBuffer() { fftwf_free(p_); }
+  float* Get(size_t need) {
+    if (n_ < need) {
+      fftwf_free(p_);
+      p_ = fftwf_alloc_real(need);
+      if (!p_) throw std::bad_alloc();
+      n_ = need;
+    }
+    return p_;
+  }
+
+ private:
+  float* p_ = nullptr;
+  size_t n_ = 0;
+};
 
 }  // namespace
 
@@ -324,31 +401,10 @@ unsigned gl_fftw_rigor() { return FftwPlans::Get().rigor(); }
 
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out) {
-  const size_t plane = 2 * static_cast<size_t>(width) * height;
-  // Planes are 64-byte multiples apart (both sides are powers of two of at least 8), so every
-  // plane has the first one's alignment and runs the same plan. One plane per thread, as many
-  // rounds of them as fill every thread; the planes left over (fewer than the threads) one
-  // after another, each on all threads, where they are large enough.
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  const bool large = int64_t{width} * height >= kThreadedFftMin;
-  const int shared = threads > 1 && large ? images % threads : 0;
-  const int own = images - shared;
   // Out of place, a complex DFT preserves its input (FFTW_PRESERVE_INPUT is the default).
-  const auto run = [&](fftwf_plan plan, int m) {
-    fftwf_execute_dft(plan, reinterpret_cast<fftwf_complex*>(const_cast<float*>(in) + plane * m),
-                      reinterpret_cast<fftwf_complex*>(out + plane * m));
-  };
-  if (own > 0) {
-    const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out);
-#pragma omp parallel for schedule(static) if (own > 1)
-    for (int m = 0; m < own; ++m) run(plan, m);
-  }
-  if (shared > 0) {
-    const fftwf_plan plan = FftwPlans::Get().Plan(width, height, sign, in, out, threads);
-    for (int m = own; m < images; ++m) run(plan, m);
-  }
+  Fft2d(width, height, images, sign, -1, in, out);
   if (scale != 1.0f) {
-    const int64_t n = static_cast<int64_t>(plane) * images;
+    const int64_t n = 2 * int64_t{width} * height * images;
 #pragma omp parallel for schedule(static) if (n >= kParallelMin)
     for (int64_t i = 0; i < n; ++i) out[i] *= scale;
   }
@@ -361,37 +417,37 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
   }
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   if (images > 1) gl_fft_2d(width, height, images - 1, +1, scale, in, out);
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  const bool large = int64_t{width} * height >= kThreadedFftMin;
-  const fftwf_plan plan =
-      FftwPlans::Get().PlanC2r(width, height, threads > 1 && large ? threads : 1);
-  // The half spectrum (the DFT overwrites it) and the real image, in buffers of this thread kept
-  // between calls (FFTW's alignment for the plan).
-  struct Buffer {
-    float* p = nullptr;
-    size_t n = 0;
-    ~Buffer() { fftwf_free(p); }
-    float* Get(size_t need) {
-      if (n < need) {
-        fftwf_free(p);
-        p = fftwf_alloc_real(need);
-        if (!p) throw std::bad_alloc();
-        n = need;
-      }
-      return p;
-    }
-  };
-  static thread_local Buffer half_buffer, real_buffer;
-  const int half = width / 2 + 1;
-  float* h = half_buffer.Get(2 * static_cast<size_t>(half) * height);
-  float* r = real_buffer.Get(static_cast<size_t>(width) * height);
+  // The last plane's columns 0 .. width / 2 (whole blocks of them) by the complex DFT, then its
+  // rows by the complex-to-real one, in buffers of this thread (the DFTs overwrite them).
+  static thread_local FftwBuffer spectrum_buffer, real_buffer;
+  float* h = spectrum_buffer.Get(plane);
+  float* r = real_buffer.Get(plane / 2);
+  FftwPlans& f = FftwPlans::Get();
+  const int cb = std::min(kFftBlock, width), rb = std::min(kFftBlock, height);
+  const int kept = std::min(width, (width / 2 / cb + 1) * cb);  // the blocks' columns
+  const fftwf_plan columns = f.PlanMany(height, cb, width, 1, +1, h, h, f.ColumnRigor(height));
+  const fftwf_plan rows = f.PlanManyC2r(width, rb, width);
   const float* src = in + plane * (images - 1);
   float* dst = out + plane * (images - 1);
-  for (int y = 0; y < height; ++y)
-    std::copy(src + 2 * static_cast<size_t>(y) * width,
-              src + 2 * static_cast<size_t>(y) * width + 2 * half,
-              h + 2 * static_cast<size_t>(y) * half);
-  fftwf_execute_dft_c2r(plan, reinterpret_cast<fftwf_complex*>(h), r);
+  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
+  const bool parallel = threads > 1 && int64_t{width} * height >= kThreadedFftMin;
+#pragma omp parallel if (parallel)
+  {
+#pragma omp for schedule(static)
+    for (int y = 0; y < height; ++y)
+      std::copy(src + 2 * static_cast<size_t>(y) * width,
+                src + 2 * static_cast<size_t>(y) * width + 2 * kept,
+                h + 2 * static_cast<size_t>(y) * width);
+#pragma omp for schedule(static)
+    for (int b = 0; b < kept / cb; ++b) {
+      float* z = h + 2 * static_cast<size_t>(b) * cb;
+      fftwf_execute_dft(columns, AsComplex(z), AsComplex(z));
+    }
+#pragma omp for schedule(static)
+    for (int b = 0; b < height / rb; ++b)
+      fftwf_execute_dft_c2r(rows, AsComplex(h + 2 * static_cast<size_t>(b) * rb * width),
+                            r + static_cast<size_t>(b) * rb * width);
+  }
   const int64_t n = int64_t{width} * height;
 #pragma omp parallel for schedule(static) if (n >= kParallelMin)
   for (int64_t i = 0; i < n; ++i) {
@@ -401,38 +457,7 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
 }
 
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z) {
-  const size_t plane = 2 * static_cast<size_t>(width) * height;
-  const int hi = width - band;  // the first column of the upper run
-  // As gl_fft_2d: a plane per thread, the planes left over each on all threads.
-  const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
-  const bool large = int64_t{width} * height >= kThreadedFftMin;
-  const int shared = threads > 1 && large ? images % threads : 0;
-  const int own = images - shared;
-  struct Plans {
-    fftwf_plan rows, low, high;
-  };
-  auto plans = [&](int t) {
-    FftwPlans& f = FftwPlans::Get();
-    return Plans{f.PlanMany(width, height, 1, width, sign, z, t),
-                 f.PlanMany(height, band + 1, width, 1, sign, z, t),
-                 f.PlanMany(height, band, width, 1, sign, z + 2 * hi, t)};
-  };
-  const auto run = [&](const Plans& pl, int m) {
-    float* p = z + plane * m;
-    auto c = [](float* v) { return reinterpret_cast<fftwf_complex*>(v); };
-    fftwf_execute_dft(pl.rows, c(p), c(p));
-    fftwf_execute_dft(pl.low, c(p), c(p));
-    fftwf_execute_dft(pl.high, c(p + 2 * hi), c(p + 2 * hi));
-  };
-  if (own > 0) {
-    const Plans pl = plans(1);
-#pragma omp parallel for schedule(static) if (own > 1)
-    for (int m = 0; m < own; ++m) run(pl, m);
-  }
-  if (shared > 0) {
-    const Plans pl = plans(threads);
-    for (int m = own; m < images; ++m) run(pl, m);
-  }
+  Fft2d(width, height, images, sign, band, z, z);
 }
 
 namespace {

@@ -176,14 +176,15 @@ TEST_P(Spectral, FftMatchesADoublePrecisionDft) {
   }
 }
 
-// The CPU twin's FFT (FFTW, one plan per shape, direction, placement and alignment): several
-// images per call, in place and out of place, from arrays that are not 16-byte aligned, both
-// directions with a scale, against the double-precision DFT (the measured plans may differ, so in
-// place and out of place need not round alike).
+// The CPU twin's FFT (FFTW's 1D DFTs over blocks of rows and of columns, one plan per pass,
+// shape, direction, placement and alignment; the columns of 256 points and more planned
+// patiently, FftwPlans::ColumnRigor): several images per call, in place and out of place, from
+// arrays that are not 16-byte aligned, both directions with a scale, against the double-precision
+// DFT (the measured plans may differ, so in place and out of place need not round alike).
 TEST(SpectralTwin, FftOfEveryLayoutMatchesADoublePrecisionDft) {
   // Small planes one per thread; large ones (>= 2^16 values) also on all threads for the plane
-  // left over.
-  for (auto [w, h] : {std::pair{32, 8}, std::pair{512, 128}}) {
+  // left over; columns of 256 points.
+  for (auto [w, h] : {std::pair{32, 8}, std::pair{512, 128}, std::pair{64, 256}}) {
     SCOPED_TRACE(std::to_string(w) + " x " + std::to_string(h));
     const int images = 3;
     const size_t n = 2 * static_cast<size_t>(w) * h * images;
