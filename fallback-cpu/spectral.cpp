@@ -418,7 +418,9 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   if (images > 1) gl_fft_2d(width, height, images - 1, +1, scale, in, out);
   // The last plane's columns 0 .. width / 2 (whole blocks of them) by the complex DFT, then its
-  // rows by the complex-to-real one, in buffers of this thread (the DFTs overwrite them).
+  // rows by the complex-to-real one, in buffers of this thread (the DFTs overwrite them). (The
+  // columns out of place, from the input into the buffer without the copy, took 0.45 against
+  // 0.33 ms at 256 x 256 on one thread.)
   static thread_local FftwBuffer spectrum_buffer, real_buffer;
   float* h = spectrum_buffer.Get(plane);
   float* r = real_buffer.Get(plane / 2);
@@ -489,24 +491,27 @@ void ReversedComplex(const float* src, int count, float* __restrict out) {
   }
 }
 
-// Z(-kx, -ky) for kx = 0 .. width - 1 from row -ky (`mirror`) of a packed plane: the bins that
-// pair with row ky's, in its order, so that the cross-power loop reads both forwards.
-void MirroredRow(const float* mirror, int width, float* out) {
+// Z(-kx, -ky) for kx = 0 .. count - 1 (count <= width) from row -ky (`mirror`) of a packed plane
+// width wide: the bins that pair with row ky's, in its order, so that the cross-power loop reads
+// both forwards.
+void MirroredRow(const float* mirror, int width, int count, float* out) {
   out[0] = mirror[0];
   out[1] = mirror[1];
-  ReversedComplex<false>(mirror + 2 * (width - 1), width - 1, out + 2);
+  ReversedComplex<false>(mirror + 2 * (width - 1), count - 1, out + 2);
 }
 
-// One pair's operands along a row ky of frequencies: for the reference (c) and the moving image
-// (d), the parts of row ky of its packed plane and of the mirrored row -ky (MirroredRow, in
-// `buffer`) that gl_unpack_parts takes, and the pair's guards.
+// One pair's operands along a row ky of frequencies kx = 0 .. count - 1: for the reference (c)
+// and the moving image (d), the parts of row ky of its packed plane and of the mirrored row -ky
+// (MirroredRow, in `buffer`) that gl_unpack_parts takes, and the pair's guards. `shared`: both
+// slots lie in one plane (a single call's pair), so that d's parts are c's swapped.
 struct PairRow {
   const float *c_re_k, *c_re_m, *c_im_k, *c_im_m, *d_re_k, *d_re_m, *d_im_k, *d_im_m;
   float c_sign, d_sign, epsilon;
+  bool shared;
 };
 
 PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pairs, int b, int ky,
-                    float* buffer) {
+                    int count, float* buffer) {
   const size_t plane = static_cast<size_t>(p.width) * p.height;
   const int my = ky == 0 ? 0 : p.height - ky;
   const auto row = [&](int32_t s, int y) {
@@ -515,22 +520,28 @@ PairRow MakePairRow(const GlSpectralParams& p, const float* z, const int32_t* pa
   const int32_t c = pairs[2 * b], d = pairs[2 * b + 1];
   const int co = c & 1, od = d & 1;
   const float *ck = row(c, ky), *cm = buffer, *dk = row(d, ky), *dm = buffer;
-  MirroredRow(row(c, my), p.width, buffer);
+  MirroredRow(row(c, my), p.width, count, buffer);
   if (c >> 1 != d >> 1) {  // (else both slots' mirrored row is the same)
-    MirroredRow(row(d, my), p.width, buffer + 2 * p.width);
+    MirroredRow(row(d, my), p.width, count, buffer + 2 * p.width);
     dm = buffer + 2 * p.width;
   }
-  return {ck + co,     cm + co,     ck + 1 - co,       cm + 1 - co,       dk + od,  dm + od,
-          dk + 1 - od, dm + 1 - od, co ? -0.5f : 0.5f, od ? -0.5f : 0.5f, p.epsilon};
+  return {ck + co,           cm + co,           ck + 1 - co, cm + 1 - co,
+          dk + od,           dm + od,           dk + 1 - od, dm + 1 - od,
+          co ? -0.5f : 0.5f, od ? -0.5f : 0.5f, p.epsilon,   c >> 1 == d >> 1 && c != d};
 }
 
-// gl_pair_cross_power at (kx, ky) from the pair's rows.
-template <int kSpomf>
+// gl_pair_cross_power at (kx, ky) from the pair's rows. kShared (r.shared): d's parts read as
+// c's swapped, the same values from four streams instead of eight (which the compiler cannot
+// tell apart: a 256 x 256 plane in 0.117 against 0.157 ms on one thread).
+template <int kSpomf, bool kShared>
 inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
   const int i = 2 * kx;
   float c[2], d[2];
   gl_unpack_parts(r.c_re_k[i], r.c_re_m[i], r.c_im_k[i], r.c_im_m[i], r.c_sign, c);
-  gl_unpack_parts(r.d_re_k[i], r.d_re_m[i], r.d_im_k[i], r.d_im_m[i], r.d_sign, d);
+  if (kShared)
+    gl_unpack_parts(r.c_im_k[i], r.c_im_m[i], r.c_re_k[i], r.c_re_m[i], r.d_sign, d);
+  else
+    gl_unpack_parts(r.d_re_k[i], r.d_re_m[i], r.d_im_k[i], r.d_im_m[i], r.d_sign, d);
   gl_cross_power_bins(c, d, r.epsilon, kSpomf, wl, q);
 }
 
@@ -539,13 +550,13 @@ inline void PairCrossPower(const PairRow& r, int kx, float wl, float* q) {
 // The plane's first pair writes Q_2j (kSecond false), its second adds i Q_2j+1
 // (gl_cross_power_at's sums, in its order): one pair per loop, as a loop over both pairs' 16
 // operand streams vectorized 3x worse.
-template <int kSpomf, bool kSecond>
+template <int kSpomf, bool kSecond, bool kShared>
 void CrossPowerRow(const PairRow r, const int k0, const int count, const float ly, const float* lx,
                    float* __restrict q) {
   for (int i = 0; i < count; ++i) {
     const int kx = k0 + i;
     float v[2];
-    PairCrossPower<kSpomf>(r, kx, lx[kx] * ly, v);
+    PairCrossPower<kSpomf, kShared>(r, kx, lx[kx] * ly, v);
     if (kSecond) {
       q[2 * i] -= v[1];
       q[2 * i + 1] += v[0];
@@ -559,8 +570,11 @@ void CrossPowerRow(const PairRow r, const int k0, const int count, const float l
 template <int kSpomf>
 void CrossPowerRow(const PairRow& a, const PairRow* b, int k0, int count, float ly, const float* lx,
                    float* q) {
-  CrossPowerRow<kSpomf, false>(a, k0, count, ly, lx, q);
-  if (b) CrossPowerRow<kSpomf, true>(*b, k0, count, ly, lx, q);
+  if (a.shared)
+    CrossPowerRow<kSpomf, false, true>(a, k0, count, ly, lx, q);
+  else
+    CrossPowerRow<kSpomf, false, false>(a, k0, count, ly, lx, q);
+  if (b) CrossPowerRow<kSpomf, true, false>(*b, k0, count, ly, lx, q);
 }
 
 }  // namespace
@@ -606,11 +620,14 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
       float* row = q + 2 * r * width;
       if (p.decimate) std::fill(row, row + 2 * width, 0.0f);
       if (ky < 0) continue;
-      const PairRow a = MakePairRow(p, z, pairs, 2 * j, ky, mirrored.data());
+      const std::vector<Run>& row_runs = r >= lone_begin ? lone_runs : runs;
+      const int count =
+          row_runs.back().k0 + row_runs.back().count;  // the bins read: 0 .. count - 1
+      const PairRow a = MakePairRow(p, z, pairs, 2 * j, ky, count, mirrored.data());
       PairRow b{};
       const bool two = 2 * j + 1 < p.num_pairs;
-      if (two) b = MakePairRow(p, z, pairs, 2 * j + 1, ky, mirrored.data() + 4 * p.width);
-      for (const Run& run : r >= lone_begin ? lone_runs : runs) {
+      if (two) b = MakePairRow(p, z, pairs, 2 * j + 1, ky, count, mirrored.data() + 4 * p.width);
+      for (const Run& run : row_runs) {
         float* out = row + 2 * run.x0;
         if (spomf)
           CrossPowerRow<1>(a, two ? &b : nullptr, run.k0, run.count, ly[ky], lx, out);

@@ -471,6 +471,13 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
     const internal::SpectralInput in =
         internal::PrepareSpectral(w, h, refs.data(), 2, movs.data(), 2, pairs, o, true, true);
     const GlSpectralParams& p = in.params;
+    // A single call's pair (the second scans'): its two slots share a plane, which it has to
+    // itself.
+    const size_t plane = static_cast<size_t>(w) * h;
+    const internal::SpectralInput single =
+        internal::PrepareSpectral(w, h, refs.data() + plane, 1, movs.data() + plane, 1,
+                                  {{0, 0, false, 0.0, 3.7, -8.1}}, o, true, true);
+    ASSERT_EQ(single.pairs, (std::vector<int32_t>{0, 1}));
     // The low-passed SPOMF runs on decimated surfaces, the unfiltered POMF on every pixel.
     EXPECT_EQ(p.decimate, o.lowpass_sigma > 0.0 ? 1 : 0);
     internal::SpectralOutput a, a_fast;
@@ -501,6 +508,13 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       cpu::gl_cross_power(p, b.spectrum.data(), in.pairs.data(), in.lowpass_x.data(),
                           in.lowpass_y.data(), twin.data());
       EXPECT_EQ(twin, b.cross_power) << "gl_cross_power differs";
+      internal::SpectralOutput b1;
+      b1.keep_stages = true;
+      device->PhaseCorrelate(single, &b1);
+      std::vector<float> twin1(b1.cross_power.size());
+      cpu::gl_cross_power(single.params, b1.spectrum.data(), single.pairs.data(),
+                          single.lowpass_x.data(), single.lowpass_y.data(), twin1.data());
+      EXPECT_EQ(twin1, b1.cross_power) << "gl_cross_power of a single pair differs";
       cpu::gl_fft_2d(gl_surface_width(&p), gl_surface_height(&p), gl_correlation_planes(&p), +1,
                      p.scale, b.cross_power.data(), twin.data());
       const double inv = MaxAbsDiff(twin, b.correlation) / MaxAbs(twin);
