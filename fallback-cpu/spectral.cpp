@@ -339,13 +339,14 @@ fftwf_complex* AsComplex(const float* v) {
   return reinterpret_cast<fftwf_complex*>(const_cast<float*>(v));
 }
 
-// The passes over one plane: its rows from in into out, then `column_blocks` of out (on all
-// threads where `parallel`).
-void RunPasses(const FftPasses& p, const std::vector<int>& column_blocks, bool parallel,
-               const float* in, float* out) {
+// The passes over one plane: its rows from in into out, then `column_blocks` of out, each block
+// times `scale` while it is in the cache (on all threads where `parallel`).
+void RunPasses(const FftPasses& p, const std::vector<int>& column_blocks, float scale,
+               bool parallel, const float* in, float* out) {
   const int row_blocks = p.height / p.row_block;
   const int blocks = static_cast<int>(column_blocks.size());
   const size_t row_step = 2 * static_cast<size_t>(p.row_block) * p.width;
+  const size_t stride = 2 * static_cast<size_t>(p.width);
 #pragma omp parallel if (parallel)
   {
 #pragma omp for schedule(static)
@@ -355,14 +356,19 @@ void RunPasses(const FftPasses& p, const std::vector<int>& column_blocks, bool p
     for (int i = 0; i < blocks; ++i) {
       float* z = out + 2 * static_cast<size_t>(column_blocks[i]) * p.column_block;
       fftwf_execute_dft(p.columns, AsComplex(z), AsComplex(z));
+      if (scale != 1.0f)
+        for (int y = 0; y < p.height; ++y)
+          for (int x = 0; x < 2 * p.column_block; ++x) z[stride * y + x] *= scale;
     }
   }
 }
 
-// The 2D DFTs of `images` planes (those columns of each only, ColumnBlocks) from in into out: one
-// plane per thread, as many rounds of them as fill every thread; the planes left over (fewer than
-// the threads) one after another, each on all threads, where they are large enough.
-void Fft2d(int width, int height, int images, int sign, int band, const float* in, float* out) {
+// The 2D DFTs of `images` planes (those columns of each only, ColumnBlocks) from in into out,
+// times `scale`: one plane per thread, as many rounds of them as fill every thread; the planes
+// left over (fewer than the threads) one after another, each on all threads, where they are
+// large enough.
+void Fft2d(int width, int height, int images, int sign, int band, float scale, const float* in,
+           float* out) {
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   const int threads = omp_in_parallel() ? 1 : omp_get_max_threads();
   const bool large = int64_t{width} * height >= kThreadedFftMin;
@@ -371,9 +377,10 @@ void Fft2d(int width, int height, int images, int sign, int band, const float* i
   const FftPasses passes = PlanPasses(width, height, sign, in, out);
   const std::vector<int> blocks = ColumnBlocks(width, passes.column_block, band);
 #pragma omp parallel for schedule(static) if (own > 1)
-  for (int m = 0; m < own; ++m) RunPasses(passes, blocks, false, in + plane * m, out + plane * m);
+  for (int m = 0; m < own; ++m)
+    RunPasses(passes, blocks, scale, false, in + plane * m, out + plane * m);
   for (int m = own; m < images; ++m)
-    RunPasses(passes, blocks, shared > 0, in + plane * m, out + plane * m);
+    RunPasses(passes, blocks, scale, shared > 0, in + plane * m, out + plane * m);
 }
 
 // Floats of this thread kept between calls, aligned for FFTW.
@@ -402,12 +409,7 @@ unsigned gl_fftw_rigor() { return FftwPlans::Get().rigor(); }
 void gl_fft_2d(int width, int height, int images, int sign, float scale, const float* in,
                float* out) {
   // Out of place, a complex DFT preserves its input (FFTW_PRESERVE_INPUT is the default).
-  Fft2d(width, height, images, sign, -1, in, out);
-  if (scale != 1.0f) {
-    const int64_t n = 2 * int64_t{width} * height * images;
-#pragma omp parallel for schedule(static) if (n >= kParallelMin)
-    for (int64_t i = 0; i < n; ++i) out[i] *= scale;
-  }
+  Fft2d(width, height, images, sign, -1, scale, in, out);
 }
 
 void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out) {
@@ -446,20 +448,20 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
       fftwf_execute_dft(columns, AsComplex(z), AsComplex(z));
     }
 #pragma omp for schedule(static)
-    for (int b = 0; b < height / rb; ++b)
-      fftwf_execute_dft_c2r(rows, AsComplex(h + 2 * static_cast<size_t>(b) * rb * width),
-                            r + static_cast<size_t>(b) * rb * width);
-  }
-  const int64_t n = int64_t{width} * height;
-#pragma omp parallel for schedule(static) if (n >= kParallelMin)
-  for (int64_t i = 0; i < n; ++i) {
-    dst[2 * i] = scale * r[i];
-    dst[2 * i + 1] = 0.0f;
+    for (int b = 0; b < height / rb; ++b) {
+      const size_t i0 = static_cast<size_t>(b) * rb * width;
+      fftwf_execute_dft_c2r(rows, AsComplex(h + 2 * i0), r + i0);
+      // (the block's values into place while they are in the cache)
+      for (size_t i = i0; i < i0 + static_cast<size_t>(rb) * width; ++i) {
+        dst[2 * i] = scale * r[i];
+        dst[2 * i + 1] = 0.0f;
+      }
+    }
   }
 }
 
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z) {
-  Fft2d(width, height, images, sign, band, z, z);
+  Fft2d(width, height, images, sign, band, 1.0f, z, z);
 }
 
 namespace {

@@ -179,9 +179,12 @@ class FullSizeMoving {
   std::unique_ptr<float[]> stacked_;
 };
 
-// The images of a batch halved by HalveImages, where the correlation runs on them (Halves).
+// The images of a batch halved by HalveImages in one array (the reference, then the moving
+// images), where the correlation runs on them (Halves).
 struct HalvedImages {
-  std::unique_ptr<float[]> reference, moving;
+  std::unique_ptr<float[]> all;
+  const float* reference = nullptr;
+  const float* moving = nullptr;
 };
 
 // Whether options.decimate_images halves width x height images (spectral.hpp): SPOMF, a surface
@@ -274,11 +277,11 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
       ref_small = ShrinkImages(reference, 1, width, height, f);
       mov_small = ShrinkImages(moving.Contiguous(), num_moving, width, height, f);
     } else if (f > 2) {
-      ref_small = ShrinkImages(halved->reference.get(), 1, width / 2, height / 2, f / 2);
-      mov_small = ShrinkImages(halved->moving.get(), num_moving, width / 2, height / 2, f / 2);
+      ref_small = ShrinkImages(halved->reference, 1, width / 2, height / 2, f / 2);
+      mov_small = ShrinkImages(halved->moving, num_moving, width / 2, height / 2, f / 2);
     }
-    const float* ref_at = halved && f == 2 ? halved->reference.get() : ref_small.data();
-    const float* mov_at = halved && f == 2 ? halved->moving.get() : mov_small.data();
+    const float* ref_at = halved && f == 2 ? halved->reference : ref_small.data();
+    const float* mov_at = halved && f == 2 ? halved->moving : mov_small.data();
     PhaseCorrelationOptions shrunk = ShrunkOptions(coarse, f);
     shrunk.max_shift = options.max_shift > 0 ? (options.max_shift + f - 1) / f + 1 : 0;
     try {
@@ -308,7 +311,7 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
     o.max_shift = options.max_shift / 2;  // the decimated surface's samples within it
     try {
       return ToCorrelations(
-          Correlate(engine, width / 2, height / 2, halved->reference.get(), halved->moving.get(),
+          Correlate(engine, width / 2, height / 2, halved->reference, halved->moving,
                     moving.count(), ShrunkPairs(pairs, 2), o, apodize_x, apodize_y, nullptr, true),
           width / 2, height / 2, 2);
     } catch (const Error& e) {
@@ -334,8 +337,12 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
   HalvedImages halves;
   const bool halve = Halves(width, height, options);
   if (halve) {
-    halves.reference = HalveImages(&reference, 1, width, height);
-    halves.moving = HalveImages(moving.Images().data(), moving.count(), width, height);
+    // (in one pass over all of them: one parallel region, the rows shared across the threads)
+    std::vector<const float*> images = moving.Images();
+    images.insert(images.begin(), reference);
+    halves.all = HalveImages(images.data(), moving.count() + 1, width, height);
+    halves.reference = halves.all.get();
+    halves.moving = halves.all.get() + static_cast<size_t>(width / 2) * (height / 2);
   }
   const HalvedImages* halved = halve ? &halves : nullptr;
   if (options.recentre_window && options.apodize) {
