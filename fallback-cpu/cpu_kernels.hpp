@@ -55,7 +55,8 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
 // (the other columns keep the row DFTs). The strided column pass is the costlier half.
 void gl_fft_2d_band(int width, int height, int images, int sign, int band, float* z);
 // The FFTW planner flag the twins plan with: FFTW_MEASURE, or what GRIDLOC_FFTW_RIGOR names
-// (estimate, measure, patient, exhaustive; runtime_error on any other value).
+// (estimate, measure, patient, exhaustive; runtime_error on any other value). Under FFTW_MEASURE
+// the column passes of 256 points and more are planned at FFTW_PATIENT (gl_fft_2d).
 unsigned gl_fftw_rigor();
 void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                     const float* lx, const float* ly, float* q);

@@ -139,8 +139,9 @@ namespace {
 // (empty: none); by default $XDG_CACHE_HOME/gridloc/fftwf.wisdom, else
 // ~/.cache/gridloc/fftwf.wisdom. A file that cannot be read or written only costs the
 // measurement. GRIDLOC_FFTW_RIGOR (estimate, measure: the default, patient, exhaustive) sets how
-// hard FFTW searches: `patient` takes seconds to a minute per 2D shape; what it finds goes into the
-// wisdom, which later plans at any lower rigor reuse (FFTW takes wisdom of equal or greater rigor).
+// hard FFTW searches (ColumnRigor: harder for long columns at the default): `patient` takes
+// 0.3-2 s per pass shape; what it finds goes into the wisdom, which later plans at any lower
+// rigor reuse (FFTW takes wisdom of equal or greater rigor).
 class FftwPlans {
  public:
   static FftwPlans& Get() {
