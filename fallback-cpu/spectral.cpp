@@ -301,10 +301,11 @@ constexpr int64_t kThreadedFftMin = int64_t{1} << 16;
 
 // A plane's 2D DFT as FFTW's 1D DFTs over blocks: the rows, kFftBlock at a time, then the
 // columns in place, kFftBlock adjacent ones at a time (FftwPlans::ColumnRigor). Every block of a
-// pass runs one plan: the blocks' offsets are multiples of 4 floats, so they keep the plane's
-// alignment. A plane of at least kThreadedFftMin pixels that has no thread of its own runs its
-// blocks on all threads. 256 x 256, one thread, alternated: 0.29 ms against 0.42 ms for FFTW's
-// own 2D plan at MEASURE (0.30 ms at PATIENT, after 3 s of planning).
+// pass, in every plane, runs one plan: the planes' and the blocks' offsets are multiples of 4
+// floats (both sides are powers of two of at least 8), so they keep the first plane's alignment. A
+// plane of at least kThreadedFftMin pixels that has no thread of its own runs its blocks on all
+// threads. 256 x 256, one thread, alternated: 0.29 ms against 0.42 ms for FFTW's own 2D plan at
+// MEASURE (0.30 ms at PATIENT, after 3 s of planning).
 constexpr int kFftBlock = 32;
 
 struct FftPasses {
