@@ -308,7 +308,12 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
   p->band_x = in.params.band_x;
   p->band_y = in.params.band_y;
   p->count_x = std::min(2 * p->band_x + 1, w);
-  p->count_y = std::min(2 * p->band_y + 1, hh);
+  // A single pair's Q(-l, -k) = conj Q(l, k), and the band's columns are symmetric, so row -l's
+  // sum over them is the conjugate of row l's, and so are the rows' factors: the real part the
+  // columns' sum keeps is Re(row 0) + 2 Re(row l) summed over l = 1 .. band_y. (Not where the
+  // band holds the Nyquist row, its own mirror.)
+  const bool fold = n == 1 && 2 * p->band_y + 1 < hh;
+  p->count_y = fold ? p->band_y + 1 : std::min(2 * p->band_y + 1, hh);
   p->plane_width = gl_surface_width(&in.params);
   p->plane_height = gl_surface_height(&in.params);
   kx->resize(2 * static_cast<size_t>(n) * p->count_x * s);
@@ -338,8 +343,13 @@ void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
               kx->data() + 2 * (static_cast<size_t>(b) * p->count_x + r) * s, 2);
     for (int r = 0; r < p->count_y; ++r) {
       const int k = gl_band_bin(r, p->band_y, p->count_y, hh);
-      factors(cy[b], k, hh, ky->data() + 2 * (static_cast<size_t>(b) * s * hh + k),
-              2 * static_cast<size_t>(hh));
+      float* e = ky->data() + 2 * (static_cast<size_t>(b) * s * hh + k);
+      factors(cy[b], k, hh, e, 2 * static_cast<size_t>(hh));
+      if (fold && k > 0)
+        for (int i = 0; i < s; ++i) {
+          e[2 * static_cast<size_t>(hh) * i] *= 2.0f;
+          e[2 * static_cast<size_t>(hh) * i + 1] *= 2.0f;
+        }
     }
   }
 }

@@ -97,7 +97,9 @@ class SpectralStages {
 void RunPhaseCorrelation(SpectralStages* stages, const SpectralInput& in, SpectralOutput* out);
 
 // The upsampled-DFT tables of one level: per pair the samples x samples grid of spacing h
-// centred on (cx[b], cy[b]) pixels (sample i at (i - (samples - 1) / 2) h from the centre).
+// centred on (cx[b], cy[b]) pixels (sample i at (i - (samples - 1) / 2) h from the centre). A
+// single pair's sums run over the band's rows 0 .. band_y only, those above 0 weighted twice:
+// its Q is Hermitian (gl_cross_power), so rows l and -l give conjugate terms (half the work).
 void UpsampleTables(const SpectralInput& in, const std::vector<double>& cx,
                     const std::vector<double>& cy, int samples, double h, GlUpsampleParams* p,
                     std::vector<float>* kx, std::vector<float>* ky);

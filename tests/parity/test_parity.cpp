@@ -424,6 +424,16 @@ double Rms(const std::vector<float>& a) {
   return std::sqrt(s / std::max<size_t>(a.size(), 1));
 }
 
+// The CPU twins' samples of one upsampled-DFT level (gl_dft_upsample_rows, then _cols).
+std::vector<float> TwinUpsampled(const GlUpsampleParams& up, const std::vector<float>& cross_power,
+                                 const std::vector<float>& kx, const std::vector<float>& ky) {
+  std::vector<float> t(2 * static_cast<size_t>(up.num_pairs) * up.count_y * up.samples),
+      out(static_cast<size_t>(up.num_pairs) * up.samples * up.samples);
+  cpu::gl_dft_upsample_rows(up, cross_power.data(), kx.data(), t.data());
+  cpu::gl_dft_upsample_cols(up, t.data(), ky.data(), out.data());
+  return out;
+}
+
 TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
   const auto seqs = testing::KittiSequences();
   if (seqs.empty()) GTEST_SKIP() << "no KITTI data";
@@ -474,9 +484,9 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
     // A single call's pair (the second scans'): its two slots share a plane, which it has to
     // itself.
     const size_t plane = static_cast<size_t>(w) * h;
-    const internal::SpectralInput single =
-        internal::PrepareSpectral(w, h, refs.data() + plane, 1, movs.data() + plane, 1,
-                                  {{0, 0, false, 0.0, 3.7, -8.1}}, o, true, true);
+    const internal::PairSpec single_pair{0, 0, false, 0.0, 3.7, -8.1};
+    const internal::SpectralInput single = internal::PrepareSpectral(
+        w, h, refs.data() + plane, 1, movs.data() + plane, 1, {single_pair}, o, true, true);
     ASSERT_EQ(single.pairs, (std::vector<int32_t>{0, 1}));
     // The low-passed SPOMF runs on decimated surfaces, the unfiltered POMF on every pixel.
     EXPECT_EQ(p.decimate, o.lowpass_sigma > 0.0 ? 1 : 0);
@@ -491,6 +501,30 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       EXPECT_NEAR(a_fast.peaks[i].sub_x, a.peaks[i].sub_x, 1e-4);
       EXPECT_NEAR(a_fast.peaks[i].sub_y, a.peaks[i].sub_y, 1e-4);
       EXPECT_NEAR(a_fast.peaks[i].psr, a.peaks[i].psr, 1e-4 * a.peaks[i].psr);
+    }
+    if (o.subpixel == SubPixel::kUpsampledDft) {
+      // A single pair's upsampled DFT, folded to the band's rows 0 .. band_y (UpsampleTables),
+      // gives the samples of the full sums: those of the same pair twice in one plane (Q + i Q,
+      // whose real part's DFT is Q's), every row summed, on the same grid.
+      const internal::SpectralInput twice =
+          internal::PrepareSpectral(w, h, refs.data() + plane, 1, movs.data() + plane, 1,
+                                    {single_pair, single_pair}, o, true, true);
+      const auto upsampled = [&](const internal::SpectralInput& batch, GlUpsampleParams* up) {
+        internal::SpectralOutput c;
+        c.keep_stages = true;
+        cpu_->PhaseCorrelate(batch, &c);
+        const std::vector<double> cx(batch.params.num_pairs, 3.7), cy(batch.params.num_pairs, -8.1);
+        std::vector<float> kx, ky;
+        internal::UpsampleTables(batch, cx, cy, GL_UPSAMPLE_FINE_SAMPLES, 0.05, up, &kx, &ky);
+        std::vector<float> out = TwinUpsampled(*up, c.cross_power, kx, ky);
+        out.resize(static_cast<size_t>(up->samples) * up->samples);  // the first pair's
+        return out;
+      };
+      GlUpsampleParams folded, full;
+      const std::vector<float> a1 = upsampled(single, &folded), a2 = upsampled(twice, &full);
+      EXPECT_EQ(folded.count_y, folded.band_y + 1) << "a single pair's rows are not folded";
+      EXPECT_EQ(full.count_y, 2 * full.band_y + 1);
+      EXPECT_LE(MaxAbsDiff(a1, a2), 1e-5 * MaxAbs(a2)) << "the folded sums differ";
     }
     // The device FFT (VkFFT when built with it) and gridloc's own Stockham kernels.
     for (internal::Backend* device : {ocl_.get(), stockham.get()}) {
@@ -548,12 +582,14 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
                           window.data());
       EXPECT_EQ(window, b.window) << "gl_gather_peak differs";
       if (o.subpixel == SubPixel::kUpsampledDft) {
-        const GlUpsampleParams& up = b.upsample_params;
-        std::vector<float> t(2 * static_cast<size_t>(up.num_pairs) * up.count_y * up.samples),
-            samples(b.upsampled.size());
-        cpu::gl_dft_upsample_rows(up, b.cross_power.data(), b.upsample_kx.data(), t.data());
-        cpu::gl_dft_upsample_cols(up, t.data(), b.upsample_ky.data(), samples.data());
-        EXPECT_EQ(samples, b.upsampled) << "gl_dft_upsample_rows/cols differ";
+        EXPECT_EQ(TwinUpsampled(b.upsample_params, b.cross_power, b.upsample_kx, b.upsample_ky),
+                  b.upsampled)
+            << "gl_dft_upsample_rows/cols differ";
+        // A single pair's, over the band's rows 0 .. band_y only (UpsampleTables).
+        EXPECT_EQ(b1.upsample_params.count_y, b1.upsample_params.band_y + 1);
+        EXPECT_EQ(TwinUpsampled(b1.upsample_params, b1.cross_power, b1.upsample_kx, b1.upsample_ky),
+                  b1.upsampled)
+            << "a single pair's gl_dft_upsample_rows/cols differ";
       }
 
       ASSERT_EQ(a.peaks.size(), b.peaks.size());
