@@ -29,6 +29,11 @@ namespace {
 // calling thread: a parallel region's barrier costs more than the work, and a lot more on a
 // loaded machine.
 constexpr int64_t kParallelMin = int64_t{1} << 15;
+// The loops here (and the spectral host passes') are scheduled `guided`. A thread that starts
+// late or runs slow (its vCPU shared or descheduled) takes only the smaller chunks that are left,
+// instead of an equal share that all the others wait for. The iterations are independent, so
+// the values are the same. One 512^2 call on the 2-core VM, static and guided alternated in one
+// process (six runs of 20 rounds): guided took 0.85-1.03 of static's time, 0.93 in the median.
 
 }  // namespace
 
@@ -113,7 +118,7 @@ void gl_spectral_pack(const GlSpectralParams& p, const float* refs, const float*
     const RotatedScratch t{scratch.data() + 2 * w, scratch.data() + 3 * w, run.data()};
     float* __restrict a = scratch.data();
     float* __restrict b = scratch.data() + w;
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int64_t r = 0; r < rows; ++r) {
       const int j = static_cast<int>(r >> p.log2_height);
       const int y = static_cast<int>(r & (p.height - 1));
@@ -351,10 +356,10 @@ void RunPasses(const FftPasses& p, const std::vector<int>& column_blocks, float 
   const size_t stride = 2 * static_cast<size_t>(p.width);
 #pragma omp parallel if (parallel)
   {
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int b = 0; b < row_blocks; ++b)
       fftwf_execute_dft(p.rows, AsComplex(in + row_step * b), AsComplex(out + row_step * b));
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int i = 0; i < blocks; ++i) {
       float* z = out + 2 * static_cast<size_t>(column_blocks[i]) * p.column_block;
       fftwf_execute_dft(p.columns, AsComplex(z), AsComplex(z));
@@ -378,7 +383,7 @@ void Fft2d(int width, int height, int images, int sign, int band, float scale, c
   const int own = images - shared;
   const FftPasses passes = PlanPasses(width, height, sign, in, out);
   const std::vector<int> blocks = ColumnBlocks(width, passes.column_block, band);
-#pragma omp parallel for schedule(static) if (own > 1)
+#pragma omp parallel for schedule(guided) if (own > 1)
   for (int m = 0; m < own; ++m)
     RunPasses(passes, blocks, scale, false, in + plane * m, out + plane * m);
   for (int m = own; m < images; ++m)
@@ -439,17 +444,17 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
   const bool parallel = threads > 1 && int64_t{width} * height >= kThreadedFftMin;
 #pragma omp parallel if (parallel)
   {
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int y = 0; y < height; ++y)
       std::copy(src + 2 * static_cast<size_t>(y) * width,
                 src + 2 * static_cast<size_t>(y) * width + 2 * kept,
                 h + 2 * static_cast<size_t>(y) * width);
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int b = 0; b < kept / cb; ++b) {
       float* z = h + 2 * static_cast<size_t>(b) * cb;
       fftwf_execute_dft(columns, AsComplex(z), AsComplex(z));
     }
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int b = 0; b < height / rb; ++b) {
       const size_t i0 = static_cast<size_t>(b) * rb * width;
       fftwf_execute_dft_c2r(rows, AsComplex(h + 2 * i0), r + i0);
@@ -616,7 +621,7 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
 #pragma omp parallel if (rows * width >= kParallelMin)
   {
     std::vector<float> mirrored(8 * static_cast<size_t>(p.width));
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int64_t r = 0; r < rows; ++r) {
       const int j = static_cast<int>(r >> log2_h);
       const int ky =
@@ -640,7 +645,7 @@ void gl_cross_power(const GlSpectralParams& p, const float* z, const int32_t* pa
       }
     }
     // (the loop's barrier: every mirror is written)
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int64_t i = 0; i < lone_rows; ++i) {
       const int y = static_cast<int>(i);
       if (gl_surface_bin(y, p.height, p.decimate, p.band_y) < 0) continue;
@@ -703,9 +708,9 @@ void gl_peak_rows(const GlSpectralParams& p, const float* corr, float* row_stats
   const int groups = rows / kPeakLanes;
 #pragma omp parallel if (int64_t{rows} * gl_surface_width(&p) >= kParallelMin)
   {
-#pragma omp for schedule(static) nowait
+#pragma omp for schedule(guided) nowait
     for (int g = 0; g < groups; ++g) PeakRowGroup(p, corr, g * kPeakLanes, row_stats, row_arg);
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int r = groups * kPeakLanes; r < rows; ++r) gl_peak_row(&p, corr, r, row_stats, row_arg);
   }
 }
@@ -778,13 +783,13 @@ void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float
   const bool parallel = int64_t{rows} * p.samples * p.count_x >= kParallelMin;
   if (p.samples > kMaxRowSamples) {
     const int total = rows * p.samples;
-#pragma omp parallel for schedule(static) if (parallel)
+#pragma omp parallel for schedule(guided) if (parallel)
     for (int g = 0; g < total; ++g) gl_upsample_row_at(&p, q, kx, g, t);
     return;
   }
   const std::vector<float> planar = PlanarFactors(p, kx);
   auto run = [&](auto row) {
-#pragma omp parallel for schedule(static) if (parallel)
+#pragma omp parallel for schedule(guided) if (parallel)
     for (int br = 0; br < rows; ++br)
       row(p, q, planar.data(), br / p.count_y, br % p.count_y,
           t + 2 * static_cast<size_t>(br) * p.samples);
@@ -801,20 +806,20 @@ void gl_dft_upsample_rows(const GlUpsampleParams& p, const float* q, const float
 
 void gl_dft_upsample_cols(const GlUpsampleParams& p, const float* t, const float* ky, float* out) {
   const int total = p.num_pairs * p.samples * p.samples;
-#pragma omp parallel for schedule(static) if (int64_t{total} * p.count_y >= kParallelMin)
+#pragma omp parallel for schedule(guided) if (int64_t{total} * p.count_y >= kParallelMin)
   for (int g = 0; g < total; ++g) gl_upsample_col_at(&p, t, ky, g, out);
 }
 
 void gl_magnitude_spectra(const GlSpectralParams& p, const float* z, const int32_t* pairs,
                           const float* hx, const float* hy, float* mag) {
   const int64_t total = static_cast<int64_t>(p.num_pairs) * p.width * p.height;
-#pragma omp parallel for schedule(static) if (total >= kParallelMin)
+#pragma omp parallel for schedule(guided) if (total >= kParallelMin)
   for (int64_t g = 0; g < total; ++g) gl_magnitude_at(&p, z, pairs, hx, hy, g, mag);
 }
 
 void gl_polar_resample(const GlPolarParams& p, const float* mag, const float* trig, float* polar) {
   const int64_t total = static_cast<int64_t>(p.images) * p.angles * p.radii;
-#pragma omp parallel for schedule(static) if (total >= kParallelMin)
+#pragma omp parallel for schedule(guided) if (total >= kParallelMin)
   for (int64_t g = 0; g < total; ++g) gl_polar_at(&p, mag, trig, g, polar);
 }
 

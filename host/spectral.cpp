@@ -66,7 +66,7 @@ std::vector<float> ShrinkImages(const float* images, int count, int width, int h
 #pragma omp parallel if (rows * width * f >= (int64_t{1} << 18))
   {
     std::vector<float> sum(width);
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int64_t r = 0; r < rows; ++r) {
       const int m = static_cast<int>(r / h), y = static_cast<int>(r % h);
       const float* in =
@@ -110,7 +110,7 @@ std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int 
   {
     // The row filtered along y; its even and odd pixels, 2 zeros each side; a row of zeros.
     std::vector<float> column(width), phases(width + 8, 0.0f), zero(width, 0.0f);
-#pragma omp for schedule(static)
+#pragma omp for schedule(guided)
     for (int64_t r = 0; r < rows; ++r) {
       const int m = static_cast<int>(r / h), y = static_cast<int>(r % h);
       const float* image = images[m];

@@ -92,7 +92,7 @@ double WindowedEnergy(const float* v, const float* wx, int n) {
 double SpectralRms(const float* img, int width, int height, const std::vector<float>& wx,
                    const std::vector<float>& wy, const std::string& what) {
   std::vector<double> rows(height);
-#pragma omp parallel for schedule(static) if (int64_t{width} * height >= (int64_t{1} << 17))
+#pragma omp parallel for schedule(guided) if (int64_t{width} * height >= (int64_t{1} << 17))
   for (int y = 0; y < height; ++y)
     rows[y] = WindowedEnergy(img + static_cast<size_t>(y) * width, wx.data(), width) *
               (static_cast<double>(wy[y]) * wy[y]);
