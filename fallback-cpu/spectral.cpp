@@ -160,8 +160,9 @@ class FftwPlans {
   // rigor is the default FFTW_MEASURE and n >= kPatientColumnsMin. Only the patient planner
   // considers FFTW's codelets that loop over the block's columns inside each butterfly: a
   // 256 x 256 plane's column pass took 0.11-0.12 ms by them against 0.17 ms as MEASURE plans it
-  // (512 x 512: 0.54-0.61 against 0.95 ms), for 0.5-1.8 s of planning once per machine. Below
-  // 256 points MEASURE's plans were as fast (128: 0.029 ms both).
+  // (512 x 512: 0.54-0.61 against 0.95 ms), for planning once per machine: 0.8 s at 256 points,
+  // 1.7 s at 512, 3.8 s at 1024, 7.9 s at 2048. Below 256 points MEASURE's plans were as fast
+  // (128: 0.029 ms both).
   unsigned ColumnRigor(int n) const {
     constexpr int kPatientColumnsMin = 256;
     return rigor_ == FFTW_MEASURE && n >= kPatientColumnsMin ? unsigned{FFTW_PATIENT} : rigor_;
