@@ -46,6 +46,9 @@ const char* kLocalizeUsage =
     "  --lidar-splat-sigma S  the LiDAR odometry's points splatted by a Gaussian of S pixels:\n"
     "                       0.7 keeps turns from being registered short; default 0 (bilinear)\n"
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
+    "  --stated-noise on|off  the odometry and gyro noise D states (sensor.txt; a simulated\n"
+    "                       run states its simulator's) in place of the motion model's and the\n"
+    "                       localizer's defaults (gridloc::UseStatedNoise); default off\n"
     "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
     "                       matched (same frames, higher throughput); default on\n"
     "  --background-submaps on|off|auto  build the next submap on a worker thread ahead of\n"
@@ -145,6 +148,7 @@ int RunLocalize(int argc, char** argv) {
                          "tracking-search",
                          "routing",
                          "pipeline",
+                         "stated-noise",
                          "rate"});
   if (args.count("help")) {
     std::fputs(kLocalizeUsage, stdout);
@@ -224,9 +228,12 @@ int RunLocalize(int argc, char** argv) {
                                   }),
                    odometry.end());
   }
-  gridloc::MotionModel motion(odometry, ds->imu());
-  if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
   gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*ds);
+  gridloc::MotionModelOptions motion_options;
+  const bool stated_noise = OnOff(args, "stated-noise", false);
+  if (stated_noise) gridloc::UseStatedNoise(ds->sensor_noise(), &motion_options, &options);
+  gridloc::MotionModel motion(odometry, ds->imu(), motion_options);
+  if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
   options.method = gridloc::ParseLocalizerMethod(method);
   options.check_integrity = OnOff(args, "integrity", true);
   options.fuse_lidar_odometry = OnOff(args, "lidar-odometry", false);
@@ -442,6 +449,7 @@ int RunLocalize(int argc, char** argv) {
   report.Set("scoring_backend", engine.stage_backend_kind(gridloc::Stage::kScoring));
   report.Set("routing", engine.routing_summary());
   report.Set("pipeline", pipeline ? "on" : "off");
+  report.Set("stated_noise", stated_noise ? "on" : "off");
   report.Set("rate", rate);
   report.Set("method", method);
   const double s = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();

@@ -86,8 +86,10 @@ class KittiLayoutDataset final : public Dataset {
     if (IsFile(sensor)) {
       simulated_ = true;
       std::ifstream in(sensor);
-      std::string key, value;
-      while (in >> key >> value) {
+      std::string line, key, value;
+      while (std::getline(in, line)) {  // `key value ...` (a key may take several values)
+        std::istringstream fields(line);
+        if (!(fields >> key >> value)) continue;
         if (key == "lidar") {
           weighting_.beams = BeamTable::ByName(value);
         } else if (key == "mount_height") {
@@ -97,6 +99,13 @@ class KittiLayoutDataset final : public Dataset {
             throw Error(ErrorCode::kIo,
                         "dataset: " + sensor + ": bad mount_height '" + value + "'");
           weighting_.mount_height = static_cast<float>(h);
+        } else if (std::optional<double>* stated = NoiseField(key)) {
+          char* end = nullptr;
+          const double v = std::strtod(value.c_str(), &end);
+          if (*end != '\0' || !(v >= 0.0 && std::isfinite(v)))
+            throw Error(ErrorCode::kIo, "dataset: " + sensor + ": " + key + " is '" + value +
+                                            "': it takes a finite number >= 0");
+          *stated = v;
         }
       }
     }
@@ -147,8 +156,16 @@ class KittiLayoutDataset final : public Dataset {
   const std::vector<OdometrySample>& odometry() const override { return odometry_; }
   const std::vector<ImuSample>& imu() const override { return imu_; }
   const std::vector<GpsFix>& gps() const override { return gps_; }
+  const SensorNoise& sensor_noise() const override { return noise_; }
 
  private:
+  // The field of noise_ that sensor.txt's `key` states, or nullptr for another key.
+  std::optional<double>* NoiseField(const std::string& key) {
+    for (const SensorNoiseKey& k : kSensorNoiseKeys)
+      if (key == k.key) return &(noise_.*k.field);
+    return nullptr;
+  }
+
   std::string dir_;
   KittiSequence seq_;
   bool simulated_ = false;
@@ -156,6 +173,7 @@ class KittiLayoutDataset final : public Dataset {
   std::vector<OdometrySample> odometry_;
   std::vector<ImuSample> imu_;
   std::vector<GpsFix> gps_;
+  SensorNoise noise_;
 };
 
 }  // namespace

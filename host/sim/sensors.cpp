@@ -20,6 +20,21 @@ double Wrap(double a) {
 
 }  // namespace
 
+SensorNoise StatedNoise(const SensorModel& model, double max_speed_mps) {
+  const double dt = Trajectory::kDt;
+  SensorNoise n;
+  n.odometry_scale_sigma = std::fabs(model.odometry_scale_error);
+  n.odometry_noise_var_per_m = model.odometry_noise * model.odometry_noise * max_speed_mps * dt;
+  n.odometry_scale_walk = 0.0;
+  n.gyro_scale_sigma = 0.0;
+  n.gyro_bias_sigma = model.imu_bias_deg_s * kDeg;
+  n.gyro_bias_walk = model.imu_bias_walk_deg_s * kDeg;
+  n.gyro_noise_density = model.imu_noise_deg_s * kDeg * std::sqrt(dt);
+  n.yaw_sigma_per_m = 0.0;
+  n.lateral_sigma_per_m = 0.0;
+  return n;
+}
+
 SensorLogs SimulateSensors(const Path& path, const Trajectory& trajectory, const SensorModel& model,
                            uint64_t seed, uint64_t run) {
   SensorLogs logs;
@@ -56,7 +71,7 @@ SensorLogs SimulateSensors(const Path& path, const Trajectory& trajectory, const
   const double sign = imu.Chance(0.5) ? 1.0 : -1.0;
   double bias = sign * model.imu_bias_deg_s * imu.Uniform(0.7, 1.3) * kDeg;
   logs.imu_bias0_deg_s = bias / kDeg;
-  const double bias_walk = 0.002 * kDeg * std::sqrt(dt);  // deg/s per sqrt(s)
+  const double bias_walk = model.imu_bias_walk_deg_s * kDeg * std::sqrt(dt);  // per sample
   logs.imu.resize(n);
   for (size_t k = 0; k < n; ++k) {
     double rate = 0.0;

@@ -20,6 +20,7 @@ struct SensorModel {
   double odometry_noise = 0.01;         // fraction per increment, 1-sigma
   double imu_bias_deg_s = 0.3;          // magnitude
   double imu_noise_deg_s = 0.2;         // 1-sigma per sample
+  double imu_bias_walk_deg_s = 0.002;   // per sqrt(s): the bias's random walk
   double gps_error_m = 10.0;            // mean horizontal error
   double gps_correlation_s = 120.0;
   double gps_jumps_per_hour = 6.0;
@@ -42,5 +43,12 @@ struct SensorLogs {
 // occasional multipath jumps.
 SensorLogs SimulateSensors(const Path& path, const Trajectory& trajectory, const SensorModel& model,
                            uint64_t seed, uint64_t run);
+
+// The noise of these sensors as a log states it (Dataset::sensor_noise; written to sensor.txt):
+// the odometry's scale error as its sigma, its relative noise per 10 ms step as a variance per
+// metre at max_speed_mps (the run's top speed; less at lower speeds), the IMU's bias magnitude as
+// its sigma, its bias walk, its white noise per sample as a noise density; no scale walk, gyro
+// scale error, per-metre yaw noise or side slip (the simulated vehicle has none).
+SensorNoise StatedNoise(const SensorModel& model, double max_speed_mps);
 
 }  // namespace gridloc::sim

@@ -214,6 +214,12 @@ SimulationRunSummary SimulateRun(const SimulatorOptions& o, const ScenarioSpec& 
   for (float e : in.lidar.table.elevation_deg) Append(&elev, " %.9g", static_cast<double>(e));
   sensor += elev + "\n";
   Append(&sensor, "gps_sigma_m %.9g\n", o.gps_error_m);
+  double top_speed = 0.0;
+  for (size_t k = 1; k < tr.s.size(); ++k)
+    top_speed = std::max(top_speed, (tr.s[k] - tr.s[k - 1]) / Trajectory::kDt);
+  const SensorNoise noise = StatedNoise(model, top_speed);
+  for (const SensorNoiseKey& k : kSensorNoiseKeys)
+    if (const std::optional<double>& v = noise.*k.field) Append(&sensor, "%s %.9g\n", k.key, *v);
   Append(&sensor, "frame map\n");
   writer->Write("sensor.txt", sensor);
 

@@ -4,6 +4,7 @@
 
 #include <Eigen/Geometry>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -38,6 +39,38 @@ struct Pose2 {
   double x = 0.0, y = 0.0, yaw = 0.0;
 };
 
+// What a log states of its wheel odometry's and gyro's noise, as 1-sigma values (a spec sheet's
+// figures, or a simulated run's own; sensor.txt in the KITTI layout, docs/DATASET_LAYOUT.md):
+// each unset where the log says nothing, so that the motion model's and the localizer's defaults
+// apply (MotionModelOptionsFor, LocalizerOptionsFor). Distances in metres, angles in radians.
+struct SensorNoise {
+  std::optional<double> odometry_scale_sigma;      // fraction of the distance
+  std::optional<double> odometry_noise_var_per_m;  // m^2 per metre (white encoder noise)
+  std::optional<double> odometry_scale_walk;       // per sqrt(s): how the scale drifts
+  std::optional<double> gyro_scale_sigma;          // fraction of the yaw change
+  std::optional<double> gyro_bias_sigma;           // rad/s: the bias at the start
+  std::optional<double> gyro_bias_walk;            // rad/s per sqrt(s): how the bias drifts
+  std::optional<double> gyro_noise_density;        // rad per sqrt(s): angle random walk
+  std::optional<double> yaw_sigma_per_m;           // rad per metre (wheel slip, uneven road)
+  std::optional<double> lateral_sigma_per_m;       // m per metre (side slip)
+};
+
+// sensor.txt's key for each field of SensorNoise: the field's name.
+struct SensorNoiseKey {
+  const char* key;
+  std::optional<double> SensorNoise::*field;
+};
+inline constexpr SensorNoiseKey kSensorNoiseKeys[] = {
+    {"odometry_scale_sigma", &SensorNoise::odometry_scale_sigma},
+    {"odometry_noise_var_per_m", &SensorNoise::odometry_noise_var_per_m},
+    {"odometry_scale_walk", &SensorNoise::odometry_scale_walk},
+    {"gyro_scale_sigma", &SensorNoise::gyro_scale_sigma},
+    {"gyro_bias_sigma", &SensorNoise::gyro_bias_sigma},
+    {"gyro_bias_walk", &SensorNoise::gyro_bias_walk},
+    {"gyro_noise_density", &SensorNoise::gyro_noise_density},
+    {"yaw_sigma_per_m", &SensorNoise::yaw_sigma_per_m},
+    {"lateral_sigma_per_m", &SensorNoise::lateral_sigma_per_m}};
+
 // `pose` followed by `increment` (expressed in the frame of `pose`).
 Pose2 ComposePlanar(const Pose2& pose, const Pose2& increment);
 // The increment from `from` to `to`, in the frame of `from` (the inverse of ComposePlanar).
@@ -64,11 +97,14 @@ class Dataset {
   virtual const std::vector<OdometrySample>& odometry() const { return no_odometry_; }
   virtual const std::vector<ImuSample>& imu() const { return no_imu_; }
   virtual const std::vector<GpsFix>& gps() const { return no_gps_; }
+  // What the log states of its odometry's and gyro's noise (nothing by default).
+  virtual const SensorNoise& sensor_noise() const { return no_noise_; }
 
  private:
   std::vector<OdometrySample> no_odometry_;
   std::vector<ImuSample> no_imu_;
   std::vector<GpsFix> no_gps_;
+  SensorNoise no_noise_;
 };
 
 // Opens a dataset by what `path` is: a folder in the KITTI odometry layout (simulated runs use

@@ -4,6 +4,7 @@
 
 #include "gridloc/dataset.hpp"
 #include "gridloc/localizer.hpp"
+#include "gridloc/motion_model.hpp"
 
 namespace gridloc {
 
@@ -35,5 +36,19 @@ constexpr int kPlanarLaserConfirmations = 3;
 // sensor range stays 50 m: on the Freiburg log 80 m (the SICK's reach) changes the measurement at
 // the true pose by under 0.01.
 LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
+
+// The noise a log states of its odometry and gyro (Dataset::sensor_noise) in place of the
+// defaults, each value it states: the motion model's terms (yaw_noise_var_per_s as
+// gyro_noise_density^2) and the localizer's gyro-bias and odometry-scale walks. Not the
+// default (`gridloc localize --stated-noise on`): the defaults are 10-100x the simulated
+// sensors' noise in variance, and that margin also covers match errors the filters take as
+// independent when they are not. Measured on the large simulated run (bench/RESULTS.md) with the
+// simulator's own noise: `ml`'s dead reckoning through 15 outages of 20 s reported 0.24 m and
+// 0.18 deg (2.17 m and 1.59 deg by the defaults, at 7-10x its error) and tracked again 2 frames
+// after each on average (22), but 3 of its 15 ends lay beyond 3 sigma (none); `fmt` and `fused`
+// lost 565 and 822 frames (48 and 45), their heading covariances too small for their matches'
+// time-correlated heading errors.
+void UseStatedNoise(const SensorNoise& stated, MotionModelOptions* motion,
+                    LocalizerOptions* localizer);
 
 }  // namespace gridloc

@@ -56,6 +56,38 @@ TEST(Dataset, OpensSimulatedRunsWithRingsAndSensors) {
   EXPECT_DOUBLE_EQ(ds->gps()[0].sigma_m, 10.0);
 }
 
+// sensor.txt's noise keys become the dataset's SensorNoise, each key on its own (after a key of
+// many values: elevation_deg had shifted every later key into a value), and UseStatedNoise puts
+// each one stated in place of the motion model's and the localizer's defaults.
+TEST(Dataset, TakesTheNoiseItsSensorFileStates) {
+  const std::string d = MakeSimFolder("noise");
+  Write(d + "/sensor.txt",
+        "lidar vlp16\nelevation_deg -15 -13 -11\ngyro_noise_density 0.0005\n"
+        "gyro_bias_walk 3e-05\nodometry_scale_sigma 0.004\nlateral_sigma_per_m 0\nframe map\n");
+  const auto ds = OpenDataset(d);
+  const SensorNoise& n = ds->sensor_noise();
+  EXPECT_EQ(n.gyro_noise_density, 0.0005);
+  EXPECT_EQ(n.gyro_bias_walk, 3e-05);
+  EXPECT_EQ(n.odometry_scale_sigma, 0.004);
+  EXPECT_EQ(n.lateral_sigma_per_m, 0.0);
+  EXPECT_FALSE(n.gyro_bias_sigma.has_value());
+  const MotionNoise defaults;
+  MotionModelOptions motion;
+  LocalizerOptions localizer;
+  UseStatedNoise(n, &motion, &localizer);
+  EXPECT_DOUBLE_EQ(motion.noise.yaw_noise_var_per_s, 0.0005 * 0.0005);
+  EXPECT_EQ(motion.noise.distance_scale_sigma, 0.004);
+  EXPECT_EQ(motion.noise.lateral_sigma_per_m, 0.0);
+  EXPECT_EQ(motion.noise.yaw_rate_bias_sigma, defaults.yaw_rate_bias_sigma);  // not stated
+  EXPECT_EQ(motion.noise.distance_noise_var_per_m, defaults.distance_noise_var_per_m);
+  EXPECT_EQ(localizer.gyro_bias_walk, 3e-05);
+  EXPECT_EQ(localizer.odometry_scale_walk, LocalizerOptions().odometry_scale_walk);
+  // A log that states nothing: none.
+  const SensorNoise none = OpenDataset(MakeSimFolder("no_noise"))->sensor_noise();
+  for (const SensorNoiseKey& k : kSensorNoiseKeys)
+    EXPECT_FALSE((none.*k.field).has_value()) << k.key;
+}
+
 TEST(Dataset, RealKittiIsAKittiDataset) {
   if (testing::KittiSequences().empty()) GTEST_SKIP() << "no KITTI data";
   const auto ds = OpenDataset(testing::KittiDir("00"));
@@ -98,6 +130,12 @@ TEST(Dataset, RefusesBrokenExtras) {
     const std::string d = MakeSimFolder("lidar");
     Write(d + "/sensor.txt", "lidar hdl32\n");
     EXPECT_NE(code(d).find("hdl32"), std::string::npos) << code(d);
+  }
+  for (const char* bad : {"gyro_noise_density -1e-4", "gyro_bias_sigma nan",
+                          "odometry_noise_var_per_m 1e-5x", "yaw_sigma_per_m inf"}) {
+    const std::string d = MakeSimFolder("noise_bad");
+    Write(d + "/sensor.txt", std::string("lidar vlp16\n") + bad + "\n");
+    EXPECT_NE(code(d).find("a finite number >= 0"), std::string::npos) << bad << ": " << code(d);
   }
   EXPECT_NE(code("/nonexistent/dataset").find("no such"), std::string::npos);
 }

@@ -146,6 +146,19 @@ TEST_F(Simulator, WritesBothRunsInTheKittiLayout) {
     EXPECT_NE(sensor.find("scenario tiny\n"), std::string::npos);
     EXPECT_NE(sensor.find("seed 1\n"), std::string::npos);
     EXPECT_NE(sensor.find("run " + r->run + "\n"), std::string::npos);
+    // The noise it states is the simulated sensors' own (SimulatorOptions' defaults here; the
+    // values as %.9g writes them).
+    const SimulatorOptions defaults;
+    const SensorNoise n = OpenDataset(d)->sensor_noise();
+    const double deg = M_PI / 180.0;
+    EXPECT_NEAR(n.gyro_noise_density.value_or(-1), defaults.imu_noise_deg_s * deg * 0.1, 1e-10);
+    EXPECT_NEAR(n.gyro_bias_sigma.value_or(-1), defaults.imu_bias_deg_s * deg, 1e-10);
+    EXPECT_NEAR(n.odometry_scale_sigma.value_or(-1), defaults.odometry_scale_error, 1e-10);
+    // (the relative noise of 10 ms steps, per metre at the run's top speed: 15-40 km/h here)
+    EXPECT_GT(n.odometry_noise_var_per_m.value_or(-1), 1e-4 * (15 / 3.6) * 0.01);
+    EXPECT_LT(n.odometry_noise_var_per_m.value_or(-1), 1e-4 * (40 / 3.6) * 0.01);
+    EXPECT_EQ(n.yaw_sigma_per_m, 0.0);
+    EXPECT_EQ(n.lateral_sigma_per_m, 0.0);
     EXPECT_EQ(ReadCsv(d + "/odometry.csv").header, "stamp,distance_m,speed_mps");
     EXPECT_EQ(ReadCsv(d + "/imu.csv").header, "stamp,yaw_rate");
     EXPECT_EQ(ReadCsv(d + "/gps.csv").header, "stamp,x,y,sigma_m");
