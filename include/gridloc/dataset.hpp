@@ -41,8 +41,9 @@ struct Pose2 {
 
 // What a log states of its wheel odometry's and gyro's noise, as 1-sigma values (a spec sheet's
 // figures, or a simulated run's own; sensor.txt in the KITTI layout, docs/DATASET_LAYOUT.md):
-// each unset where the log says nothing, so that the motion model's and the localizer's defaults
-// apply (MotionModelOptionsFor, LocalizerOptionsFor). Distances in metres, angles in radians.
+// each unset where the log says nothing. UseStatedNoise (localizer_presets.hpp) puts the values
+// stated in place of the motion model's and the localizer's defaults. Distances in metres, angles
+// in radians.
 struct SensorNoise {
   std::optional<double> odometry_scale_sigma;      // fraction of the distance
   std::optional<double> odometry_noise_var_per_m;  // m^2 per metre (white encoder noise)
