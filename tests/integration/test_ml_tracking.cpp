@@ -3,6 +3,7 @@
 // stays within centimetres, and a wrong initial pose is not reported as tracking.
 #include <gtest/gtest.h>
 
+#include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -13,6 +14,7 @@
 
 #include "gridloc/error.hpp"
 #include "gridloc/localizer.hpp"
+#include "gridloc/localizer_presets.hpp"
 #include "gridloc/map_builder.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
@@ -334,6 +336,45 @@ TEST(MlTracking, AShortOutageEndsAtItsFirstScan) {
                     LocalizerMethodName(method), to - from, err);
     }
   }
+}
+
+// The same 2 s outage for ml, dead-reckoned with the model's default noise and with the noise
+// the simulated run states (UseStatedNoise, `localize --stated-noise on`): both cover the error
+// at the outage's last frame within 3 sigma, and the stated noise narrows the heading's sigma
+// (measured: defaults 0.062 m and 0.024 deg off at sigmas of 0.103 m and 0.38 deg; stated
+// 0.111 m and 0.014 deg off at 0.074 m and 0.074 deg; after 2 s the position's sigma is mostly
+// what it was when the outage began).
+TEST(MlTracking, TheStatedNoiseNarrowsTheDeadReckoning) {
+  const SimRun& run = TinyRun(true);
+  const Dataset& ds = *run.localization;
+  const int from = 30, to = 50;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  double sigma[2], yaw_sigma[2];
+  for (int stated = 0; stated < 2; ++stated) {
+    SCOPED_TRACE(stated ? "stated noise" : "defaults");
+    LocalizerOptions o = LocalizerOptionsFor(ds);
+    MotionModelOptions m;
+    if (stated) UseStatedNoise(ds.sensor_noise(), &m, &o);
+    Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
+    loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
+    FrameResult f;
+    for (int k = 0; k < to; ++k) f = testing::ProcessFrame(loc, ds, k, k < from);
+    ASSERT_EQ(f.status, TrackStatus::kLost);
+    const Pose2& t = run.truth[to - 1];
+    const double err = std::hypot(f.pose.x - t.x, f.pose.y - t.y);
+    const double yaw_err = std::fabs(WrapAngle(f.pose.yaw - t.yaw));
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(f.covariance.topLeftCorner<2, 2>());
+    sigma[stated] = std::sqrt(eig.eigenvalues()(1));
+    yaw_sigma[stated] = std::sqrt(f.covariance(2, 2));
+    std::printf("%s: %.3f m and %.4f deg off after %d frames, sigma %.3f m and %.4f deg\n",
+                stated ? "stated noise" : "defaults", err, yaw_err / kDeg, to - from, sigma[stated],
+                yaw_sigma[stated] / kDeg);
+    EXPECT_LE(err, 3.0 * sigma[stated]);
+    EXPECT_LE(yaw_err, 3.0 * yaw_sigma[stated]);
+  }
+  EXPECT_LT(sigma[1], sigma[0]);
+  EXPECT_LT(yaw_sigma[1], 0.5 * yaw_sigma[0]);
 }
 
 TEST(MlTracking, AWrongInitialPoseIsNotReportedAsTracking) {
