@@ -156,6 +156,8 @@ class KittiLayoutDataset final : public Dataset {
   const std::vector<OdometrySample>& odometry() const override { return odometry_; }
   const std::vector<ImuSample>& imu() const override { return imu_; }
   const std::vector<GpsFix>& gps() const override { return gps_; }
+  // imu.csv's rates are the means over the 10 ms before their stamps (docs/DATASET_LAYOUT.md).
+  YawRateSamples imu_rates() const override { return YawRateSamples::kIntervalMeans; }
   const SensorNoise& sensor_noise() const override { return noise_; }
 
  private:

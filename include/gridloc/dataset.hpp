@@ -27,6 +27,13 @@ struct ImuSample {
   double yaw_rate = 0.0;  // rad/s, counter-clockwise positive
 };
 
+// What an IMU sample's yaw rate is: the rate at its stamp (integrated by the trapezoid between
+// samples), or the mean rate over the interval since the previous sample (an integrating gyro;
+// the KITTI layout's imu.csv, docs/DATASET_LAYOUT.md), constant over that interval. Interval
+// means taken as instantaneous rates lag half a sample: 5 ms at 100 Hz, the heading 0.09 deg
+// behind through a turn at 0.3 rad/s.
+enum class YawRateSamples { kInstantaneous, kIntervalMeans };
+
 // A consumer GPS fix in the map frame (x east, y north, metres).
 struct GpsFix {
   double stamp = 0.0;
@@ -98,6 +105,8 @@ class Dataset {
   virtual const std::vector<OdometrySample>& odometry() const { return no_odometry_; }
   virtual const std::vector<ImuSample>& imu() const { return no_imu_; }
   virtual const std::vector<GpsFix>& gps() const { return no_gps_; }
+  // What imu()'s yaw rates are (instantaneous by default).
+  virtual YawRateSamples imu_rates() const { return YawRateSamples::kInstantaneous; }
   // What the log states of its odometry's and gyro's noise (nothing by default).
   virtual const SensorNoise& sensor_noise() const { return no_noise_; }
 

@@ -39,15 +39,16 @@ LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
 
 // The noise a log states of its odometry and gyro (Dataset::sensor_noise) in place of the
 // defaults, each value it states: the motion model's terms (yaw_noise_var_per_s as
-// gyro_noise_density^2) and the localizer's gyro-bias and odometry-scale walks. Not the
-// default (`gridloc localize --stated-noise on`): the defaults are 10-100x the simulated
-// sensors' noise in variance, and that margin also covers match errors the filters take as
-// independent when they are not. Measured on the large simulated run (bench/RESULTS.md) with the
-// simulator's own noise: `ml`'s dead reckoning through 15 outages of 20 s reported 0.24 m and
-// 0.18 deg (2.17 m and 1.59 deg by the defaults, at 7-10x its error) and tracked again 2 frames
-// after each on average (22), but 3 of its 15 ends lay beyond 3 sigma (none); `fmt` and `fused`
-// lost 565 and 822 frames (48 and 45), their heading covariances too small for their matches'
-// time-correlated heading errors.
+// gyro_noise_density^2) and the localizer's gyro-bias and odometry-scale walks. Not the default:
+// `gridloc localize --stated-noise on` calls it, and takes the IMU's rates as the dataset says
+// they are (Dataset::imu_rates). The defaults are 10-100x the simulated sensors' noise in
+// variance, a margin that also covers match errors the filters take as independent when they are
+// not. Measured on the large simulated run with the simulator's own noise and interval means
+// (bench/RESULTS.md): `ml`'s dead reckoning through 15 outages of 20 s ended 0.15 m off on
+// average, 0.27 m at most, reporting 0.24 m and 0.18 deg, all 15 ends within 3 sigma (the
+// defaults: 0.28 and 0.66 m, reporting 2.17 m and 1.59 deg), and it tracked again 1.7 frames after
+// each (22); its whole run is as before. `fmt` and `fused` lost 571 and 804 of its frames (48 and
+// 45) in the fields, and took about 128 frames to track again after an outage (21).
 void UseStatedNoise(const SensorNoise& stated, MotionModelOptions* motion,
                     LocalizerOptions* localizer);
 

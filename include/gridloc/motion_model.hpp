@@ -28,6 +28,8 @@ struct MotionNoise {
 
 struct MotionModelOptions {
   MotionNoise noise;
+  // What the IMU samples' yaw rates are (Dataset::imu_rates).
+  YawRateSamples yaw_rate_samples = YawRateSamples::kInstantaneous;
   // A gap between consecutive samples of one stream longer than this (seconds) counts as
   // missing data, as does an interval reaching outside the stream.
   double max_sample_gap_s = 0.25;
@@ -74,7 +76,8 @@ class MotionModel {
   double DistanceAt(double t) const;
 
   // Guo eqs. (6)-(8) from t0 to t1 (seconds): delta s from the interpolated cumulative distance,
-  // delta theta as the trapezoidal integral of the linearly interpolated yaw rate, and x, y
+  // delta theta as the trapezoidal integral of the linearly interpolated yaw rate (of the
+  // samples' interval means, each constant over its interval, with kIntervalMeans), and x, y
   // integrated along the path over the sub-intervals between samples, each step along its
   // mid-heading theta + dtheta/2 with the chord length ds * sinc(dtheta/2) (exact for constant
   // curvature, Guo's ds for small dtheta). Throws Error(kInvalidArgument) when t1 < t0 (time

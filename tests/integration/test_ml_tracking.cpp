@@ -338,12 +338,12 @@ TEST(MlTracking, AShortOutageEndsAtItsFirstScan) {
   }
 }
 
-// The same 2 s outage for ml, dead-reckoned with the model's default noise and with the noise
-// the simulated run states (UseStatedNoise, `localize --stated-noise on`): both cover the error
-// at the outage's last frame within 3 sigma, and the stated noise narrows the heading's sigma
-// (measured: defaults 0.062 m and 0.024 deg off at sigmas of 0.103 m and 0.38 deg; stated
-// 0.111 m and 0.014 deg off at 0.074 m and 0.074 deg; after 2 s the position's sigma is mostly
-// what it was when the outage began).
+// The same 2 s outage for ml, dead-reckoned with the model's defaults and with what the simulated
+// run states of its sensors (`localize --stated-noise on`: its noise, its IMU rates as interval
+// means): both cover the error at the outage's last frame within 3 sigma, and the stated noise
+// narrows the heading's sigma (measured: defaults 0.062 m and 0.024 deg off at sigmas of 0.103 m
+// and 0.38 deg; stated 0.111 m and 0.011 deg off at 0.074 m and 0.074 deg; after 2 s the
+// position's sigma is mostly what it was when the outage began).
 TEST(MlTracking, TheStatedNoiseNarrowsTheDeadReckoning) {
   const SimRun& run = TinyRun(true);
   const Dataset& ds = *run.localization;
@@ -355,7 +355,10 @@ TEST(MlTracking, TheStatedNoiseNarrowsTheDeadReckoning) {
     SCOPED_TRACE(stated ? "stated noise" : "defaults");
     LocalizerOptions o = LocalizerOptionsFor(ds);
     MotionModelOptions m;
-    if (stated) UseStatedNoise(ds.sensor_noise(), &m, &o);
+    if (stated) {  // as `localize --stated-noise on`
+      UseStatedNoise(ds.sensor_noise(), &m, &o);
+      m.yaw_rate_samples = ds.imu_rates();
+    }
     Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
     loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
     FrameResult f;

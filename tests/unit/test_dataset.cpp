@@ -52,6 +52,7 @@ TEST(Dataset, OpensSimulatedRunsWithRingsAndSensors) {
   ASSERT_EQ(ds->odometry().size(), 2u);
   EXPECT_DOUBLE_EQ(ds->odometry()[1].distance_m, 0.075);
   ASSERT_EQ(ds->imu().size(), 2u);
+  EXPECT_EQ(ds->imu_rates(), YawRateSamples::kIntervalMeans);  // imu.csv's convention
   ASSERT_EQ(ds->gps().size(), 1u);
   EXPECT_DOUBLE_EQ(ds->gps()[0].sigma_m, 10.0);
 }

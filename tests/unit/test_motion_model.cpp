@@ -43,6 +43,41 @@ TEST(MotionModel, StraightMotionIsExact) {
   }
 }
 
+// An integrating gyro's samples (each the mean rate over the 10 ms before its stamp, as the
+// simulator's imu.csv) through a turn whose rate ramps from 0 to 1 rad/s over 1 s: as interval
+// means the heading change is exact over any span; taken as instantaneous rates it lags by
+// dt / 2 times the rate's change (5 ms x 1 rad/s = 0.29 deg at the end of the ramp).
+TEST(MotionModel, IntervalMeanYawRatesAreIntegratedExactly) {
+  const double dt = 0.01;
+  const auto heading = [](double t) { return 0.5 * t * t; };  // rate t rad/s
+  std::vector<OdometrySample> odo;
+  std::vector<ImuSample> imu;
+  for (int k = 0; k <= 100; ++k) {
+    const double t = k * dt;
+    odo.push_back({t, 5.0 * t, 5.0});
+    imu.push_back({t, k == 0 ? 0.0 : (heading(t) - heading(t - dt)) / dt});
+  }
+  MotionModelOptions means;
+  means.yaw_rate_samples = YawRateSamples::kIntervalMeans;
+  const MotionModel m(odo, imu, means), trapezoid(odo, imu);
+  for (const auto& [t0, t1] :
+       {std::pair{0.0, 1.0}, std::pair{0.2, 0.7}, std::pair{0.013, 0.4571}}) {
+    SCOPED_TRACE(std::to_string(t0) + " .. " + std::to_string(t1));
+    // Within a sample's interval the mean rate holds: the heading there is the piecewise-linear
+    // interpolation of the sampled headings.
+    const auto sampled = [&](double t) {
+      const int k = static_cast<int>(std::floor(t / dt + 1e-9));
+      const double a = heading(k * dt), b = heading((k + 1) * dt);
+      return a + (b - a) * (t - k * dt) / dt;
+    };
+    const double truth = sampled(t1) - sampled(t0);
+    const MotionIncrement inc = m.Increment(t0, t1);
+    EXPECT_EQ(inc.status, MotionStatus::kOk) << inc.reason;
+    EXPECT_NEAR(inc.dyaw, truth, 1e-12);
+    EXPECT_NEAR(trapezoid.Increment(t0, t1).dyaw - truth, -0.5 * dt * (t1 - t0), 1e-4);
+  }
+}
+
 TEST(MotionModel, CircularMotionIsExact) {
   for (double w : {0.5, -0.8}) {
     const double v = 10.0, radius = v / w;
