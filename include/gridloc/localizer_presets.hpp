@@ -47,8 +47,8 @@ LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
 // (bench/RESULTS.md): `ml`'s dead reckoning through 15 outages of 20 s ended 0.15 m off on
 // average, 0.27 m at most, reporting 0.24 m and 0.18 deg, all 15 ends within 3 sigma (the
 // defaults: 0.28 and 0.66 m, reporting 2.17 m and 1.59 deg), and it tracked again 1.7 frames after
-// each (22); its whole run is as before. `fmt` and `fused` lost 571 and 804 of its frames (48 and
-// 45) in the fields, and took about 128 frames to track again after an outage (21).
+// each (22); its whole run is as before. Over the whole run `fmt` and `fused` lost 571 and 804
+// frames (48 and 45) in the fields, and after an outage took about 128 frames to track again (21).
 void UseStatedNoise(const SensorNoise& stated, MotionModelOptions* motion,
                     LocalizerOptions* localizer);
 
