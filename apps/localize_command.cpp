@@ -48,8 +48,8 @@ const char* kLocalizeUsage =
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
     "  --stated-noise on|off  the odometry and gyro noise D states (sensor.txt; a simulated\n"
     "                       run states its simulator's) in place of the motion model's and the\n"
-    "                       localizer's defaults (gridloc::UseStatedNoise), and its IMU rates\n"
-    "                       taken as D says they are (Dataset::imu_rates); default off\n"
+    "                       localizer's defaults, and its IMU rates taken as D says they\n"
+    "                       are (gridloc::UseStatedNoise); default off\n"
     "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
     "                       matched (same frames, higher throughput); default on\n"
     "  --background-submaps on|off|auto  build the next submap on a worker thread ahead of\n"
@@ -232,10 +232,7 @@ int RunLocalize(int argc, char** argv) {
   gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*ds);
   gridloc::MotionModelOptions motion_options;
   const bool stated_noise = OnOff(args, "stated-noise", false);
-  if (stated_noise) {
-    gridloc::UseStatedNoise(ds->sensor_noise(), &motion_options, &options);
-    motion_options.yaw_rate_samples = ds->imu_rates();
-  }
+  if (stated_noise) gridloc::UseStatedNoise(*ds, &motion_options, &options);
   gridloc::MotionModel motion(odometry, ds->imu(), motion_options);
   if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);
   options.method = gridloc::ParseLocalizerMethod(method);

@@ -14,8 +14,10 @@ LocalizerOptions LocalizerOptionsFor(const Dataset& dataset) {
   return options;
 }
 
-void UseStatedNoise(const SensorNoise& stated, MotionModelOptions* motion,
+void UseStatedNoise(const Dataset& dataset, MotionModelOptions* motion,
                     LocalizerOptions* localizer) {
+  const SensorNoise& stated = dataset.sensor_noise();
+  motion->yaw_rate_samples = dataset.imu_rates();
   MotionNoise& n = motion->noise;
   n.distance_scale_sigma = stated.odometry_scale_sigma.value_or(n.distance_scale_sigma);
   n.distance_noise_var_per_m = stated.odometry_noise_var_per_m.value_or(n.distance_noise_var_per_m);

@@ -37,11 +37,11 @@ constexpr int kPlanarLaserConfirmations = 3;
 // the true pose by under 0.01.
 LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
 
-// The noise a log states of its odometry and gyro (Dataset::sensor_noise) in place of the
-// defaults, each value it states: the motion model's terms (yaw_noise_var_per_s as
-// gyro_noise_density^2) and the localizer's gyro-bias and odometry-scale walks. Not the default:
-// `gridloc localize --stated-noise on` calls it, and takes the IMU's rates as the dataset says
-// they are (Dataset::imu_rates). The defaults are 10-100x the simulated sensors' noise in
+// What a log states of its sensors in place of the defaults: each noise value it states
+// (Dataset::sensor_noise) for the motion model's terms (yaw_noise_var_per_s as
+// gyro_noise_density^2) and the localizer's gyro-bias and odometry-scale walks, and its IMU's
+// rates as it says they are (Dataset::imu_rates). Not the default: `gridloc localize
+// --stated-noise on` calls it. The defaults are 10-100x the simulated sensors' noise in
 // variance, a margin that also covers match errors the filters take as independent when they are
 // not. Measured on the large simulated run with the simulator's own noise and interval means
 // (bench/RESULTS.md): `ml`'s dead reckoning through 15 outages of 20 s ended 0.15 m off on
@@ -49,7 +49,7 @@ LocalizerOptions LocalizerOptionsFor(const Dataset& dataset);
 // defaults: 0.28 and 0.66 m, reporting 2.17 m and 1.59 deg), and it tracked again 1.7 frames after
 // each (22); its whole run is as before. Over the whole run `fmt` and `fused` lost 571 and 804
 // frames (48 and 45) in the fields, and after an outage took about 128 frames to track again (21).
-void UseStatedNoise(const SensorNoise& stated, MotionModelOptions* motion,
+void UseStatedNoise(const Dataset& dataset, MotionModelOptions* motion,
                     LocalizerOptions* localizer);
 
 }  // namespace gridloc

@@ -355,10 +355,7 @@ TEST(MlTracking, TheStatedNoiseNarrowsTheDeadReckoning) {
     SCOPED_TRACE(stated ? "stated noise" : "defaults");
     LocalizerOptions o = LocalizerOptionsFor(ds);
     MotionModelOptions m;
-    if (stated) {  // as `localize --stated-noise on`
-      UseStatedNoise(ds.sensor_noise(), &m, &o);
-      m.yaw_rate_samples = ds.imu_rates();
-    }
+    if (stated) UseStatedNoise(ds, &m, &o);  // as `localize --stated-noise on`
     Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
     loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
     FrameResult f;

@@ -59,7 +59,8 @@ TEST(Dataset, OpensSimulatedRunsWithRingsAndSensors) {
 
 // sensor.txt's noise keys become the dataset's SensorNoise, each key on its own (after a key of
 // many values: elevation_deg had shifted every later key into a value), and UseStatedNoise puts
-// each one stated in place of the motion model's and the localizer's defaults.
+// each one stated in place of the motion model's and the localizer's defaults, with the IMU
+// rates as the dataset says they are.
 TEST(Dataset, TakesTheNoiseItsSensorFileStates) {
   const std::string d = MakeSimFolder("noise");
   Write(d + "/sensor.txt",
@@ -75,7 +76,7 @@ TEST(Dataset, TakesTheNoiseItsSensorFileStates) {
   const MotionNoise defaults;
   MotionModelOptions motion;
   LocalizerOptions localizer;
-  UseStatedNoise(n, &motion, &localizer);
+  UseStatedNoise(*ds, &motion, &localizer);
   EXPECT_DOUBLE_EQ(motion.noise.yaw_noise_var_per_s, 0.0005 * 0.0005);
   EXPECT_EQ(motion.noise.distance_scale_sigma, 0.004);
   EXPECT_EQ(motion.noise.lateral_sigma_per_m, 0.0);
@@ -83,6 +84,7 @@ TEST(Dataset, TakesTheNoiseItsSensorFileStates) {
   EXPECT_EQ(motion.noise.distance_noise_var_per_m, defaults.distance_noise_var_per_m);
   EXPECT_EQ(localizer.gyro_bias_walk, 3e-05);
   EXPECT_EQ(localizer.odometry_scale_walk, LocalizerOptions().odometry_scale_walk);
+  EXPECT_EQ(motion.yaw_rate_samples, YawRateSamples::kIntervalMeans);  // the layout's imu.csv
   // A log that states nothing: none.
   const SensorNoise none = OpenDataset(MakeSimFolder("no_noise"))->sensor_noise();
   for (const SensorNoiseKey& k : kSensorNoiseKeys)
