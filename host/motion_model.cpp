@@ -146,8 +146,8 @@ MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& 
     d_prev = d_b;
     double dtheta = 0.0;
     if (Covered(imu_, a, b, gap, &i)) {
-      if (options_.yaw_rate_samples == YawRateSamples::kIntervalMeans)
-        dtheta = imu_[std::min(i + 1, static_cast<int>(imu_.size()) - 1)].yaw_rate * (b - a);
+      if (options_.yaw_rate_samples == YawRateSamples::kIntervalMeans)  // (b > a: i + 1 exists)
+        dtheta = imu_[i + 1].yaw_rate * (b - a);
       else
         dtheta = 0.5 * (YawRateAt(a) + YawRateAt(b)) * (b - a);  // trapezoid
     } else {
