@@ -71,6 +71,16 @@ void IntegrityMonitor::Reset() {
   heading_.Reset(checked_);
 }
 
+void IntegrityMonitor::Reanchor(const Pose2& z, double stamp) {
+  Require(std::isfinite(z.x) && std::isfinite(z.y) && std::isfinite(z.yaw) && std::isfinite(stamp),
+          "non-finite reference match or stamp");
+  has_reference_ = true;
+  reference_ = z;
+  reference_stamp_ = stamp;
+  position_.Reset(checked_);
+  heading_.Reset(checked_);
+}
+
 IntegrityCheck IntegrityMonitor::Check(const Pose2& z, double stamp, double quality,
                                        const Pose2& odometry, double odometry_sigma_m,
                                        double odometry_sigma_rad) {

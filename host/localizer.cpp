@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <future>
+#include <optional>
 #include <sstream>
 #include <thread>
 
@@ -234,6 +235,7 @@ void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double s
   status_ = TrackStatus::kTracking;
   initialized_ = true;
   integrity_.Reset();
+  refused_match_.valid = false;
   field_->valid = false;
   last_gps_update_ = -INFINITY;
   gyro_heading_valid_ = false;
@@ -263,6 +265,7 @@ void Localizer::StartFromGps(std::vector<GpsFix> gps) {
   initialized_ = true;
   field_->valid = false;
   integrity_.Reset();
+  refused_match_.valid = false;
   last_gps_update_ = -INFINITY;
   gyro_heading_valid_ = false;
   dead_reckoning_active_ = false;
@@ -403,6 +406,7 @@ bool Localizer::Relocalize(const WeightedScan& scan, const SearchPrior& prior, F
   Accept(m, scan.stamp);
   field_->valid = false;
   integrity_.Reset();
+  refused_match_.valid = false;
   r->status = status_;
   r->pose = pose_;
   r->covariance = covariance_;
@@ -521,19 +525,45 @@ bool Localizer::MatchSpectral(const WeightedCloud& cloud, const Pose2& predictio
 
   // Rohde §IV-C: the match increment against the odometry since the last accepted match.
   if (options_.check_integrity) {
-    Pose2 u;
-    double su = 0.0, sr = 0.0;
-    if (integrity_.has_reference()) {
-      const MotionIncrement since = CorrectedIncrement(integrity_.reference_stamp(), stamp);
-      u = Pose2{since.dx, since.dy, since.dyaw};
-      su = std::sqrt(std::max(since.covariance(0, 0) + since.covariance(1, 1), 0.0));
-      sr = std::sqrt(std::max(since.covariance(2, 2), 0.0));
+    const auto check = [&](IntegrityMonitor* monitor) {
+      Pose2 u;
+      double su = 0.0, sr = 0.0;
+      if (monitor->has_reference()) {
+        const MotionIncrement since = CorrectedIncrement(monitor->reference_stamp(), stamp);
+        u = Pose2{since.dx, since.dy, since.dyaw};
+        su = std::sqrt(std::max(since.covariance(0, 0) + since.covariance(1, 1), 0.0));
+        sr = std::sqrt(std::max(since.covariance(2, 2), 0.0));
+      }
+      return monitor->Check(z, stamp, quality, u, su, sr);
+    };
+    // Lost: every match since the last accepted one refused against it. That one may have been
+    // the wrong one (a few-point match that passed, its heading off), and then every right match
+    // after it is refused. A match that agrees with the previous refused one, over the odometry
+    // between them, is taken, and the monitor anchored on that one: the two agreeing matches a
+    // relocalization asks for too. (Large run, stated noise: without it `fused` stayed lost
+    // from frame 13 175 to 13 675 in the fields, every match refused, 3.8 m off at the end.)
+    std::optional<IntegrityMonitor> anchored;
+    if (status_ == TrackStatus::kLost && refused_match_.valid) {
+      anchored = integrity_;
+      anchored->Reanchor(refused_match_.pose, refused_match_.stamp);
     }
-    r->integrity = integrity_.Check(z, stamp, quality, u, su, sr);
+    r->integrity = check(&integrity_);
+    const bool alarm = r->integrity.verdict == IntegrityVerdict::kPositionAlarm ||
+                       r->integrity.verdict == IntegrityVerdict::kHeadingAlarm;
+    if (alarm && anchored) {
+      const IntegrityCheck c = check(&*anchored);
+      if (c.accepted()) {
+        integrity_ = *anchored;
+        r->integrity = c;
+        r->integrity.reanchored = true;
+      }
+    }
     if (!r->integrity.accepted()) {
+      if (alarm) refused_match_ = RefusedMatch{true, z, stamp};
       r->reason = "integrity: " + r->integrity.reason;
       return false;
     }
+    refused_match_.valid = false;
   }
 
   // Kalman update of the prediction with the match; the innovations track the gyro bias and the
@@ -634,12 +664,7 @@ MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {
     noise.yaw_rate_bias_sigma = std::sqrt(std::max(gyro_cov_(1, 1), 0.0));
     noise.distance_scale_sigma = std::sqrt(std::max(odometry_scale_var_, 0.0));
   }
-  MotionIncrement inc = motion_.Increment(t0, t1, noise);
-  inc.dyaw -= yaw_rate_bias_ * (inc.t1 - inc.t0);
-  inc.dx *= odometry_scale_;
-  inc.dy *= odometry_scale_;
-  inc.distance_m *= odometry_scale_;
-  return inc;
+  return motion_.Increment(t0, t1, noise, MotionCorrection{yaw_rate_bias_, odometry_scale_});
 }
 
 bool Localizer::TrackingWindowCovers(const Eigen::Matrix3d& cov) const {

@@ -111,6 +111,13 @@ MotionIncrement MotionModel::Increment(double t0, double t1) const {
 }
 
 MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& n) const {
+  return Increment(t0, t1, n, MotionCorrection{});
+}
+
+MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& n,
+                                       const MotionCorrection& correction) const {
+  Require(std::isfinite(correction.yaw_rate_bias) && std::isfinite(correction.distance_scale),
+          "non-finite motion correction");
   Require(std::isfinite(t0) && std::isfinite(t1), "non-finite time");
   if (t1 < t0) {
     std::ostringstream m;
@@ -142,7 +149,7 @@ MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& 
     int i = 0;
     if (!Covered(odometry_, a, b, gap, &i)) inc.missing_odometry_s += b - a;
     const double d_b = DistanceAt(b);
-    const double ds = d_b - d_prev;
+    const double ds = correction.distance_scale * (d_b - d_prev);
     d_prev = d_b;
     double dtheta = 0.0;
     if (Covered(imu_, a, b, gap, &i)) {
@@ -150,6 +157,7 @@ MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& 
         dtheta = imu_[i + 1].yaw_rate * (b - a);
       else
         dtheta = 0.5 * (YawRateAt(a) + YawRateAt(b)) * (b - a);  // trapezoid
+      dtheta -= correction.yaw_rate_bias * (b - a);
     } else {
       inc.missing_imu_s += b - a;
     }
@@ -160,7 +168,7 @@ MotionIncrement MotionModel::Increment(double t0, double t1, const MotionNoise& 
     y += chord * std::sin(mid);
     yaw += dtheta;
   }
-  inc.distance_m = DistanceAt(t1) - DistanceAt(t0);
+  inc.distance_m = correction.distance_scale * (DistanceAt(t1) - DistanceAt(t0));
   inc.dyaw = yaw;
   inc.dx = x;
   inc.dy = y;

@@ -80,6 +80,9 @@ struct IntegrityCheck {
   // one at which the alarming statistic was 0 (where the disagreement began).
   int64_t sample = 0;
   int64_t change_sample = -1;
+  // Accepted against a reference its caller re-anchored the monitor on (Reanchor), not the last
+  // accepted match (Localizer: a lost track's match that agrees with the previous refused one).
+  bool reanchored = false;
 };
 
 // The monitor of one track. Each match z_k (map frame) is checked against the last accepted one
@@ -96,6 +99,10 @@ class IntegrityMonitor {
 
   // Forgets the reference match: the next match is accepted as kFirst (unless below the gate).
   void Reset();
+  // Makes `z` at `stamp` the reference with the statistics at 0, as if it had been accepted
+  // first (the caller has its own reason to trust it; Localizer: a lost track's refused match
+  // that the next one agrees with). Not counted as a check.
+  void Reanchor(const Pose2& z, double stamp);
   // Checks the match `z` at `stamp` with the quality described above; `odometry` is the increment
   // from the last accepted match's stamp to `stamp` (x, y, yaw), `odometry_sigma_m` and
   // `odometry_sigma_rad` its standard deviations. An accepted match becomes the reference.

@@ -480,6 +480,13 @@ class Localizer {
   bool bnb_tracking_ = false;  // kMl with TrackingSearch::kBranchAndBound
   int pyramid_depth() const { return bnb_tracking_ ? options_.search_depth : 0; }
   IntegrityMonitor integrity_;
+  // The last map match the integrity monitor refused (a CUSUM alarm), until one is accepted or the
+  // track is reset: while lost, a match that agrees with it re-anchors the monitor on it.
+  struct RefusedMatch {
+    bool valid = false;
+    Pose2 pose;
+    double stamp = 0.0;
+  } refused_match_;
   // While lost: the covariance of (x, y, yaw, gyro bias, distance scale) errors of the dead
   // reckoning, the two motion errors as states of their own, so that a bias error turns the
   // heading linearly and the position along the path as driven (PropagateDeadReckoning).

@@ -59,6 +59,16 @@ struct MotionIncrement {
   std::string reason;               // why degraded; empty when kOk
 };
 
+// Known errors of the streams, taken out while integrating: the gyro's yaw-rate bias (rad/s)
+// is subtracted from every sample's rate, and the wheel distance is multiplied by
+// distance_scale. (Taking the bias out of the total yaw change alone would leave x, y
+// integrated along the biased heading: over an outage of 20 s at 10 m/s with a bias of
+// 0.3 deg/s that is 10.5 m to the side of the 200 m.)
+struct MotionCorrection {
+  double yaw_rate_bias = 0.0;   // rad/s
+  double distance_scale = 1.0;  // true distance per measured distance
+};
+
 class MotionModel {
  public:
   // Copies the streams. Throws Error(kInvalidArgument) for stamps that decrease, non-finite
@@ -86,6 +96,11 @@ class MotionModel {
   // The same increment with its covariance from `noise` in place of options().noise (a caller
   // that has estimated the gyro bias or the distance scale knows them better than the model).
   MotionIncrement Increment(double t0, double t1, const MotionNoise& noise) const;
+  // The same with the streams' known errors taken out (MotionCorrection) before the integration;
+  // its covariance is that of the corrected totals. Over missing IMU data the rate is still
+  // taken as 0 (no gyro, no gyro bias).
+  MotionIncrement Increment(double t0, double t1, const MotionNoise& noise,
+                            const MotionCorrection& correction) const;
 
  private:
   double YawRateAt(double t) const;

@@ -1,8 +1,8 @@
 // Rohde's pipeline (FMT map matching, CUSUM integrity, Kalman fusion) and the fused method on the
 // small simulated run (30 % of the parked cars changed since mapping), started from GPS alone:
 // the accuracy targets of the spectral issue, the integrity monitor against injected faults, GPS
-// fixes whose errors are correlated through an outage of the matches, and LiDAR odometry gated
-// against the wheel odometry.
+// fixes whose errors are correlated through an outage of the matches, the first match after an
+// outage, and LiDAR odometry gated against the wheel odometry.
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
@@ -12,6 +12,7 @@
 
 #include "gridloc/error.hpp"
 #include "gridloc/localizer.hpp"
+#include "gridloc/localizer_presets.hpp"
 #include "gridloc/map_manager.hpp"
 #include "gridloc/map_store.hpp"
 #include "tests/support/sim_run.hpp"
@@ -230,6 +231,92 @@ TEST(FmtTracking, AStandingVehicleKeepsItsPoseAndLearnsTheGyroBias) {
   EXPECT_LT(err, 3.0 * sigma);
   EXPECT_LT(std::fabs(WrapAngle(f.pose.yaw - truth.yaw)), 3.0 * std::sqrt(f.covariance(2, 2)));
   EXPECT_NEAR(loc.yaw_rate_bias(), bias, 0.35 * bias) << "most of the bias learned";
+}
+
+// The first map match after an outage of 15 s is checked against the last one before it, over
+// the odometry between them with the estimated gyro bias and distance scale taken out. With the
+// noise the log states (`localize --stated-noise on`) that increment is trusted to a few
+// centimetres, so the bias must come out along the path, not only out of the total yaw change:
+// taken out after the integration it left the increment metres to the side (0.5 b T D), the
+// integrity check refused every match after the outage, and the track stayed lost (on the large
+// run 156-190 frames after each of its outages, until a relocalization).
+TEST(FmtTracking, TheFirstMatchAfterAnOutageIsAccepted) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  const int from = 200, to = 350;  // the outage: frames from .. to - 1
+  ASSERT_GT(ds.size(), to + 10);
+  LocalizerOptions o = LocalizerOptionsFor(ds);
+  o.method = LocalizerMethod::kFmt;
+  o.fuse_gps = false;
+  o.relocalize_when_lost = false;
+  MotionModelOptions m;
+  UseStatedNoise(ds, &m, &o);
+  Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
+  loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
+  FrameResult f;
+  for (int k = 0; k < to; ++k) f = testing::ProcessFrame(loc, ds, k, k < from);
+  ASSERT_EQ(f.status, TrackStatus::kLost);
+  f = testing::ProcessFrame(loc, ds, to, true);
+  const Pose2& t = run.truth[to];
+  const double err = std::hypot(f.pose.x - t.x, f.pose.y - t.y);
+  std::printf(
+      "after %.1f s without matches: %s (%s), integrity residual %.3f m, %.3f deg; error %.3f m; "
+      "gyro bias %.3f deg/s\n",
+      ds.stamp(to) - ds.stamp(from - 1), TrackStatusName(f.status), f.reason.c_str(),
+      f.integrity.residual_m, f.integrity.residual_rad / kDeg, err, loc.yaw_rate_bias() / kDeg);
+  EXPECT_EQ(f.status, TrackStatus::kTracking) << f.reason;
+  EXPECT_LT(f.integrity.residual_m, 0.3);
+  EXPECT_LT(err, 0.1);
+}
+
+// The integrity monitor's reference is a match 0.4 m off (the scan shifted by 0.4 m, the first
+// match after a reset whose pose the match hardly moves): every right match after it is refused
+// against it, and the track is lost after lost_after frames. Lost, a match that agrees with the
+// previous refused one re-anchors the monitor on that one, and the track resumes. (Without, it
+// stayed lost: on the large run with the stated noise `fused` was lost for 500 frames behind
+// one wrong match, 3.8 m off at the end.)
+TEST(FmtTracking, ALostTrackReanchorsOnTwoAgreeingMatches) {
+  testing::SimRun& run = testing::SimulatedRun("small", 1, true);
+  const Dataset& ds = *run.localization;
+  const Engine engine(EngineOptions{"cpu", "", ""});
+  MapManager maps(MapStore::Open(run.dir + "/map"));
+  const int wrong = 199;
+  LocalizerOptions o = LocalizerOptionsFor(ds);
+  o.method = LocalizerMethod::kFmt;
+  o.fuse_gps = false;
+  o.relocalize_when_lost = false;
+  o.lost_after = 4;  // (the odometry's sigma since the wrong match grows: sooner than 10 frames)
+  MotionModelOptions m;
+  UseStatedNoise(ds, &m, &o);
+  Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
+  loc.Reset(run.truth[wrong - 1], ds.stamp(wrong - 1), 0.02, 0.01 * kDeg);
+  Scan shifted = ds.ReadScan(wrong);
+  shifted.stamp = ds.stamp(wrong);
+  for (PointXYZI& p : shifted.points) p.y += 0.4f;
+  FrameResult f = loc.Process(shifted);
+  ASSERT_EQ(f.integrity.verdict, IntegrityVerdict::kFirst) << f.reason;
+  int refused = 0, resumed = -1;
+  for (int k = wrong + 1; k < wrong + 2 * o.lost_after && resumed < 0; ++k) {
+    f = testing::ProcessFrame(loc, ds, k, true);
+    refused += f.match_rejected;
+    if (f.status == TrackStatus::kTracking) resumed = k;
+    const Pose2& t = run.truth[k];
+    std::printf("frame %d: %s %s (residual %.3f m%s), %.3f m off\n", k, TrackStatusName(f.status),
+                f.reason.c_str(), f.integrity.residual_m,
+                f.integrity.reanchored ? ", re-anchored" : "",
+                std::hypot(f.pose.x - t.x, f.pose.y - t.y));
+  }
+  ASSERT_GE(resumed, 0) << "still lost";
+  EXPECT_TRUE(f.integrity.reanchored);
+  EXPECT_GE(refused, o.lost_after) << "lost before it resumed";
+  for (int k = resumed + 1; k <= resumed + 10; ++k) {
+    f = testing::ProcessFrame(loc, ds, k, true);
+    EXPECT_EQ(f.status, TrackStatus::kTracking) << "frame " << k << ": " << f.reason;
+  }
+  const Pose2& t = run.truth[resumed + 10];
+  EXPECT_LT(std::hypot(f.pose.x - t.x, f.pose.y - t.y), 0.05);
 }
 
 TEST(FmtTracking, RefusesBadCorrelationLengths) {

@@ -97,6 +97,31 @@ TEST(IntegrityMonitor, GatesLowCorrelationAndAlarmsOnHeading) {
             ErrorCode::kInvalidArgument);
 }
 
+// A reference match 1 deg off in heading: every right match after it is refused against it, its
+// residual growing with the distance. Re-anchored on one of them, the next is accepted, checked
+// against that one with the statistics at 0; the re-anchoring is not counted as a check.
+TEST(IntegrityMonitor, ReanchoredOnARefusedMatchChecksAgainstIt) {
+  IntegrityMonitor m;
+  const double off = 1.0 * M_PI / 180.0;
+  EXPECT_EQ(m.Check({0, 0, off}, 0.0, 1.0, {}, 0, 0).verdict, IntegrityVerdict::kFirst);
+  // Straight ahead at 10 m per second: the odometry, in the (wrong) reference's frame, is
+  // straight along its heading, 0.17 m to the side of the truth per second.
+  for (int k = 2; k <= 4; ++k) {
+    const IntegrityCheck c = m.Check({10.0 * k, 0, 0}, k, 1.0, {10.0 * k, 0, 0}, 0.01, 0.0);
+    EXPECT_FALSE(c.accepted()) << "step " << k;
+    EXPECT_NEAR(c.residual_m, 10.0 * k * std::sin(off), 0.01 * k);
+  }
+  const int64_t checked = m.checked();
+  m.Reanchor({40.0, 0, 0}, 4.0);
+  EXPECT_EQ(m.checked(), checked);
+  EXPECT_DOUBLE_EQ(m.reference_stamp(), 4.0);
+  const IntegrityCheck c = m.Check({50.0, 0.01, 0}, 5.0, 1.0, {10.0, 0, 0}, 0.01, 0.0);
+  EXPECT_EQ(c.verdict, IntegrityVerdict::kAccepted) << c.reason;
+  EXPECT_NEAR(c.residual_m, 0.01, 1e-9);
+  EXPECT_DOUBLE_EQ(c.g_m, 0.0);
+  EXPECT_EQ(ErrorCodeOf([&] { m.Reanchor({NAN, 0, 0}, 5.0); }), ErrorCode::kInvalidArgument);
+}
+
 TEST(KalmanUpdate, FusesLikeTheInformationFormAndWrapsTheHeading) {
   PoseEstimate e{{1.0, 2.0, M_PI - 0.01}, Eigen::Vector3d(0.04, 0.09, 0.001).asDiagonal()};
   const Eigen::Matrix3d R = Eigen::Vector3d(0.04, 0.01, 0.001).asDiagonal();

@@ -78,6 +78,60 @@ TEST(MotionModel, IntervalMeanYawRatesAreIntegratedExactly) {
   }
 }
 
+// A gyro that reads b too high and wheels that read 1 / k of the distance, on a straight drive
+// and on a circle: with the correction {b, k} the increment over 20 s is the true one, x and y
+// included. Taking b out of the total yaw change alone, after the integration, leaves the path
+// integrated along the biased heading: v / b (1 - cos b T) to the side on the straight drive
+// (10.5 m of 200 m at 0.3 deg/s).
+TEST(MotionModel, KnownGyroBiasAndDistanceScaleAreTakenOutAlongThePath) {
+  const double b = 0.3 * M_PI / 180.0, k = 1.02, v = 10.0, duration = 20.0;
+  for (double w : {0.0, 0.2}) {
+    SCOPED_TRACE("true yaw rate " + std::to_string(w));
+    std::vector<OdometrySample> odo;
+    std::vector<ImuSample> imu;
+    for (int i = 0; i <= 2000; ++i) {
+      const double t = 0.01 * i;
+      odo.push_back({t, v * t / k, v / k});
+      imu.push_back({t, w + b});
+    }
+    const MotionModel m(odo, imu);
+    const MotionIncrement inc = m.Increment(0.0, duration, MotionNoise{}, MotionCorrection{b, k});
+    EXPECT_EQ(inc.status, MotionStatus::kOk) << inc.reason;
+    const double th = w * duration;
+    EXPECT_NEAR(inc.distance_m, v * duration, 1e-9);
+    EXPECT_NEAR(inc.dyaw, th, 1e-12);
+    EXPECT_NEAR(inc.dx, w == 0.0 ? v * duration : v / w * std::sin(th), 1e-9);
+    EXPECT_NEAR(inc.dy, w == 0.0 ? 0.0 : v / w * (1.0 - std::cos(th)), 1e-9);
+    // The same covariance as the true streams' increment (the corrected totals').
+    std::vector<OdometrySample> true_odo = odo;
+    std::vector<ImuSample> true_imu = imu;
+    for (OdometrySample& o : true_odo) {
+      o.distance_m *= k;
+      o.speed_mps *= k;
+    }
+    for (ImuSample& s : true_imu) s.yaw_rate -= b;
+    const MotionIncrement truth = MotionModel(true_odo, true_imu).Increment(0.0, duration);
+    EXPECT_LT((inc.covariance - truth.covariance).norm(), 1e-9 * truth.covariance.norm());
+    if (w == 0.0) {
+      const MotionIncrement raw = m.Increment(0.0, duration);
+      EXPECT_NEAR(k * raw.dy, v / b * (1.0 - std::cos(b * duration)), 1e-6);
+    }
+  }
+  // Over missing IMU data the rate stays 0: no gyro, no gyro bias.
+  std::vector<OdometrySample> odo;
+  std::vector<ImuSample> imu;
+  for (int i = 0; i <= 500; ++i) {
+    odo.push_back({0.01 * i, 0.1 * i, 10.0});
+    if (i <= 100 || i >= 400) imu.push_back({0.01 * i, b});
+  }
+  const MotionModel gappy(odo, imu);
+  const MotionIncrement gap = gappy.Increment(0.0, 5.0, MotionNoise{}, MotionCorrection{b, 1.0});
+  EXPECT_EQ(gap.status, MotionStatus::kDegraded);
+  EXPECT_NEAR(gap.missing_imu_s, 3.0, 1e-9);
+  EXPECT_NEAR(gap.dyaw, 0.0, 1e-12);
+  EXPECT_THROW(gappy.Increment(0.0, 1.0, MotionNoise{}, MotionCorrection{NAN, 1.0}), Error);
+}
+
 TEST(MotionModel, CircularMotionIsExact) {
   for (double w : {0.5, -0.8}) {
     const double v = 10.0, radius = v / w;
