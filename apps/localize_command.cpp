@@ -46,10 +46,11 @@ const char* kLocalizeUsage =
     "  --lidar-splat-sigma S  the LiDAR odometry's points splatted by a Gaussian of S pixels:\n"
     "                       0.7 keeps turns from being registered short; default 0 (bilinear)\n"
     "  --integrity on|off   fmt, fused: off fuses every match (no outlier rejection); default on\n"
-    "  --stated-noise on|off  the odometry and gyro noise D states (sensor.txt; a simulated\n"
-    "                       run states its simulator's) in place of the motion model's and the\n"
-    "                       localizer's defaults, and its IMU rates taken as D says they\n"
-    "                       are (gridloc::UseStatedNoise); default off\n"
+    "  --stated-noise auto|on|off  the odometry and gyro noise D states (sensor.txt; a\n"
+    "                       simulated run states its simulator's) in place of the motion\n"
+    "                       model's and the localizer's defaults, and its IMU rates taken as D\n"
+    "                       says they are (gridloc::UseStatedNoise); auto (the default): where\n"
+    "                       D states any\n"
     "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
     "                       matched (same frames, higher throughput); default on\n"
     "  --background-submaps on|off|auto  build the next submap on a worker thread ahead of\n"
@@ -231,7 +232,11 @@ int RunLocalize(int argc, char** argv) {
   }
   gridloc::LocalizerOptions options = gridloc::LocalizerOptionsFor(*ds);
   gridloc::MotionModelOptions motion_options;
-  const bool stated_noise = OnOff(args, "stated-noise", false);
+  const std::string stated = args.count("stated-noise") ? args["stated-noise"] : "auto";
+  if (stated != "auto" && stated != "on" && stated != "off")
+    Fail("--stated-noise must be auto, on or off");
+  const bool stated_noise =
+      stated == "on" || (stated == "auto" && gridloc::StatesAny(ds->sensor_noise()));
   if (stated_noise) gridloc::UseStatedNoise(*ds, &motion_options, &options);
   gridloc::MotionModel motion(odometry, ds->imu(), motion_options);
   if (args.count("synthetic-odometry")) motion = SyntheticMotion(*ds, args["synthetic-odometry"]);

@@ -79,6 +79,13 @@ inline constexpr SensorNoiseKey kSensorNoiseKeys[] = {
     {"yaw_sigma_per_m", &SensorNoise::yaw_sigma_per_m},
     {"lateral_sigma_per_m", &SensorNoise::lateral_sigma_per_m}};
 
+// Whether `noise` states any of its fields.
+inline bool StatesAny(const SensorNoise& noise) {
+  for (const SensorNoiseKey& k : kSensorNoiseKeys)
+    if (noise.*k.field) return true;
+  return false;
+}
+
 // `pose` followed by `increment` (expressed in the frame of `pose`).
 Pose2 ComposePlanar(const Pose2& pose, const Pose2& increment);
 // The increment from `from` to `to`, in the frame of `from` (the inverse of ComposePlanar).

@@ -124,3 +124,14 @@ for flag in range-exponent splat-sigma; do
   done
 done
 echo "range exponent, splat sigma: accepted at 1 and 0.7, refused when not a number or outside [0, 4]"
+
+# --stated-noise auto (the default) takes the noise a log states: the simulated run states its
+# simulator's (sensor.txt), so the fmt run above took it; a value other than auto, on or off is
+# refused.
+grep -q '"stated_noise": *"on"' "$dir/fmt.json" || { echo "stated noise not taken"; exit 1; }
+if "$bin" localize --dataset "$dir/run/localization" --map "$dir/map" --stated-noise maybe \
+  --out "$dir/b.txt" --report "$dir/b.json" 2> "$dir/err.txt"; then
+  echo "--stated-noise maybe accepted"; exit 1
+fi
+grep -q -- "--stated-noise must be auto, on or off" "$dir/err.txt" || { cat "$dir/err.txt"; exit 1; }
+echo "stated noise: taken by default from the simulated run's sensor.txt; 'maybe' refused"

@@ -73,6 +73,7 @@ TEST(Dataset, TakesTheNoiseItsSensorFileStates) {
   EXPECT_EQ(n.odometry_scale_sigma, 0.004);
   EXPECT_EQ(n.lateral_sigma_per_m, 0.0);
   EXPECT_FALSE(n.gyro_bias_sigma.has_value());
+  EXPECT_TRUE(StatesAny(n));
   const MotionNoise defaults;
   MotionModelOptions motion;
   LocalizerOptions localizer;
@@ -89,6 +90,7 @@ TEST(Dataset, TakesTheNoiseItsSensorFileStates) {
   const SensorNoise none = OpenDataset(MakeSimFolder("no_noise"))->sensor_noise();
   for (const SensorNoiseKey& k : kSensorNoiseKeys)
     EXPECT_FALSE((none.*k.field).has_value()) << k.key;
+  EXPECT_FALSE(StatesAny(none));  // (`localize --stated-noise auto` keeps the defaults)
 }
 
 TEST(Dataset, RealKittiIsAKittiDataset) {
