@@ -234,8 +234,7 @@ void Localizer::Reset(const Pose2& pose, double stamp, double sigma_xy, double s
   candidate_count_ = 0;
   status_ = TrackStatus::kTracking;
   initialized_ = true;
-  integrity_.Reset();
-  refused_match_.valid = false;
+  ResetIntegrity();
   field_->valid = false;
   last_gps_update_ = -INFINITY;
   gyro_heading_valid_ = false;
@@ -264,8 +263,7 @@ void Localizer::StartFromGps(std::vector<GpsFix> gps) {
   candidate_count_ = 0;
   initialized_ = true;
   field_->valid = false;
-  integrity_.Reset();
-  refused_match_.valid = false;
+  ResetIntegrity();
   last_gps_update_ = -INFINITY;
   gyro_heading_valid_ = false;
   dead_reckoning_active_ = false;
@@ -405,8 +403,7 @@ bool Localizer::Relocalize(const WeightedScan& scan, const SearchPrior& prior, F
   candidate_count_ = 0;
   Accept(m, scan.stamp);
   field_->valid = false;
-  integrity_.Reset();
-  refused_match_.valid = false;
+  ResetIntegrity();
   r->status = status_;
   r->pose = pose_;
   r->covariance = covariance_;
@@ -653,6 +650,11 @@ bool Localizer::GateAndFuse(bool odometry, double stamp, double dt, MotionIncrem
   inc->covariance = cov;
   r->lidar_odometry_fused = true;
   return true;
+}
+
+void Localizer::ResetIntegrity() {
+  integrity_.Reset();
+  refused_match_.valid = false;
 }
 
 MotionIncrement Localizer::CorrectedIncrement(double t0, double t1) const {

@@ -429,6 +429,9 @@ class Localizer {
   // taken out; with track_motion_errors its covariance takes the bias and scale terms from those
   // estimates' variances instead of the model's prior sigmas (which the estimates start from).
   MotionIncrement CorrectedIncrement(double t0, double t1) const;
+  // The integrity monitor forgets its reference match and the last refused one (a reset, a start
+  // from GPS, a relocalization).
+  void ResetIntegrity();
   // FuseLidarOdometry's gate (LocalizerOptions::lidar_odometry_gate) and fusion of r's
   // registration into `inc`, the increment over the dt seconds to `stamp`, with or without its
   // wheel odometry.

@@ -2,13 +2,15 @@
 // small simulated run (30 % of the parked cars changed since mapping), started from GPS alone:
 // the accuracy targets of the spectral issue, the integrity monitor against injected faults, GPS
 // fixes whose errors are correlated through an outage of the matches, the first match after an
-// outage, and LiDAR odometry gated against the wheel odometry.
+// outage and a lost track's re-anchored integrity monitor (with the noise the run states), and
+// LiDAR odometry gated against the wheel odometry.
 #include <gtest/gtest.h>
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <memory>
 
 #include "gridloc/error.hpp"
 #include "gridloc/localizer.hpp"
@@ -233,6 +235,19 @@ TEST(FmtTracking, AStandingVehicleKeepsItsPoseAndLearnsTheGyroBias) {
   EXPECT_NEAR(loc.yaw_rate_bias(), bias, 0.35 * bias) << "most of the bias learned";
 }
 
+// An fmt localizer on `ds` with `o` and the noise the run states (`localize --stated-noise on`),
+// without GPS fixes or relocalization.
+std::unique_ptr<Localizer> StatedNoiseFmt(const Engine& engine, MapManager& maps, const Dataset& ds,
+                                          LocalizerOptions o) {
+  o.method = LocalizerMethod::kFmt;
+  o.fuse_gps = false;
+  o.relocalize_when_lost = false;
+  MotionModelOptions m;
+  UseStatedNoise(ds, &m, &o);
+  return std::make_unique<Localizer>(engine, maps, ds.DefaultWeighting(),
+                                     MotionModel(ds.odometry(), ds.imu(), m), o);
+}
+
 // The first map match after an outage of 15 s is checked against the last one before it, over
 // the odometry between them with the estimated gyro bias and distance scale taken out. With the
 // noise the log states (`localize --stated-noise on`) that increment is trusted to a few
@@ -247,13 +262,8 @@ TEST(FmtTracking, TheFirstMatchAfterAnOutageIsAccepted) {
   MapManager maps(MapStore::Open(run.dir + "/map"));
   const int from = 200, to = 350;  // the outage: frames from .. to - 1
   ASSERT_GT(ds.size(), to + 10);
-  LocalizerOptions o = LocalizerOptionsFor(ds);
-  o.method = LocalizerMethod::kFmt;
-  o.fuse_gps = false;
-  o.relocalize_when_lost = false;
-  MotionModelOptions m;
-  UseStatedNoise(ds, &m, &o);
-  Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
+  const std::unique_ptr<Localizer> fmt = StatedNoiseFmt(engine, maps, ds, LocalizerOptionsFor(ds));
+  Localizer& loc = *fmt;
   loc.Reset(run.truth[0], ds.stamp(0), 0.05, 0.1 * kDeg);
   FrameResult f;
   for (int k = 0; k < to; ++k) f = testing::ProcessFrame(loc, ds, k, k < from);
@@ -274,9 +284,9 @@ TEST(FmtTracking, TheFirstMatchAfterAnOutageIsAccepted) {
 // The integrity monitor's reference is a match 0.4 m off (the scan shifted by 0.4 m, the first
 // match after a reset whose pose the match hardly moves): every right match after it is refused
 // against it, and the track is lost after lost_after frames. Lost, a match that agrees with the
-// previous refused one re-anchors the monitor on that one, and the track resumes. (Without, it
-// stayed lost: on the large run with the stated noise `fused` was lost for 500 frames behind
-// one wrong match, 3.8 m off at the end.)
+// previous refused one re-anchors the monitor on that one, and the track resumes. (Without it,
+// on the large run with the stated noise, `fused` was lost for 500 frames behind one wrong
+// match, 3.8 m off at the end.)
 TEST(FmtTracking, ALostTrackReanchorsOnTwoAgreeingMatches) {
   testing::SimRun& run = testing::SimulatedRun("small", 1, true);
   const Dataset& ds = *run.localization;
@@ -284,13 +294,9 @@ TEST(FmtTracking, ALostTrackReanchorsOnTwoAgreeingMatches) {
   MapManager maps(MapStore::Open(run.dir + "/map"));
   const int wrong = 199;
   LocalizerOptions o = LocalizerOptionsFor(ds);
-  o.method = LocalizerMethod::kFmt;
-  o.fuse_gps = false;
-  o.relocalize_when_lost = false;
   o.lost_after = 4;  // (the odometry's sigma since the wrong match grows: sooner than 10 frames)
-  MotionModelOptions m;
-  UseStatedNoise(ds, &m, &o);
-  Localizer loc(engine, maps, ds.DefaultWeighting(), MotionModel(ds.odometry(), ds.imu(), m), o);
+  const std::unique_ptr<Localizer> fmt = StatedNoiseFmt(engine, maps, ds, o);
+  Localizer& loc = *fmt;
   loc.Reset(run.truth[wrong - 1], ds.stamp(wrong - 1), 0.02, 0.01 * kDeg);
   Scan shifted = ds.ReadScan(wrong);
   shifted.stamp = ds.stamp(wrong);
