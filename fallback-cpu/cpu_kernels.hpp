@@ -45,10 +45,14 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
 // plane by the complex DFTs of its columns 0 .. width / 2 and FFTW's complex-to-real DFTs of its
 // rows, its values into the real parts and zeros into the imaginary ones, where the complex DFT
 // leaves rounding noise (256 x 256 on one thread: 0.30 against 0.33 ms; 512 x 512: 1.30 against
-// 1.48 ms). Planes of fewer than kRealDftMinPixels pixels by gl_fft_2d itself (128 x 128: as
-// fast either way).
+// 1.48 ms). The columns beyond `band` must be zero there (the cross power outside the low-pass's
+// band, GlSpectralParams::band_x; a negative band or one of width / 2 or more: none are): their
+// DFTs are skipped (at 256 x 256 with the default low-pass, 4 of 5 blocks of columns are left).
+// Planes of fewer than kRealDftMinPixels pixels by gl_fft_2d itself (128 x 128: as fast either
+// way).
 constexpr int64_t kRealDftMinPixels = int64_t{1} << 16;
-void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out);
+void gl_fft_2d_real(int width, int height, int images, int band, float scale, const float* in,
+                    float* out);
 // gl_fft_2d in place where only the columns 0 .. band and width - band .. width - 1 are read
 // afterwards (the cross power of a decimated surface, GlSpectralParams::decimate; 1 <= band <
 // width / 2): the row DFTs, then the DFTs of the blocks of columns that hold those columns only

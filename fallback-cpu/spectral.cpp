@@ -420,23 +420,27 @@ void gl_fft_2d(int width, int height, int images, int sign, float scale, const f
   Fft2d(width, height, images, sign, -1, scale, in, out);
 }
 
-void gl_fft_2d_real(int width, int height, int images, float scale, const float* in, float* out) {
+void gl_fft_2d_real(int width, int height, int images, int band, float scale, const float* in,
+                    float* out) {
   if (int64_t{width} * height < kRealDftMinPixels) {
     gl_fft_2d(width, height, images, +1, scale, in, out);
     return;
   }
   const size_t plane = 2 * static_cast<size_t>(width) * height;
   if (images > 1) gl_fft_2d(width, height, images - 1, +1, scale, in, out);
-  // The last plane's columns 0 .. width / 2 (whole blocks of them) by the complex DFT, then its
-  // rows by the complex-to-real one, in buffers of this thread (the DFTs overwrite them). (The
-  // columns out of place, from the input into the buffer without the copy, took 0.45 against
-  // 0.33 ms at 256 x 256 on one thread.)
+  // The last plane's columns 0 .. width / 2 that can be non-zero (0 .. band; whole blocks of
+  // them) by the complex DFT, zeros in the others up to width / 2, then its rows by the
+  // complex-to-real one, in buffers of this thread (the DFTs overwrite them). (The columns out of
+  // place, from the input into the buffer without the copy, took 0.45 against 0.33 ms at
+  // 256 x 256 on one thread.)
   static thread_local FftwBuffer spectrum_buffer, real_buffer;
   float* h = spectrum_buffer.Get(plane);
   float* r = real_buffer.Get(plane / 2);
   FftwPlans& f = FftwPlans::Get();
   const int cb = std::min(kFftBlock, width), rb = std::min(kFftBlock, height);
-  const int kept = std::min(width, (width / 2 / cb + 1) * cb);  // the blocks' columns
+  // The columns that can be non-zero, and the blocks' columns that hold them.
+  const int nonzero = band >= 0 && band < width / 2 ? band + 1 : width / 2 + 1;
+  const int kept = std::min(width, (nonzero + cb - 1) / cb * cb);
   const fftwf_plan columns = f.PlanMany(height, cb, width, 1, +1, h, h, f.ColumnRigor(height));
   const fftwf_plan rows = f.PlanManyC2r(width, rb, width);
   const float* src = in + plane * (images - 1);
@@ -446,10 +450,12 @@ void gl_fft_2d_real(int width, int height, int images, float scale, const float*
 #pragma omp parallel if (parallel)
   {
 #pragma omp for schedule(guided)
-    for (int y = 0; y < height; ++y)
+    for (int y = 0; y < height; ++y) {
+      float* row = h + 2 * static_cast<size_t>(y) * width;
       std::copy(src + 2 * static_cast<size_t>(y) * width,
-                src + 2 * static_cast<size_t>(y) * width + 2 * kept,
-                h + 2 * static_cast<size_t>(y) * width);
+                src + 2 * static_cast<size_t>(y) * width + 2 * kept, row);
+      std::fill(row + 2 * kept, row + 2 * std::max(kept, width / 2 + 1), 0.0f);
+    }
 #pragma omp for schedule(guided)
     for (int b = 0; b < kept / cb; ++b) {
       float* z = h + 2 * static_cast<size_t>(b) * cb;

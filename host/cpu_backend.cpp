@@ -64,7 +64,7 @@ class CpuSpectral final : public SpectralStages {
     // A lone last pair's Hermitian plane by the real DFT (timed as the FFT stage it stands for).
     if (p.num_pairs % 2)
       times_->Run("gl_fft_2d", [&] {
-        cpu::gl_fft_2d_real(sw, sh, gl_correlation_planes(&p), p.scale, cross, corr);
+        cpu::gl_fft_2d_real(sw, sh, gl_correlation_planes(&p), p.band_x, p.scale, cross, corr);
       });
     else
       GL_TWIN(*times_, gl_fft_2d, sw, sh, gl_correlation_planes(&p), +1, p.scale, cross, corr);

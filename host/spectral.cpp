@@ -92,13 +92,25 @@ std::vector<float> ShrinkImages(const float* images, int count, int width, int h
   return out;
 }
 
+// a b + c, fused where the target has a fast fused multiply-add (FP_FAST_FMAF: -march=native on
+// x86-64 with FMA), else the product and the sum: loops of it vectorize either way.
+inline float MulAdd(float a, float b, float c) {
+#ifdef FP_FAST_FMAF
+  return std::fma(a, b, c);
+#else
+  return a * b + c;
+#endif
+}
+
 // The images low-passed by the binomial filter of 9 taps, [1 8 28 56 70 56 28 8 1] / 256, along
 // each axis and sampled at every other pixel: pixel (x, y) of the result is the filter centred
 // on pixel (2 x, 2 y), zero beyond the borders (count images of width x height, both even, image m
 // at images[m]), the halves one after another in one array.
 // Each output row filters its nine input rows into one, splits that row into its even and odd
 // pixels, and filters those along x: loops over contiguous floats, which vectorize (the filter
-// read with a stride of 2 ran scalar, in 1.8x the time).
+// read with a stride of 2 ran scalar, in 1.8x the time). The taps by fused multiply-adds
+// (MulAdd): two 512^2 images in 0.83-0.88 of the time on the 2-core Xeon VM (AVX-512), where the
+// halving is a quarter of a 512^2 phase correlation on one thread.
 std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int width, int height) {
   const int w = width / 2, h = height / 2;
   constexpr float k0 = 1.0f / 256, k1 = 8.0f / 256, k2 = 28.0f / 256, k3 = 56.0f / 256,
@@ -121,8 +133,10 @@ std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int 
       }
       float* __restrict v = column.data();
       for (int x = 0; x < width; ++x)
-        v[x] = k0 * (a[0][x] + a[8][x]) + k1 * (a[1][x] + a[7][x]) + k2 * (a[2][x] + a[6][x]) +
-               k3 * (a[3][x] + a[5][x]) + k4 * a[4][x];
+        v[x] = MulAdd(
+            k0, a[0][x] + a[8][x],
+            MulAdd(k1, a[1][x] + a[7][x],
+                   MulAdd(k2, a[2][x] + a[6][x], MulAdd(k3, a[3][x] + a[5][x], k4 * a[4][x]))));
       float* __restrict e = phases.data();  // e[i + 2] = v[2 i]
       float* __restrict d = e + w + 4;      // d[i + 2] = v[2 i + 1]
       for (int i = 0; i < w; ++i) {
@@ -132,8 +146,10 @@ std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int 
       // v[2 x + 2 j] = e[x + j + 2], v[2 x + 2 j + 1] = d[x + j + 2]
       float* __restrict o = out.get() + static_cast<size_t>(r) * w;
       for (int x = 0; x < w; ++x)
-        o[x] = k0 * (e[x] + e[x + 4]) + k1 * (d[x] + d[x + 3]) + k2 * (e[x + 1] + e[x + 3]) +
-               k3 * (d[x + 1] + d[x + 2]) + k4 * e[x + 2];
+        o[x] = MulAdd(k0, e[x] + e[x + 4],
+                      MulAdd(k1, d[x] + d[x + 3],
+                             MulAdd(k2, e[x + 1] + e[x + 3],
+                                    MulAdd(k3, d[x + 1] + d[x + 2], k4 * e[x + 2]))));
     }
   }
   return out;

@@ -560,8 +560,8 @@ TEST_F(Parity, SpectralKernelsOnRealKittiImages) {
       ASSERT_EQ(p.num_pairs % 2, 1);
       const int sw = gl_surface_width(&p), sh = gl_surface_height(&p);
       std::vector<float> real_dft(twin.size());
-      cpu::gl_fft_2d_real(sw, sh, gl_correlation_planes(&p), p.scale, b.cross_power.data(),
-                          real_dft.data());
+      cpu::gl_fft_2d_real(sw, sh, gl_correlation_planes(&p), p.band_x, p.scale,
+                          b.cross_power.data(), real_dft.data());
       if (int64_t{sw} * sh >= cpu::kRealDftMinPixels) {
         EXPECT_LE(MaxAbsDiff(real_dft, twin) / MaxAbs(twin), 1e-6) << "gl_fft_2d_real";
         const size_t last = 2 * static_cast<size_t>(gl_correlation_planes(&p) - 1) * sw * sh;

@@ -232,6 +232,49 @@ TEST(SpectralTwin, FftOfEveryLayoutMatchesADoublePrecisionDft) {
   }
 }
 
+// The inverse whose last plane is Hermitian (gl_fft_2d_real): its real parts are the complex
+// inverse's and its imaginary parts zero, where the columns beyond the band (|kx| > band) are
+// zero as the low-pass leaves them: bands that end inside a block of columns, on a block's last
+// column, just below width / 2, and none. The first plane is a general one (the complex DFT's).
+TEST(SpectralTwin, RealInverseOfABandLimitedSpectrumIsTheComplexOnes) {
+  for (auto [w, h] : {std::pair{256, 256}, std::pair{512, 128}}) {
+    for (int band : {-1, 31, 123 * w / 256, w / 2 - 1}) {
+      SCOPED_TRACE(std::to_string(w) + " x " + std::to_string(h) + ", band " +
+                   std::to_string(band));
+      const size_t plane = 2 * static_cast<size_t>(w) * h;
+      std::mt19937 rng(11);
+      std::uniform_real_distribution<float> u(-1.0f, 1.0f);
+      std::vector<float> in(2 * plane, 0.0f);
+      for (size_t i = 0; i < plane; ++i) in[i] = u(rng);
+      for (size_t i = plane; i < 2 * plane; i += 2) in[i] = u(rng);  // a real image
+      cpu::gl_fft_2d(w, h, 1, -1, 1.0f, in.data() + plane, in.data() + plane);
+      if (band >= 0)
+        for (int y = 0; y < h; ++y)
+          for (int x = band + 1; x < w - band; ++x)
+            for (int c = 0; c < 2; ++c) in[plane + 2 * (static_cast<size_t>(y) * w + x) + c] = 0;
+      const float scale = 1.0f / (w * h);
+      std::vector<float> want(2 * plane), got(2 * plane, 1.0f);
+      cpu::gl_fft_2d(w, h, 2, +1, scale, in.data(), want.data());
+      const std::vector<float> kept = in;
+      cpu::gl_fft_2d_real(w, h, 2, band, scale, in.data(), got.data());
+      EXPECT_EQ(in, kept) << "the input was changed";
+      double err = 0.0, top = 0.0;
+      for (size_t i = 0; i < plane; ++i) {
+        err = std::max(err, std::abs(static_cast<double>(got[i]) - want[i]));
+        top = std::max(top, std::abs(static_cast<double>(want[i])));
+      }
+      EXPECT_LT(err, 1e-6 * top) << "the general plane";
+      err = top = 0.0;
+      for (size_t i = plane; i < 2 * plane; i += 2) {
+        err = std::max(err, std::abs(static_cast<double>(got[i]) - want[i]));
+        top = std::max(top, std::abs(static_cast<double>(want[i])));
+        ASSERT_EQ(got[i + 1], 0.0f) << "an imaginary part at " << (i - plane) / 2;
+      }
+      EXPECT_LT(err, 1e-6 * top);
+    }
+  }
+}
+
 // GRIDLOC_FFTW_RIGOR: FFTW_MEASURE by default. ctest runs this test again under `patient` (plans
 // searched harder, into a wisdom file of their own: the same shift) and under a value it does
 // not take (refused by name, with the values it takes, and no correlation): tests/CMakeLists.txt.
