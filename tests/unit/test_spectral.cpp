@@ -258,19 +258,19 @@ TEST(SpectralTwin, RealInverseOfABandLimitedSpectrumIsTheComplexOnes) {
       const std::vector<float> kept = in;
       cpu::gl_fft_2d_real(w, h, 2, band, scale, in.data(), got.data());
       EXPECT_EQ(in, kept) << "the input was changed";
-      double err = 0.0, top = 0.0;
-      for (size_t i = 0; i < plane; ++i) {
-        err = std::max(err, std::abs(static_cast<double>(got[i]) - want[i]));
-        top = std::max(top, std::abs(static_cast<double>(want[i])));
-      }
-      EXPECT_LT(err, 1e-6 * top) << "the general plane";
-      err = top = 0.0;
-      for (size_t i = plane; i < 2 * plane; i += 2) {
-        err = std::max(err, std::abs(static_cast<double>(got[i]) - want[i]));
-        top = std::max(top, std::abs(static_cast<double>(want[i])));
-        ASSERT_EQ(got[i + 1], 0.0f) << "an imaginary part at " << (i - plane) / 2;
-      }
-      EXPECT_LT(err, 1e-6 * top);
+      // The largest |got - want| over values i0, i0 + stride, ... < i1, relative to max |want|.
+      const auto error = [&](size_t i0, size_t i1, size_t stride) {
+        double err = 0.0, top = 0.0;
+        for (size_t i = i0; i < i1; i += stride) {
+          err = std::max(err, std::abs(static_cast<double>(got[i]) - want[i]));
+          top = std::max(top, std::abs(static_cast<double>(want[i])));
+        }
+        return err / top;
+      };
+      EXPECT_LT(error(0, plane, 1), 1e-6) << "the general plane";
+      EXPECT_LT(error(plane, 2 * plane, 2), 1e-6) << "the Hermitian plane's real parts";
+      for (size_t i = plane + 1; i < 2 * plane; i += 2)
+        ASSERT_EQ(got[i], 0.0f) << "an imaginary part at " << (i - plane) / 2;
     }
   }
 }
