@@ -1,6 +1,7 @@
-// CPU twin of kernels/score_candidates.cl. The candidates go out in chunks of 16 as threads
-// free up: a thread the machine preempts no longer holds back half of a call (identical
-// tracking-window calls, 4 alternated runs on the 2-core VM: p99 26-37 ms instead of 63-84 ms).
+// CPU twin of kernels/score_candidates.cl. The work-items go out one at a time as threads free
+// up (a window scoring work-item is 16 candidates, a listed one 16 in a chunk): a thread the
+// machine preempts no longer holds back half of a call (identical tracking-window calls, 4
+// alternated runs on the 2-core VM: p99 26-37 ms instead of 63-84 ms).
 #include "fallback-cpu/cpu_kernels.hpp"
 
 namespace gridloc::cpu {
@@ -19,8 +20,9 @@ void gl_rotate_points(const GlScoreParams& p, const float* points4, const float*
 
 void gl_score_candidates(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,
                          const uint16_t* field, int64_t* scores) {
-#pragma omp parallel for schedule(dynamic, 16)
-  for (int c = 0; c < p.num_candidates; ++c) scores[c] = gl_score_candidate(&p, cells, wq, field, c);
+  const int items = gl_score_run_items(&p);
+#pragma omp parallel for schedule(dynamic, 1)
+  for (int g = 0; g < items; ++g) gl_score_run_item(&p, cells, wq, field, g, scores);
 }
 
 void gl_score_candidate_list(const GlScoreParams& p, const int32_t* cells, const int32_t* wq,

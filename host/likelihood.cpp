@@ -29,42 +29,54 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
     gauss[d] =
         static_cast<float>(std::exp(-0.5 * d * d / (options.sigma_cells * options.sigma_cells)));
   const int w = g.width, h = g.height;
-  // Both passes take one offset at a time over a whole row (contiguous, so the loops vectorize);
-  // the maxima of the same products in any order are the same floats.
-  std::vector<float> rows(static_cast<size_t>(g.cells()));
-  const uint8_t* m = value.data();
-#pragma omp parallel for schedule(static)
-  for (int y = 0; y < h; ++y) {
-    const uint8_t* __restrict row = m + static_cast<int64_t>(y) * w;
-    float* __restrict out = rows.data() + static_cast<int64_t>(y) * w;
-    std::fill(out, out + w, 0.0f);
-    for (int dx = -r; dx <= r; ++dx) {
-      const float wd = gauss[dx < 0 ? -dx : dx];
-      const int lo = std::max(0, -dx), hi = std::min(w, w - dx);
-      const uint8_t* __restrict src = row + dx;
-      for (int x = lo; x < hi; ++x) out[x] = std::max(out[x], static_cast<float>(src[x]) * wd);
-    }
-  }
   LikelihoodField field;
   field.geometry = g;
   field.value.assign(static_cast<size_t>(g.cells()), 0);
   const float scale = static_cast<float>(LikelihoodField::kLikelihoodMax) / 255.0f;
+  // Blocks of output rows, each with a ring of the 2 r + 1 row-pass rows its rows need (2 r rows
+  // computed twice at a block's start), so the row pass's floats stay in the cache instead of
+  // making a float copy of the whole grid. Both passes take one offset at a time over a whole
+  // row (contiguous, so the loops vectorize); the maxima of the same products in any order are
+  // the same floats.
+  const int taps = 2 * r + 1;
+  constexpr int kBlockRows = 128;
+  const int blocks = (h + kBlockRows - 1) / kBlockRows;
+  const uint8_t* m = value.data();
 #pragma omp parallel
   {
-    std::vector<float> best(w);
-#pragma omp for schedule(static)
-    for (int y = 0; y < h; ++y) {
-      float* __restrict b = best.data();
-      std::fill(b, b + w, 0.0f);
-      for (int dy = std::max(-r, -y); dy <= std::min(r, h - 1 - y); ++dy) {
-        const float* __restrict in = rows.data() + static_cast<int64_t>(y + dy) * w;
-        const float wd = gauss[dy < 0 ? -dy : dy];
-        for (int x = 0; x < w; ++x) b[x] = std::max(b[x], in[x] * wd);
+    std::vector<float> ring(static_cast<size_t>(taps) * w), cells(w), best(w);
+    const auto row_pass = [&](int y) {
+      const uint8_t* __restrict row = m + static_cast<int64_t>(y) * w;
+      float* __restrict c = cells.data();
+      for (int x = 0; x < w; ++x) c[x] = static_cast<float>(row[x]);
+      float* __restrict out = ring.data() + static_cast<int64_t>(y % taps) * w;
+      std::fill(out, out + w, 0.0f);
+      for (int dx = -r; dx <= r; ++dx) {
+        const float wd = gauss[dx < 0 ? -dx : dx];
+        const int lo = std::max(0, -dx), hi = std::min(w, w - dx);
+        const float* __restrict src = c + dx;
+        for (int x = lo; x < hi; ++x) out[x] = std::max(out[x], src[x] * wd);
       }
-      uint16_t* out = field.value.data() + static_cast<int64_t>(y) * w;
-      for (int x = 0; x < w; ++x)
-        out[x] = static_cast<uint16_t>(
-            std::min(std::rint(b[x] * scale), static_cast<float>(LikelihoodField::kLikelihoodMax)));
+    };
+#pragma omp for schedule(dynamic, 1)
+    for (int block = 0; block < blocks; ++block) {
+      const int y0 = block * kBlockRows, y1 = std::min(h, y0 + kBlockRows);
+      int next = std::max(0, y0 - r);  // the next row for the ring
+      for (int y = y0; y < y1; ++y) {
+        const int lo = std::max(0, y - r), hi = std::min(h - 1, y + r);
+        for (; next <= hi; ++next) row_pass(next);
+        float* __restrict b = best.data();
+        std::fill(b, b + w, 0.0f);
+        for (int yy = lo; yy <= hi; ++yy) {
+          const float* __restrict in = ring.data() + static_cast<int64_t>(yy % taps) * w;
+          const float wd = gauss[yy < y ? y - yy : yy - y];
+          for (int x = 0; x < w; ++x) b[x] = std::max(b[x], in[x] * wd);
+        }
+        uint16_t* out = field.value.data() + static_cast<int64_t>(y) * w;
+        for (int x = 0; x < w; ++x)
+          out[x] = static_cast<uint16_t>(std::min(
+              std::rint(b[x] * scale), static_cast<float>(LikelihoodField::kLikelihoodMax)));
+      }
     }
   }
   return field;

@@ -898,7 +898,7 @@ class OpenClBackend final : public internal::Backend {
                cl::NDRange(RoundUp(per_angle, score_.group), static_cast<size_t>(p.num_angles)),
                cl::NDRange(score_.group, 1));
       } else {
-        Launch(queue_, *profiler_, score_, candidates);
+        Launch(queue_, *profiler_, score_, static_cast<size_t>(gl_score_run_items(&p)));
       }
       out->scores.resize(candidates);
       if (out->keep_cells) {

@@ -4,10 +4,8 @@
 
 #include <Eigen/Eigenvalues>
 #include <algorithm>
-#include <array>
 #include <cmath>
 #include <limits>
-#include <map>
 
 #include "gridloc/error.hpp"
 #include "host/branch_bound.hpp"
@@ -23,28 +21,47 @@ int AngularHalf(const SearchParameters& s) {
 
 WeightedCloud MergePoints(const WeightedCloud& cloud, double cell_m, double max_range_m,
                           const std::string& what) {
+  // Each cell's sums in the scan's order, found through an open-addressing table of cell
+  // indices (a tree map of the cells took a tenth of an ml run), then the cells sorted by key.
+  struct Cell {
+    int64_t ix, iy;
+    double sx, sy, sw;
+  };
   WeightedCloud out;
   out.stamp = cloud.stamp;
   const double r2 = max_range_m * max_range_m;
-  std::map<std::pair<int64_t, int64_t>, std::array<double, 3>> cells;
+  size_t capacity = 16;
+  while (capacity < 2 * cloud.points.size()) capacity *= 2;
+  std::vector<int32_t> slots(capacity, -1);
+  std::vector<Cell> cells;
   int64_t index = 0;
   for (const WeightedPoint& p : cloud.points) {
     if (!std::isfinite(p.x) || !std::isfinite(p.y) || !std::isfinite(p.z) || !std::isfinite(p.w))
       throw Error(ErrorCode::kInvalidInput, what + ": non-finite weighted point");
     if (!(p.w > 0.0f) || static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y > r2)
       continue;
-    const auto key = cell_m > 0.0 ? std::make_pair(static_cast<int64_t>(std::floor(p.x / cell_m)),
-                                                   static_cast<int64_t>(std::floor(p.y / cell_m)))
-                                  : std::make_pair(index++, int64_t{0});
-    auto& c = cells[key];
-    c[0] += static_cast<double>(p.w) * p.x;
-    c[1] += static_cast<double>(p.w) * p.y;
-    c[2] += p.w;
+    const int64_t ix = cell_m > 0.0 ? static_cast<int64_t>(std::floor(p.x / cell_m)) : index++;
+    const int64_t iy = cell_m > 0.0 ? static_cast<int64_t>(std::floor(p.y / cell_m)) : 0;
+    const uint64_t h = (static_cast<uint64_t>(ix) * 0x9E3779B97F4A7C15ULL) ^
+                       (static_cast<uint64_t>(iy) * 0xC2B2AE3D27D4EB4FULL);
+    size_t slot = static_cast<size_t>(h ^ (h >> 29)) & (capacity - 1);
+    while (slots[slot] >= 0 && (cells[slots[slot]].ix != ix || cells[slots[slot]].iy != iy))
+      slot = (slot + 1) & (capacity - 1);
+    if (slots[slot] < 0) {
+      slots[slot] = static_cast<int32_t>(cells.size());
+      cells.push_back({ix, iy, 0.0, 0.0, 0.0});
+    }
+    Cell& c = cells[slots[slot]];
+    c.sx += static_cast<double>(p.w) * p.x;
+    c.sy += static_cast<double>(p.w) * p.y;
+    c.sw += p.w;
   }
+  std::sort(cells.begin(), cells.end(),
+            [](const Cell& a, const Cell& b) { return a.ix != b.ix ? a.ix < b.ix : a.iy < b.iy; });
   out.points.reserve(cells.size());
-  for (const auto& [key, c] : cells)
-    out.points.push_back({static_cast<float>(c[0] / c[2]), static_cast<float>(c[1] / c[2]), 0.0f,
-                          static_cast<float>(c[2])});
+  for (const Cell& c : cells)
+    out.points.push_back({static_cast<float>(c.sx / c.sw), static_cast<float>(c.sy / c.sw), 0.0f,
+                          static_cast<float>(c.sw)});
   return out;
 }
 

@@ -16,6 +16,9 @@ namespace gridloc::internal {
 // Quantized weights: the largest weight maps to this (sum w_q * L_max fits 64 bits for 2^31
 // points).
 constexpr int32_t kScoreWeightMax = 4096;
+// gl_score_run_item sums GL_SCORE_BLOCK products w_q * L in 32 bits.
+static_assert(int64_t{kScoreWeightMax} * 65535 * GL_SCORE_BLOCK < (int64_t{1} << 32),
+              "the window scoring's 32-bit block sums would overflow");
 
 // The positive-weight points of `cloud` within max_range_m of the sensor (horizontally), merged
 // per cell_m x cell_m cell of the sensor frame: weighted centroid, summed weight, z 0, sorted by

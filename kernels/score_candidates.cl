@@ -1,5 +1,5 @@
 /* Candidate-pose scoring (Guo §IV-B eqs. 9-10): points rotated once per heading, then each
- * candidate is a pure integer gather from the likelihood field.
+ * candidate's score is a sum of integer products with the likelihood field.
  * CPU twin: fallback-cpu/score_candidates.cpp; the per-item math is in common/score_candidates.h. */
 #pragma OPENCL FP_CONTRACT OFF
 
@@ -20,15 +20,15 @@ __kernel void gl_rotate_points(const GlScoreParams p, __global const float4* poi
   cells[2 * g + 1] = iy;
 }
 
-/* One work-item per candidate pose: its integer score (Guo eq. 10 before normalization).
- * Neighbouring work-items share the heading and read the same point cells, their gathers hit
- * neighbouring field cells. */
+/* One work-item per run of GL_SCORE_LANES candidates in two window rows of one heading
+ * (gl_score_run_item): each point's rotated cell is read once for all of them, and their field
+ * cells are two short runs of field rows. The global size is gl_score_run_items. */
 __kernel void gl_score_candidates(const GlScoreParams p, __global const int* cells,
                                   __global const int* wq, __global const ushort* field,
                                   __global long* scores) {
-  const int c = get_global_id(0);
-  if (c >= p.num_candidates) return;
-  scores[c] = gl_score_candidate(&p, cells, wq, field, c);
+  const int g = get_global_id(0);
+  if (g >= gl_score_run_items(&p)) return;
+  gl_score_run_item(&p, cells, wq, field, g, scores);
 }
 
 #ifndef GL_SCORE_TILE

@@ -4,9 +4,12 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <map>
 #include <random>
 
+#include "host/scan_match.hpp"
 #include "tests/support/inputs.hpp"
 
 namespace gridloc {
@@ -55,7 +58,7 @@ TEST(LikelihoodField, EqualsTheMaxOverTheSquareCellByCell) {
   GridGeometry geo;
   geo.resolution = kRes;
   geo.width = 37;
-  geo.height = 23;
+  geo.height = 300;  // more than two of the implementation's blocks of 128 rows
   Grid grid(geo);
   std::mt19937 rng(4);
   std::uniform_int_distribution<int> v(0, 255), sparse(0, 9);
@@ -284,6 +287,65 @@ TEST_P(ScoreCandidates, RefusesBadInput) {
   p.sigma_xy = std::nan("");
   EXPECT_THROW(engine_.ScoreCandidates(cloud, field, {}, Window(), p), Error);
   EXPECT_THROW(engine_.ScoreCandidates(cloud, LikelihoodField{}, {}, Window()), Error);
+}
+
+// The scoring's point merge (the ml tracker's and the pose initialization's inputs): per cell the
+// weighted centroid and the summed weight, sorted by cell, as a tree map of the cells computes
+// them; the scan's order does not matter; points out of range or without weight are dropped and
+// non-finite ones refused.
+TEST(MergePoints, WeightedCentroidsPerCellSortedByCell) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<float> coord(-30.0f, 30.0f), weight(0.0f, 2.0f);
+  WeightedCloud cloud;
+  for (int i = 0; i < 20000; ++i)
+    cloud.points.push_back({coord(rng), coord(rng), coord(rng), i % 7 == 0 ? 0.0f : weight(rng)});
+  const double cell = 0.4, range = 25.0;
+  std::map<std::pair<int64_t, int64_t>, std::array<double, 3>> expected;
+  for (const WeightedPoint& p : cloud.points) {
+    if (!(p.w > 0.0f) ||
+        static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y > range * range)
+      continue;
+    auto& c = expected[{static_cast<int64_t>(std::floor(p.x / cell)),
+                        static_cast<int64_t>(std::floor(p.y / cell))}];
+    c[0] += static_cast<double>(p.w) * p.x;
+    c[1] += static_cast<double>(p.w) * p.y;
+    c[2] += p.w;
+  }
+  const WeightedCloud merged = internal::MergePoints(cloud, cell, range, "test");
+  ASSERT_EQ(merged.points.size(), expected.size());
+  ASSERT_GT(expected.size(), 5000u);  // cells with several points and cells with one
+  size_t i = 0;
+  for (const auto& [key, c] : expected) {
+    const WeightedPoint& q = merged.points[i++];
+    EXPECT_EQ(q.x, static_cast<float>(c[0] / c[2]));
+    EXPECT_EQ(q.y, static_cast<float>(c[1] / c[2]));
+    EXPECT_EQ(q.z, 0.0f);
+    EXPECT_EQ(q.w, static_cast<float>(c[2]));
+  }
+  // Reversed, the cells are the same (their sums in another order: equal to rounding).
+  WeightedCloud reversed = cloud;
+  std::reverse(reversed.points.begin(), reversed.points.end());
+  const WeightedCloud again = internal::MergePoints(reversed, cell, range, "test");
+  ASSERT_EQ(again.points.size(), merged.points.size());
+  for (size_t k = 0; k < again.points.size(); ++k) {
+    EXPECT_NEAR(again.points[k].x, merged.points[k].x, 1e-5);
+    EXPECT_NEAR(again.points[k].w, merged.points[k].w, 1e-3);
+  }
+  // cell_m 0 keeps every point in range, in the scan's order.
+  const WeightedCloud kept = internal::MergePoints(cloud, 0.0, range, "test");
+  size_t in_range = 0;
+  for (const WeightedPoint& p : cloud.points)
+    if (p.w > 0.0f &&
+        static_cast<double>(p.x) * p.x + static_cast<double>(p.y) * p.y <= range * range) {
+      ASSERT_LT(in_range, kept.points.size());
+      EXPECT_EQ(kept.points[in_range].x, p.x);
+      EXPECT_EQ(kept.points[in_range].w, p.w);
+      ++in_range;
+    }
+  EXPECT_EQ(kept.points.size(), in_range);
+  EXPECT_TRUE(internal::MergePoints(WeightedCloud{}, cell, range, "test").points.empty());
+  cloud.points[123].y = std::nanf("");
+  EXPECT_THROW(internal::MergePoints(cloud, cell, range, "test"), Error);
 }
 
 INSTANTIATE_TEST_SUITE_P(Backends, ScoreCandidates, ::testing::ValuesIn(testing::BackendKinds()),
