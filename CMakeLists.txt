@@ -85,6 +85,14 @@ if(GRIDLOC_NATIVE AND GRIDLOC_HAVE_MARCH_NATIVE)
   list(APPEND GRIDLOC_TWIN_FLAGS -march=native)
 endif()
 set_source_files_properties(${GRIDLOC_TWIN_SOURCES} PROPERTIES COMPILE_OPTIONS "${GRIDLOC_TWIN_FLAGS}")
+# The scoring twin without AVX-512 (its 8 x 64-bit sums otherwise take 512-bit registers): on the
+# Skylake-SP VM, ml's scoring kernel took 0.65-0.75 of the time and the weighting after it less
+# too (frames 0:3000, three alternated pairs; bench/RESULTS.md). Harmless where there is none.
+check_cxx_compiler_flag(-mno-avx512f GRIDLOC_HAVE_NO_AVX512F)
+if(GRIDLOC_HAVE_NO_AVX512F)
+  set_property(SOURCE ${CMAKE_CURRENT_SOURCE_DIR}/fallback-cpu/score_candidates.cpp APPEND
+               PROPERTY COMPILE_OPTIONS -mno-avx512f)
+endif()
 if(GRIDLOC_HAVE_OPENCL)
   target_compile_definitions(gridloc PRIVATE GRIDLOC_HAVE_OPENCL=1 CL_HPP_TARGET_OPENCL_VERSION=120
                                              CL_HPP_MINIMUM_OPENCL_VERSION=120 CL_HPP_ENABLE_EXCEPTIONS=1)
