@@ -51,8 +51,10 @@ const char* kLocalizeUsage =
     "                       model's and the localizer's defaults, and its IMU rates taken as D\n"
     "                       says they are (gridloc::UseStatedNoise); auto (the default): where\n"
     "                       D states any\n"
-    "  --pipeline on|off    read and weight the next scan on a worker while this one is\n"
-    "                       matched (same frames, higher throughput); default on\n"
+    "  --pipeline on|off|auto  read and weight the next scan on a worker while this one is\n"
+    "                       matched (same frames); auto (default): on for fmt and fused, and\n"
+    "                       for ml on more than 2 hardware threads (on 2 it buys ml 11-18 %\n"
+    "                       more frames/s for half as much latency again)\n"
     "  --background-submaps on|off|auto  build the next submap on a worker thread ahead of\n"
     "                       the vehicle; off builds it in the frame that needs it; auto\n"
     "                       (default): ahead for fmt and fused, and for ml on more than 2\n"
@@ -255,7 +257,12 @@ int RunLocalize(int argc, char** argv) {
   if (args.count("tracking-search"))
     options.tracking_search = gridloc::ParseTrackingSearch(args["tracking-search"]);
   // The pipeline reads and weighs every scan ahead; an outage's scans are not to be matched.
-  const bool pipelined = OnOff(args, "pipeline", true) && outage_every == 0;
+  const bool pipelined =
+      gridloc::UsesFramePipeline(args.count("pipeline")
+                                     ? gridloc::ParseFramePipelineChoice(args["pipeline"])
+                                     : gridloc::FramePipelineChoice::kAuto,
+                                 options.method, std::thread::hardware_concurrency()) &&
+      outage_every == 0;
   options.faults = faults;
   gridloc::Localizer loc(engine, maps, ds->DefaultWeighting(), motion, options);
   if (args.count("init")) {
@@ -283,7 +290,7 @@ int RunLocalize(int argc, char** argv) {
   auto last_print = start;
   // The frame pipeline: scan k + 1 read and weighted on a worker (with its own engine, the
   // weighting stage's backend) while scan k is matched; off: one scan after the other. Same
-  // frames either way; on the large run (2 cores, CPU twins) 130 instead of 108 frames/s.
+  // frames either way (gridloc::UsesFramePipeline says when it pays).
   std::unique_ptr<gridloc::FramePipeline> pipeline;
   if (pipelined)
     pipeline = std::make_unique<gridloc::FramePipeline>(

@@ -108,27 +108,64 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   Require(!weights || has_weights, "weight channel on a values-only map");
   const double inner = o.max_range_m - o.taper_m;
   const double range2 = o.max_range_m * o.max_range_m, inner2 = inner * inner;
-  // Per row only the columns of the submap and (to a cell's margin) of the disc.
+  // The border's raised cosine over r^2 in [inner^2, range^2], tabulated at kTaper + 1 points
+  // and interpolated linearly (within 1e-7 of it at 3 m of 25; a cosine per pixel of the ring
+  // was a tenth of the stage's host time): 1 up to inner^2, 0 from range^2 on, both exactly.
+  constexpr int kTaper = 2048;
+  double taper[kTaper + 1] = {1.0};
+  const double step2 = (range2 - inner2) / kTaper;
+  if (o.taper_m > 0.0)
+    for (int k = 1; k <= kTaper; ++k)
+      taper[k] =
+          k == kTaper
+              ? 0.0
+              : 0.5 * (1.0 + std::cos(M_PI * (std::sqrt(inner2 + k * step2) - inner) / o.taper_m));
+  const double per_step2 = o.taper_m > 0.0 ? 1.0 / step2 : 0.0;
+  const auto tapered = [&](double v, double r2) {
+    const double u = std::clamp((r2 - inner2) * per_step2, 0.0, 1.0 * kTaper);
+    const int k = std::min(static_cast<int>(u), kTaper - 1);
+    const double t = o.taper_m > 0.0 ? taper[k] + (u - k) * (taper[k + 1] - taper[k])
+                                     : (r2 < range2 ? 1.0 : 0.0);
+    return v > 0.0 ? v * t : 0.0;
+  };
+  // Per row only the columns of the submap and (to a cell's margin) of the disc; within the
+  // inner disc (to a cell's margin) the cells as they are.
   const int i_lo = std::max(0, -ox), i_hi = std::min(n, sg.width - ox);
+  const double x0 = prediction.x - win.origin_x - 0.5 * res;  // i at wx = 0
   for (int j = std::max(0, -oy); j < std::min(n, sg.height - oy); ++j) {
     const int sy = oy + j;
     const double wy = win.origin_y + (j + 0.5) * res - prediction.y;
     if (wy * wy >= range2) continue;
     const double half = std::sqrt(range2 - wy * wy);
-    const double x0 = prediction.x - win.origin_x - 0.5 * res;  // i at wx = 0
     const int a = std::max(i_lo, static_cast<int>(std::floor((x0 - half) / res)));
     const int b = std::min(i_hi, static_cast<int>(std::ceil((x0 + half) / res)) + 1);
-    for (int i = a; i < b; ++i) {
-      const double wx = win.origin_x + (i + 0.5) * res - prediction.x;
-      const double r2 = wx * wx + wy * wy;
-      if (r2 >= range2) continue;
-      const double v = cell(static_cast<int64_t>(sy) * sg.width + ox + i, weights);
-      if (v <= 0.0) continue;
-      const double taper =
-          r2 <= inner2 ? 1.0 : 0.5 * (1.0 + std::cos(M_PI * (std::sqrt(r2) - inner) / o.taper_m));
-      reference.at(i, j) = static_cast<float>(v * taper);
-      m.map_mass += v * taper;
+    int ia = b, ib = b;  // the inner disc's columns
+    if (wy * wy < inner2) {
+      const double h = std::sqrt(inner2 - wy * wy);
+      ia = std::clamp(static_cast<int>(std::ceil((x0 - h) / res)) + 1, a, b);
+      ib = std::clamp(static_cast<int>(std::floor((x0 + h) / res)) - 1, ia, b);
     }
+    const int64_t row = static_cast<int64_t>(sy) * sg.width + ox;
+    float* out = &reference.at(0, j);
+    double mass = 0.0;
+    const auto ring = [&](int from, int to) {
+      for (int i = from; i < to; ++i) {
+        const double wx = win.origin_x + (i + 0.5) * res - prediction.x;
+        const double vt = tapered(cell(row + i, weights), wx * wx + wy * wy);
+        out[i] = static_cast<float>(vt);
+        mass += vt;
+      }
+    };
+    ring(a, ia);
+#pragma omp simd reduction(+ : mass)
+    for (int i = ia; i < ib; ++i) {
+      const double v = cell(row + i, weights);
+      const double vt = v > 0.0 ? v : 0.0;
+      out[i] = static_cast<float>(vt);
+      mass += vt;
+    }
+    ring(ib, b);
+    m.map_mass += mass;
   }
   if (!(m.map_mass > 0.0))
     throw Error(ErrorCode::kInvalidInput, "fmt matcher: the map is empty around the prediction");

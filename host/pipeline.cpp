@@ -10,6 +10,20 @@
 
 namespace gridloc {
 
+FramePipelineChoice ParseFramePipelineChoice(const std::string& name) {
+  if (name == "auto") return FramePipelineChoice::kAuto;
+  if (name == "on") return FramePipelineChoice::kOn;
+  if (name == "off") return FramePipelineChoice::kOff;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown frame pipeline choice '" + name + "' (on | off | auto)");
+}
+
+bool UsesFramePipeline(FramePipelineChoice choice, LocalizerMethod method,
+                       unsigned hardware_threads) {
+  if (choice != FramePipelineChoice::kAuto) return choice == FramePipelineChoice::kOn;
+  return method != LocalizerMethod::kMl || hardware_threads > 2;
+}
+
 FramePipeline::FramePipeline(const Dataset& dataset, Localizer& localizer,
                              const EngineOptions& weighting_engine, int first, int last)
     : dataset_(dataset),

@@ -39,8 +39,20 @@ void CheckSameSize(const Image& reference, const Image& moving) {
                     std::to_string(moving.width) + " x " + std::to_string(moving.height) + ")");
 }
 
+// Frequency weights over the n bins of images halved by HalveImages, divided by the response of
+// its filter, cos^8(pi f) at f = k / (2 n) cycles per full-size pixel (at least 1 / 16 over the
+// halves' bins): POMF keeps the moving image's magnitude, which the halving low-passed.
+void UndoHalvingResponse(std::vector<float>* weights) {
+  const int n = static_cast<int>(weights->size());
+  for (int k = 0; k < n; ++k) {
+    const double c = std::cos(M_PI * gl_signed_frequency(k, n) / (2.0 * n));
+    const double c2 = c * c, c4 = c2 * c2;
+    (*weights)[k] = static_cast<float>((*weights)[k] / (c4 * c4));
+  }
+}
+
 // Runs the pairs over one reference and num_moving moving images on the engine's backend
-// (scales: PrepareSpectral's).
+// (scales: PrepareSpectral's; halved: the images are HalveImages', SpectralInput::halved).
 std::vector<internal::SpectralPeak> Correlate(
     const Engine& engine, int width, int height, const float* reference, const float* moving,
     int num_moving, const std::vector<internal::PairSpec>& pairs,
@@ -50,6 +62,10 @@ std::vector<internal::SpectralPeak> Correlate(
       internal::PrepareSpectral(width, height, reference, 1, moving, num_moving, pairs, options,
                                 apodize_x, apodize_y, scales);
   in.halved = halved;
+  if (halved && options.cross_power == CrossPower::kPomf) {
+    UndoHalvingResponse(&in.lowpass_x);
+    UndoHalvingResponse(&in.lowpass_y);
+  }
   internal::SpectralOutput out;
   engine.backend(Stage::kSpectral).PhaseCorrelate(in, &out);
   return out.peaks;
@@ -110,14 +126,19 @@ inline float MulAdd(float a, float b, float c) {
 // pixels, and filters those along x: loops over contiguous floats, which vectorize (the filter
 // read with a stride of 2 ran scalar, in 1.8x the time). The taps by fused multiply-adds
 // (MulAdd): two 512^2 images in 0.83-0.88 of the time on the 2-core Xeon VM (AVX-512), where the
-// halving is a quarter of a 512^2 phase correlation on one thread.
-std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int width, int height) {
+// halving is a quarter of a 512^2 phase correlation on one thread. With `energies`, also each
+// full-size image's sum of squared pixels (its spectral RMS squared without a window), from
+// the rows it reads anyway: a pass over the image less (each row pair's sum in double, the
+// pairs summed in order: the same on any number of threads).
+std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int width, int height,
+                                     double* energies = nullptr) {
   const int w = width / 2, h = height / 2;
   constexpr float k0 = 1.0f / 256, k1 = 8.0f / 256, k2 = 28.0f / 256, k3 = 56.0f / 256,
                   k4 = 70.0f / 256;
   // (not zero-filled: every pixel is written; the fill was 6 % of the halving)
   std::unique_ptr<float[]> out(new float[static_cast<size_t>(count) * w * h]);
   const int64_t rows = int64_t{count} * h;
+  std::vector<double> row_energy(energies ? rows : 0);
 #pragma omp parallel if (rows * width >= (int64_t{1} << 17))
   {
     // The row filtered along y; its even and odd pixels, 2 zeros each side; a row of zeros.
@@ -130,6 +151,13 @@ std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int 
       for (int t = 0; t < 9; ++t) {
         const int yy = 2 * y + t - 4;
         a[t] = yy >= 0 && yy < height ? image + static_cast<size_t>(yy) * width : zero.data();
+      }
+      if (energies) {  // input rows 2 y and 2 y + 1 (a[4], a[5]): each row of the image once
+        double e = 0.0;
+#pragma omp simd reduction(+ : e)
+        for (int x = 0; x < width; ++x)
+          e += static_cast<double>(a[4][x]) * a[4][x] + static_cast<double>(a[5][x]) * a[5][x];
+        row_energy[r] = e;
       }
       float* __restrict v = column.data();
       for (int x = 0; x < width; ++x)
@@ -152,6 +180,12 @@ std::unique_ptr<float[]> HalveImages(const float* const* images, int count, int 
                                     MulAdd(k3, d[x + 1] + d[x + 2], k4 * e[x + 2]))));
     }
   }
+  if (energies)
+    for (int m = 0; m < count; ++m) {
+      double sum = 0.0;
+      for (int y = 0; y < h; ++y) sum += row_energy[static_cast<size_t>(m) * h + y];
+      energies[m] = sum;
+    }
   return out;
 }
 
@@ -201,15 +235,17 @@ struct HalvedImages {
   std::unique_ptr<float[]> all;
   const float* reference = nullptr;
   const float* moving = nullptr;
+  // The full-size images' sums of squared pixels (HalveImages' energies): the reference's, then
+  // the moving images'.
+  std::vector<double> energies;
 };
 
-// Whether options.decimate_images halves width x height images (spectral.hpp): SPOMF, a surface
+// Whether options.decimate_images halves width x height images (spectral.hpp): a surface
 // decimated at full size, halves the kernels take, and a shift bound the halves can hold.
 bool Halves(int width, int height, const PhaseCorrelationOptions& options) {
-  return options.decimate_images && options.cross_power == CrossPower::kSpomf &&
-         (options.max_shift == 0 || options.max_shift >= 2) && width % 2 == 0 && height % 2 == 0 &&
-         internal::IsSpectralSize(width / 2) && internal::IsSpectralSize(height / 2) &&
-         internal::SurfaceDecimates(width, height, options);
+  return options.decimate_images && (options.max_shift == 0 || options.max_shift >= 2) &&
+         width % 2 == 0 && height % 2 == 0 && internal::IsSpectralSize(width / 2) &&
+         internal::IsSpectralSize(height / 2) && internal::SurfaceDecimates(width, height, options);
 }
 
 // The pairs and options of a correlation on images shrunk by f (or halved, f = 2): the moving
@@ -313,6 +349,41 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
                         width, height);
 }
 
+// A quarter of the spectral RMS of the pairs' full-size images: their halves' scales for POMF
+// (CorrelateFinal). Kept in `scales` where given; without a window, from the halving's energies
+// (a non-finite or zero one, and a window, by ImageSpectralRms, which says what is wrong).
+internal::SpectralScales QuarterScales(int width, int height, const float* reference,
+                                       const FullSizeMoving& moving, const HalvedImages& halved,
+                                       const std::vector<internal::PairSpec>& pairs,
+                                       const PhaseCorrelationOptions& options, bool apodize_x,
+                                       bool apodize_y, internal::SpectralScales* scales) {
+  internal::SpectralScales own;
+  internal::SpectralScales& full = scales ? *scales : own;
+  full.reference.resize(1, -1.0);
+  full.moving.resize(moving.count(), -1.0);
+  const bool unwindowed = !options.apodize || (!apodize_x && !apodize_y);
+  const std::vector<const float*> images = moving.Images();
+  const auto rms = [&](double* kept, const float* image, double energy, const char* what) {
+    if (*kept < 0.0)
+      *kept = unwindowed && std::isfinite(energy) && energy > 0.0
+                  ? std::sqrt(energy)
+                  : internal::ImageSpectralRms(image, width, height, options, apodize_x, apodize_y,
+                                               what);
+    return 0.25 * *kept;
+  };
+  internal::SpectralScales quarter{std::vector<double>(1, -1.0),
+                                   std::vector<double>(moving.count(), -1.0)};
+  for (const internal::PairSpec& s : pairs) {
+    if (s.reference != 0 || s.moving < 0 || s.moving >= moving.count())
+      continue;  // (refused later)
+    quarter.reference[0] =
+        rms(&full.reference[0], reference, halved.energies[0], "the reference image");
+    quarter.moving[s.moving] = rms(&full.moving[s.moving], images[s.moving],
+                                   halved.energies[1 + s.moving], "the moving image");
+  }
+  return quarter;
+}
+
 // The pairs' answer: on `halved` where given (the low-pass, shift bound, sidelobe and window
 // offsets scaled to match) unless the halves are refused, else at full size (which says what is
 // wrong with the images themselves, or works). (scales: the full-size images', PrepareSpectral's.)
@@ -326,9 +397,18 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
     PhaseCorrelationOptions o = ShrunkOptions(options, 2);
     o.max_shift = options.max_shift / 2;  // the decimated surface's samples within it
     try {
+      // POMF keeps the moving image's magnitude, and the halves' spectra are H(f) / 4 of the
+      // full-size images' over the band (H the halving's response, undone in Correlate): so the
+      // halves enter at a quarter of the full-size images' RMS, and the surface is the full-size
+      // one, peak height included (the integrity test's quality). SPOMF keeps only the phase.
+      internal::SpectralScales quarter;
+      if (options.cross_power == CrossPower::kPomf)
+        quarter = QuarterScales(width, height, reference, moving, *halved, pairs, options,
+                                apodize_x, apodize_y, scales);
       return ToCorrelations(
           Correlate(engine, width / 2, height / 2, halved->reference, halved->moving,
-                    moving.count(), ShrunkPairs(pairs, 2), o, apodize_x, apodize_y, nullptr, true),
+                    moving.count(), ShrunkPairs(pairs, 2), o, apodize_x, apodize_y,
+                    options.cross_power == CrossPower::kPomf ? &quarter : nullptr, true),
           width / 2, height / 2, 2);
     } catch (const Error& e) {
       if (e.code() != ErrorCode::kInvalidArgument) throw;
@@ -356,7 +436,11 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
     // (in one pass over all of them: one parallel region, the rows shared across the threads)
     std::vector<const float*> images = moving.Images();
     images.insert(images.begin(), reference);
-    halves.all = HalveImages(images.data(), moving.count() + 1, width, height);
+    // (POMF's scales come from the full-size images: QuarterScales)
+    const bool pomf = options.cross_power == CrossPower::kPomf;
+    halves.energies.resize(pomf ? images.size() : 0);
+    halves.all = HalveImages(images.data(), moving.count() + 1, width, height,
+                             pomf ? halves.energies.data() : nullptr);
     halves.reference = halves.all.get();
     halves.moving = halves.all.get() + static_cast<size_t>(width / 2) * (height / 2);
   }
@@ -530,12 +614,12 @@ class MovingImages {
     // Each image zeroed and drawn on its own thread (zeroed and drawn one after another, the
     // tiny run's fmt took 9 % longer than with the raster, on all threads 3 %); the first
     // error is rethrown.
-    if (stack_.size() < plane_ * rotations.size()) stack_.resize(plane_ * rotations.size());
+    float* stack = Stack(plane_ * rotations.size());
     const int count = static_cast<int>(rotations.size());
     std::exception_ptr error;
 #pragma omp parallel for schedule(dynamic) if (count > 1)
     for (int i = 0; i < count; ++i) {
-      float* pixels = stack_.data() + plane_ * i;
+      float* pixels = stack + plane_ * i;
       std::fill(pixels, pixels + plane_, 0.0f);
       try {
         (*drawn_)(rotations[i], pixels);
@@ -549,7 +633,7 @@ class MovingImages {
     scales_.moving.clear();  // new images: their RMS anew (the reference's is kept)
     return pairs_;
   }
-  const float* images() const { return raster_ ? raster_->data.data() : stack_.data(); }
+  const float* images() const { return raster_ ? raster_->data.data() : Stack(0); }
   int count() const { return raster_ ? 1 : static_cast<int>(pairs_.size()); }
   // The images' spectral RMS: the reference's and the raster's computed once for all the
   // full-size correlations.
@@ -559,8 +643,20 @@ class MovingImages {
   size_t plane_;
   const Image* raster_;
   const RotatedImageFn* drawn_;
+  // The drawn images: a grow-only buffer of the thread's, not zero-filled (At zeroes each image
+  // it draws), of at least n floats. A fresh vector per call (9 MB at 512^2) was 4-5 % of the
+  // fmt localizer's time in its zero fill and copies.
+  static float* Stack(size_t n) {
+    static thread_local std::unique_ptr<float[]> buffer;
+    static thread_local size_t size = 0;
+    if (size < n) {
+      buffer.reset(new float[n]);
+      size = n;
+    }
+    return buffer.get();
+  }
+
   std::vector<internal::PairSpec> pairs_;
-  std::vector<float> stack_;
   internal::SpectralScales scales_;
 };
 
@@ -579,10 +675,16 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
   MovingImages moving(reference.data.size(), raster, drawn);
+  // A batch of pairs over the moving images (drawn by moving.At, which the caller runs first),
+  // in one pass with their windows where the pairs put them, halved where the options halve
+  // (CorrelateRecentred).
   const auto correlate = [&](const std::vector<internal::PairSpec>& pairs,
                              const PhaseCorrelationOptions& o) {
-    return Correlate(engine, w, h, ref, moving.images(), moving.count(), pairs, o, true, true,
-                     moving.scales());
+    PhaseCorrelationOptions one_pass = o;
+    one_pass.recentre_window = false;
+    return CorrelateRecentred(
+        engine, w, h, ref, FullSizeMoving(moving.images(), moving.count(), reference.data.size()),
+        pairs, one_pass, true, true, moving.scales());
   };
 
   double theta = 0.0;
@@ -600,12 +702,12 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
     for (int k = -k_max; k <= k_max; ++k) rotations.push_back(k * step);
     PhaseCorrelationOptions coarse = co;  // only the best of the batch matters here
     if (coarse.subpixel == SubPixel::kUpsampledDft) coarse.subpixel = SubPixel::kParaboloid;
-    const std::vector<internal::SpectralPeak> tried = correlate(moving.At(rotations), coarse);
+    const std::vector<PhaseCorrelation> tried = correlate(moving.At(rotations), coarse);
     size_t best = 0;
     for (size_t i = 1; i < tried.size(); ++i)
-      if (tried[i].sub_value > tried[best].sub_value) best = i;
+      if (tried[i].peak > tried[best].peak) best = i;
     theta = rotations[best];
-    t = internal::ToPhaseCorrelation(tried[best], w, h);
+    t = tried[best];
     angle_step = step;
   } else {
     // Rotation modulo pi: the polar magnitude spectra, correlated along the angle (rows,
@@ -636,11 +738,11 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
 
     // theta0 or theta0 + pi: the moving image unrotated by each, against the reference; the
     // higher peak wins.
-    const std::vector<internal::SpectralPeak> branches =
+    const std::vector<PhaseCorrelation> branches =
         correlate(moving.At({theta0, theta0 + M_PI}), co);
-    flipped = branches[1].sub_value > branches[0].sub_value;
+    flipped = branches[1].peak > branches[0].peak;
     theta = theta0 + (flipped ? M_PI : 0.0);
-    t = internal::ToPhaseCorrelation(branches[flipped ? 1 : 0], w, h);
+    t = branches[flipped ? 1 : 0];
   }
 
   // Refinement: 2 K + 1 rotations around theta in one batch, the moving window centred on the
@@ -652,20 +754,19 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
     const double step = options.refine_step > 0.0 ? options.refine_step : angle_step / 4.0;
     std::vector<double> rotations;
     for (int k = -k_steps; k <= k_steps; ++k) rotations.push_back(theta + k * step);
-    const std::vector<internal::SpectralPeak> tried =
-        correlate(moving.At(rotations, t.dx, t.dy), co);
+    const std::vector<PhaseCorrelation> tried = correlate(moving.At(rotations, t.dx, t.dy), co);
     // v(k) = a + b k + c k^2 over k = -K..K: sum k = sum k^3 = 0 decouples b.
     double s0 = 0, s2 = 0, s4 = 0, sv = 0, skv = 0, sk2v = 0;
     size_t best = 0;
     for (int k = -k_steps; k <= k_steps; ++k) {
-      const double v = tried[k + k_steps].sub_value;
+      const double v = tried[k + k_steps].peak;
       s0 += 1;
       s2 += k * k;
       s4 += static_cast<double>(k) * k * k * k;
       sv += v;
       skv += k * v;
       sk2v += k * k * v;
-      if (v > tried[best].sub_value) best = k + k_steps;
+      if (v > tried[best].peak) best = k + k_steps;
     }
     const double b = skv / s2;
     const double c = (s0 * sk2v - s2 * sv) / (s0 * s4 - s2 * s2);

@@ -267,6 +267,13 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
   return in;
 }
 
+double ImageSpectralRms(const float* image, int width, int height,
+                        const PhaseCorrelationOptions& options, bool apodize_x, bool apodize_y,
+                        const std::string& what) {
+  return SpectralRms(image, width, height, Window(width, options.apodize && apodize_x),
+                     Window(height, options.apodize && apodize_y), what);
+}
+
 PolarRequest PreparePolar(const SpectralInput& in, int angles, int radii, double min_radius) {
   CheckSpectralSize(angles, "polar angles");
   CheckSpectralSize(radii, "polar radii");

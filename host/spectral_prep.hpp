@@ -4,6 +4,7 @@
 // upsampled-DFT levels of Guizar-Sicairos et al. 2008) in shared code.
 #pragma once
 
+#include <string>
 #include <vector>
 
 #include "gridloc/spectral.hpp"
@@ -69,6 +70,12 @@ SpectralInput PrepareSpectral(int width, int height, const float* references, in
                               const std::vector<PairSpec>& pairs,
                               const PhaseCorrelationOptions& options, bool apodize_x,
                               bool apodize_y, SpectralScales* scales = nullptr);
+
+// An image's spectral RMS under the window PrepareSpectral gives it (its scale there). Throws
+// as PrepareSpectral does for a non-finite pixel or an image zero under the window.
+double ImageSpectralRms(const float* image, int width, int height,
+                        const PhaseCorrelationOptions& options, bool apodize_x, bool apodize_y,
+                        const std::string& what);
 
 // The polar tables for the magnitude spectra of `in`'s images: `angles` over [0, pi) and `radii`
 // from min_radius to 0.5 cycles per pixel (both powers of two).

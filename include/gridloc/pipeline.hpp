@@ -7,12 +7,34 @@
 
 #include <future>
 #include <memory>
+#include <string>
 
 #include "gridloc/dataset.hpp"
 #include "gridloc/engine.hpp"
 #include "gridloc/localizer.hpp"
 
 namespace gridloc {
+
+// Whether a run reads and weighs scan k + 1 on a FramePipeline while scan k is matched.
+enum class FramePipelineChoice {
+  kAuto,  // kOn for fmt and fused, and for ml on more than 2 hardware threads; else kOff
+  kOn,
+  kOff,
+};
+// "on" | "off" | "auto"; throws Error(kInvalidArgument) for anything else.
+FramePipelineChoice ParseFramePipelineChoice(const std::string& name);
+// The choice with kAuto resolved for `method` on `hardware_threads` (0: unknown, taken as 1).
+// The pipeline buys throughput where the frame has serial host work for the weighting's worker
+// to fill, and costs latency where the match's kernels already use every core: the worker's
+// weighting then runs on one thread beside them. On the large simulated run (2-core Xeon VM, CPU
+// twins, 2026-12-21, alternated pairs): fmt, frames 0:1500, 33.9-37.3 frames/s with it against
+// 30.5-32.3 without, at the same latency (median 29.3-32.5 against 28.8-30.0 ms); ml, the whole
+// run, 168.6-180.3 against 143.4-162.4 frames/s, but a latency median of 8.1-8.7 against
+// 5.4-5.6 ms and a p99 of 18.3-19.2 against 13.0-13.4 ms. A vehicle's 10 Hz LiDAR needs the
+// latency, not frames beyond its rate, so ml on 2 hardware threads runs without it. With more
+// cores the worker has one of its own.
+bool UsesFramePipeline(FramePipelineChoice choice, LocalizerMethod method,
+                       unsigned hardware_threads);
 
 class FramePipeline {
  public:

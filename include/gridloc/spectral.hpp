@@ -104,11 +104,16 @@ struct PhaseCorrelationOptions {
   // peak_x, peak_y are the pixel nearest the sub-pixel peak. Needs sub-pixel estimation (not
   // kNone). false: every pixel of the surface, always.
   bool decimate_surface = true;
-  // Where the surface is decimated (above) and the cross power is SPOMF's, both passes run on
-  // the images low-passed by the binomial filter of 9 taps ([1 8 28 56 70 56 28 8 1] / 256,
-  // response cos^8(pi f)) along each axis and sampled at every other pixel: a quarter of the
-  // pixels for the same surface samples. SPOMF keeps only the phase, so the filter's response
-  // (real and positive) divides out of the band; what the decimation folds into the band is the
+  // Where the surface is decimated (above), both passes run on the images low-passed by the
+  // binomial filter of 9 taps ([1 8 28 56 70 56 28 8 1] / 256, response cos^8(pi f)) along each
+  // axis and sampled at every other pixel: a quarter of the pixels for the same surface samples.
+  // SPOMF keeps only the phase, so the filter's response (real and positive) divides out of the
+  // band; POMF keeps the moving image's magnitude, so the frequency weights carry 1 / cos^8(pi f)
+  // (at most 16 within the halves' band) and the halves enter at a quarter of the full-size
+  // images' RMS: the full-size surface, peak height included. On the large simulated run's
+  // first 1 500 frames, FMT map matching (POMF) on the halves had the same errors (mean / median
+  // 0.0116 / 0.0100 m, 0.0155 against 0.0156 deg median) in 0.62-0.87 of the time
+  // (bench/RESULTS.md). What the decimation folds into the band is the
   // filter's response at 0.5 - f, tan^8(pi f) of that at f: 4e-7 at f = 0.05 (the default sigma),
   // 1.2e-4 at 0.1, 0.5 % at 0.15, where the low-pass weight is 1 %. On the real KITTI scan
   // images of tests/integration/test_kitti_spectral.cpp the shifts are as accurate as at full

@@ -604,6 +604,27 @@ TEST(FramePipeline, GivesTheSameFramesAsProcessingScanAfterScan) {
   EXPECT_EQ(frames, ds.size());
 }
 
+// --pipeline auto: on where the weighting's worker has serial host work to fill (fmt, fused) or
+// a core of its own, off for ml on 2 hardware threads (where it only added latency); on and
+// off are kept; anything else is refused.
+TEST(FramePipeline, AutoRunsItExceptForMlOnTwoHardwareThreads) {
+  using C = FramePipelineChoice;
+  for (unsigned threads : {0u, 1u, 2u, 4u, 16u}) {
+    for (LocalizerMethod m :
+         {LocalizerMethod::kMl, LocalizerMethod::kFmt, LocalizerMethod::kFused}) {
+      EXPECT_TRUE(UsesFramePipeline(C::kOn, m, threads));
+      EXPECT_FALSE(UsesFramePipeline(C::kOff, m, threads));
+      EXPECT_EQ(UsesFramePipeline(C::kAuto, m, threads), m != LocalizerMethod::kMl || threads > 2)
+          << LocalizerMethodName(m) << " on " << threads << " threads";
+    }
+  }
+  EXPECT_EQ(ParseFramePipelineChoice("auto"), C::kAuto);
+  EXPECT_EQ(ParseFramePipelineChoice("on"), C::kOn);
+  EXPECT_EQ(ParseFramePipelineChoice("off"), C::kOff);
+  EXPECT_THROW(ParseFramePipelineChoice("yes"), Error);
+  EXPECT_THROW(ParseFramePipelineChoice(""), Error);
+}
+
 std::vector<std::string> PipelineKinds() {
   std::vector<std::string> kinds = testing::BackendKinds();
   if (kinds.size() > 1) kinds.push_back("opencl-copy");

@@ -626,33 +626,49 @@ TEST_P(Spectral, DecimatedSurfacesGiveTheFullSurfacesAnswer) {
 // low-pass, every other pixel) give the full-size images' answer on the same surface samples:
 // shifts within 3e-3 px of it and no more than 2e-3 px farther from the truth, the same peak
 // height (within 0.3 %), integer peak, peak shape (the Gaussian through the samples) and PSR, in
-// a batch, with and without a bounded search, through the wrap-around; and where they may not be
-// halved, the full-size answer itself.
+// a batch, with and without a bounded search, through the wrap-around, for SPOMF and for POMF
+// (whose weights undo the filter's response and whose halves enter at a quarter of the full-size
+// RMS; the partial match, which POMF misses without a bound at full size, left out); and where
+// they may not be halved, the full-size answer itself.
 TEST_P(Spectral, HalvedImagesGiveTheFullSizeAnswer) {
   const ShiftedScenes scenes;
   const int n = scenes.n;
   const SyntheticScene& scene = scenes.scene;
   const auto& shifts = scenes.shifts;
-  PhaseCorrelationOptions halved, full;
-  full.decimate_images = false;
-  scenes.Compare(
-      engine_, halved, full, [&](size_t k, const PhaseCorrelation& a, const PhaseCorrelation& b) {
-        const double tx = shifts[k].first, ty = shifts[k].second;
-        std::printf(
-            "%s halved vs full size, pair %zu: shift error (%.5f, %.5f) vs (%.5f, "
-            "%.5f), peak %.5f vs %.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs "
-            "%.5f\n",
-            GetParam().c_str(), k, a.dx - tx, a.dy - ty, b.dx - tx, b.dy - ty, a.peak, b.peak,
-            a.psr, b.psr, a.hxx, b.hxx, a.hyy, b.hyy);
-        EXPECT_NEAR(a.dx, b.dx, 3e-3);
-        EXPECT_NEAR(a.dy, b.dy, 3e-3);
-        EXPECT_LE(std::hypot(a.dx - tx, a.dy - ty), std::hypot(b.dx - tx, b.dy - ty) + 2e-3);
-        EXPECT_NEAR(a.peak, b.peak, 3e-3 * b.peak);  // 0.18 % apart at the partial match
-        ExpectSamePeak(a, b);  // (the sidelobe also holds what the halving folds in)
-      });
-  // Not halved: POMF (the filter would not divide out), a shift bound of 1 px (no halved
-  // sample within it but the centre), a band beyond a quarter of the sampling rate, halves
-  // smaller than the kernels take.
+  for (const CrossPower cross_power : {CrossPower::kSpomf, CrossPower::kPomf}) {
+    const char* name = cross_power == CrossPower::kSpomf ? "SPOMF" : "POMF";
+    SCOPED_TRACE(name);
+    PhaseCorrelationOptions halved, full;
+    halved.cross_power = full.cross_power = cross_power;
+    full.decimate_images = false;
+    int compared = 0;
+    scenes.Compare(
+        engine_, halved, full, [&](size_t k, const PhaseCorrelation& a, const PhaseCorrelation& b) {
+          const double tx = shifts[k].first, ty = shifts[k].second;
+          // POMF without a shift bound misses the partial match at full size too (200 px off):
+          // where a spurious peak lies is not the halving's to keep.
+          if (std::hypot(b.dx - tx, b.dy - ty) > 1.0) {
+            EXPECT_EQ(cross_power, CrossPower::kPomf) << "SPOMF finds every pair at full size";
+            EXPECT_EQ(k, 3u) << "only the partial match is missed";
+            return;
+          }
+          ++compared;
+          std::printf(
+              "%s %s halved vs full size, pair %zu: shift error (%.5f, %.5f) vs (%.5f, "
+              "%.5f), peak %.5f vs %.5f, psr %.1f vs %.1f, hxx %.5f vs %.5f, hyy %.5f vs "
+              "%.5f\n",
+              GetParam().c_str(), name, k, a.dx - tx, a.dy - ty, b.dx - tx, b.dy - ty, a.peak,
+              b.peak, a.psr, b.psr, a.hxx, b.hxx, a.hyy, b.hyy);
+          EXPECT_NEAR(a.dx, b.dx, 3e-3);
+          EXPECT_NEAR(a.dy, b.dy, 3e-3);
+          EXPECT_LE(std::hypot(a.dx - tx, a.dy - ty), std::hypot(b.dx - tx, b.dy - ty) + 2e-3);
+          EXPECT_NEAR(a.peak, b.peak, 3e-3 * b.peak);  // 0.18 % apart at the partial match
+          ExpectSamePeak(a, b);  // (the sidelobe also holds what the halving folds in)
+        });
+    EXPECT_GE(compared, cross_power == CrossPower::kSpomf ? 7 : 6);
+  }
+  // Not halved: a shift bound of 1 px (no halved sample within it but the centre), a band
+  // beyond a quarter of the sampling rate, halves smaller than the kernels take.
   const auto same_as_full_size = [&](PhaseCorrelationOptions o, int size) {
     const Image r = Render(scene, size, size), m = Render(scene, size, size, 0.0, 1.37, -0.61);
     const PhaseCorrelation x = PhaseCorrelate(engine_, r, m, o);
@@ -663,7 +679,7 @@ TEST_P(Spectral, HalvedImagesGiveTheFullSizeAnswer) {
   PhaseCorrelationOptions o;
   EXPECT_FALSE(same_as_full_size(o, n)) << "the defaults halve 256 px images";
   o.cross_power = CrossPower::kPomf;
-  EXPECT_TRUE(same_as_full_size(o, n));
+  EXPECT_FALSE(same_as_full_size(o, n)) << "POMF halves them too";
   o = {};
   o.max_shift = 1;
   EXPECT_TRUE(same_as_full_size(o, n));
