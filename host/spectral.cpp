@@ -240,6 +240,12 @@ struct HalvedImages {
   std::vector<double> energies;
 };
 
+// A reference's half (HalveImages) and its full-size energy, once per registration.
+struct HalvedReference {
+  std::unique_ptr<float[]> pixels;
+  double energy = 0.0;
+};
+
 // Whether options.decimate_images halves width x height images (spectral.hpp): a surface
 // decimated at full size, halves the kernels take, and a shift bound the halves can hold.
 bool Halves(int width, int height, const PhaseCorrelationOptions& options) {
@@ -424,25 +430,34 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
 // a tenth of a pixel moves the result by about 1e-4 px): CorrelateCoarse. Both passes run on the
 // images halved once (HalveImages) where options.decimate_images halves them (Halves).
 // (scales: the full-size pass's, PrepareSpectral's.)
+// (kept_reference: the reference's half, kept across the calls on one reference, as
+// FmtRegister's batches are; halved on the first call that halves.)
 std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
                                                  const float* reference, FullSizeMoving moving,
                                                  std::vector<internal::PairSpec> pairs,
                                                  const PhaseCorrelationOptions& options,
                                                  bool apodize_x, bool apodize_y,
-                                                 internal::SpectralScales* scales = nullptr) {
+                                                 internal::SpectralScales* scales = nullptr,
+                                                 HalvedReference* kept_reference = nullptr) {
   HalvedImages halves;
   const bool halve = Halves(width, height, options);
   if (halve) {
-    // (in one pass over all of them: one parallel region, the rows shared across the threads)
-    std::vector<const float*> images = moving.Images();
-    images.insert(images.begin(), reference);
     // (POMF's scales come from the full-size images: QuarterScales)
     const bool pomf = options.cross_power == CrossPower::kPomf;
-    halves.energies.resize(pomf ? images.size() : 0);
-    halves.all = HalveImages(images.data(), moving.count() + 1, width, height,
-                             pomf ? halves.energies.data() : nullptr);
-    halves.reference = halves.all.get();
-    halves.moving = halves.all.get() + static_cast<size_t>(width / 2) * (height / 2);
+    std::vector<const float*> images = moving.Images();
+    if (kept_reference && !kept_reference->pixels)
+      kept_reference->pixels = HalveImages(&reference, 1, width, height, &kept_reference->energy);
+    // (else in one pass over all of them: one parallel region, the rows shared across the
+    // threads)
+    const int first = kept_reference ? 0 : 1;
+    if (!kept_reference) images.insert(images.begin(), reference);
+    halves.energies.resize(pomf ? moving.count() + 1 : 0);
+    halves.all = HalveImages(images.data(), static_cast<int>(images.size()), width, height,
+                             pomf ? halves.energies.data() + 1 - first : nullptr);
+    const size_t half_plane = static_cast<size_t>(width / 2) * (height / 2);
+    halves.reference = kept_reference ? kept_reference->pixels.get() : halves.all.get();
+    halves.moving = halves.all.get() + half_plane * first;
+    if (pomf && kept_reference) halves.energies[0] = kept_reference->energy;
   }
   const HalvedImages* halved = halve ? &halves : nullptr;
   if (options.recentre_window && options.apodize) {
@@ -675,6 +690,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
   MovingImages moving(reference.data.size(), raster, drawn);
+  HalvedReference reference_half;  // (the same for every correlation below)
   // A batch of pairs over the moving images (drawn by moving.At, which the caller runs first),
   // in one pass with their windows where the pairs put them, halved where the options halve
   // (CorrelateRecentred).
@@ -684,7 +700,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
     one_pass.recentre_window = false;
     return CorrelateRecentred(
         engine, w, h, ref, FullSizeMoving(moving.images(), moving.count(), reference.data.size()),
-        pairs, one_pass, true, true, moving.scales());
+        pairs, one_pass, true, true, moving.scales(), &reference_half);
   };
 
   double theta = 0.0;
@@ -780,7 +796,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
   t = CorrelateRecentred(
       engine, w, h, ref,
       FullSizeMoving(moving.images(), moving.count(), static_cast<size_t>(w) * h), last, co, true,
-      true, moving.scales())[0];
+      true, moving.scales(), &reference_half)[0];
 
   r.rotation = WrapAngle(theta);
   const double c = std::cos(theta), s = std::sin(theta);
