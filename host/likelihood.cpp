@@ -9,6 +9,31 @@
 #include "gridloc/error.hpp"
 
 namespace gridloc {
+namespace {
+
+// out[x] = max(out[x], src[k][x] * weight[k] over k < n) for x < count, four rows a pass: one
+// store of out per four products (a store per product held the passes to the store rate).
+void MaxOfProducts(float* __restrict out, const float* const* src, const float* weight, int n,
+                   int count) {
+  int k = 0;
+  for (; k + 4 <= n; k += 4) {
+    const float* __restrict a = src[k];
+    const float* __restrict b = src[k + 1];
+    const float* __restrict c = src[k + 2];
+    const float* __restrict d = src[k + 3];
+    const float wa = weight[k], wb = weight[k + 1], wc = weight[k + 2], wd = weight[k + 3];
+    for (int x = 0; x < count; ++x)
+      out[x] = std::max(out[x],
+                        std::max(std::max(a[x] * wa, b[x] * wb), std::max(c[x] * wc, d[x] * wd)));
+  }
+  for (; k < n; ++k) {
+    const float* __restrict a = src[k];
+    const float wa = weight[k];
+    for (int x = 0; x < count; ++x) out[x] = std::max(out[x], a[x] * wa);
+  }
+}
+
+}  // namespace
 
 LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& options) {
   return MakeLikelihoodField(grid.geometry(), grid.value(), options);
@@ -35,29 +60,30 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
   const float scale = static_cast<float>(LikelihoodField::kLikelihoodMax) / 255.0f;
   // Blocks of output rows, each with a ring of the 2 r + 1 row-pass rows its rows need (2 r rows
   // computed twice at a block's start), so the row pass's floats stay in the cache instead of
-  // making a float copy of the whole grid. Both passes take one offset at a time over a whole
-  // row (contiguous, so the loops vectorize); the maxima of the same products in any order are
-  // the same floats.
+  // making a float copy of the whole grid. Both passes take four offsets at a time over a whole
+  // row (MaxOfProducts: contiguous, so the loops vectorize; the row pass reads its cells with r
+  // zeros on each side); the maxima of the same products in any order are the same floats.
   const int taps = 2 * r + 1;
   constexpr int kBlockRows = 128;
   const int blocks = (h + kBlockRows - 1) / kBlockRows;
   const uint8_t* m = value.data();
+  std::vector<float> weight_x(taps);
+  for (int dx = -r; dx <= r; ++dx) weight_x[dx + r] = gauss[dx < 0 ? -dx : dx];
 #pragma omp parallel
   {
-    std::vector<float> ring(static_cast<size_t>(taps) * w), cells(w), best(w);
+    std::vector<float> ring(static_cast<size_t>(taps) * w), cells(w + 2 * r, 0.0f), best(w),
+        weight_y(taps);
+    std::vector<const float*> src(taps);
+    for (int k = 0; k < taps; ++k) src[k] = cells.data() + k;  // cell x + k - r at x
     const auto row_pass = [&](int y) {
       const uint8_t* __restrict row = m + static_cast<int64_t>(y) * w;
-      float* __restrict c = cells.data();
+      float* __restrict c = cells.data() + r;
       for (int x = 0; x < w; ++x) c[x] = static_cast<float>(row[x]);
-      float* __restrict out = ring.data() + static_cast<int64_t>(y % taps) * w;
+      float* out = ring.data() + static_cast<int64_t>(y % taps) * w;
       std::fill(out, out + w, 0.0f);
-      for (int dx = -r; dx <= r; ++dx) {
-        const float wd = gauss[dx < 0 ? -dx : dx];
-        const int lo = std::max(0, -dx), hi = std::min(w, w - dx);
-        const float* __restrict src = c + dx;
-        for (int x = lo; x < hi; ++x) out[x] = std::max(out[x], src[x] * wd);
-      }
+      MaxOfProducts(out, src.data(), weight_x.data(), taps, w);
     };
+    std::vector<const float*> rows(taps);
 #pragma omp for schedule(dynamic, 1)
     for (int block = 0; block < blocks; ++block) {
       const int y0 = block * kBlockRows, y1 = std::min(h, y0 + kBlockRows);
@@ -67,11 +93,12 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
         for (; next <= hi; ++next) row_pass(next);
         float* __restrict b = best.data();
         std::fill(b, b + w, 0.0f);
-        for (int yy = lo; yy <= hi; ++yy) {
-          const float* __restrict in = ring.data() + static_cast<int64_t>(yy % taps) * w;
-          const float wd = gauss[yy < y ? y - yy : yy - y];
-          for (int x = 0; x < w; ++x) b[x] = std::max(b[x], in[x] * wd);
+        int n = 0;
+        for (int yy = lo; yy <= hi; ++yy, ++n) {
+          rows[n] = ring.data() + static_cast<int64_t>(yy % taps) * w;
+          weight_y[n] = gauss[yy < y ? y - yy : yy - y];
         }
+        MaxOfProducts(b, rows.data(), weight_y.data(), n, w);
         uint16_t* out = field.value.data() + static_cast<int64_t>(y) * w;
         for (int x = 0; x < w; ++x)
           out[x] = static_cast<uint16_t>(std::min(
