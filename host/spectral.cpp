@@ -449,14 +449,14 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
       kept_reference->pixels = HalveImages(&reference, 1, width, height, &kept_reference->energy);
     // (else in one pass over all of them: one parallel region, the rows shared across the
     // threads)
-    const int first = kept_reference ? 0 : 1;
+    const int moving_at = kept_reference ? 0 : 1;  // the first moving image's half in `all`
     if (!kept_reference) images.insert(images.begin(), reference);
     halves.energies.resize(pomf ? moving.count() + 1 : 0);
     halves.all = HalveImages(images.data(), static_cast<int>(images.size()), width, height,
-                             pomf ? halves.energies.data() + 1 - first : nullptr);
+                             pomf ? halves.energies.data() + 1 - moving_at : nullptr);
     const size_t half_plane = static_cast<size_t>(width / 2) * (height / 2);
     halves.reference = kept_reference ? kept_reference->pixels.get() : halves.all.get();
-    halves.moving = halves.all.get() + half_plane * first;
+    halves.moving = halves.all.get() + half_plane * moving_at;
     if (pomf && kept_reference) halves.energies[0] = kept_reference->energy;
   }
   const HalvedImages* halved = halve ? &halves : nullptr;
@@ -691,17 +691,17 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
   const float* ref = reference.data.data();
   MovingImages moving(reference.data.size(), raster, drawn);
   HalvedReference reference_half;  // (the same for every correlation below)
-  // A batch of pairs over the moving images (drawn by moving.At, which the caller runs first),
-  // in one pass with their windows where the pairs put them, halved where the options halve
-  // (CorrelateRecentred).
+  // Pairs over the moving images (drawn by moving.At, which the caller runs first), halved
+  // where the options halve (CorrelateRecentred). The batches run in one pass each (`batch`:
+  // their windows where the pairs put them); the final translation re-centres its window.
   const auto correlate = [&](const std::vector<internal::PairSpec>& pairs,
                              const PhaseCorrelationOptions& o) {
-    PhaseCorrelationOptions one_pass = o;
-    one_pass.recentre_window = false;
     return CorrelateRecentred(
         engine, w, h, ref, FullSizeMoving(moving.images(), moving.count(), reference.data.size()),
-        pairs, one_pass, true, true, moving.scales(), &reference_half);
+        pairs, o, true, true, moving.scales(), &reference_half);
   };
+  PhaseCorrelationOptions batch = co;
+  batch.recentre_window = false;
 
   double theta = 0.0;
   bool flipped = false;
@@ -716,7 +716,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
     const int k_max = static_cast<int>(std::ceil(options.max_rotation / step - 1e-9));
     std::vector<double> rotations;
     for (int k = -k_max; k <= k_max; ++k) rotations.push_back(k * step);
-    PhaseCorrelationOptions coarse = co;  // only the best of the batch matters here
+    PhaseCorrelationOptions coarse = batch;  // only the best of the batch matters here
     if (coarse.subpixel == SubPixel::kUpsampledDft) coarse.subpixel = SubPixel::kParaboloid;
     const std::vector<PhaseCorrelation> tried = correlate(moving.At(rotations), coarse);
     size_t best = 0;
@@ -755,7 +755,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
     // theta0 or theta0 + pi: the moving image unrotated by each, against the reference; the
     // higher peak wins.
     const std::vector<PhaseCorrelation> branches =
-        correlate(moving.At({theta0, theta0 + M_PI}), co);
+        correlate(moving.At({theta0, theta0 + M_PI}), batch);
     flipped = branches[1].peak > branches[0].peak;
     theta = theta0 + (flipped ? M_PI : 0.0);
     t = branches[flipped ? 1 : 0];
@@ -770,7 +770,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
     const double step = options.refine_step > 0.0 ? options.refine_step : angle_step / 4.0;
     std::vector<double> rotations;
     for (int k = -k_steps; k <= k_steps; ++k) rotations.push_back(theta + k * step);
-    const std::vector<PhaseCorrelation> tried = correlate(moving.At(rotations, t.dx, t.dy), co);
+    const std::vector<PhaseCorrelation> tried = correlate(moving.At(rotations, t.dx, t.dy), batch);
     // v(k) = a + b k + c k^2 over k = -K..K: sum k = sum k^3 = 0 decouples b.
     double s0 = 0, s2 = 0, s4 = 0, sv = 0, skv = 0, sk2v = 0;
     size_t best = 0;
@@ -792,11 +792,7 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
              step;
   }
   // The translation of the moving image unrotated by theta (window centred on the estimate).
-  const std::vector<internal::PairSpec>& last = moving.At({theta}, t.dx, t.dy);
-  t = CorrelateRecentred(
-      engine, w, h, ref,
-      FullSizeMoving(moving.images(), moving.count(), static_cast<size_t>(w) * h), last, co, true,
-      true, moving.scales(), &reference_half)[0];
+  t = correlate(moving.At({theta}, t.dx, t.dy), co)[0];
 
   r.rotation = WrapAngle(theta);
   const double c = std::cos(theta), s = std::sin(theta);
