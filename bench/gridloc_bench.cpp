@@ -563,22 +563,77 @@ void BM_FmtRegister(benchmark::State& state, std::shared_ptr<Engine> engine,
   state.SetItemsProcessed(state.iterations());
 }
 
-// cv::phaseCorrelate windows its inputs in place: each call gets fresh copies (a memcpy into
-// preallocated matrices, inside the timing).
-void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const SpectralPair> in) {
-  const int n = in->reference.width;
-  const cv::Mat a(n, n, CV_32F, const_cast<float*>(in->reference.data.data()));
-  const cv::Mat b(n, n, CV_32F, const_cast<float*>(in->moving.data.data()));
-  cv::Mat window, ac = a.clone(), bc = b.clone();
-  cv::createHanningWindow(window, a.size(), CV_32F);
-  cv::Point2d shift;
-  for (auto _ : state) {
-    a.copyTo(ac);
-    b.copyTo(bc);
-    shift = cv::phaseCorrelate(ac, bc, window);
+// One cv::phaseCorrelate of the pair with a Hann window. It windows its inputs in place: each call
+// gets fresh copies (a memcpy into preallocated matrices, inside the timing).
+class OpenCvPhaseCorrelation {
+ public:
+  explicit OpenCvPhaseCorrelation(const SpectralPair& in)
+      : a_(in.reference.height, in.reference.width, CV_32F,
+           const_cast<float*>(in.reference.data.data())),
+        b_(in.moving.height, in.moving.width, CV_32F, const_cast<float*>(in.moving.data.data())),
+        ac_(a_.clone()),
+        bc_(b_.clone()) {
+    cv::createHanningWindow(window_, a_.size(), CV_32F);
   }
+  cv::Point2d operator()() {
+    a_.copyTo(ac_);
+    b_.copyTo(bc_);
+    return cv::phaseCorrelate(ac_, bc_, window_);
+  }
+
+ private:
+  const cv::Mat a_, b_;
+  cv::Mat ac_, bc_, window_;
+};
+
+void BM_PhaseCorrelateOpenCv(benchmark::State& state, std::shared_ptr<const SpectralPair> in) {
+  OpenCvPhaseCorrelation opencv(*in);
+  cv::Point2d shift;
+  for (auto _ : state) shift = opencv();
   state.SetItemsProcessed(state.iterations());
   state.counters["error_px"] = ShiftError(*in, shift.x, shift.y);
+}
+
+// PhaseCorrelate (the default options) and cv::phaseCorrelate (OpenCvPhaseCorrelation)
+// alternated call by call, each call timed on its own, which of the two goes first swapped every
+// iteration: this VM's speed drifts by up to 2x within a minute, so that the two benchmarks run
+// seconds apart gave ratios from 6x to 12x for the same code. The time and items/s are
+// PhaseCorrelate's calls (manual time); opencv_ms is cv::phaseCorrelate's mean, and `ratio` the
+// median over the iterations of its time over PhaseCorrelate's in the same iteration.
+void BM_PhaseCorrelateVsOpenCv(benchmark::State& state, std::shared_ptr<Engine> engine,
+                               std::shared_ptr<const SpectralPair> in) {
+  OpenCvPhaseCorrelation opencv(*in);
+  std::vector<double> ratios;
+  double opencv_s = 0.0;
+  try {
+    gridloc::PhaseCorrelation r = gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
+    bool ours_first = true;
+    for (auto _ : state) {
+      double ours = 0.0, theirs = 0.0;
+      for (int k = 0; k < 2; ++k) {
+        const auto t0 = std::chrono::steady_clock::now();
+        if ((k == 0) == ours_first) {
+          r = gridloc::PhaseCorrelate(*engine, in->reference, in->moving);
+          ours = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        } else {
+          benchmark::DoNotOptimize(opencv());
+          theirs = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+        }
+      }
+      ours_first = !ours_first;
+      state.SetIterationTime(ours);
+      opencv_s += theirs;
+      ratios.push_back(theirs / ours);
+    }
+    state.counters["error_px"] = ShiftError(*in, r.dx, r.dy);
+  } catch (const std::exception& e) {
+    state.SkipWithError(e.what());
+    return;
+  }
+  std::nth_element(ratios.begin(), ratios.begin() + ratios.size() / 2, ratios.end());
+  state.counters["ratio"] = ratios[ratios.size() / 2];
+  state.counters["opencv_ms"] = 1e3 * opencv_s / static_cast<double>(state.iterations());
+  state.SetItemsProcessed(state.iterations());
 }
 
 // The batch's registrations (BM_PhaseCorrelateBatch's inputs) on cv::phaseCorrelate, spread over
@@ -770,20 +825,23 @@ std::unique_ptr<benchmark::BenchmarkReporter> MakeReporter(const std::string& fo
       keep, static_cast<benchmark::ConsoleReporter::OutputOptions>(opts));
 }
 
-constexpr const char* kRealTimeSuffix = "/real_time";
+// What Google Benchmark appends to the names of benchmarks on real and on manual time.
+constexpr const char* kTimeSuffixes[] = {"/real_time", "/manual_time"};
 
-// The filter as given, but a trailing "$" also admits the "/real_time" that the library matches
-// it against, so that --benchmark_filter='BM_Rasterize/cpu/kitti$' selects that benchmark.
+// The filter as given, but a trailing "$" also admits the "/real_time" (or "/manual_time") that
+// the library matches it against, so that --benchmark_filter='BM_Rasterize/cpu/kitti$' selects
+// that benchmark.
 std::string ContractFilter(std::string spec) {
   if (spec.size() >= 1 && spec.back() == '$' && (spec.size() < 2 || spec[spec.size() - 2] != '\\'))
-    spec.insert(spec.size() - 1, std::string("(") + kRealTimeSuffix + ")?");
+    spec.insert(spec.size() - 1,
+                std::string("(") + kTimeSuffixes[0] + "|" + kTimeSuffixes[1] + ")?");
   return spec;
 }
 
 std::string WithoutRealTime(std::string text) {
-  const std::string suffix = kRealTimeSuffix;
-  for (size_t at = text.find(suffix); at != std::string::npos; at = text.find(suffix, at))
-    text.erase(at, suffix.size());
+  for (const std::string suffix : kTimeSuffixes)
+    for (size_t at = text.find(suffix); at != std::string::npos; at = text.find(suffix, at))
+      text.erase(at, suffix.size());
   return text;
 }
 
@@ -912,7 +970,8 @@ void WriteScalingPlot(const std::vector<benchmark::BenchmarkReporter::Run>& runs
           const size_t slash = name.find('/', head.size());
           const std::string impl = name.substr(head.size(), slash - head.size());
           const std::string size = name.substr(slash + 1);
-          if (size.rfind(prefix, 0) != 0) continue;
+          // (the interleaved comparisons, "<impl>_vs_opencv", time the same calls as <impl>)
+          if (size.rfind(prefix, 0) != 0 || impl.find("_vs_") != std::string::npos) continue;
           const double x = x_of(name, size);
           if (x > 0) by_impl[impl].points.emplace_back(x, t.first / t.second);
           by_impl[impl].label = stage + " " + impl;
@@ -1227,6 +1286,11 @@ int main(int argc, char** argv) {
                                                BM_PhaseCorrelateOpenCv, pair));
         Configure(benchmark::RegisterBenchmark(Name("PhaseCorrelate", "fftw", size).c_str(),
                                                BM_PhaseCorrelateFftw, pair));
+        for (const auto& [impl, engine] : engines)
+          benchmark::RegisterBenchmark(Name("PhaseCorrelate", impl + "_vs_opencv", size).c_str(),
+                                       BM_PhaseCorrelateVsOpenCv, engine, pair)
+              ->Unit(benchmark::kMillisecond)
+              ->UseManualTime();
         // Fourier-Mellin: the moving scan also turned by 2 degrees; the polar step's defaults.
         auto turned = std::make_shared<SpectralPair>();
         turned->reference = pair->reference;

@@ -41,6 +41,13 @@ LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& o
 
 LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8_t>& value,
                                     const LikelihoodOptions& options) {
+  LikelihoodField field;
+  MakeLikelihoodField(g, value, options, &field);
+  return field;
+}
+
+void MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8_t>& value,
+                         const LikelihoodOptions& options, LikelihoodField* field) {
   if (g.cells() == 0 || static_cast<int64_t>(value.size()) != g.cells())
     throw Error(ErrorCode::kInvalidArgument, "likelihood field: empty grid");
   if (!(options.sigma_cells > 0.0) || !std::isfinite(options.sigma_cells))
@@ -54,9 +61,8 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
     gauss[d] =
         static_cast<float>(std::exp(-0.5 * d * d / (options.sigma_cells * options.sigma_cells)));
   const int w = g.width, h = g.height;
-  LikelihoodField field;
-  field.geometry = g;
-  field.value.assign(static_cast<size_t>(g.cells()), 0);
+  field->geometry = g;
+  field->value.resize(static_cast<size_t>(g.cells()));  // (every cell is written below)
   const float scale = static_cast<float>(LikelihoodField::kLikelihoodMax) / 255.0f;
   // Blocks of output rows, each with a ring of the 2 r + 1 row-pass rows its rows need (2 r rows
   // computed twice at a block's start), so the row pass's floats stay in the cache instead of
@@ -99,14 +105,13 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
           weight_y[n] = gauss[yy < y ? y - yy : yy - y];
         }
         MaxOfProducts(b, rows.data(), weight_y.data(), n, w);
-        uint16_t* out = field.value.data() + static_cast<int64_t>(y) * w;
+        uint16_t* out = field->value.data() + static_cast<int64_t>(y) * w;
         for (int x = 0; x < w; ++x)
           out[x] = static_cast<uint16_t>(std::min(
               std::rint(b[x] * scale), static_cast<float>(LikelihoodField::kLikelihoodMax)));
       }
     }
   }
-  return field;
 }
 
 LikelihoodField CoarsenField(const LikelihoodField& field, int factor) {

@@ -94,25 +94,26 @@ namespace {
 struct SubmapField {
   double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
   double degraded_share = 0.0;
-  SubmapValues cells;         // the submap's values and weight sums (kFmt, kFused)
+  SubmapValues cells;         // the submap's values (and weight sums: kFmt, kFused)
   LikelihoodField field;      // its likelihood field (kMl, kFused)
   LikelihoodPyramid pyramid;  // the field's max pyramid (kMl with kBranchAndBound)
 };
 
-// pyramid_depth 0: no pyramid.
+// pyramid_depth 0: no pyramid. Written into the arrays of `recycled` (a submap no longer in
+// use): a rebuild then touches no fresh pages, whose faults were 0.6-1.0 ms of a 1 201^2 field.
 SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
                              const LikelihoodOptions& likelihood, int pyramid_depth, double cx,
-                             double cy, double radius) {
+                             double cy, double radius, SubmapField recycled) {
   SubmapField f;
   // The field needs the cells' values; FMT their weight sums as well.
   const bool spectral = method != LocalizerMethod::kMl;
-  SubmapValues sub = maps.SubmapCellValues(cx, cy, radius, spectral);
+  f.cells = maps.SubmapCellValues(cx, cy, radius, spectral, std::move(recycled.cells));
   if (method != LocalizerMethod::kFmt) {
-    f.field = MakeLikelihoodField(sub.geometry, sub.value, likelihood);
+    f.field.value = std::move(recycled.field.value);
+    MakeLikelihoodField(f.cells.geometry, f.cells.value, likelihood, &f.field);
     if (pyramid_depth > 0) f.pyramid = MakeLikelihoodPyramid(f.field, pyramid_depth);
   }
-  f.degraded_share = sub.degraded_share;
-  if (spectral) f.cells = std::move(sub);
+  f.degraded_share = f.cells.degraded_share;
   f.cx = cx;
   f.cy = cy;
   f.radius = radius;
@@ -122,10 +123,12 @@ SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
 }  // namespace
 
 // The submap in use and, with background_submaps, the next one being built on a worker thread
-// ahead of the vehicle (the map-prefetch stage of the frame pipeline, DESIGN.md "Scheduler").
+// ahead of the vehicle (the map-prefetch stage of the frame pipeline, DESIGN.md "Scheduler"),
+// into the arrays of the one replaced before (`spare`).
 struct Localizer::FieldCache {
   bool valid = false;
   SubmapField current;
+  SubmapField spare;              // the last one replaced, for the next build ahead
   std::future<SubmapField> next;  // valid() while a build is pending or unclaimed
   ~FieldCache() {
     if (next.valid()) next.wait();  // the worker reads the MapManager: finish before it goes
@@ -993,14 +996,19 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     if (cache.next.valid()) {
       SubmapField next = cache.next.get();
       if (covers(next)) {
+        cache.spare = std::move(cache.current);
         cache.current = std::move(next);
         swapped = true;
+      } else {
+        cache.spare = std::move(next);
       }
     }
-    if (!swapped)
-      cache.current =
-          BuildSubmapField(maps_, options_.method, options_.likelihood, pyramid_depth(),
-                           prediction.x, prediction.y, needed + options_.recenter_distance_m);
+    if (!swapped) {
+      cache.valid = false;  // (current's arrays go to the build)
+      cache.current = BuildSubmapField(
+          maps_, options_.method, options_.likelihood, pyramid_depth(), prediction.x, prediction.y,
+          needed + options_.recenter_distance_m, std::move(cache.current));
+    }
     cache.valid = true;
     ++fields_built_;
     r.field_rebuilt = true;
@@ -1016,7 +1024,7 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     const double ny = prediction.y + ahead * (prediction.y - fc.cy);
     cache.next = std::async(std::launch::async, BuildSubmapField, std::ref(maps_), options_.method,
                             options_.likelihood, pyramid_depth(), nx, ny,
-                            needed + options_.recenter_distance_m);
+                            needed + options_.recenter_distance_m, std::move(cache.spare));
     ++background_builds_;
   }
   r.submap_ms = MsSince(t);

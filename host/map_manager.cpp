@@ -291,7 +291,8 @@ SubmapResult MapManager::Submap(double x, double y, double radius_m) {
   return r;
 }
 
-SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m, bool weight_sums) {
+SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m, bool weight_sums,
+                                          SubmapValues recycled) {
   struct Copy {
     SubmapValues* r;
     bool weight_sums;
@@ -299,7 +300,10 @@ SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m, b
       CheckGridGeometry(region);  // as a Grid would
       r->geometry = region;
       r->value.assign(static_cast<size_t>(region.cells()), 0);
-      if (weight_sums) r->weight_sum.assign(static_cast<size_t>(region.cells()), 0.0f);
+      if (weight_sums)
+        r->weight_sum.assign(static_cast<size_t>(region.cells()), 0.0f);
+      else
+        r->weight_sum.clear();
     }
     void Tile(const Grid& t, int64_t sx0, int64_t sy0, int64_t dx0, int64_t dy0) {
       if (internal::CopyOverlapValues(t, sx0, sy0, r->geometry, r->value.data(), dx0, dy0) == 0)
@@ -309,7 +313,10 @@ SubmapValues MapManager::SubmapCellValues(double x, double y, double radius_m, b
         internal::CopyOverlapWeightSums(t, sx0, sy0, r->geometry, r->weight_sum.data(), dx0, dy0);
     }
   };
+  // Only the arrays carry over: the rest starts afresh.
   SubmapValues r;
+  r.value = std::move(recycled.value);
+  r.weight_sum = std::move(recycled.weight_sum);
   Assemble(x, y, radius_m, &r, Copy{&r, weight_sums});
   return r;
 }

@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cmath>
 #include <exception>
+#include <limits>
 #include <memory>
 #include <string>
 
@@ -240,10 +241,11 @@ struct HalvedImages {
   std::vector<double> energies;
 };
 
-// A reference's half (HalveImages) and its full-size energy, once per registration.
+// A reference's half (HalveImages) and its full-size energy, once per registration (the energy
+// only where POMF's scales need it: NaN otherwise, which QuarterScales computes afresh).
 struct HalvedReference {
   std::unique_ptr<float[]> pixels;
-  double energy = 0.0;
+  double energy = std::numeric_limits<double>::quiet_NaN();
 };
 
 // Whether options.decimate_images halves width x height images (spectral.hpp): a surface
@@ -299,33 +301,33 @@ std::vector<PhaseCorrelation> ToCorrelations(const std::vector<internal::Spectra
 
 // A coarse estimate of the pairs' peaks, in full-size pixels, with the paraboloid peak, on the
 // images shrunk by f (f x f means; the low-pass, shift bound, sidelobe and window offsets scaled
-// to match): f = 4 where the shrunk sides are still at least 64 (1/16 of the FFT work), else 2
-// where they are sides the kernels take, else at full size; and at full size where the shrunk
-// images are refused (a non-finite pixel, nothing under the window: the full-size correlation
-// says what is wrong with the images themselves, or works). With `halved` (the final pass's
-// images, HalveImages), the shrunk images are those shrunk by f / 2 (or themselves): the
-// full-size images are read once per call. The band is cut at 0.12 cycles per
-// full-size pixel (2.4 sigma of the default low-pass; a quarter of the halved images' bins), so
-// that the coarse surfaces are decimated too (their band's columns of the forward FFT, a
-// quarter-size inverse). This pass only places the window, which moves the answer by ~1e-4 px
-// per 0.1 px: halved, with the whole band, it took 0.7 of a 512 x 512 call's 1.8 ms.
+// to match): the largest f of 8 and 4 whose shrunk sides are still at least 64 (1/64 or 1/16 of
+// the FFT work), else 2 where they are sides the kernels take, else at full size; and at full
+// size where the shrunk images are refused (a non-finite pixel, nothing under the window: the
+// full-size correlation says what is wrong with the images themselves, or works). With `halved`
+// (the final pass's images, HalveImages), the shrunk images are those shrunk by f / 2 (or
+// themselves): the full-size images are read once per call. The band is cut at 0.12 cycles per
+// full-size pixel (2.4 sigma of the default low-pass; on the halves a quarter of their bins, so
+// that the surface decimates), and at 0.48 / f where that is lower: just short of the shrunk
+// images' Nyquist rate. This pass only places the window, which moves the answer by ~1e-4 px
+// per 0.1 px: halved, with the whole band, it took 0.7 of a 512 x 512 call's 1.8 ms; on 128^2
+// (f = 4) 0.3 ms of 1.8; on 64^2 (f = 8) 0.1-0.2 ms of 1.65-1.75 (bench/RESULTS.md).
 std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, int height,
                                               const float* reference, FullSizeMoving& moving,
                                               const std::vector<internal::PairSpec>& pairs,
                                               const PhaseCorrelationOptions& options,
                                               bool apodize_x, bool apodize_y,
                                               const HalvedImages* halved) {
-  constexpr double kCoarseCutoff = 0.12;
-  PhaseCorrelationOptions coarse = options;
-  coarse.subpixel = SubPixel::kParaboloid;
-  coarse.lowpass_cutoff = options.lowpass_cutoff > 0.0
-                              ? std::min(options.lowpass_cutoff, kCoarseCutoff)
-                              : kCoarseCutoff;
   const auto shrinks = [&](int f) {
     return width % f == 0 && height % f == 0 && internal::IsSpectralSize(width / f) &&
            internal::IsSpectralSize(height / f) && (f < 4 || std::min(width, height) / f >= 64);
   };
-  const int f = shrinks(4) ? 4 : shrinks(2) ? 2 : 1;
+  const int f = shrinks(8) ? 8 : shrinks(4) ? 4 : shrinks(2) ? 2 : 1;
+  const double cutoff = std::min(0.12, 0.48 / f);
+  PhaseCorrelationOptions coarse = options;
+  coarse.subpixel = SubPixel::kParaboloid;
+  coarse.lowpass_cutoff =
+      options.lowpass_cutoff > 0.0 ? std::min(options.lowpass_cutoff, cutoff) : cutoff;
   const int num_moving = moving.count();
   if (f > 1 && internal::IsSpectralSize(width) && internal::IsSpectralSize(height)) {
     const int w = width / f, h = height / f;
@@ -446,7 +448,8 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
     const bool pomf = options.cross_power == CrossPower::kPomf;
     std::vector<const float*> images = moving.Images();
     if (kept_reference && !kept_reference->pixels)
-      kept_reference->pixels = HalveImages(&reference, 1, width, height, &kept_reference->energy);
+      kept_reference->pixels =
+          HalveImages(&reference, 1, width, height, pomf ? &kept_reference->energy : nullptr);
     // (else in one pass over all of them: one parallel region, the rows shared across the
     // threads)
     const int moving_at = kept_reference ? 0 : 1;  // the first moving image's half in `all`

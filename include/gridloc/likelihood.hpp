@@ -34,6 +34,10 @@ LikelihoodField MakeLikelihoodField(const Grid& grid, const LikelihoodOptions& o
 // MapManager::SubmapValues).
 LikelihoodField MakeLikelihoodField(const GridGeometry& geometry, const GridArray<uint8_t>& value,
                                     const LikelihoodOptions& options = {});
+// The same into `field`, its array reused (a localizer's previous submap's: no fresh pages to
+// fault in, which took 0.6-1.0 ms of a 1 201^2 field's 4.4-4.8 ms).
+void MakeLikelihoodField(const GridGeometry& geometry, const GridArray<uint8_t>& value,
+                         const LikelihoodOptions& options, LikelihoodField* field);
 
 // The precomputation grids of branch-and-bound matching (Hess et al. 2016, Guo §IV-A): level h
 // holds, for every cell offset x of a search node, the max of L over the 2^h x 2^h block of the

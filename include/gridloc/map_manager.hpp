@@ -97,8 +97,10 @@ class MapManager {
   // a region too large for one Grid (2^31 cells).
   SubmapResult Submap(double x, double y, double radius_m);
   // The same submap's cell values only (and with weight_sums their weight sums: 5 of the 21
-  // bytes a Grid copies per cell); the same errors.
-  SubmapValues SubmapCellValues(double x, double y, double radius_m, bool weight_sums = false);
+  // bytes a Grid copies per cell); the same errors. `recycled`: an earlier result whose arrays
+  // the new one is written into (a localizer's previous submap: no fresh pages to fault in).
+  SubmapValues SubmapCellValues(double x, double y, double radius_m, bool weight_sums = false,
+                                SubmapValues recycled = {});
 
   // Queues for the background thread the mapped, not yet cached tiles that submaps of
   // `radius_m` will need along the straight path from `pose` over speed_mps * horizon_s metres

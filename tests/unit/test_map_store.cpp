@@ -399,6 +399,18 @@ TEST(MapStore, FlippedByteInATileIsDetected) {
   EXPECT_GT(weighted, 0);
   EXPECT_THROW(mgr.Tile(bad), Error);
   EXPECT_EQ(mgr.counters().load_failures, 1u);  // remembered, not re-read
+  // Into the arrays of an earlier submap (another place's values and weight sums): the same
+  // values and coverage, and no weight sums where none are asked for.
+  SubmapValues elsewhere = mgr.SubmapCellValues(tg.origin_x + 3.0, tg.origin_y - 2.0, 1.5, true);
+  for (uint8_t& m : elsewhere.value) m = 201;
+  const SubmapValues again =
+      mgr.SubmapCellValues(tg.origin_x, tg.origin_y, 1.0, false, std::move(elsewhere));
+  EXPECT_EQ(again.value, v.value);
+  EXPECT_EQ(again.tiles, v.tiles);
+  EXPECT_EQ(again.degraded, v.degraded);
+  EXPECT_EQ(again.degraded_cells, v.degraded_cells);
+  EXPECT_EQ(again.geometry.origin_x, v.geometry.origin_x);
+  EXPECT_TRUE(again.weight_sum.empty()) << "weight sums only when asked for";
 }
 
 TEST(MapStore, MissingAndTruncatedTilesAreRefused) {

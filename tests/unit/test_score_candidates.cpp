@@ -85,6 +85,15 @@ TEST(LikelihoodField, EqualsTheMaxOverTheSquareCellByCell) {
         wrong += f.value[y * geo.width + x] != static_cast<uint16_t>(q);
       }
     EXPECT_EQ(wrong, 0) << "radius " << r;
+    // Written into a reused field (a larger array full of other values, another geometry): the
+    // same field, at this geometry.
+    LikelihoodField reused;
+    reused.geometry.width = reused.geometry.height = 999;
+    reused.value.assign(static_cast<size_t>(geo.cells()) + 1234, 777);
+    MakeLikelihoodField(geo, grid.value(), o, &reused);
+    EXPECT_EQ(reused.geometry.width, geo.width);
+    EXPECT_EQ(reused.geometry.height, geo.height);
+    EXPECT_EQ(reused.value, f.value) << "radius " << r;
   }
 }
 
