@@ -93,10 +93,9 @@ namespace {
 // One submap and what the method matches against.
 struct SubmapField {
   double cx = 0.0, cy = 0.0, radius = 0.0;  // the submap's centre and radius (m)
-  double degraded_share = 0.0;
-  SubmapValues cells;         // the submap's values (and weight sums: kFmt, kFused)
-  LikelihoodField field;      // its likelihood field (kMl, kFused)
-  LikelihoodPyramid pyramid;  // the field's max pyramid (kMl with kBranchAndBound)
+  SubmapValues cells;                       // the submap's values (and weight sums: kFmt, kFused)
+  LikelihoodField field;                    // its likelihood field (kMl, kFused)
+  LikelihoodPyramid pyramid;                // the field's max pyramid (kMl with kBranchAndBound)
 };
 
 // pyramid_depth 0: no pyramid. Written into the arrays of `recycled` (a submap no longer in
@@ -113,7 +112,6 @@ SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
     MakeLikelihoodField(f.cells.geometry, f.cells.value, likelihood, &f.field);
     if (pyramid_depth > 0) f.pyramid = MakeLikelihoodPyramid(f.field, pyramid_depth);
   }
-  f.degraded_share = f.cells.degraded_share;
   f.cx = cx;
   f.cy = cy;
   f.radius = radius;
@@ -1028,9 +1026,10 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
     ++background_builds_;
   }
   r.submap_ms = MsSince(t);
-  if (fc.degraded_share > options_.max_degraded_share) {
+  if (fc.cells.degraded_share > options_.max_degraded_share) {
     std::ostringstream m;
-    m << "submap: " << 100.0 * fc.degraded_share << " % of the cells in tiles that failed to load";
+    m << "submap: " << 100.0 * fc.cells.degraded_share
+      << " % of the cells in tiles that failed to load";
     return fall_back(m.str());
   }
 
