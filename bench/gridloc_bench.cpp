@@ -838,7 +838,8 @@ std::string ContractFilter(std::string spec) {
   return spec;
 }
 
-std::string WithoutRealTime(std::string text) {
+// The text without the suffixes of kTimeSuffixes (the names as the user filters them).
+std::string WithoutTimeSuffixes(std::string text) {
   for (const std::string suffix : kTimeSuffixes)
     for (size_t at = text.find(suffix); at != std::string::npos; at = text.find(suffix, at))
       text.erase(at, suffix.size());
@@ -1339,7 +1340,7 @@ int main(int argc, char** argv) {
       std::ostringstream names;
       display->SetOutputStream(&names);
       benchmark::RunSpecifiedBenchmarks(display.get(), nullptr, spec);
-      std::cout << WithoutRealTime(names.str()) << std::flush;
+      std::cout << WithoutTimeSuffixes(names.str()) << std::flush;
     } else {
       benchmark::RunSpecifiedBenchmarks(display.get(), file.get(), spec);
       if (!flags.plot.empty()) WriteScalingPlot(g_runs, flags.plot);
