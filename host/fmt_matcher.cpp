@@ -93,11 +93,25 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   // by -theta about c.
   const Eigen::Vector2d centre = RotationCentre(win);
   const double cx = centre.x(), cy = centre.y();
-  const RotatedImageFn moving = [&](double theta, float* pixels) {
+  const auto turned = [&](double theta) {
     const double c = std::cos(theta), s = std::sin(theta);
     const double px = prediction.x - cx, py = prediction.y - cy;
-    DrawCloud(near, Pose2{cx + c * px + s * py, cy - s * px + c * py, prediction.yaw - theta}, win,
-              o.splat_sigma, pixels);
+    return Pose2{cx + c * px + s * py, cy - s * px + c * py, prediction.yaw - theta};
+  };
+  const RotatedImageFn moving = [&](double theta, float* pixels) {
+    DrawCloud(near, turned(theta), win, o.splat_sigma, pixels);
+  };
+  // ... and at half the size where the registration halves its images (FmtRegister's drawn
+  // halves): cells twice as large, centred on the window's even cells, the splat widened by the
+  // halving's variance.
+  GridGeometry half = win;
+  half.resolution = 2.0 * res;
+  half.width = half.height = n / 2;
+  half.origin_x -= 0.5 * res;
+  half.origin_y -= 0.5 * res;
+  const double half_sigma = 0.5 * std::sqrt(o.splat_sigma * o.splat_sigma + kHalvedDrawVariance);
+  const RotatedImageFn moving_halved = [&](double theta, float* pixels) {
+    DrawCloud(near, turned(theta), half, half_sigma, pixels);
   };
 
   // The map: the window's cells of the submap, masked to the scan's disc.
@@ -173,7 +187,7 @@ FmtMatch Match(const Engine& engine, const WeightedCloud& cloud, const GridGeome
   FmtOptions fo = o.fmt;
   fo.correlation.max_shift =
       o.max_shift_m > 0.0 ? std::max(1, static_cast<int>(std::ceil(o.max_shift_m / res))) : 0;
-  m.registration = FmtRegister(engine, reference, moving, fo);
+  m.registration = FmtRegister(engine, reference, moving, moving_halved, fo);
   const Registration& reg = m.registration;
   m.pose = PoseFromRegistration(reg, prediction, win);
 

@@ -40,32 +40,45 @@ void CheckSameSize(const Image& reference, const Image& moving) {
                     std::to_string(moving.width) + " x " + std::to_string(moving.height) + ")");
 }
 
-// Frequency weights over the n bins of images halved by HalveImages, divided by the response of
-// its filter, cos^8(pi f) at f = k / (2 n) cycles per full-size pixel (at least 1 / 16 over the
-// halves' bins): POMF keeps the moving image's magnitude, which the halving low-passed.
-void UndoHalvingResponse(std::vector<float>* weights) {
+// How the moving images of a correlation on halves were made: at full size (none), halved by
+// HalveImages (binomial), or drawn at half size with a Gaussian splat of variance
+// kHalvedDrawVariance full-size px^2 more than the full-size drawing's (FmtRegister's drawn
+// halves).
+enum class Halving { kNone, kBinomial, kDrawn };
+
+// Frequency weights over the n bins of halved images, divided by the response the halving gave
+// the moving image, at f = k / (2 n) cycles per full-size pixel: HalveImages' cos^8(pi f) (at
+// least 1 / 16 over the halves' bins), or the drawn halves' Gaussian exp(-2 pi^2 v f^2) of
+// variance v = kHalvedDrawVariance (at least 1 / 10 over the bins of the default band, 0.24
+// cycles): POMF keeps the moving image's magnitude, which the halving low-passed.
+void UndoHalvingResponse(Halving halving, std::vector<float>* weights) {
   const int n = static_cast<int>(weights->size());
   for (int k = 0; k < n; ++k) {
-    const double c = std::cos(M_PI * gl_signed_frequency(k, n) / (2.0 * n));
-    const double c2 = c * c, c4 = c2 * c2;
-    (*weights)[k] = static_cast<float>((*weights)[k] / (c4 * c4));
+    const double f = gl_signed_frequency(k, n) / (2.0 * n);
+    double response = std::exp(-2.0 * M_PI * M_PI * kHalvedDrawVariance * f * f);
+    if (halving == Halving::kBinomial) {
+      const double c = std::cos(M_PI * f), c2 = c * c, c4 = c2 * c2;
+      response = c4 * c4;
+    }
+    (*weights)[k] = static_cast<float>((*weights)[k] / response);
   }
 }
 
 // Runs the pairs over one reference and num_moving moving images on the engine's backend
-// (scales: PrepareSpectral's; halved: the images are HalveImages', SpectralInput::halved).
+// (scales: PrepareSpectral's; halving: how the images were halved, if they were,
+// SpectralInput::halved).
 std::vector<internal::SpectralPeak> Correlate(
     const Engine& engine, int width, int height, const float* reference, const float* moving,
     int num_moving, const std::vector<internal::PairSpec>& pairs,
     const PhaseCorrelationOptions& options, bool apodize_x, bool apodize_y,
-    internal::SpectralScales* scales = nullptr, bool halved = false) {
+    internal::SpectralScales* scales = nullptr, Halving halving = Halving::kNone) {
   internal::SpectralInput in =
       internal::PrepareSpectral(width, height, reference, 1, moving, num_moving, pairs, options,
                                 apodize_x, apodize_y, scales);
-  in.halved = halved;
-  if (halved && options.cross_power == CrossPower::kPomf) {
-    UndoHalvingResponse(&in.lowpass_x);
-    UndoHalvingResponse(&in.lowpass_y);
+  in.halved = halving != Halving::kNone;
+  if (in.halved && options.cross_power == CrossPower::kPomf) {
+    UndoHalvingResponse(halving, &in.lowpass_x);
+    UndoHalvingResponse(halving, &in.lowpass_y);
   }
   internal::SpectralOutput out;
   engine.backend(Stage::kSpectral).PhaseCorrelate(in, &out);
@@ -197,6 +210,8 @@ class FullSizeMoving {
  public:
   FullSizeMoving(const float* contiguous, int count, size_t plane)
       : contiguous_(contiguous), count_(count), plane_(plane) {}
+  // Moving images drawn at half size only (DrawnHalves): no full-size images.
+  FullSizeMoving(int count, size_t plane) : contiguous_(nullptr), count_(count), plane_(plane) {}
   explicit FullSizeMoving(const std::vector<Image>& images)
       : batch_(&images),
         contiguous_(images.size() == 1 ? images[0].data.data() : nullptr),
@@ -204,14 +219,15 @@ class FullSizeMoving {
         plane_(images[0].data.size()) {}
 
   int count() const { return count_; }
-  // Where each image lies.
+  bool exists() const { return batch_ || contiguous_; }  // false for drawn halves only
+  // Where each image lies (nullptr for each without full-size images).
   std::vector<const float*> Images() const {
-    std::vector<const float*> at(count_);
-    for (int i = 0; i < count_; ++i)
+    std::vector<const float*> at(count_, nullptr);
+    for (int i = 0; i < count_ && exists(); ++i)
       at[i] = batch_ ? (*batch_)[i].data.data() : contiguous_ + plane_ * i;
     return at;
   }
-  // All of them in one array (stacked on first use; not zero-filled first).
+  // All of them in one array (stacked on first use; not zero-filled first). Needs exists().
   const float* Contiguous() {
     if (!contiguous_) {
       stacked_.reset(new float[plane_ * count_]);
@@ -231,14 +247,24 @@ class FullSizeMoving {
 };
 
 // The images of a batch halved by HalveImages in one array (the reference, then the moving
-// images), where the correlation runs on them (Halves).
+// images), where the correlation runs on them (Halves); or the moving ones drawn halved
+// (DrawnHalves).
 struct HalvedImages {
   std::unique_ptr<float[]> all;
   const float* reference = nullptr;
   const float* moving = nullptr;
+  Halving moving_halving = Halving::kBinomial;
   // The full-size images' sums of squared pixels (HalveImages' energies): the reference's, then
   // the moving images'.
   std::vector<double> energies;
+};
+
+// Moving images drawn at half size (FmtRegister's drawn halves, Halving::kDrawn): `count`
+// contiguous halves, where the correlation runs unwindowed on halves (Halves), and the
+// estimated energies of their full-size images (for POMF); the full-size images do not exist.
+struct DrawnHalves {
+  const float* pixels = nullptr;
+  const std::vector<double>* energies = nullptr;
 };
 
 // A reference's half (HalveImages) and its full-size energy, once per registration (the energy
@@ -349,7 +375,7 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
                                       ShrunkPairs(pairs, f), shrunk, apodize_x, apodize_y),
                             w, h, f);
     } catch (const Error& e) {
-      if (e.code() != ErrorCode::kInvalidArgument) throw;
+      if (e.code() != ErrorCode::kInvalidArgument || !moving.exists()) throw;
     }
   }
   return ToCorrelations(Correlate(engine, width, height, reference, moving.Contiguous(), num_moving,
@@ -359,7 +385,11 @@ std::vector<PhaseCorrelation> CorrelateCoarse(const Engine& engine, int width, i
 
 // A quarter of the spectral RMS of the pairs' full-size images: their halves' scales for POMF
 // (CorrelateFinal). Kept in `scales` where given; without a window, from the halving's energies
-// (a non-finite or zero one, and a window, by ImageSpectralRms, which says what is wrong).
+// (a non-finite or zero one, and a window, by ImageSpectralRms, which says what is wrong; on
+// the halves where there are no full-size images). Drawn halves (Halving::kDrawn) hold four
+// times the values the halving gives, each point's whole weight on a quarter of the pixels:
+// their spectra are the full-size images' over the band (times the Gaussian's response), so
+// they enter at the full-size RMS itself.
 internal::SpectralScales QuarterScales(int width, int height, const float* reference,
                                        const FullSizeMoving& moving, const HalvedImages& halved,
                                        const std::vector<internal::PairSpec>& pairs,
@@ -371,30 +401,38 @@ internal::SpectralScales QuarterScales(int width, int height, const float* refer
   full.moving.resize(moving.count(), -1.0);
   const bool unwindowed = !options.apodize || (!apodize_x && !apodize_y);
   const std::vector<const float*> images = moving.Images();
-  const auto rms = [&](double* kept, const float* image, double energy, const char* what) {
+  const size_t half_plane = static_cast<size_t>(width / 2) * (height / 2);
+  const double moving_share = halved.moving_halving == Halving::kDrawn ? 1.0 : 0.25;
+  // (a drawn half's RMS is twice the full-size image's over the band)
+  const auto rms = [&](double* kept, const float* image, const float* half, double energy,
+                       const char* what) {
     if (*kept < 0.0)
-      *kept = unwindowed && std::isfinite(energy) && energy > 0.0
-                  ? std::sqrt(energy)
-                  : internal::ImageSpectralRms(image, width, height, options, apodize_x, apodize_y,
-                                               what);
-    return 0.25 * *kept;
+      *kept = unwindowed && std::isfinite(energy) && energy > 0.0 ? std::sqrt(energy)
+              : image ? internal::ImageSpectralRms(image, width, height, options, apodize_x,
+                                                   apodize_y, what)
+                      : 0.5 * internal::ImageSpectralRms(half, width / 2, height / 2, options,
+                                                         apodize_x, apodize_y, what);
+    return *kept;
   };
   internal::SpectralScales quarter{std::vector<double>(1, -1.0),
                                    std::vector<double>(moving.count(), -1.0)};
   for (const internal::PairSpec& s : pairs) {
     if (s.reference != 0 || s.moving < 0 || s.moving >= moving.count())
       continue;  // (refused later)
-    quarter.reference[0] =
-        rms(&full.reference[0], reference, halved.energies[0], "the reference image");
-    quarter.moving[s.moving] = rms(&full.moving[s.moving], images[s.moving],
-                                   halved.energies[1 + s.moving], "the moving image");
+    quarter.reference[0] = 0.25 * rms(&full.reference[0], reference, halved.reference,
+                                      halved.energies[0], "the reference image");
+    quarter.moving[s.moving] =
+        moving_share * rms(&full.moving[s.moving], images[s.moving],
+                           halved.moving + half_plane * s.moving, halved.energies[1 + s.moving],
+                           "the moving image");
   }
   return quarter;
 }
 
 // The pairs' answer: on `halved` where given (the low-pass, shift bound, sidelobe and window
 // offsets scaled to match) unless the halves are refused, else at full size (which says what is
-// wrong with the images themselves, or works). (scales: the full-size images', PrepareSpectral's.)
+// wrong with the images themselves, or works; drawn halves have none: their refusal stands).
+// (scales: the full-size images', PrepareSpectral's.)
 std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, int height,
                                              const float* reference, FullSizeMoving& moving,
                                              const std::vector<internal::PairSpec>& pairs,
@@ -416,10 +454,11 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
       return ToCorrelations(
           Correlate(engine, width / 2, height / 2, halved->reference, halved->moving,
                     moving.count(), ShrunkPairs(pairs, 2), o, apodize_x, apodize_y,
-                    options.cross_power == CrossPower::kPomf ? &quarter : nullptr, true),
+                    options.cross_power == CrossPower::kPomf ? &quarter : nullptr,
+                    halved->moving_halving),
           width / 2, height / 2, 2);
     } catch (const Error& e) {
-      if (e.code() != ErrorCode::kInvalidArgument) throw;
+      if (e.code() != ErrorCode::kInvalidArgument || !moving.exists()) throw;
     }
   }
   return ToCorrelations(Correlate(engine, width, height, reference, moving.Contiguous(),
@@ -433,20 +472,20 @@ std::vector<PhaseCorrelation> CorrelateFinal(const Engine& engine, int width, in
 // images halved once (HalveImages) where options.decimate_images halves them (Halves).
 // (scales: the full-size pass's, PrepareSpectral's.)
 // (kept_reference: the reference's half, kept across the calls on one reference, as
-// FmtRegister's batches are; halved on the first call that halves.)
-std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width, int height,
-                                                 const float* reference, FullSizeMoving moving,
-                                                 std::vector<internal::PairSpec> pairs,
-                                                 const PhaseCorrelationOptions& options,
-                                                 bool apodize_x, bool apodize_y,
-                                                 internal::SpectralScales* scales = nullptr,
-                                                 HalvedReference* kept_reference = nullptr) {
+// FmtRegister's batches are; halved on the first call that halves. drawn: the moving images'
+// halves, drawn, where the options halve: `moving` then has no full-size images.)
+std::vector<PhaseCorrelation> CorrelateRecentred(
+    const Engine& engine, int width, int height, const float* reference, FullSizeMoving moving,
+    std::vector<internal::PairSpec> pairs, const PhaseCorrelationOptions& options, bool apodize_x,
+    bool apodize_y, internal::SpectralScales* scales = nullptr,
+    HalvedReference* kept_reference = nullptr, const DrawnHalves* drawn = nullptr) {
   HalvedImages halves;
   const bool halve = Halves(width, height, options);
   if (halve) {
     // (POMF's scales come from the full-size images: QuarterScales)
     const bool pomf = options.cross_power == CrossPower::kPomf;
-    std::vector<const float*> images = moving.Images();
+    std::vector<const float*> images;
+    if (!drawn) images = moving.Images();
     if (kept_reference && !kept_reference->pixels)
       kept_reference->pixels =
           HalveImages(&reference, 1, width, height, pomf ? &kept_reference->energy : nullptr);
@@ -455,12 +494,21 @@ std::vector<PhaseCorrelation> CorrelateRecentred(const Engine& engine, int width
     const int moving_at = kept_reference ? 0 : 1;  // the first moving image's half in `all`
     if (!kept_reference) images.insert(images.begin(), reference);
     halves.energies.resize(pomf ? moving.count() + 1 : 0);
-    halves.all = HalveImages(images.data(), static_cast<int>(images.size()), width, height,
-                             pomf ? halves.energies.data() + 1 - moving_at : nullptr);
+    if (!images.empty())
+      halves.all = HalveImages(images.data(), static_cast<int>(images.size()), width, height,
+                               pomf ? halves.energies.data() + 1 - moving_at : nullptr);
     const size_t half_plane = static_cast<size_t>(width / 2) * (height / 2);
     halves.reference = kept_reference ? kept_reference->pixels.get() : halves.all.get();
-    halves.moving = halves.all.get() + half_plane * moving_at;
+    halves.moving = drawn ? drawn->pixels : halves.all.get() + half_plane * moving_at;
     if (pomf && kept_reference) halves.energies[0] = kept_reference->energy;
+    if (drawn) {
+      halves.moving_halving = Halving::kDrawn;
+      if (pomf)
+        std::copy(drawn->energies->begin(), drawn->energies->end(), halves.energies.begin() + 1);
+    }
+  } else if (drawn) {
+    throw Error(ErrorCode::kInvalidArgument,
+                "phase correlation: drawn halves where the options do not halve");
   }
   const HalvedImages* halved = halve ? &halves : nullptr;
   if (options.recentre_window && options.apodize) {
@@ -612,13 +660,27 @@ PhaseCorrelation PhaseCorrelate(const Engine& engine, const Image& reference, co
 
 namespace {
 
+// The sum of the squares of n pixels, in double.
+double Energy(const float* pixels, size_t n) {
+  double e = 0.0;
+#pragma omp simd reduction(+ : e)
+  for (size_t i = 0; i < n; ++i) e += static_cast<double>(pixels[i]) * pixels[i];
+  return e;
+}
+
 // The moving side of FmtRegister's correlations at a set of rotations: the one raster image,
-// sampled rotated by each in the kernels (gl_spectral_pack), or an image drawn per rotation.
+// sampled rotated by each in the kernels (gl_spectral_pack), or an image drawn per rotation:
+// at full size, or at half size (drawn_halved, where `halves`: the options halve, without a
+// window).
 class MovingImages {
  public:
-  // plane: the pixels of an image.
-  MovingImages(size_t plane, const Image* raster, const RotatedImageFn* drawn)
-      : plane_(plane), raster_(raster), drawn_(drawn) {}
+  // width x height: the images' size.
+  MovingImages(int width, int height, const Image* raster, const RotatedImageFn* drawn,
+               const RotatedImageFn* drawn_halved, bool halves)
+      : plane_(static_cast<size_t>(width) * height),
+        raster_(raster),
+        drawn_(drawn),
+        halved_(halves && drawn && drawn_halved ? drawn_halved : nullptr) {}
 
   // Pairs (and, drawn, their images) for these rotations, the moving windows offset by (wdx,
   // wdy); every call replaces the last one's images.
@@ -631,27 +693,54 @@ class MovingImages {
     }
     // Each image zeroed and drawn on its own thread (zeroed and drawn one after another, the
     // tiny run's fmt took 9 % longer than with the raster, on all threads 3 %); the first
-    // error is rethrown.
-    float* stack = Stack(plane_ * rotations.size());
+    // error is rethrown. Drawn halves: their full-size energies are the halves' times the ratio
+    // of the two at the first rotation drawn, the full-size image drawn once per registration as
+    // one more task (the splat's share of the energy beyond the halves' band depends on the
+    // scene, not on the rotation).
+    const size_t plane = halved_ ? plane_ / 4 : plane_;
+    float* stack = Stack(0, plane * rotations.size());
     const int count = static_cast<int>(rotations.size());
+    const bool ratio = halved_ && !(energy_ratio_ >= 0.0);
+    energies_.assign(halved_ ? count : 0, 0.0);
+    double full_energy = 0.0;
     std::exception_ptr error;
-#pragma omp parallel for schedule(dynamic) if (count > 1)
-    for (int i = 0; i < count; ++i) {
-      float* pixels = stack + plane_ * i;
-      std::fill(pixels, pixels + plane_, 0.0f);
+#pragma omp parallel for schedule(dynamic) if (count + ratio > 1)
+    for (int i = 0; i < count + ratio; ++i) {
       try {
-        (*drawn_)(rotations[i], pixels);
+        if (i == count) {
+          float* full = Stack(1, plane_);  // (the thread's)
+          std::fill(full, full + plane_, 0.0f);
+          (*drawn_)(rotations[0], full);
+          full_energy = Energy(full, plane_);
+          continue;
+        }
+        float* pixels = stack + plane * i;
+        std::fill(pixels, pixels + plane, 0.0f);
+        (halved_ ? *halved_ : *drawn_)(rotations[i], pixels);
+        if (halved_) energies_[i] = Energy(pixels, plane);
       } catch (...) {
 #pragma omp critical(gridloc_drawn_error)
         if (!error) error = std::current_exception();
       }
     }
     if (error) std::rethrow_exception(error);
+    if (ratio && energies_[0] > 0.0) energy_ratio_ = full_energy / energies_[0];
+    for (double& e : energies_) e *= energy_ratio_;
     for (int i = 0; i < count; ++i) pairs_.push_back({0, i, false, 0.0, wdx, wdy});
     scales_.moving.clear();  // new images: their RMS anew (the reference's is kept)
     return pairs_;
   }
-  const float* images() const { return raster_ ? raster_->data.data() : Stack(0); }
+  // The moving images as CorrelateRecentred takes them: full-size ones, or only their drawn
+  // halves (drawn_halves()).
+  FullSizeMoving full_size() const {
+    if (halved_) return FullSizeMoving(count(), plane_);
+    return FullSizeMoving(raster_ ? raster_->data.data() : Stack(0, 0), count(), plane_);
+  }
+  const DrawnHalves* drawn_halves() {
+    if (!halved_) return nullptr;
+    halves_ = {Stack(0, 0), &energies_};
+    return &halves_;
+  }
   int count() const { return raster_ ? 1 : static_cast<int>(pairs_.size()); }
   // The images' spectral RMS: the reference's and the raster's computed once for all the
   // full-size correlations.
@@ -661,26 +750,34 @@ class MovingImages {
   size_t plane_;
   const Image* raster_;
   const RotatedImageFn* drawn_;
-  // The drawn images: a grow-only buffer of the thread's, not zero-filled (At zeroes each image
-  // it draws), of at least n floats. A fresh vector per call (9 MB at 512^2) was 4-5 % of the
-  // fmt localizer's time in its zero fill and copies.
-  static float* Stack(size_t n) {
-    static thread_local std::unique_ptr<float[]> buffer;
-    static thread_local size_t size = 0;
-    if (size < n) {
-      buffer.reset(new float[n]);
-      size = n;
+  const RotatedImageFn* halved_;
+  // Drawn halves: their full-size energies, and the ratio of the full-size energy to the half's
+  // (NaN until the first image is drawn).
+  std::vector<double> energies_;
+  double energy_ratio_ = std::numeric_limits<double>::quiet_NaN();
+  DrawnHalves halves_;
+  // The drawn images (slot 0) and a scratch image (slot 1): grow-only buffers of the thread's,
+  // not zero-filled (At zeroes each image it draws), of at least n floats. A fresh vector per
+  // call (9 MB at 512^2) was 4-5 % of the fmt localizer's time in its zero fill and copies.
+  static float* Stack(int slot, size_t n) {
+    static thread_local std::unique_ptr<float[]> buffer[2];
+    static thread_local size_t size[2] = {0, 0};
+    if (size[slot] < n) {
+      buffer[slot].reset(new float[n]);
+      size[slot] = n;
     }
-    return buffer.get();
+    return buffer[slot].get();
   }
 
   std::vector<internal::PairSpec> pairs_;
   internal::SpectralScales scales_;
 };
 
-// FmtRegister on `raster` (sampled rotated) or on images `drawn` per rotation.
+// FmtRegister on `raster` (sampled rotated) or on images `drawn` per rotation (`drawn_halved`
+// where given and the correlations halve).
 Registration Register(const Engine& engine, const Image& reference, const Image* raster,
-                      const RotatedImageFn* drawn, const FmtOptions& options) {
+                      const RotatedImageFn* drawn, const RotatedImageFn* drawn_halved,
+                      const FmtOptions& options) {
   const int w = reference.width, h = reference.height;
   const int angles = options.angles > 0 ? options.angles : std::max(w, h);
   const int radii = options.radii > 0 ? options.radii : std::min(w, h) / 2;
@@ -692,16 +789,15 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
                 "fmt: max_rotation must be in [0, pi], rotation_step >= 0");
   const PhaseCorrelationOptions& co = options.correlation;
   const float* ref = reference.data.data();
-  MovingImages moving(reference.data.size(), raster, drawn);
+  MovingImages moving(w, h, raster, drawn, drawn_halved, Halves(w, h, co) && !co.apodize);
   HalvedReference reference_half;  // (the same for every correlation below)
   // Pairs over the moving images (drawn by moving.At, which the caller runs first), halved
   // where the options halve (CorrelateRecentred). The batches run in one pass each (`batch`:
   // their windows where the pairs put them); the final translation re-centres its window.
   const auto correlate = [&](const std::vector<internal::PairSpec>& pairs,
                              const PhaseCorrelationOptions& o) {
-    return CorrelateRecentred(
-        engine, w, h, ref, FullSizeMoving(moving.images(), moving.count(), reference.data.size()),
-        pairs, o, true, true, moving.scales(), &reference_half);
+    return CorrelateRecentred(engine, w, h, ref, moving.full_size(), pairs, o, true, true,
+                              moving.scales(), &reference_half, moving.drawn_halves());
   };
   PhaseCorrelationOptions batch = co;
   batch.recentre_window = false;
@@ -816,14 +912,22 @@ Registration Register(const Engine& engine, const Image& reference, const Image*
 Registration FmtRegister(const Engine& engine, const Image& reference, const Image& moving,
                          const FmtOptions& options) {
   CheckSameSize(reference, moving);
-  return Register(engine, reference, &moving, nullptr, options);
+  return Register(engine, reference, &moving, nullptr, nullptr, options);
 }
 
 Registration FmtRegister(const Engine& engine, const Image& reference, const RotatedImageFn& moving,
                          const FmtOptions& options) {
   CheckImage(reference, "reference");
   if (!moving) throw Error(ErrorCode::kInvalidArgument, "fmt: no moving image to draw");
-  return Register(engine, reference, nullptr, &moving, options);
+  return Register(engine, reference, nullptr, &moving, nullptr, options);
+}
+
+Registration FmtRegister(const Engine& engine, const Image& reference, const RotatedImageFn& moving,
+                         const RotatedImageFn& moving_halved, const FmtOptions& options) {
+  CheckImage(reference, "reference");
+  if (!moving || !moving_halved)
+    throw Error(ErrorCode::kInvalidArgument, "fmt: no moving image to draw");
+  return Register(engine, reference, nullptr, &moving, &moving_halved, options);
 }
 
 }  // namespace gridloc

@@ -40,6 +40,11 @@ struct FmtMatchOptions {
   // off. Drawn bilinearly instead, each rotation's image differs by its points' sub-cell
   // positions and the translation peak's height is noisy across rotations: the small run's
   // heading median was 0.025 deg against 0.018 deg with 0.7 (0.020 deg at 0.4, 0.019 at 1.0).
+  // Where the registration runs on halved images (the default), the scan is drawn at half size
+  // instead, in cells of twice the size with the splat widened by the halving's variance
+  // (FmtRegister's drawn halves), and at full size once per match for POMF's scale: on the large
+  // simulated run's first 1 500 frames the same errors to 1e-4 m and 1e-4 deg in 0.85-0.9 of
+  // the FMT stage's time (bench/RESULTS.md).
   double splat_sigma = 0.7;
   // The registration (see gridloc/spectral.hpp). No Hann window: both images are discs already
   // (the window's fixed, axis-aligned spectrum would pull the rotation towards 0). Measured on

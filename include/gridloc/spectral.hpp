@@ -215,4 +215,24 @@ using RotatedImageFn = std::function<void(double rotation, float* pixels)>;
 Registration FmtRegister(const Engine& engine, const Image& reference, const RotatedImageFn& moving,
                          const FmtOptions& options = {});
 
+// The variance (full-size pixels^2) that FmtRegister's drawn halves add to what `moving` draws:
+// that of the binomial filter of the halving (PhaseCorrelationOptions::decimate_images), whose
+// Gaussian approximation they are.
+constexpr double kHalvedDrawVariance = 2.0;
+// FmtRegister with every rotation drawn, at half the size where the correlations run on halved
+// images (PhaseCorrelationOptions::decimate_images) without a window. `moving_halved` draws the
+// moving image unrotated by `rotation` as `moving` does (each point's whole weight on the pixels
+// around it), into (width / 2) x (height / 2) pixels (zero on entry) whose pixel (x, y) is
+// centred on the reference's pixel (2 x, 2 y), blurred by a further Gaussian of variance
+// kHalvedDrawVariance: e.g. DrawCloud on a lattice of twice the cell size, shifted by half a
+// cell, with the splat's sigma s widened to sqrt(s^2 + kHalvedDrawVariance) / 2 of its cells.
+// That replaces the halving of a full-size image: a quarter of the pixels to clear and none to
+// filter (POMF's weights undo the Gaussian's response instead of the binomial's). `moving` still
+// draws one full-size image per registration, for the full-size energy POMF's scale takes (the
+// halves' energies times the ratio of the two at that rotation). Elsewhere (a window, images
+// the options do not halve) as the form above. Throws Error like it; an empty or non-finite half
+// is refused like an image.
+Registration FmtRegister(const Engine& engine, const Image& reference, const RotatedImageFn& moving,
+                         const RotatedImageFn& moving_halved, const FmtOptions& options);
+
 }  // namespace gridloc

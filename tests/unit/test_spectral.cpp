@@ -828,6 +828,111 @@ TEST_P(Spectral, DrawnRotationsRegisterLikeTheRaster) {
             ErrorCode::kInvalidArgument);
 }
 
+// FmtRegister with the moving image also drawn at half size (as MatchFmt draws a scan: DrawCloud
+// on a lattice of twice the cell size, the splat widened by the halving's variance) registers
+// like the full-size drawings that are halved: the same rotation, shift and peak (POMF's scale
+// from the full-size energy). With a window the full-size images are drawn as before; an empty
+// or non-finite half is refused.
+TEST_P(Spectral, DrawnHalvesRegisterLikeHalvedFullSizeDrawings) {
+  const int n = 256;
+  const double res = 0.1, sigma = 0.7;
+  // Walls (segments) and scattered points within 12 m of the sensor at the window's centre.
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  WeightedCloud cloud;
+  for (int wall = 0; wall < 12; ++wall) {
+    const double x0 = 11.0 * u(rng), y0 = 11.0 * u(rng), a = M_PI * u(rng),
+                 len = 3.0 + 3.0 * u(rng);
+    for (double t = 0.0; t < len; t += 0.03)
+      cloud.points.push_back({static_cast<float>(x0 + t * std::cos(a)),
+                              static_cast<float>(y0 + t * std::sin(a)), 0.0f, 1.0f});
+  }
+  for (int k = 0; k < 300; ++k)
+    cloud.points.push_back({static_cast<float>(11.0 * u(rng)), static_cast<float>(11.0 * u(rng)),
+                            0.0f, static_cast<float>(0.5 + 0.5 * u(rng))});
+  cloud.points.erase(
+      std::remove_if(cloud.points.begin(), cloud.points.end(),
+                     [](const WeightedPoint& q) { return std::hypot(q.x, q.y) > 12.0; }),
+      cloud.points.end());
+  GridGeometry win;
+  win.resolution = res;
+  win.width = win.height = n;
+  win.origin_x = win.origin_y = -0.5 * n * res;
+  const double cx = win.origin_x + (n / 2 + 0.5) * res, cy = win.origin_y + (n / 2 + 0.5) * res;
+  const Pose2 truth{cx + 0.137, cy - 0.211, 0.3 * M_PI / 180.0}, prediction{cx, cy, 0.0};
+  const Image ref = ImageFromCloud(cloud, truth, win, sigma);
+  GridGeometry half = win;
+  half.resolution = 2.0 * res;
+  half.width = half.height = n / 2;
+  half.origin_x -= 0.5 * res;
+  half.origin_y -= 0.5 * res;
+  // The scan at the prediction turned by -theta about the centre pixel (MatchFmt's drawing).
+  const auto turned = [&](double theta) {
+    const double c = std::cos(theta), s = std::sin(theta);
+    const double px = prediction.x - cx, py = prediction.y - cy;
+    return Pose2{cx + c * px + s * py, cy - s * px + c * py, prediction.yaw - theta};
+  };
+  const RotatedImageFn full_size = [&](double theta, float* pixels) {
+    DrawCloud(cloud, turned(theta), win, sigma, pixels);
+  };
+  const RotatedImageFn halved = [&](double theta, float* pixels) {
+    DrawCloud(cloud, turned(theta), half, 0.5 * std::sqrt(sigma * sigma + kHalvedDrawVariance),
+              pixels);
+  };
+  FmtOptions f;
+  f.correlation.apodize = false;
+  f.correlation.cross_power = CrossPower::kPomf;
+  f.correlation.lowpass_sigma = 0.1;
+  f.correlation.lowpass_cutoff = 0.24;
+  f.correlation.max_shift = 15;
+  f.max_rotation = 1.0 * M_PI / 180.0;
+  f.rotation_step = 0.25 * M_PI / 180.0;
+  for (const CrossPower cross_power : {CrossPower::kPomf, CrossPower::kSpomf}) {
+    SCOPED_TRACE(cross_power == CrossPower::kPomf ? "POMF" : "SPOMF");
+    f.correlation.cross_power = cross_power;
+    const Registration a = FmtRegister(engine_, ref, full_size, halved, f);
+    const Registration b = FmtRegister(engine_, ref, full_size, f);
+    std::printf(
+        "%s drawn halves vs halved drawings: rotation %.5f vs %.5f deg, shift (%.4f, %.4f) vs "
+        "(%.4f, %.4f) px, peak %.5f vs %.5f, psr %.1f vs %.1f\n",
+        GetParam().c_str(), a.rotation * 180.0 / M_PI, b.rotation * 180.0 / M_PI, a.dx, a.dy, b.dx,
+        b.dy, a.peak, b.peak, a.psr, b.psr);
+    EXPECT_NEAR(a.rotation, b.rotation, 0.005 * M_PI / 180.0);
+    EXPECT_NEAR(a.dx, b.dx, 0.02);
+    EXPECT_NEAR(a.dy, b.dy, 0.02);
+    EXPECT_NEAR(a.peak, b.peak, 0.02 * b.peak);
+    // (SPOMF's PSR is near 2 000, its sidelobe little more than what the two halvings fold in)
+    EXPECT_NEAR(a.psr, b.psr, 0.15 * b.psr);
+    // Both find the truth: the map A = P^ P^-1 turns by -0.3 deg about the centre.
+    EXPECT_NEAR(a.rotation, -truth.yaw, 0.02 * M_PI / 180.0);
+    EXPECT_GT(a.psr, 10.0);
+  }
+  // With a window the full-size drawings are halved as before: the same floats.
+  FmtOptions windowed = f;
+  windowed.correlation.apodize = true;
+  const Registration a = FmtRegister(engine_, ref, full_size, halved, windowed);
+  const Registration b = FmtRegister(engine_, ref, full_size, windowed);
+  EXPECT_EQ(a.rotation, b.rotation);
+  EXPECT_EQ(a.dx, b.dx);
+  EXPECT_EQ(a.peak, b.peak);
+  // Refused: no half drawing, an empty or a non-finite half.
+  EXPECT_EQ(
+      testing::ErrorCodeOf([&] { FmtRegister(engine_, ref, full_size, RotatedImageFn{}, f); }),
+      ErrorCode::kInvalidArgument);
+  const RotatedImageFn nothing = [](double, float*) {};
+  const RotatedImageFn broken = [&](double theta, float* pixels) {
+    halved(theta, pixels);
+    pixels[17] = std::nanf("");
+  };
+  for (const CrossPower cross_power : {CrossPower::kPomf, CrossPower::kSpomf}) {
+    f.correlation.cross_power = cross_power;
+    EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ref, full_size, nothing, f); }),
+              ErrorCode::kInvalidArgument);
+    EXPECT_EQ(testing::ErrorCodeOf([&] { FmtRegister(engine_, ref, full_size, broken, f); }),
+              ErrorCode::kInvalidArgument);
+  }
+}
+
 // The re-centred pass places its window from a pass on the images shrunk (2 x 2 means at 64 px,
 // 4 x 4 at 256 px); images whose means vanish (content modulated by (-1)^(x + y) in constant
 // 2 x 2 blocks) make that pass refuse them, and the full-size pass takes its place.
