@@ -55,10 +55,12 @@ const char* kLocalizeUsage =
     "                       matched (same frames); auto (default): on for fmt and fused, and\n"
     "                       for ml on more than 2 hardware threads (on 2 it buys ml 11-18 %\n"
     "                       more frames/s for half as much latency again)\n"
-    "  --background-submaps on|off|auto  build the next submap on a worker thread ahead of\n"
-    "                       the vehicle; off builds it in the frame that needs it; auto\n"
-    "                       (default): ahead for fmt and fused, and for ml on more than 2\n"
-    "                       hardware threads\n"
+    "  --background-submaps on|sliced|off|auto  build the next submap on a worker thread\n"
+    "                       ahead of the vehicle; sliced: ahead, a slice per frame on the\n"
+    "                       frames' own threads (its cells, then a quarter of its field's\n"
+    "                       rows each); off builds it in the frame that needs it; auto\n"
+    "                       (default): on for fmt and fused, and for ml on more than 2\n"
+    "                       hardware threads, else sliced\n"
     "  --tracking-search exhaustive|bnb  ml: score every candidate of the adaptive 3-sigma\n"
     "                       window (exhaustive, default), or search the fixed +-1.5 m x +-3 deg\n"
     "                       window exactly by branch and bound over the submap's max pyramid\n"
@@ -246,14 +248,8 @@ int RunLocalize(int argc, char** argv) {
   options.check_integrity = OnOff(args, "integrity", true);
   options.fuse_lidar_odometry = OnOff(args, "lidar-odometry", false);
   gridloc::cli::ParseLidarImageFlags(args, "lidar-", &options.lidar_odometry);
-  if (args.count("background-submaps")) {
-    const std::string& b = args["background-submaps"];
-    if (b != "on" && b != "off" && b != "auto")
-      Fail("--background-submaps must be on, off or auto");
-    options.background_submaps = b == "on"    ? gridloc::BackgroundSubmaps::kOn
-                                 : b == "off" ? gridloc::BackgroundSubmaps::kOff
-                                              : gridloc::BackgroundSubmaps::kAuto;
-  }
+  if (args.count("background-submaps"))
+    options.background_submaps = gridloc::ParseBackgroundSubmaps(args["background-submaps"]);
   if (args.count("tracking-search"))
     options.tracking_search = gridloc::ParseTrackingSearch(args["tracking-search"]);
   // The pipeline reads and weighs every scan ahead; an outage's scans are not to be matched.
@@ -456,7 +452,7 @@ int RunLocalize(int argc, char** argv) {
   }
   report.Set("submaps_built", loc.fields_built());
   report.Set("submaps_started_in_background", loc.background_builds());
-  report.Set("background_submaps", loc.builds_submaps_ahead() ? "on" : "off");
+  report.Set("background_submaps", gridloc::BackgroundSubmapsName(loc.submap_building()));
   report.Set("tracking_search", gridloc::TrackingSearchName(options.tracking_search));
   report.Set("backend", engine.backend_kind());
   report.Set("scoring_backend", engine.stage_backend_kind(gridloc::Stage::kScoring));

@@ -2,8 +2,11 @@
 // Gaussian-weighted max of the cell values, quantized to 16 bits.
 #include "gridloc/likelihood.hpp"
 
+#include <omp.h>
+
 #include <algorithm>
 #include <cmath>
+#include <string>
 #include <vector>
 
 #include "gridloc/error.hpp"
@@ -48,12 +51,22 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8
 
 void MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8_t>& value,
                          const LikelihoodOptions& options, LikelihoodField* field) {
+  MakeLikelihoodFieldRows(g, value, options, 0, g.height, field);
+}
+
+void MakeLikelihoodFieldRows(const GridGeometry& g, const GridArray<uint8_t>& value,
+                             const LikelihoodOptions& options, int y0, int y1,
+                             LikelihoodField* field) {
   if (g.cells() == 0 || static_cast<int64_t>(value.size()) != g.cells())
     throw Error(ErrorCode::kInvalidArgument, "likelihood field: empty grid");
   if (!(options.sigma_cells > 0.0) || !std::isfinite(options.sigma_cells))
     throw Error(ErrorCode::kInvalidArgument, "likelihood field: sigma_cells must be > 0");
   if (options.radius_cells < 0 || options.radius_cells > 64)
     throw Error(ErrorCode::kInvalidArgument, "likelihood field: radius_cells must be in [0, 64]");
+  if (y0 < 0 || y1 < y0 || y1 > g.height)
+    throw Error(ErrorCode::kInvalidArgument,
+                "likelihood field: rows " + std::to_string(y0) + " .. " + std::to_string(y1) +
+                    " are not within the grid's " + std::to_string(g.height));
   const int r = options.radius_cells;
   // exp(-d^2 / 2 sigma^2) = gauss(dx) * gauss(dy): the max over the square factorizes.
   std::vector<float> gauss(r + 1);
@@ -62,16 +75,22 @@ void MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8_t>& value,
         static_cast<float>(std::exp(-0.5 * d * d / (options.sigma_cells * options.sigma_cells)));
   const int w = g.width, h = g.height;
   field->geometry = g;
-  field->value.resize(static_cast<size_t>(g.cells()));  // (every cell is written below)
+  field->value.resize(static_cast<size_t>(g.cells()));  // (not filled: each row's slice writes it)
+  if (y0 == y1) return;
   const float scale = static_cast<float>(LikelihoodField::kLikelihoodMax) / 255.0f;
   // Blocks of output rows, each with a ring of the 2 r + 1 row-pass rows its rows need (2 r rows
   // computed twice at a block's start), so the row pass's floats stay in the cache instead of
   // making a float copy of the whole grid. Both passes take four offsets at a time over a whole
   // row (MaxOfProducts: contiguous, so the loops vectorize; the row pass reads its cells with r
-  // zeros on each side); the maxima of the same products in any order are the same floats.
+  // zeros on each side); the maxima of the same products in any order are the same floats. At
+  // most kBlockRows rows a block, and a multiple of the threads' number of blocks of equal size
+  // (a slice of 300 rows in 128-row blocks on 2 threads left one waiting for a third of it).
   const int taps = 2 * r + 1;
   constexpr int kBlockRows = 128;
-  const int blocks = (h + kBlockRows - 1) / kBlockRows;
+  const int rows = y1 - y0, threads = std::max(1, omp_get_max_threads());
+  const int blocks =
+      (std::max(threads, (rows + kBlockRows - 1) / kBlockRows) + threads - 1) / threads * threads;
+  const int block_rows = (rows + blocks - 1) / blocks;
   const uint8_t* m = value.data();
   std::vector<float> weight_x(taps);
   for (int dx = -r; dx <= r; ++dx) weight_x[dx + r] = gauss[dx < 0 ? -dx : dx];
@@ -89,22 +108,22 @@ void MakeLikelihoodField(const GridGeometry& g, const GridArray<uint8_t>& value,
       std::fill(out, out + w, 0.0f);
       MaxOfProducts(out, src.data(), weight_x.data(), taps, w);
     };
-    std::vector<const float*> rows(taps);
+    std::vector<const float*> ring_rows(taps);
 #pragma omp for schedule(dynamic, 1)
     for (int block = 0; block < blocks; ++block) {
-      const int y0 = block * kBlockRows, y1 = std::min(h, y0 + kBlockRows);
-      int next = std::max(0, y0 - r);  // the next row for the ring
-      for (int y = y0; y < y1; ++y) {
+      const int b0 = y0 + block * block_rows, b1 = std::min(y1, b0 + block_rows);
+      int next = std::max(0, b0 - r);  // the next row for the ring
+      for (int y = b0; y < b1; ++y) {
         const int lo = std::max(0, y - r), hi = std::min(h - 1, y + r);
         for (; next <= hi; ++next) row_pass(next);
         float* __restrict b = best.data();
         std::fill(b, b + w, 0.0f);
         int n = 0;
         for (int yy = lo; yy <= hi; ++yy, ++n) {
-          rows[n] = ring.data() + static_cast<int64_t>(yy % taps) * w;
+          ring_rows[n] = ring.data() + static_cast<int64_t>(yy % taps) * w;
           weight_y[n] = gauss[yy < y ? y - yy : yy - y];
         }
-        MaxOfProducts(b, rows.data(), weight_y.data(), n, w);
+        MaxOfProducts(b, ring_rows.data(), weight_y.data(), n, w);
         uint16_t* out = field->value.data() + static_cast<int64_t>(y) * w;
         for (int x = 0; x < w; ++x)
           out[x] = static_cast<uint16_t>(std::min(

@@ -67,6 +67,28 @@ TrackingSearch ParseTrackingSearch(const std::string& name) {
               "unknown tracking search '" + name + "' (exhaustive | bnb)");
 }
 
+const char* BackgroundSubmapsName(BackgroundSubmaps mode) {
+  switch (mode) {
+    case BackgroundSubmaps::kAuto:
+      return "auto";
+    case BackgroundSubmaps::kOn:
+      return "on";
+    case BackgroundSubmaps::kSliced:
+      return "sliced";
+    case BackgroundSubmaps::kOff:
+      return "off";
+  }
+  return "?";
+}
+
+BackgroundSubmaps ParseBackgroundSubmaps(const std::string& name) {
+  for (BackgroundSubmaps b : {BackgroundSubmaps::kAuto, BackgroundSubmaps::kOn,
+                              BackgroundSubmaps::kSliced, BackgroundSubmaps::kOff})
+    if (name == BackgroundSubmapsName(b)) return b;
+  throw Error(ErrorCode::kInvalidArgument,
+              "unknown submap building '" + name + "' (auto | on | sliced | off)");
+}
+
 LocalizerMethod ParseLocalizerMethod(const std::string& name) {
   for (LocalizerMethod m : {LocalizerMethod::kMl, LocalizerMethod::kFmt, LocalizerMethod::kFused})
     if (name == LocalizerMethodName(m)) return m;
@@ -98,36 +120,61 @@ struct SubmapField {
   LikelihoodPyramid pyramid;                // the field's max pyramid (kMl with kBranchAndBound)
 };
 
-// pyramid_depth 0: no pyramid. Written into the arrays of `recycled` (a submap no longer in
-// use): a rebuild then touches no fresh pages, whose faults were 0.6-1.0 ms of a 1 201^2 field.
-SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
-                             const LikelihoodOptions& likelihood, int pyramid_depth, double cx,
-                             double cy, double radius, SubmapField recycled) {
+// A submap's cells around (cx, cy), gathered into the arrays of `recycled` (a submap no longer in
+// use: a rebuild then touches no fresh pages, whose faults were 0.6-1.0 ms of a 1 201^2 field),
+// with its field's array sized but not yet built (BuildFieldRows).
+SubmapField GatherSubmap(MapManager& maps, LocalizerMethod method, double cx, double cy,
+                         double radius, SubmapField recycled) {
   SubmapField f;
   // The field needs the cells' values; FMT their weight sums as well.
   const bool spectral = method != LocalizerMethod::kMl;
   f.cells = maps.SubmapCellValues(cx, cy, radius, spectral, std::move(recycled.cells));
-  if (method != LocalizerMethod::kFmt) {
-    f.field.value = std::move(recycled.field.value);
-    MakeLikelihoodField(f.cells.geometry, f.cells.value, likelihood, &f.field);
-    if (pyramid_depth > 0) f.pyramid = MakeLikelihoodPyramid(f.field, pyramid_depth);
-  }
+  if (method != LocalizerMethod::kFmt) f.field.value = std::move(recycled.field.value);
   f.cx = cx;
   f.cy = cy;
   f.radius = radius;
   return f;
 }
 
+// The rows of a submap's likelihood field (0 for kFmt, which has none).
+int FieldRows(LocalizerMethod method, const SubmapField& f) {
+  return method == LocalizerMethod::kFmt ? 0 : f.cells.geometry.height;
+}
+
+// Rows y0 .. y1 - 1 of the submap's likelihood field, and with the last row its max pyramid
+// (pyramid_depth 0: none). No rows: nothing.
+void BuildFieldRows(LocalizerMethod method, const LikelihoodOptions& likelihood, int pyramid_depth,
+                    int y0, int y1, SubmapField* f) {
+  if (method == LocalizerMethod::kFmt || y0 == y1) return;
+  MakeLikelihoodFieldRows(f->cells.geometry, f->cells.value, likelihood, y0, y1, &f->field);
+  if (y1 == FieldRows(method, *f) && pyramid_depth > 0)
+    f->pyramid = MakeLikelihoodPyramid(f->field, pyramid_depth);
+}
+
+SubmapField BuildSubmapField(MapManager& maps, LocalizerMethod method,
+                             const LikelihoodOptions& likelihood, int pyramid_depth, double cx,
+                             double cy, double radius, SubmapField recycled) {
+  SubmapField f = GatherSubmap(maps, method, cx, cy, radius, std::move(recycled));
+  BuildFieldRows(method, likelihood, pyramid_depth, 0, FieldRows(method, f), &f);
+  return f;
+}
+
+// kSliced builds the next submap's field in this many slices of rows, one per frame after the
+// frame that gathers its cells.
+constexpr int kFieldSlices = 4;
+
 }  // namespace
 
-// The submap in use and, with background_submaps, the next one being built on a worker thread
-// ahead of the vehicle (the map-prefetch stage of the frame pipeline, DESIGN.md "Scheduler"),
-// into the arrays of the one replaced before (`spare`).
+// The submap in use and, with background_submaps, the next one being built ahead of the vehicle
+// (the map-prefetch stage of the frame pipeline, DESIGN.md "Scheduler"): on a worker thread
+// (kOn), or a slice per frame (kSliced), into the arrays of the one replaced before (`spare`).
 struct Localizer::FieldCache {
   bool valid = false;
   SubmapField current;
   SubmapField spare;              // the last one replaced, for the next build ahead
-  std::future<SubmapField> next;  // valid() while a build is pending or unclaimed
+  std::future<SubmapField> next;  // kOn: valid() while a build is pending or unclaimed
+  SubmapField sliced;             // kSliced: the next one, its field built up to row sliced_rows
+  int sliced_rows = -1;           // (-1: none started)
   ~FieldCache() {
     if (next.valid()) next.wait();  // the worker reads the MapManager: finish before it goes
   }
@@ -150,9 +197,11 @@ Localizer::Localizer(const Engine& engine, MapManager& maps, const WeightingOpti
   odometry_scale_var_ = noise.distance_scale_sigma * noise.distance_scale_sigma;
   bnb_tracking_ =
       o.method == LocalizerMethod::kMl && o.tracking_search == TrackingSearch::kBranchAndBound;
-  build_ahead_ = o.background_submaps == BackgroundSubmaps::kOn ||
-                 (o.background_submaps == BackgroundSubmaps::kAuto &&
-                  (o.method != LocalizerMethod::kMl || std::thread::hardware_concurrency() > 2));
+  submaps_ = o.background_submaps;
+  if (submaps_ == BackgroundSubmaps::kAuto)
+    submaps_ = o.method != LocalizerMethod::kMl || std::thread::hardware_concurrency() > 2
+                   ? BackgroundSubmaps::kOn
+                   : BackgroundSubmaps::kSliced;
   Require(o.sensor_range_m > 0.0 && std::isfinite(o.sensor_range_m), "sensor_range_m must be > 0");
   Require(o.tracking_search == TrackingSearch::kExhaustive ||
               (o.full_window_m > 0.0 && o.full_window_m <= 100.0 && o.full_window_rad > 0.0 &&
@@ -980,8 +1029,9 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
       std::ceil(ang_win / options_.angular_step_rad - 1e-9) * options_.angular_step_rad;
 
   // The submap and its likelihood field, replaced only when the prediction left the cached one:
-  // by the one built ahead in the background when it covers the prediction (waiting for it if
-  // it is not done), else built now. Either way the choice does not depend on timing.
+  // by the one built ahead (on the worker, waiting for it if it is not done; or in slices, its
+  // rows left built now) when it covers the prediction, else built now. Either way the choice
+  // does not depend on timing.
   t = Clock::now();
   const double needed =
       SubmapRadius(options_.sensor_range_m, search.linear_window_cells * res / 3.0);
@@ -989,22 +1039,31 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   const auto covers = [&](const SubmapField& f) {
     return std::hypot(prediction.x - f.cx, prediction.y - f.cy) + needed <= f.radius;
   };
+  const LocalizerMethod method = options_.method;
   if (!cache.valid || !covers(cache.current)) {
     bool swapped = false;
-    if (cache.next.valid()) {
-      SubmapField next = cache.next.get();
-      if (covers(next)) {
+    std::optional<SubmapField> ahead;
+    if (cache.next.valid()) ahead = cache.next.get();
+    if (cache.sliced_rows >= 0) {
+      if (covers(cache.sliced))
+        BuildFieldRows(method, options_.likelihood, pyramid_depth(), cache.sliced_rows,
+                       FieldRows(method, cache.sliced), &cache.sliced);
+      ahead = std::move(cache.sliced);
+      cache.sliced_rows = -1;
+    }
+    if (ahead) {
+      if (covers(*ahead)) {
         cache.spare = std::move(cache.current);
-        cache.current = std::move(next);
+        cache.current = std::move(*ahead);
         swapped = true;
       } else {
-        cache.spare = std::move(next);
+        cache.spare = std::move(*ahead);
       }
     }
     if (!swapped) {
       cache.valid = false;  // (current's arrays go to the build)
       cache.current = BuildSubmapField(
-          maps_, options_.method, options_.likelihood, pyramid_depth(), prediction.x, prediction.y,
+          maps_, method, options_.likelihood, pyramid_depth(), prediction.x, prediction.y,
           needed + options_.recenter_distance_m, std::move(cache.current));
     }
     cache.valid = true;
@@ -1013,17 +1072,31 @@ FrameResult Localizer::ProcessFrame(const WeightedScan& scan) {
   }
   const SubmapField& fc = cache.current;
   // Half way through the current submap's margin, start the next one recenter_distance_m / 2
-  // ahead along the direction travelled since its centre.
+  // ahead along the direction travelled since its centre; kSliced builds a slice of it in each
+  // frame after that.
   const double moved = std::hypot(prediction.x - fc.cx, prediction.y - fc.cy);
-  if (build_ahead_ && !cache.next.valid() && moved > 0.5 * options_.recenter_distance_m &&
-      moved > 0.0) {
+  const bool pending = cache.next.valid() || cache.sliced_rows >= 0;
+  if (submaps_ != BackgroundSubmaps::kOff && !pending &&
+      moved > 0.5 * options_.recenter_distance_m && moved > 0.0) {
     const double ahead = 0.5 * options_.recenter_distance_m / moved;
     const double nx = prediction.x + ahead * (prediction.x - fc.cx);
     const double ny = prediction.y + ahead * (prediction.y - fc.cy);
-    cache.next = std::async(std::launch::async, BuildSubmapField, std::ref(maps_), options_.method,
-                            options_.likelihood, pyramid_depth(), nx, ny,
-                            needed + options_.recenter_distance_m, std::move(cache.spare));
+    const double radius = needed + options_.recenter_distance_m;
+    if (submaps_ == BackgroundSubmaps::kOn) {
+      cache.next =
+          std::async(std::launch::async, BuildSubmapField, std::ref(maps_), method,
+                     options_.likelihood, pyramid_depth(), nx, ny, radius, std::move(cache.spare));
+    } else {
+      cache.sliced = GatherSubmap(maps_, method, nx, ny, radius, std::move(cache.spare));
+      cache.sliced_rows = 0;
+    }
     ++background_builds_;
+  } else if (cache.sliced_rows >= 0 && cache.sliced_rows < FieldRows(method, cache.sliced)) {
+    const int rows = FieldRows(method, cache.sliced);
+    const int end = std::min(rows, cache.sliced_rows + (rows + kFieldSlices - 1) / kFieldSlices);
+    BuildFieldRows(method, options_.likelihood, pyramid_depth(), cache.sliced_rows, end,
+                   &cache.sliced);
+    cache.sliced_rows = end;
   }
   r.submap_ms = MsSince(t);
   if (fc.cells.degraded_share > options_.max_degraded_share) {

@@ -38,6 +38,13 @@ LikelihoodField MakeLikelihoodField(const GridGeometry& geometry, const GridArra
 // fault in, which took 0.6-1.0 ms of a 1 201^2 field's 4.4-4.8 ms).
 void MakeLikelihoodField(const GridGeometry& geometry, const GridArray<uint8_t>& value,
                          const LikelihoodOptions& options, LikelihoodField* field);
+// Rows y0 .. y1 - 1 of that field into `field` (its geometry set, its array sized to the cells
+// where it holds another number; the other rows left as they are): the same values bit for bit,
+// so that a field can be built a slice of rows at a time (a localizer's next submap, over the
+// frames before it is needed). Also throws for rows outside 0 <= y0 <= y1 <= geometry.height.
+void MakeLikelihoodFieldRows(const GridGeometry& geometry, const GridArray<uint8_t>& value,
+                             const LikelihoodOptions& options, int y0, int y1,
+                             LikelihoodField* field);
 
 // The precomputation grids of branch-and-bound matching (Hess et al. 2016, Guo §IV-A): level h
 // holds, for every cell offset x of a search node, the max of L over the 2^h x 2^h block of the

@@ -47,10 +47,16 @@ enum class LocalizerMethod { kMl, kFmt, kFused };
 
 // Where the next submap is built (LocalizerOptions::background_submaps).
 enum class BackgroundSubmaps {
-  kAuto,  // kOn for fmt and fused, and for ml on more than 2 hardware threads; else kOff
-  kOn,    // on a worker thread ahead of the vehicle
-  kOff,   // in the frame that needs it
+  kAuto,    // kOn for fmt and fused, and for ml on more than 2 hardware threads; else kSliced
+  kOn,      // on a worker thread ahead of the vehicle
+  kSliced,  // ahead of the vehicle on the frames' own threads: its cells in one frame, then its
+            // likelihood field a quarter of the rows per frame (fmt's submap has no field: its
+            // values and weight sums are all gathered in the one frame)
+  kOff,     // in the frame that needs it
 };
+const char* BackgroundSubmapsName(BackgroundSubmaps mode);  // "auto" | "on" | "sliced" | "off"
+// "auto" | "on" | "sliced" | "off"; throws Error(kInvalidArgument) for anything else.
+BackgroundSubmaps ParseBackgroundSubmaps(const std::string& name);
 // How kMl searches its candidate window (LocalizerOptions::tracking_search).
 enum class TrackingSearch {
   kExhaustive,     // every candidate of the (adaptive) window is scored
@@ -85,14 +91,17 @@ struct LocalizerOptions {
   double recenter_distance_m = 10.0;
   // kOn: build the next submap (and field) on a worker thread ahead of the vehicle, once it is
   // half way through the current one's margin, so that a frame waits for a rebuild only when the
-  // worker has not finished (or the vehicle went elsewhere than predicted). kOff: in the frame
-  // that leaves the current one. kAuto: fmt and fused build ahead (their submaps, the values and
-  // weight sums, take up to 7-10 ms in the frame on the 2-core VM; ahead or in the frame gave
-  // the same fmt latency p99, 33.5 against 33.6 ms, on frames 0:2000 of the large run); ml's
-  // field comes from the cell values alone (5.5 ms),
-  // and on 2 cores a worker beside the frames costs them more than that: large run, 2026-12-16,
-  // ahead 174-189 frames/s with a latency p99 of 14.6-16.0 ms, in the frame 207 frames/s and
-  // 12.2 ms. With more cores ml builds ahead too.
+  // worker has not finished (or the vehicle went elsewhere than predicted). kSliced: the same
+  // submap from the same frame on, but built by the frames themselves, a slice each (the cells,
+  // then four slices of the field's rows; what is left when the submap is needed, in that
+  // frame). kOff: in the frame that leaves the current one. kAuto: fmt and fused build ahead
+  // (their submaps, the values and weight sums, take up to 7-10 ms in the frame on the 2-core
+  // VM; ahead or in the frame gave the same fmt latency p99, 33.5 against 33.6 ms, on frames
+  // 0:2000 of the large run); ml's field comes from the cell values alone (0.7 ms for a 1 201^2
+  // submap, and 4 ms for its field), and on 2 cores a worker beside the frames costs them more
+  // than that (large run, 2026-12-16: ahead 174-189 frames/s with a latency p99 of 14.6-16.0 ms,
+  // in the frame 207 frames/s and 12.2 ms), so ml builds in slices there (bench/RESULTS.md) and
+  // ahead with more cores.
   BackgroundSubmaps background_submaps = BackgroundSubmaps::kAuto;
   // The matched points are merged per match_cell_m cell of the sensor frame (weighted centroid,
   // summed weight; 0 keeps every point): a wall seen by several beams costs one gather per cell.
@@ -388,10 +397,10 @@ class Localizer {
   const Eigen::Matrix3d& covariance() const { return covariance_; }
   // Submaps (with their likelihood fields) put in use since construction.
   int fields_built() const { return fields_built_; }
-  // Of those, submaps started on the background worker.
+  // Of those, submaps started ahead of the vehicle (on the background worker, or in slices).
   int background_builds() const { return background_builds_; }
-  // Whether the next submap is built ahead on a worker (background_submaps, kAuto resolved).
-  bool builds_submaps_ahead() const { return build_ahead_; }
+  // Where the next submap is built (background_submaps with kAuto resolved: kOn, kSliced, kOff).
+  BackgroundSubmaps submap_building() const { return submaps_; }
 
  private:
   struct FieldCache;
@@ -479,7 +488,7 @@ class Localizer {
   TrackStatus status_ = TrackStatus::kTracking;
   int fields_built_ = 0;
   int background_builds_ = 0;
-  bool build_ahead_ = true;
+  BackgroundSubmaps submaps_ = BackgroundSubmaps::kOn;
   bool bnb_tracking_ = false;  // kMl with TrackingSearch::kBranchAndBound
   int pyramid_depth() const { return bnb_tracking_ ? options_.search_depth : 0; }
   IntegrityMonitor integrity_;

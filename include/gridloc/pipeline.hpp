@@ -1,8 +1,8 @@
 // gridloc::FramePipeline: the host scheduler's frame pipeline. Scan k + 1 is read and weighted
 // on a worker thread, with its own Engine (its own OpenCL queue on the same device, or its own
-// CPU twins), while the Localizer matches scan k; the Localizer's background worker builds the
-// submap ahead of both (LocalizerOptions::background_submaps). Results come out in frame order,
-// identical to Localizer::Process on each scan in turn.
+// CPU twins), while the Localizer matches scan k; the Localizer builds the next submap ahead of
+// both, on its worker or a slice per frame (LocalizerOptions::background_submaps). Results come
+// out in frame order, identical to Localizer::Process on each scan in turn.
 #pragma once
 
 #include <future>

@@ -89,8 +89,8 @@ struct TrackSummary {
   int tracking_far = 0;  // tracking with a translation error > 1 m
   std::vector<double> weight_ms, submap_ms, score_ms, total_ms;
   int fields = 0;
-  int fields_ahead = 0;  // of `fields`, those built on the worker
-  bool builds_ahead = false;
+  int fields_ahead = 0;  // of `fields`, those started ahead (on the worker or in slices)
+  BackgroundSubmaps building = BackgroundSubmaps::kAuto;
   double min_measurement = 1.0;      // over the frames that were matched
   std::vector<double> sigma_xy_m;    // reported sqrt(max(var x, var y)) of the matched frames
   std::vector<double> lon_m, lat_m;  // |longitudinal|, |lateral| error of the frames with a pose
@@ -170,7 +170,7 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
   }
   s.fields = loc.fields_built();
   s.fields_ahead = loc.background_builds();
-  s.builds_ahead = loc.builds_submaps_ahead();
+  s.building = loc.submap_building();
   const double mean = std::accumulate(s.err_m.begin(), s.err_m.end(), 0.0) / s.err_m.size();
   const double mean_deg =
       std::accumulate(s.err_deg.begin(), s.err_deg.end(), 0.0) / s.err_deg.size();
@@ -190,14 +190,17 @@ TrackSummary Track(const SimRun& run, const Pose2& start, double sigma_xy, doubl
   return s;
 }
 
-// With the next submap built ahead on the worker and in the frame that needs it (kAuto picks one
-// of the two by method and cores).
+// With the next submap built ahead on the worker, ahead in slices and in the frame that needs it
+// (kAuto picks one of them by method and cores). The slices build the worker's submaps in the
+// same frames, so the poses are the same.
 TEST(MlTracking, TracksTheTinyRunFromAPerturbedTruePose) {
   const SimRun& run = TinyRun(true);
   const Pose2& t0 = run.truth[0];
-  for (BackgroundSubmaps mode : {BackgroundSubmaps::kOn, BackgroundSubmaps::kOff}) {
-    const bool ahead = mode == BackgroundSubmaps::kOn;
-    SCOPED_TRACE(ahead ? "submaps built ahead" : "submaps built in the frame");
+  std::vector<double> on_err_m, on_err_deg;
+  for (BackgroundSubmaps mode :
+       {BackgroundSubmaps::kOn, BackgroundSubmaps::kSliced, BackgroundSubmaps::kOff}) {
+    const bool ahead = mode != BackgroundSubmaps::kOff;
+    SCOPED_TRACE(std::string("submaps built ") + BackgroundSubmapsName(mode));
     LocalizerOptions o;
     o.background_submaps = mode;
     const TrackSummary s = Track(run, Pose2{t0.x + 0.5, t0.y - 0.3, t0.yaw + 1.0 * kDeg}, 1.0,
@@ -210,12 +213,19 @@ TEST(MlTracking, TracksTheTinyRunFromAPerturbedTruePose) {
     EXPECT_LT(mean, 0.05);
     EXPECT_LT(*std::max_element(s.err_m.begin(), s.err_m.end()), 0.15);
     EXPECT_LT(std::accumulate(s.err_deg.begin(), s.err_deg.end(), 0.0) / s.err_deg.size(), 0.2);
-    EXPECT_EQ(s.builds_ahead, ahead);
+    EXPECT_EQ(s.building, mode);
     EXPECT_GT(s.fields, 1) << "the run leaves its first submap";
     if (ahead)
       EXPECT_GT(s.fields_ahead, 0);
     else
       EXPECT_EQ(s.fields_ahead, 0);
+    if (mode == BackgroundSubmaps::kOn) {
+      on_err_m = s.err_m;
+      on_err_deg = s.err_deg;
+    } else if (mode == BackgroundSubmaps::kSliced) {
+      EXPECT_EQ(s.err_m, on_err_m) << "the same submaps as the worker's";
+      EXPECT_EQ(s.err_deg, on_err_deg);
+    }
   }
 }
 

@@ -97,6 +97,51 @@ TEST(LikelihoodField, EqualsTheMaxOverTheSquareCellByCell) {
   }
 }
 
+// Built a slice of rows at a time (MakeLikelihoodFieldRows: slices of 1 row, of a block's
+// start and end, a slice over the last rows, none), in any order and into an array of other
+// values, the field is the whole build's bit for bit; rows outside the grid are refused.
+TEST(LikelihoodField, SlicesOfRowsMakeTheSameField) {
+  GridGeometry geo;
+  geo.resolution = kRes;
+  geo.width = 53;
+  geo.height = 301;
+  Grid grid(geo);
+  std::mt19937 rng(11);
+  std::uniform_int_distribution<int> v(0, 255), sparse(0, 7);
+  for (uint8_t& m : grid.value()) m = sparse(rng) == 0 ? static_cast<uint8_t>(v(rng)) : 0;
+  const LikelihoodOptions o;
+  const LikelihoodField whole = MakeLikelihoodField(grid, o);
+  const std::vector<std::pair<int, int>> slices = {{250, 301}, {0, 1},    {1, 76},   {76, 76},
+                                                   {129, 250}, {76, 128}, {128, 129}};
+  LikelihoodField sliced;
+  sliced.value.assign(static_cast<size_t>(geo.cells()), 4321);
+  int64_t covered = 0;
+  for (const auto& [y0, y1] : slices) {
+    MakeLikelihoodFieldRows(geo, grid.value(), o, y0, y1, &sliced);
+    covered += y1 - y0;
+  }
+  ASSERT_EQ(covered, geo.height);
+  EXPECT_EQ(sliced.geometry.height, geo.height);
+  EXPECT_EQ(sliced.value, whole.value);
+  // A slice writes its own rows only.
+  LikelihoodField part;
+  part.value.assign(static_cast<size_t>(geo.cells()), 4321);
+  MakeLikelihoodFieldRows(geo, grid.value(), o, 100, 200, &part);
+  for (int y : {99, 100, 199, 200}) {
+    const auto row = [&](const LikelihoodField& f) {
+      return std::vector<uint16_t>(f.value.begin() + y * geo.width,
+                                   f.value.begin() + (y + 1) * geo.width);
+    };
+    if (y >= 100 && y < 200)
+      EXPECT_EQ(row(part), row(whole)) << "row " << y;
+    else
+      EXPECT_EQ(row(part), std::vector<uint16_t>(geo.width, 4321)) << "row " << y;
+  }
+  for (const auto& [y0, y1] : std::vector<std::pair<int, int>>{{-1, 5}, {7, 6}, {0, 302}})
+    EXPECT_THROW(MakeLikelihoodFieldRows(geo, grid.value(), o, y0, y1, &part), Error)
+        << y0 << " .. " << y1;
+}
+
 TEST_P(ScoreCandidates, TruePoseScoresHighestOnRandomStreets) {
   for (uint32_t seed : {3u, 8u}) {
     const Scene scene = Scene::Street(seed);
